@@ -1,0 +1,16 @@
+//! needleplan: curved-path planning for flexible, steerable needles in deep brain
+//! stimulation, after Hong et al., "3D path planning for flexible needle steering in
+//! neurosurgery". See `DESIGN.md` in the shared folder for the decisions D1–D13.
+//!
+//! Data flow: label volume → [`scenario::Scenario`] → distance fields ([`field`]) →
+//! entry points → planners → results → figures.
+
+pub mod error;
+pub mod field;
+pub mod gpu;
+pub mod scenario;
+pub mod volume;
+
+pub use error::{Error, Result};
+pub use scenario::Scenario;
+pub use volume::{FloatVolume, Grid, LabelVolume, Volume};

@@ -1,0 +1,598 @@
+//! Scenarios: which volume, what each label means, the target, entry constraints (D7)
+//! and every planner parameter with the paper's defaults (D12).
+//!
+//! A scenario is a TOML file; every key is optional and takes the default of
+//! [`Scenario::default`] (the built-in phantom, STN left). Unknown keys are errors.
+//! Relative paths resolve from the scenario file's folder.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::volume::{nifti_io, phantom, LabelVolume};
+
+/// A complete planning problem description.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    /// A short name used in titles and manifests.
+    pub name: String,
+    pub volume: VolumeSpec,
+    pub labels: Labels,
+    pub target: TargetSpec,
+    pub entry: EntrySpec,
+    pub needle: Needle,
+    pub cost: CostParams,
+    pub planner: PlannerParams,
+    /// Folder that relative paths resolve from (the scenario file's folder).
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+/// Where the label volume comes from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VolumeSpec {
+    /// A NIfTI label volume; `"phantom"` (the default) selects the built-in phantom.
+    pub path: String,
+    /// Voxel size of the built-in phantom in mm (1 or 2).
+    pub phantom_resolution_mm: f64,
+    /// Optional T1 image on the same grid, used as figure background.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub t1: Option<String>,
+}
+
+/// One obstacle class: a name and the labels that belong to it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleClass {
+    pub name: String,
+    pub labels: Vec<u32>,
+}
+
+/// The role of each label value.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Labels {
+    /// Labels outside the brain (outside the search space).
+    pub outside: Vec<u32>,
+    /// Obstacle classes, in order; each gets its own distance field and f_D term.
+    pub obstacles: Vec<ObstacleClass>,
+    /// Labels that are inside the brain but may not be entry points (e.g. sulcal CSF).
+    pub no_entry: Vec<u32>,
+}
+
+/// Which side of the midline (x = 0, world mm).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Side {
+    Left,
+    Right,
+    Any,
+}
+
+impl Side {
+    /// True when world x lies on this side (x < 0 is left in RAS+).
+    pub fn contains_x(self, x: f64) -> bool {
+        match self {
+            Side::Left => x < 0.0,
+            Side::Right => x > 0.0,
+            Side::Any => true,
+        }
+    }
+}
+
+/// A shell target: free voxels within `min_mm..=max_mm` of the target label.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Shell {
+    pub min_mm: f64,
+    pub max_mm: f64,
+}
+
+/// The goal region Q_goal.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TargetSpec {
+    /// The target label (4 = STN, 5 = fornix in the shipped volumes).
+    pub label: u32,
+    /// Which hemisphere's part of the label is the target.
+    pub side: Side,
+    /// When set, the goal is a shell around the label, not the label itself.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shell: Option<Shell>,
+}
+
+/// Entry hemisphere rule.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Hemisphere {
+    /// The side of the target (midline not crossed); for `side = "any"` both sides.
+    Target,
+    Left,
+    Right,
+    Both,
+}
+
+/// How each entry's initial heading is chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HeadingMode {
+    /// The inward surface normal (D7 default).
+    Normal,
+    /// Straight toward the target centroid.
+    Target,
+    /// A cone of headings around the inward normal; the best result is kept.
+    Cone,
+}
+
+/// A mask from another NIfTI file on the same grid.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaskSpec {
+    pub path: String,
+    /// Label values that count as "in the mask".
+    pub labels: Vec<u32>,
+}
+
+/// Entry-point constraints (D7).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EntrySpec {
+    pub hemisphere: Hemisphere,
+    /// Hairline: entries must lie posterior to this coronal plane (world y, mm).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hairline_y_mm: Option<f64>,
+    /// Optional posterior limit (world y, mm): entries must lie anterior to it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub posterior_y_mm: Option<f64>,
+    /// Optional lower limit (world z, mm): entries must lie above it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_z_mm: Option<f64>,
+    /// Entries deeper than this below the brain's closed outer hull are in a sulcus.
+    pub max_sulcal_depth_mm: f64,
+    /// Optional sulcus mask: entries on these labels are removed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sulcus_mask: Option<MaskSpec>,
+    /// Optional region mask: only entries on these labels are kept.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub region_mask: Option<MaskSpec>,
+    pub heading: HeadingMode,
+    /// Half-angle of the heading cone (degrees), for `heading = "cone"`.
+    pub cone_half_angle_deg: f64,
+    /// Number of headings on the cone (plus the axis), for `heading = "cone"`.
+    pub cone_samples: usize,
+    /// Keep every n-th candidate (1 = all), to thin very dense entry sets.
+    pub stride: usize,
+}
+
+/// The needle's physical limit.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Needle {
+    /// Maximum curvature κ_max = 1 / r_min (1/mm).
+    pub kappa_max: f64,
+}
+
+/// Cost function parameters (eq. 1–3, D5).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CostParams {
+    /// Weight of the length term f_L.
+    pub a1: f64,
+    /// Weight of the distance term f_D.
+    pub a2: f64,
+    /// Distance (mm) beyond which obstacles do not affect the cost.
+    pub epsilon_d: f64,
+    /// Minimum admissible distance (mm) to any obstacle.
+    pub r_c: f64,
+    /// Element spacing along an edge, in units of the smallest voxel spacing.
+    pub element_spacing_vox: f64,
+}
+
+/// RRT* parameters (Alg. 1, eq. 5, D6).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerParams {
+    /// Weight of the position term in eq. (5).
+    pub w_d: f64,
+    /// Weight of the orientation term in eq. (5).
+    pub w_theta: f64,
+    /// Steering step (arc length, mm).
+    pub eta: f64,
+    /// Number of RRT* iterations N.
+    pub iterations: usize,
+    /// Probability of sampling inside the goal region instead of free space.
+    pub goal_bias: f64,
+    /// RRT* near-radius constant γ (mm); computed from the free-space volume when absent.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gamma: Option<f64>,
+    /// Global seed; each entry's seed derives from it and the entry index.
+    pub seed: u64,
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Scenario {
+            name: "phantom-stn-left".into(),
+            volume: VolumeSpec::default(),
+            labels: Labels::default(),
+            target: TargetSpec::default(),
+            entry: EntrySpec::default(),
+            needle: Needle::default(),
+            cost: CostParams::default(),
+            planner: PlannerParams::default(),
+            base_dir: PathBuf::from("."),
+        }
+    }
+}
+
+impl Default for VolumeSpec {
+    fn default() -> Self {
+        VolumeSpec {
+            path: "phantom".into(),
+            phantom_resolution_mm: 2.0,
+            t1: None,
+        }
+    }
+}
+
+impl Default for Labels {
+    fn default() -> Self {
+        Labels {
+            outside: vec![0],
+            obstacles: vec![
+                ObstacleClass {
+                    name: "vessels".into(),
+                    labels: vec![3],
+                },
+                ObstacleClass {
+                    name: "ventricles".into(),
+                    labels: vec![2],
+                },
+            ],
+            no_entry: vec![6],
+        }
+    }
+}
+
+impl Default for TargetSpec {
+    fn default() -> Self {
+        TargetSpec {
+            label: 4,
+            side: Side::Left,
+            shell: None,
+        }
+    }
+}
+
+impl Default for EntrySpec {
+    fn default() -> Self {
+        EntrySpec {
+            hemisphere: Hemisphere::Target,
+            hairline_y_mm: Some(40.0),
+            posterior_y_mm: Some(-50.0),
+            min_z_mm: Some(10.0),
+            max_sulcal_depth_mm: 3.0,
+            sulcus_mask: None,
+            region_mask: None,
+            heading: HeadingMode::Normal,
+            cone_half_angle_deg: 10.0,
+            cone_samples: 6,
+            stride: 1,
+        }
+    }
+}
+
+impl Default for Needle {
+    fn default() -> Self {
+        Needle { kappa_max: 0.025 }
+    }
+}
+
+impl Default for CostParams {
+    fn default() -> Self {
+        CostParams {
+            a1: 0.1,
+            a2: 0.9,
+            epsilon_d: 20.0,
+            r_c: 2.0,
+            element_spacing_vox: 0.5,
+        }
+    }
+}
+
+impl Default for PlannerParams {
+    fn default() -> Self {
+        PlannerParams {
+            w_d: 0.9,
+            w_theta: 0.1,
+            eta: 8.0,
+            iterations: 1000,
+            goal_bias: 0.05,
+            gamma: None,
+            seed: 0,
+        }
+    }
+}
+
+fn finite_in(name: &'static str, v: f64, lo: f64, hi: f64) -> Result<()> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(Error::Param {
+            name,
+            msg: format!("{v} is outside [{lo}, {hi}]"),
+        })
+    }
+}
+
+impl Scenario {
+    /// Parses a scenario from TOML text; `base_dir` anchors relative paths.
+    pub fn from_toml(text: &str, base_dir: &Path) -> Result<Self> {
+        let mut s: Scenario =
+            toml::from_str(text).map_err(|e| Error::Scenario(one_line(&e.to_string())))?;
+        s.base_dir = base_dir.to_path_buf();
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Reads and validates a scenario file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let base = path
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from("."));
+        Self::from_toml(&text, &base).map_err(|e| match e {
+            Error::Scenario(m) => Error::Scenario(format!("{}: {m}", path.display())),
+            other => other,
+        })
+    }
+
+    /// The scenario as TOML (all values, defaults included).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("scenario serialises")
+    }
+
+    /// Checks every parameter's range and the consistency of the label roles.
+    pub fn validate(&self) -> Result<()> {
+        let c = &self.cost;
+        finite_in("needle.kappa_max", self.needle.kappa_max, 1e-6, 10.0)?;
+        if self.needle.kappa_max <= 0.0 {
+            return Err(Error::Param {
+                name: "needle.kappa_max",
+                msg: "must be > 0".into(),
+            });
+        }
+        finite_in("cost.a1", c.a1, 0.0, 1e6)?;
+        finite_in("cost.a2", c.a2, 0.0, 1e6)?;
+        if c.a1 + c.a2 <= 0.0 {
+            return Err(Error::Param {
+                name: "cost.a1 + cost.a2",
+                msg: "the weights must not both be zero".into(),
+            });
+        }
+        finite_in("cost.r_c", c.r_c, 0.0, 1e3)?;
+        finite_in("cost.epsilon_d", c.epsilon_d, 0.0, 1e4)?;
+        if c.r_c >= c.epsilon_d {
+            return Err(Error::Param {
+                name: "cost.r_c",
+                msg: format!("r_c = {} must be smaller than epsilon_d = {}", c.r_c, c.epsilon_d),
+            });
+        }
+        finite_in("cost.element_spacing_vox", c.element_spacing_vox, 0.01, 4.0)?;
+        let p = &self.planner;
+        finite_in("planner.w_d", p.w_d, 0.0, 1.0)?;
+        finite_in("planner.w_theta", p.w_theta, 0.0, 1.0)?;
+        finite_in("planner.eta", p.eta, 1e-3, 1e4)?;
+        finite_in("planner.goal_bias", p.goal_bias, 0.0, 1.0)?;
+        if p.iterations == 0 || p.iterations > 10_000_000 {
+            return Err(Error::Param {
+                name: "planner.iterations",
+                msg: format!("{} must be between 1 and 10000000", p.iterations),
+            });
+        }
+        if let Some(g) = p.gamma {
+            finite_in("planner.gamma", g, 1e-6, 1e6)?;
+        }
+        if self.volume.path == "phantom" {
+            let r = self.volume.phantom_resolution_mm;
+            if r != 1.0 && r != 2.0 {
+                return Err(Error::Param {
+                    name: "volume.phantom_resolution_mm",
+                    msg: format!("{r} is not 1 or 2"),
+                });
+            }
+        }
+        if let Some(sh) = self.target.shell {
+            finite_in("target.shell.min_mm", sh.min_mm, 0.0, 1e3)?;
+            finite_in("target.shell.max_mm", sh.max_mm, 0.0, 1e3)?;
+            if sh.max_mm <= sh.min_mm {
+                return Err(Error::Param {
+                    name: "target.shell",
+                    msg: format!("max_mm = {} must exceed min_mm = {}", sh.max_mm, sh.min_mm),
+                });
+            }
+        }
+        let e = &self.entry;
+        finite_in("entry.max_sulcal_depth_mm", e.max_sulcal_depth_mm, 0.0, 1e3)?;
+        finite_in("entry.cone_half_angle_deg", e.cone_half_angle_deg, 0.0, 89.0)?;
+        if e.stride == 0 {
+            return Err(Error::Param {
+                name: "entry.stride",
+                msg: "must be ≥ 1".into(),
+            });
+        }
+        if e.cone_samples == 0 || e.cone_samples > 64 {
+            return Err(Error::Param {
+                name: "entry.cone_samples",
+                msg: format!("{} must be between 1 and 64", e.cone_samples),
+            });
+        }
+        if self.labels.obstacles.is_empty() {
+            return Err(Error::Scenario("labels.obstacles: at least one obstacle class is required".into()));
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        for o in &self.labels.obstacles {
+            if o.name.is_empty() || o.labels.is_empty() {
+                return Err(Error::Scenario(format!(
+                    "labels.obstacles: class {:?} needs a name and at least one label",
+                    o.name
+                )));
+            }
+            if !seen.insert(o.name.clone()) {
+                return Err(Error::Scenario(format!("labels.obstacles: class {:?} appears twice", o.name)));
+            }
+            for l in &o.labels {
+                if self.labels.outside.contains(l) {
+                    return Err(Error::Scenario(format!(
+                        "label {l} is both outside and obstacle {:?}",
+                        o.name
+                    )));
+                }
+            }
+        }
+        if self.labels.outside.contains(&self.target.label) {
+            return Err(Error::Scenario(format!(
+                "target label {} is listed as outside",
+                self.target.label
+            )));
+        }
+        if self.target.shell.is_none() && self.obstacle_labels().contains(&self.target.label) {
+            return Err(Error::Scenario(format!(
+                "target label {} is an obstacle; use target.shell to plan to its neighbourhood",
+                self.target.label
+            )));
+        }
+        Ok(())
+    }
+
+    /// All obstacle labels of all classes.
+    pub fn obstacle_labels(&self) -> Vec<u32> {
+        self.labels
+            .obstacles
+            .iter()
+            .flat_map(|o| o.labels.iter().copied())
+            .collect()
+    }
+
+    /// Resolves a path from the scenario against its folder.
+    pub fn resolve(&self, p: &str) -> PathBuf {
+        let pb = PathBuf::from(p);
+        if pb.is_absolute() {
+            pb
+        } else {
+            self.base_dir.join(pb)
+        }
+    }
+
+    /// True when the scenario uses the built-in phantom.
+    pub fn uses_phantom(&self) -> bool {
+        self.volume.path == "phantom"
+    }
+
+    /// Loads (or generates) the label volume and checks the scenario's labels against it.
+    pub fn load_volume(&self) -> Result<LabelVolume> {
+        let vol = if self.uses_phantom() {
+            phantom::generate(self.volume.phantom_resolution_mm)
+        } else {
+            nifti_io::read_labels(&self.resolve(&self.volume.path))?
+        };
+        self.check_labels(&vol)?;
+        Ok(vol)
+    }
+
+    /// Every label the scenario names must occur in the volume.
+    pub fn check_labels(&self, vol: &LabelVolume) -> Result<()> {
+        let mut present = vec![false; 1 << 16];
+        let mut big = std::collections::BTreeSet::new();
+        for &v in &vol.data {
+            if (v as usize) < present.len() {
+                present[v as usize] = true;
+            } else {
+                big.insert(v);
+            }
+        }
+        let has = |l: u32| {
+            if (l as usize) < present.len() {
+                present[l as usize]
+            } else {
+                big.contains(&l)
+            }
+        };
+        let what = if self.uses_phantom() {
+            "the built-in phantom".to_string()
+        } else {
+            self.volume.path.clone()
+        };
+        if !has(self.target.label) {
+            return Err(Error::Scenario(format!(
+                "target label {} does not occur in {what}",
+                self.target.label
+            )));
+        }
+        for o in &self.labels.obstacles {
+            if !o.labels.iter().any(|&l| has(l)) {
+                return Err(Error::Scenario(format!(
+                    "obstacle class {:?}: none of its labels {:?} occurs in {what}",
+                    o.name, o.labels
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Folds a multi-line message (toml's errors quote the source) into one line.
+fn one_line(s: &str) -> String {
+    let parts: Vec<&str> = s
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.chars().all(|c| c == '|' || c == '^' || c == ' '))
+        .collect();
+    parts.join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_round_trips_through_toml() {
+        let d = Scenario::default();
+        let back = Scenario::from_toml(&d.to_toml(), Path::new(".")).unwrap();
+        assert_eq!(back, d);
+    }
+
+    #[test]
+    fn minimal_scenario_takes_defaults() {
+        let s = Scenario::from_toml("[volume]\npath = \"x.nii.gz\"\n", Path::new("/a")).unwrap();
+        assert_eq!(s.volume.path, "x.nii.gz");
+        assert_eq!(s.resolve(&s.volume.path), PathBuf::from("/a/x.nii.gz"));
+        assert_eq!(s.cost, CostParams::default());
+    }
+
+    #[test]
+    fn unknown_key_is_an_error_naming_it() {
+        let e = Scenario::from_toml("[cost]\nfoo = 1\n", Path::new(".")).unwrap_err();
+        let m = e.to_string();
+        assert!(m.contains("foo"), "{m}");
+        assert!(!m.contains('\n'), "{m}");
+    }
+
+    #[test]
+    fn absurd_parameters_are_refused() {
+        for (t, key) in [
+            ("[needle]\nkappa_max = 0.0\n", "kappa_max"),
+            ("[needle]\nkappa_max = -1.0\n", "kappa_max"),
+            ("[cost]\nr_c = 30.0\n", "r_c"),
+            ("[planner]\niterations = 0\n", "iterations"),
+            ("[planner]\neta = nan\n", "eta"),
+        ] {
+            let m = Scenario::from_toml(t, Path::new(".")).unwrap_err().to_string();
+            assert!(m.contains(key), "{t}: {m}");
+        }
+    }
+}
