@@ -453,10 +453,11 @@ pub(crate) fn temp_beside(path: &Path) -> PathBuf {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let tmp = format!(".{}.partial-{}-{}", name, std::process::id(), unique());
-    let tmp = path.with_file_name(tmp);
-    // nifti's writer derives the format from the extension.
+    // nifti's writer derives the format from the extension, so the stem must hold
+    // no dots of its own.
     let suffix = if name.ends_with(".nii.gz") { ".nii.gz" } else if name.ends_with(".nii") { ".nii" } else { "" };
+    let stem = name[..name.len() - suffix.len()].replace('.', "_");
+    let tmp = path.with_file_name(format!(".partial-{}-{}-{stem}", std::process::id(), unique()));
     PathBuf::from(format!("{}{}", tmp.display(), suffix))
 }
 

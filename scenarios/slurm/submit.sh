@@ -1,0 +1,18 @@
+#!/bin/bash
+# Submits an N-shard needleplan sweep as a Slurm job array plus a dependent merge job.
+#   scenarios/slurm/submit.sh SCENARIO.toml OUTDIR N [extra sweep options...]
+# Prints the two job ids. Results land in OUTDIR/merged.
+set -euo pipefail
+if [ $# -lt 3 ]; then
+  echo "usage: $0 SCENARIO.toml OUTDIR N [sweep options...]" >&2
+  exit 2
+fi
+here="$(cd "$(dirname "$0")" && pwd)"
+scenario="$(realpath "$1")"; outdir="$(realpath -m "$2")"; n="$3"; shift 3
+mkdir -p "$outdir"
+export SCENARIO="$scenario" OUTDIR="$outdir" NSHARDS="$n" SWEEP_ARGS="$*"
+export NEEDLEPLAN="${NEEDLEPLAN:-$(command -v needleplan || true)}"
+: "${NEEDLEPLAN:?put needleplan on PATH or set NEEDLEPLAN}"
+array=$(sbatch --parsable --chdir="$outdir" --array="0-$((n - 1))" --export=ALL "$here/sweep-array.sbatch")
+merge=$(sbatch --parsable --chdir="$outdir" --dependency="afterany:$array" --export=ALL "$here/merge.sbatch")
+echo "array job $array, merge job $merge"
