@@ -23,6 +23,74 @@ pub enum Command {
     Scenario(ScenarioArgs),
     /// Write the built-in brain phantom as a NIfTI label volume.
     Phantom(PhantomArgs),
+    /// Exhaustive entry-point search: plan every entry, write results and maps.
+    Sweep(SweepArgs),
+    /// Join the outputs of `sweep --shard K/N` runs into the files one run writes.
+    Merge(MergeArgs),
+}
+
+/// `needleplan sweep`.
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioOpt,
+    /// Compute backend for distance fields and edge evaluation (D8).
+    #[arg(long, value_enum, default_value_t = needleplan::gpu::Backend::Auto)]
+    pub backend: needleplan::gpu::Backend,
+    /// RRT* iterations N (overrides the scenario).
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Global seed (overrides the scenario).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Output directory.
+    #[arg(long, default_value = "output")]
+    pub out: PathBuf,
+    /// Continue an interrupted run in --out without redoing finished entries.
+    #[arg(long)]
+    pub resume: bool,
+    /// Plan only shard K of N (0 ≤ K < N): the entries whose id ≡ K mod N.
+    #[arg(long, value_name = "K/N", value_parser = parse_shard)]
+    pub shard: Option<(usize, usize)>,
+    /// Do not render Fig. 7 and 8 at the end.
+    #[arg(long)]
+    pub no_figures: bool,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Entries stepped together in one lockstep group (one edge batch per round).
+    #[arg(long, default_value_t = 32)]
+    pub group: usize,
+    /// Stop after planning this many entries, as if killed (for testing --resume).
+    #[arg(long, hide = true)]
+    pub stop_after: Option<usize>,
+}
+
+/// `needleplan merge`.
+#[derive(Debug, Args)]
+pub struct MergeArgs {
+    /// Output directory of the merged results.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The shard output directories.
+    #[arg(required = true)]
+    pub shards: Vec<PathBuf>,
+    /// Do not render Fig. 7 and 8.
+    #[arg(long)]
+    pub no_figures: bool,
+}
+
+/// Parses `K/N`.
+fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (k, n) = s
+        .split_once('/')
+        .ok_or_else(|| format!("{s:?} is not K/N"))?;
+    let k: usize = k.trim().parse().map_err(|_| format!("{k:?} is not a number"))?;
+    let n: usize = n.trim().parse().map_err(|_| format!("{n:?} is not a number"))?;
+    if n == 0 || k >= n {
+        return Err(format!("shard {k}/{n}: need 0 ≤ K < N"));
+    }
+    Ok((k, n))
 }
 
 /// `needleplan scenario`.

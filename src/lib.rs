@@ -9,6 +9,7 @@ pub mod error;
 pub mod field;
 pub mod gpu;
 pub mod scenario;
+pub mod sweep;
 pub mod volume;
 
 pub use error::{Error, Result};

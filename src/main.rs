@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 
-use cli::{Cli, Command, PhantomArgs, ScenarioArgs, ScenarioOpt};
+use cli::{Cli, Command, MergeArgs, PhantomArgs, ScenarioArgs, ScenarioOpt, SweepArgs};
 use needleplan::volume::{nifti_io, phantom};
 use needleplan::Scenario;
 
@@ -34,11 +34,12 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Scenario(a) => cmd_scenario(a),
         Command::Phantom(a) => cmd_phantom(a),
+        Command::Sweep(a) => cmd_sweep(a),
+        Command::Merge(a) => cmd_merge(a),
     }
 }
 
 /// Loads the scenario named by `--scenario`, or the built-in default.
-#[allow(dead_code, reason = "used by the planning subcommands")]
 fn load_scenario(opt: &ScenarioOpt) -> Result<Scenario> {
     match &opt.scenario {
         Some(p) => Ok(Scenario::load(p)?),
@@ -79,5 +80,93 @@ fn cmd_phantom(a: PhantomArgs) -> Result<()> {
         vol.grid.dims[2],
         a.resolution
     );
+    Ok(())
+}
+
+fn set_threads(threads: Option<usize>) -> Result<()> {
+    if let Some(n) = threads {
+        if n == 0 {
+            bail!("--threads must be at least 1");
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .context("setting the thread count")?;
+    }
+    Ok(())
+}
+
+fn cmd_sweep(a: SweepArgs) -> Result<()> {
+    set_threads(a.threads)?;
+    let mut scn = load_scenario(&a.scenario)?;
+    if let Some(n) = a.iterations {
+        scn.planner.iterations = n;
+    }
+    if let Some(s) = a.seed {
+        scn.planner.seed = s;
+    }
+    scn.validate()?;
+    let opts = needleplan::sweep::SweepOptions {
+        out: a.out.clone(),
+        resume: a.resume,
+        shard: a.shard,
+        backend: a.backend,
+        group: a.group,
+        stop_after: a.stop_after,
+        progress: true,
+        command_line: std::env::args().collect(),
+        ..Default::default()
+    };
+    let rep = needleplan::sweep::run_sweep(&scn, &opts)
+        .with_context(|| format!("sweep of scenario {:?}", scn.name))?;
+    eprintln!("entry filters: {}", rep.filters);
+    eprintln!("compute: {}; distance fields {:.2} s", rep.compute_device, rep.fields_seconds);
+    if rep.resumed > 0 {
+        eprintln!("resumed: {} entries were already done", rep.resumed);
+    }
+    let per = if rep.planned_now > 0 {
+        rep.planning_seconds / rep.planned_now as f64
+    } else {
+        0.0
+    };
+    eprintln!(
+        "planned {} entries in {:.2} s: {:.2} ms per entry, {:.1} entries/s, {:.3e} edges/s",
+        rep.planned_now,
+        rep.planning_seconds,
+        per * 1e3,
+        if per > 0.0 { 1.0 / per } else { 0.0 },
+        rep.edges_evaluated as f64 / rep.planning_seconds.max(1e-9)
+    );
+    match &rep.summary {
+        Some(s) => {
+            println!("{s}");
+            if !a.no_figures {
+                figures_after_sweep(&scn, &a.out)?;
+            }
+            eprintln!("results in {}", a.out.display());
+        }
+        None => eprintln!(
+            "stopped after {} of {} entries; continue with --resume",
+            rep.resumed + rep.planned_now,
+            rep.entries_in_run
+        ),
+    }
+    Ok(())
+}
+
+fn cmd_merge(a: MergeArgs) -> Result<()> {
+    let s = needleplan::sweep::merge(&a.shards, &a.out).context("merging shards")?;
+    println!("{s}");
+    if !a.no_figures {
+        let m = needleplan::sweep::Manifest::read(&a.out)?;
+        let scn = Scenario::from_toml(&m.scenario, std::path::Path::new(&m.scenario_dir))?;
+        figures_after_sweep(&scn, &a.out)?;
+    }
+    eprintln!("merged {} shards into {}", a.shards.len(), a.out.display());
+    Ok(())
+}
+
+/// Renders Fig. 7 and 8 from a finished sweep in `dir`.
+fn figures_after_sweep(_scn: &Scenario, _dir: &std::path::Path) -> Result<()> {
     Ok(())
 }

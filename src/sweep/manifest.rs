@@ -1,0 +1,191 @@
+//! Output-directory manifests (traceability) and the lock that keeps two runs from
+//! writing into one directory at once.
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::error::{Error, Result};
+use crate::scenario::Scenario;
+
+/// An input file and its checksum.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InputFile {
+    pub path: String,
+    pub sha256: String,
+}
+
+/// What produced an output directory, enough to reproduce it exactly.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub needleplan_version: String,
+    /// Identifies scenario + inputs + seed + version: shards and resumed runs must match.
+    pub fingerprint: String,
+    pub scenario_name: String,
+    /// The scenario as resolved, every default included (TOML).
+    pub scenario: String,
+    /// The folder the scenario's relative paths resolve from (absolute).
+    pub scenario_dir: String,
+    pub inputs: Vec<InputFile>,
+    pub seed: u64,
+    pub iterations: usize,
+    pub backend: String,
+    pub compute_device: String,
+    pub command_line: Vec<String>,
+    /// `[k, n]` for shard k of n (0-based), absent for a whole run.
+    pub shard: Option<[usize; 2]>,
+    pub entries_total: usize,
+    pub entries_planned: usize,
+    pub started_utc: String,
+    pub finished_utc: Option<String>,
+    pub wall_seconds: Option<f64>,
+}
+
+/// SHA-256 of a file, hex.
+pub fn sha256_file(path: &Path) -> Result<String> {
+    let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 16];
+    loop {
+        let n = f.read(&mut buf).map_err(|e| Error::io(path, e))?;
+        if n == 0 {
+            break;
+        }
+        h.update(&buf[..n]);
+    }
+    Ok(hex(&h.finalize()))
+}
+
+fn hex(b: &[u8]) -> String {
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
+
+/// The input files a scenario reads, with checksums.
+pub fn scenario_inputs(scn: &Scenario) -> Result<Vec<InputFile>> {
+    let mut paths = Vec::new();
+    if !scn.uses_phantom() {
+        paths.push(scn.volume.path.clone());
+    }
+    if let Some(t1) = &scn.volume.t1 {
+        paths.push(t1.clone());
+    }
+    for m in [&scn.entry.sulcus_mask, &scn.entry.region_mask].into_iter().flatten() {
+        paths.push(m.path.clone());
+    }
+    paths
+        .into_iter()
+        .map(|p| {
+            let full = scn.resolve(&p);
+            Ok(InputFile {
+                sha256: sha256_file(&full)?,
+                path: full.display().to_string(),
+            })
+        })
+        .collect()
+}
+
+/// The fingerprint of a run's inputs: version, resolved scenario and input checksums.
+pub fn fingerprint(scn: &Scenario, inputs: &[InputFile]) -> String {
+    let mut h = Sha256::new();
+    h.update(env!("CARGO_PKG_VERSION").as_bytes());
+    h.update(scn.to_toml().as_bytes());
+    for i in inputs {
+        h.update(i.sha256.as_bytes());
+    }
+    hex(&h.finalize())[..16].to_string()
+}
+
+/// Current UTC time as `YYYY-MM-DDTHH:MM:SSZ`.
+pub fn now_utc() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0);
+    let days = secs.div_euclid(86_400);
+    let rem = secs.rem_euclid(86_400);
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = if m <= 2 { y + 1 } else { y };
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        (rem / 60) % 60,
+        rem % 60
+    )
+}
+
+impl Manifest {
+    /// Reads `manifest.json` from a directory.
+    pub fn read(dir: &Path) -> Result<Manifest> {
+        let p = dir.join("manifest.json");
+        let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+        serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", p.display())))
+    }
+
+    /// Writes `manifest.json` atomically.
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        super::results::write_atomic(
+            &dir.join("manifest.json"),
+            super::results::pretty(self).as_bytes(),
+        )
+    }
+}
+
+/// An exclusive lock on an output directory, released on drop.
+#[derive(Debug)]
+pub struct DirLock {
+    path: PathBuf,
+}
+
+impl DirLock {
+    /// Takes the lock, or fails naming the process that holds it. A lock left by a
+    /// process that no longer exists is taken over.
+    pub fn acquire(dir: &Path) -> Result<DirLock> {
+        let path = dir.join(".needleplan.lock");
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path)
+            {
+                Ok(mut f) => {
+                    use std::io::Write;
+                    let _ = writeln!(f, "{}", std::process::id());
+                    return Ok(DirLock { path });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let pid = std::fs::read_to_string(&path)
+                        .ok()
+                        .and_then(|s| s.trim().parse::<u32>().ok());
+                    let alive = pid.is_some_and(|p| Path::new(&format!("/proc/{p}")).exists());
+                    if alive {
+                        return Err(Error::Input(format!(
+                            "{} is in use by another needleplan run (pid {}); wait for it or choose another --out",
+                            dir.display(),
+                            pid.unwrap_or(0)
+                        )));
+                    }
+                    let _ = std::fs::remove_file(&path);
+                }
+                Err(e) => return Err(Error::io(&path, e)),
+            }
+        }
+        Err(Error::Input(format!("cannot lock {}", dir.display())))
+    }
+}
+
+impl Drop for DirLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}

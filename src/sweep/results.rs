@@ -1,0 +1,355 @@
+//! Sweep results (D10): one row per entry, the chosen paths, and the append-only
+//! journal that makes a sweep resumable and shardable.
+//!
+//! Every finished entry is appended to `journal.jsonl` as one JSON line (written with a
+//! single `write_all`, then flushed and synced per batch), so a killed run loses at most
+//! the entries in flight; a torn last line is discarded on resume. The final files
+//! (`results.csv`, `results.json`, `paths.json`) are always written from journal rows
+//! sorted by entry id, through a temporary file and a rename, so a single run and a
+//! merge of shards produce the same bytes.
+
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// One arc of a reported path (world mm).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ArcRecord {
+    pub start: [f64; 3],
+    pub heading: [f64; 3],
+    pub curvature: f64,
+    pub length: f64,
+}
+
+/// A reported path: its arcs and a polyline sampled at ≤ 1 mm.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PathRecord {
+    pub method: String,
+    pub cost: f64,
+    pub length_mm: f64,
+    pub arcs: Vec<ArcRecord>,
+    pub polyline: Vec<[f64; 3]>,
+}
+
+/// The results of one entry point (D10).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EntryRow {
+    pub id: usize,
+    pub position: [f64; 3],
+    pub heading: [f64; 3],
+    pub sulcal_depth_mm: f64,
+    pub line_feasible: bool,
+    pub line_cost: Option<f64>,
+    pub curve_feasible: bool,
+    pub curve_cost: Option<f64>,
+    pub rrt_feasible: bool,
+    pub rrt_cost: Option<f64>,
+    /// `line`, `curve`, `rrt`, or None when no path is feasible.
+    pub method: Option<String>,
+    pub cost: Option<f64>,
+    pub length_mm: Option<f64>,
+    /// Minimum distance (mm) along the chosen path, per obstacle class (scenario order).
+    pub min_dist_mm: Vec<Option<f64>>,
+    pub rrt_first_iteration: Option<usize>,
+    pub edges_evaluated: u64,
+}
+
+impl EntryRow {
+    /// True when any path is feasible.
+    pub fn feasible(&self) -> bool {
+        self.method.is_some()
+    }
+}
+
+/// One journal line: the row and its chosen path.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JournalLine {
+    pub row: EntryRow,
+    pub path: Option<PathRecord>,
+}
+
+/// Appends finished entries to `journal.jsonl`.
+pub struct Journal {
+    path: PathBuf,
+    file: std::fs::File,
+}
+
+impl Journal {
+    /// Opens the journal in `dir`. With `resume`, existing complete lines are kept and
+    /// returned (a torn last line is cut off); without, the journal starts empty.
+    pub fn open(dir: &Path, resume: bool) -> Result<(Journal, Vec<JournalLine>)> {
+        let path = dir.join("journal.jsonl");
+        let mut kept = Vec::new();
+        if resume && path.exists() {
+            let (lines, good_len) = read_journal(&path)?;
+            kept = lines;
+            let f = std::fs::OpenOptions::new()
+                .write(true)
+                .open(&path)
+                .map_err(|e| Error::io(&path, e))?;
+            f.set_len(good_len).map_err(|e| Error::io(&path, e))?;
+        } else if path.exists() {
+            std::fs::remove_file(&path).map_err(|e| Error::io(&path, e))?;
+        }
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .map_err(|e| Error::io(&path, e))?;
+        Ok((Journal { path, file }, kept))
+    }
+
+    /// Appends a batch of lines and makes them durable.
+    pub fn append(&mut self, lines: &[JournalLine]) -> Result<()> {
+        for l in lines {
+            let mut s = serde_json::to_string(l).map_err(|e| Error::Input(e.to_string()))?;
+            s.push('\n');
+            self.file
+                .write_all(s.as_bytes())
+                .map_err(|e| Error::io(&self.path, e))?;
+        }
+        self.file.flush().map_err(|e| Error::io(&self.path, e))?;
+        self.file.sync_data().map_err(|e| Error::io(&self.path, e))
+    }
+}
+
+/// Reads a journal; returns its complete lines and the byte length they occupy.
+pub fn read_journal(path: &Path) -> Result<(Vec<JournalLine>, u64)> {
+    let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut r = std::io::BufReader::new(f);
+    let mut out = Vec::new();
+    let mut good = 0u64;
+    let mut buf = String::new();
+    loop {
+        buf.clear();
+        let n = r.read_line(&mut buf).map_err(|e| Error::io(path, e))?;
+        if n == 0 || !buf.ends_with('\n') {
+            break;
+        }
+        match serde_json::from_str::<JournalLine>(buf.trim_end()) {
+            Ok(l) => {
+                out.push(l);
+                good += n as u64;
+            }
+            Err(_) => break,
+        }
+    }
+    Ok((out, good))
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.partial-{}", std::process::id()));
+    let res = (|| -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_data()?;
+        std::fs::rename(&tmp, path)
+    })();
+    res.map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        Error::io(path, e)
+    })
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map(|x| format!("{x}")).unwrap_or_default()
+}
+
+/// The CSV text of the rows (sorted by id by the caller).
+pub fn to_csv(rows: &[EntryRow], classes: &[String]) -> String {
+    let mut s = String::from(
+        "id,x_mm,y_mm,z_mm,heading_x,heading_y,heading_z,sulcal_depth_mm,line_feasible,line_cost,curve_feasible,curve_cost,rrt_feasible,rrt_cost,method,cost,length_mm",
+    );
+    for c in classes {
+        s.push_str(&format!(",min_dist_{c}_mm"));
+    }
+    s.push_str(",rrt_first_iteration,edges_evaluated\n");
+    for r in rows {
+        s.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            r.id,
+            r.position[0],
+            r.position[1],
+            r.position[2],
+            r.heading[0],
+            r.heading[1],
+            r.heading[2],
+            r.sulcal_depth_mm,
+            r.line_feasible,
+            opt(r.line_cost),
+            r.curve_feasible,
+            opt(r.curve_cost),
+            r.rrt_feasible,
+            opt(r.rrt_cost),
+            r.method.as_deref().unwrap_or(""),
+            opt(r.cost),
+            opt(r.length_mm),
+        ));
+        for d in &r.min_dist_mm {
+            s.push_str(&format!(",{}", opt(*d)));
+        }
+        s.push_str(&format!(
+            ",{},{}\n",
+            r.rrt_first_iteration.map(|v| v.to_string()).unwrap_or_default(),
+            r.edges_evaluated
+        ));
+    }
+    s
+}
+
+/// Summary statistics of a finished sweep.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub entries: usize,
+    pub feasible_straight: usize,
+    pub feasible_curve: usize,
+    pub feasible_rrt: usize,
+    pub feasible_any: usize,
+    pub best_cost: Option<f64>,
+    pub median_cost: Option<f64>,
+    /// Smallest clearance (mm) over all chosen paths, per class.
+    pub min_clearance_mm: Vec<(String, Option<f64>)>,
+    pub chosen: Vec<(String, usize)>,
+}
+
+impl Summary {
+    /// Computes the summary of rows.
+    pub fn of(rows: &[EntryRow], classes: &[String]) -> Summary {
+        let mut costs: Vec<f64> = rows.iter().filter_map(|r| r.cost).collect();
+        costs.sort_by(f64::total_cmp);
+        let median = if costs.is_empty() {
+            None
+        } else if costs.len() % 2 == 1 {
+            Some(costs[costs.len() / 2])
+        } else {
+            Some(0.5 * (costs[costs.len() / 2 - 1] + costs[costs.len() / 2]))
+        };
+        let min_clearance_mm = classes
+            .iter()
+            .enumerate()
+            .map(|(c, name)| {
+                let m = rows
+                    .iter()
+                    .filter_map(|r| r.min_dist_mm.get(c).copied().flatten())
+                    .min_by(f64::total_cmp);
+                (name.clone(), m)
+            })
+            .collect();
+        let count = |m: &str| rows.iter().filter(|r| r.method.as_deref() == Some(m)).count();
+        Summary {
+            entries: rows.len(),
+            feasible_straight: rows.iter().filter(|r| r.line_feasible).count(),
+            feasible_curve: rows.iter().filter(|r| r.curve_feasible).count(),
+            feasible_rrt: rows.iter().filter(|r| r.rrt_feasible).count(),
+            feasible_any: rows.iter().filter(|r| r.feasible()).count(),
+            best_cost: costs.first().copied(),
+            median_cost: median,
+            min_clearance_mm,
+            chosen: ["line", "curve", "rrt"]
+                .iter()
+                .map(|m| (m.to_string(), count(m)))
+                .collect(),
+        }
+    }
+}
+
+impl std::fmt::Display for Summary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let pct = |n: usize| {
+            if self.entries == 0 {
+                0.0
+            } else {
+                100.0 * n as f64 / self.entries as f64
+            }
+        };
+        writeln!(f, "entries:                  {}", self.entries)?;
+        writeln!(
+            f,
+            "feasible, straight path:  {} ({:.1} %)",
+            self.feasible_straight,
+            pct(self.feasible_straight)
+        )?;
+        writeln!(
+            f,
+            "feasible, single arc:     {} ({:.1} %)",
+            self.feasible_curve,
+            pct(self.feasible_curve)
+        )?;
+        writeln!(
+            f,
+            "feasible, RRT*:           {} ({:.1} %)",
+            self.feasible_rrt,
+            pct(self.feasible_rrt)
+        )?;
+        writeln!(
+            f,
+            "feasible, any path:       {} ({:.1} %)",
+            self.feasible_any,
+            pct(self.feasible_any)
+        )?;
+        let c = |v: Option<f64>| v.map(|x| format!("{x:.4}")).unwrap_or_else(|| "-".into());
+        writeln!(f, "best / median cost:       {} / {}", c(self.best_cost), c(self.median_cost))?;
+        for (name, d) in &self.min_clearance_mm {
+            writeln!(f, "min clearance {name:<11} {} mm", c(*d))?;
+        }
+        let chosen: Vec<String> = self.chosen.iter().map(|(m, n)| format!("{m} {n}")).collect();
+        write!(f, "chosen method:            {}", chosen.join(", "))
+    }
+}
+
+/// Writes `results.csv`, `results.json`, `paths.json` and `summary.json` into `dir`
+/// from journal lines (sorted by id here).
+pub fn write_final(dir: &Path, mut lines: Vec<JournalLine>, classes: &[String]) -> Result<Summary> {
+    lines.sort_by_key(|l| l.row.id);
+    let rows: Vec<EntryRow> = lines.iter().map(|l| l.row.clone()).collect();
+    let summary = Summary::of(&rows, classes);
+    write_atomic(&dir.join("results.csv"), to_csv(&rows, classes).as_bytes())?;
+    write_atomic(
+        &dir.join("results.json"),
+        pretty(&ResultsFile {
+            obstacle_classes: classes.to_vec(),
+            entries: rows,
+        })
+        .as_bytes(),
+    )?;
+    let paths: Vec<(usize, &PathRecord)> = lines
+        .iter()
+        .filter_map(|l| l.path.as_ref().map(|p| (l.row.id, p)))
+        .collect();
+    let paths: Vec<serde_json::Value> = paths
+        .into_iter()
+        .map(|(id, p)| serde_json::json!({"id": id, "path": p}))
+        .collect();
+    write_atomic(&dir.join("paths.json"), pretty(&paths).as_bytes())?;
+    write_atomic(&dir.join("summary.json"), pretty(&summary).as_bytes())?;
+    Ok(summary)
+}
+
+/// The `results.json` document.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ResultsFile {
+    pub obstacle_classes: Vec<String>,
+    pub entries: Vec<EntryRow>,
+}
+
+/// Reads `results.json` of a finished sweep.
+pub fn read_results(dir: &Path) -> Result<ResultsFile> {
+    let p = dir.join("results.json");
+    let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+    serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", p.display())))
+}
+
+/// Pretty JSON text with a trailing newline.
+pub fn pretty<T: Serialize>(v: &T) -> String {
+    let mut s = serde_json::to_string_pretty(v).expect("results serialise");
+    s.push('\n');
+    s
+}
