@@ -1,7 +1,17 @@
 //! Distance fields (D2): per obstacle class, the Euclidean distance in mm from every
 //! voxel centre to the nearest voxel centre of that class, and trilinear sampling.
 
-use crate::volume::Grid;
+pub mod cpu;
+pub mod derived;
+pub mod gpu;
+
+use crate::error::{Error, Result};
+use crate::gpu::GpuContext;
+use crate::scenario::Scenario;
+use crate::volume::{Grid, LabelVolume};
+
+pub use derived::{shell_mask, sulcal_depth};
+pub use gpu::EdtPipeline;
 
 /// Distance value meaning "no obstacle of this class anywhere" (and "outside the grid").
 pub const FAR: f32 = 1.0e6;
@@ -80,4 +90,52 @@ pub fn trilinear(dims: &[usize; 3], data: &[f32], v: [f64; 3]) -> f32 {
     let c0 = c00 + (c10 - c00) * t[1];
     let c1 = c01 + (c11 - c01) * t[1];
     c0 + (c1 - c0) * t[2]
+}
+
+/// Distance (mm) from every voxel centre of `grid` to the nearest voxel centre where
+/// `mask` is true ([`FAR`] where there is none), on the GPU when `gpu` is given (one
+/// pipeline built for this call), else on the CPU ([`cpu::edt`]). Both give the same
+/// numbers (exactly for isotropic grids).
+pub fn edt(mask: &[bool], grid: &Grid, gpu: Option<&GpuContext>) -> Result<Vec<f32>> {
+    match gpu {
+        Some(ctx) => EdtPipeline::new(ctx)?.run(ctx, mask, grid),
+        None => cpu::edt(mask, grid),
+    }
+}
+
+/// One distance field per obstacle class of `scn` (`scn.labels.obstacles`, in order):
+/// the distance (mm) from each voxel centre of `vol` to the nearest voxel centre with one
+/// of the class's labels. GPU when `gpu` is given, else CPU.
+pub fn compute_fields(
+    scn: &Scenario,
+    vol: &LabelVolume,
+    gpu: Option<&GpuContext>,
+) -> Result<DistanceFields> {
+    vol.grid.validate()?;
+    if vol.data.len() != vol.grid.len() {
+        return Err(Error::Input(format!(
+            "label volume holds {} voxels but its grid {:?} has {}",
+            vol.data.len(),
+            vol.grid.dims,
+            vol.grid.len()
+        )));
+    }
+    let pipeline = gpu.map(EdtPipeline::new).transpose()?;
+    let mut names = Vec::with_capacity(scn.labels.obstacles.len());
+    let mut fields = Vec::with_capacity(scn.labels.obstacles.len());
+    for class in &scn.labels.obstacles {
+        let mask = vol.mask_of(&class.labels);
+        let d = match (gpu, &pipeline) {
+            (Some(ctx), Some(p)) => p.run(ctx, &mask, &vol.grid)?,
+            _ => cpu::edt(&mask, &vol.grid)?,
+        };
+        log::debug!("distance field {:?} (labels {:?}) done", class.name, class.labels);
+        names.push(class.name.clone());
+        fields.push(d);
+    }
+    Ok(DistanceFields {
+        grid: vol.grid.clone(),
+        names,
+        fields,
+    })
 }

@@ -1,0 +1,109 @@
+//! One 1-D pass of the exact Euclidean distance transform (D2) along one voxel axis of a
+//! box of voxels: the Felzenszwalb–Huttenlocher lower envelope of parabolas, one
+//! invocation per line, in place on `data`. CPU twin: `envelope_1d` in src/field/cpu.rs.
+
+// Keep in sync with `EdtParams` in src/field/gpu.rs (32 bytes).
+struct Params {
+    nx: u32,
+    ny: u32,
+    nz: u32,
+    // 0 = x, 1 = y, 2 = z
+    axis: u32,
+    // squared spacing along `axis` (mm² per voxel², or 1 for voxel units)
+    w: f32,
+    // number of lines in the box along `axis`
+    lines: u32,
+    // invocations per row of the 2-D dispatch grid
+    row_width: u32,
+    pad0: u32,
+}
+
+// Keep in sync with `EMPTY` in src/field/cpu.rs: "no feature on this line".
+const EMPTY: f32 = 1.0e30;
+
+@group(0) @binding(0) var<uniform> P: Params;
+// squared distances, x fastest within the box
+@group(0) @binding(1) var<storage, read_write> data: array<f32>;
+// per line, `n` slots each: parabola roots, heights, and start abscissae
+@group(0) @binding(2) var<storage, read_write> sv: array<u32>;
+@group(0) @binding(3) var<storage, read_write> sf: array<f32>;
+@group(0) @binding(4) var<storage, read_write> sz: array<f32>;
+
+// Where the parabolas rooted at p < r (heights fp, fr) of w (q - x)^2 + f cross.
+fn intersect(w: f32, p: u32, fp: f32, r: u32, fr: f32) -> f32 {
+    let pf = f32(p);
+    let rf = f32(r);
+    return ((fr + w * rf * rf) - (fp + w * pf * pf)) / (2.0 * w * (rf - pf));
+}
+
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let l = gid.x + gid.y * P.row_width;
+    if l >= P.lines {
+        return;
+    }
+    var n: u32;
+    var base: u32;
+    var stride: u32;
+    if P.axis == 0u {
+        // l = j + ny * k
+        n = P.nx;
+        stride = 1u;
+        base = l * P.nx;
+    } else if P.axis == 1u {
+        // l = i + nx * k
+        n = P.ny;
+        stride = P.nx;
+        base = (l % P.nx) + P.nx * P.ny * (l / P.nx);
+    } else {
+        // l = i + nx * j
+        n = P.nz;
+        stride = P.nx * P.ny;
+        base = l;
+    }
+    let s0 = l * n;
+    let w = P.w;
+
+    // Lower envelope of the parabolas of the finite sites.
+    var k = 0u;
+    var any = false;
+    for (var q = 0u; q < n; q++) {
+        let fq = data[base + q * stride];
+        if fq >= EMPTY {
+            continue;
+        }
+        if !any {
+            any = true;
+            sv[s0] = q;
+            sf[s0] = fq;
+            sz[s0] = -EMPTY;
+            continue;
+        }
+        var s = intersect(w, sv[s0 + k], sf[s0 + k], q, fq);
+        // k > 0 whenever this holds: sz[s0] = -EMPTY is below every intersection.
+        while s <= sz[s0 + k] {
+            k -= 1u;
+            s = intersect(w, sv[s0 + k], sf[s0 + k], q, fq);
+        }
+        k += 1u;
+        sv[s0 + k] = q;
+        sf[s0 + k] = fq;
+        sz[s0 + k] = s;
+    }
+    if !any {
+        // The line holds EMPTY everywhere already.
+        return;
+    }
+
+    // Read the envelope off at every sample.
+    let last = k;
+    var j = 0u;
+    for (var q = 0u; q < n; q++) {
+        let qf = f32(q);
+        while j < last && sz[s0 + j + 1u] < qf {
+            j += 1u;
+        }
+        let d = qf - f32(sv[s0 + j]);
+        data[base + q * stride] = w * d * d + sf[s0 + j];
+    }
+}

@@ -1,0 +1,299 @@
+//! Exact 3-D Euclidean distance transform on the CPU (D2): the Felzenszwalb–Huttenlocher
+//! lower envelope of parabolas, one 1-D pass per voxel axis, with anisotropic spacing,
+//! parallel over lines with rayon. This is the CPU twin of `shaders/edt_axis.wgsl`.
+//!
+//! Distances are measured along the voxel axes with the grid's spacings (the lengths of
+//! the affine's columns), so a rotated affine gives the same result as an axis-aligned
+//! one with the same spacings.
+//!
+//! Passes: one task per z-slice runs the x pass (contiguous rows) and then the y pass
+//! (columns gathered into a per-task scratch line); one task per y-row then runs the z
+//! pass on the `nx × nz` block of that row, gathered into scratch so each 1-D transform
+//! reads contiguous memory.
+
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::volume::Grid;
+
+use super::FAR;
+
+/// Internal "no feature on this line yet" value (keep in sync with `EMPTY` in
+/// `shaders/edt_axis.wgsl`). Sites at or above it are skipped by the envelope.
+pub(crate) const EMPTY: f32 = 1.0e30;
+
+/// Squared distance reported where a class has no feature at all (`FAR²`).
+pub const FAR_SQ: f32 = FAR * FAR;
+
+/// Scratch space for one 1-D transform of a line of up to `n` samples.
+#[derive(Default)]
+pub(crate) struct Scratch {
+    v: Vec<u32>,
+    z: Vec<f32>,
+    fv: Vec<f32>,
+    line: Vec<f32>,
+    out: Vec<f32>,
+}
+
+impl Scratch {
+    fn ensure(&mut self, n: usize) {
+        if self.v.len() < n {
+            self.v.resize(n, 0);
+            self.z.resize(n, 0.0);
+            self.fv.resize(n, 0.0);
+            self.line.resize(n, 0.0);
+            self.out.resize(n, 0.0);
+        }
+    }
+}
+
+/// Intersection abscissa of the parabolas rooted at `p < r` with heights `fp`, `fr`,
+/// for `w (q − x)² + f`. Same expression as `intersect` in `edt_axis.wgsl`.
+#[inline(always)]
+fn intersect(w: f32, p: u32, fp: f32, r: u32, fr: f32) -> f32 {
+    let pf = p as f32;
+    let rf = r as f32;
+    ((fr + w * rf * rf) - (fp + w * pf * pf)) / (2.0 * w * (rf - pf))
+}
+
+/// One 1-D transform: `out[q] = min_p w (q − p)² + f[p]` over sites with `f[p] < EMPTY`;
+/// `EMPTY` where the line has no site. `f`, `out`, `v`, `z` and `fv` hold at least `n`
+/// values. `v`/`fv` are the roots and heights of the envelope's parabolas, `z[k]` where
+/// parabola k starts to win.
+#[inline]
+fn envelope_1d(w: f32, f: &[f32], out: &mut [f32], v: &mut [u32], z: &mut [f32], fv: &mut [f32]) {
+    let n = f.len();
+    // Build the lower envelope of the parabolas of the finite sites.
+    let mut k: usize = 0;
+    let mut any = false;
+    for q in 0..n {
+        let fq = f[q];
+        if fq >= EMPTY {
+            continue;
+        }
+        if !any {
+            any = true;
+            v[0] = q as u32;
+            fv[0] = fq;
+            z[0] = -EMPTY;
+            continue;
+        }
+        let qq = q as u32;
+        let mut s = intersect(w, v[k], fv[k], qq, fq);
+        while s <= z[k] {
+            // k > 0 here: z[0] = -EMPTY is below every intersection of finite sites.
+            k -= 1;
+            s = intersect(w, v[k], fv[k], qq, fq);
+        }
+        k += 1;
+        v[k] = qq;
+        fv[k] = fq;
+        z[k] = s;
+    }
+    if !any {
+        out[..n].fill(EMPTY);
+        return;
+    }
+    // Read the envelope off at every sample.
+    let last = k;
+    let mut k = 0usize;
+    for (q, o) in out.iter_mut().enumerate().take(n) {
+        let qf = q as f32;
+        while k < last && z[k + 1] < qf {
+            k += 1;
+        }
+        let d = qf - v[k] as f32;
+        *o = w * d * d + fv[k];
+    }
+}
+
+impl Scratch {
+    /// Transforms `self.line[..n]` into `self.out[..n]`.
+    #[inline]
+    fn run(&mut self, w: f32, n: usize) {
+        envelope_1d(
+            w,
+            &self.line[..n],
+            &mut self.out[..n],
+            &mut self.v,
+            &mut self.z,
+            &mut self.fv,
+        );
+    }
+}
+
+pub(crate) fn check(mask_len: usize, dims: [usize; 3], spacing: [f64; 3]) -> Result<()> {
+    if dims.contains(&0) {
+        return Err(Error::Input(format!("EDT: grid has a zero dimension: {dims:?}")));
+    }
+    let n = dims[0]
+        .checked_mul(dims[1])
+        .and_then(|v| v.checked_mul(dims[2]))
+        .ok_or_else(|| Error::Input(format!("EDT: grid {dims:?} is too large")))?;
+    if n != mask_len {
+        return Err(Error::Input(format!(
+            "EDT: mask has {mask_len} voxels but the grid {dims:?} has {n}"
+        )));
+    }
+    if dims.iter().any(|&d| d > u32::MAX as usize / 2) {
+        return Err(Error::Input(format!("EDT: grid {dims:?} is too long along an axis")));
+    }
+    if spacing.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+        return Err(Error::Input(format!(
+            "EDT: voxel spacing must be positive and finite, got {spacing:?}"
+        )));
+    }
+    Ok(())
+}
+
+/// Per-axis weights `w_a = spacing_a²` (f32), as the GPU path uses them.
+pub(crate) fn weights(spacing: [f64; 3]) -> [f32; 3] {
+    [
+        (spacing[0] * spacing[0]) as f32,
+        (spacing[1] * spacing[1]) as f32,
+        (spacing[2] * spacing[2]) as f32,
+    ]
+}
+
+/// Squared EDT with `EMPTY` where there is no feature (internal; shared with derived fields).
+pub(crate) fn edt_squared_raw(mask: &[bool], dims: [usize; 3], spacing: [f64; 3]) -> Result<Vec<f32>> {
+    check(mask.len(), dims, spacing)?;
+    let [nx, ny, nz] = dims;
+    let w = weights(spacing);
+    let mut data = vec![EMPTY; mask.len()];
+    // x and y passes, one task per z-slice.
+    data.par_chunks_mut(nx * ny)
+        .zip(mask.par_chunks(nx * ny))
+        .for_each_init(Scratch::default, |s, (slice, mslice)| {
+            s.ensure(nx.max(ny));
+            for (row, mrow) in slice.chunks_mut(nx).zip(mslice.chunks(nx)) {
+                for (l, &m) in s.line[..nx].iter_mut().zip(mrow) {
+                    *l = if m { 0.0 } else { EMPTY };
+                }
+                if mrow.contains(&true) {
+                    s.run(w[0], nx);
+                    row.copy_from_slice(&s.out[..nx]);
+                } else {
+                    row.fill(EMPTY);
+                }
+            }
+            if ny > 1 {
+                for i in 0..nx {
+                    let mut any = false;
+                    for j in 0..ny {
+                        let x = slice[i + nx * j];
+                        s.line[j] = x;
+                        any |= x < EMPTY;
+                    }
+                    if !any {
+                        continue;
+                    }
+                    s.run(w[1], ny);
+                    for j in 0..ny {
+                        slice[i + nx * j] = s.out[j];
+                    }
+                }
+            }
+        });
+    if nz > 1 {
+        z_pass(&mut data, dims, w[2]);
+    }
+    Ok(data)
+}
+
+/// The z pass: one task per y-row j gathers the `nz` rows `(·, j, k)` into a block
+/// `[i][k]`, transforms each i line, and writes the rows back.
+fn z_pass(data: &mut [f32], dims: [usize; 3], w: f32) {
+    let [nx, ny, nz] = dims;
+    let mut groups: Vec<Vec<&mut [f32]>> = (0..ny).map(|_| Vec::with_capacity(nz)).collect();
+    for (r, row) in data.chunks_mut(nx).enumerate() {
+        groups[r % ny].push(row);
+    }
+    groups.into_par_iter().for_each_init(
+        || (Scratch::default(), Vec::<f32>::new(), Vec::<bool>::new()),
+        |(s, block, live), mut rows| {
+            s.ensure(nz);
+            block.resize(nx * nz, 0.0);
+            live.clear();
+            live.resize(nx, false);
+            for (k, row) in rows.iter().enumerate() {
+                for (i, &x) in row.iter().enumerate() {
+                    block[i * nz + k] = x;
+                    live[i] |= x < EMPTY;
+                }
+            }
+            for i in 0..nx {
+                if !live[i] {
+                    continue;
+                }
+                let line = &mut block[i * nz..(i + 1) * nz];
+                s.line[..nz].copy_from_slice(line);
+                s.run(w, nz);
+                line.copy_from_slice(&s.out[..nz]);
+            }
+            for (k, row) in rows.iter_mut().enumerate() {
+                for (i, x) in row.iter_mut().enumerate() {
+                    *x = block[i * nz + k];
+                }
+            }
+        },
+    );
+}
+
+/// Squared distance (mm²) from every voxel centre to the nearest feature voxel centre,
+/// with per-axis voxel `spacing` (mm). [`FAR_SQ`] everywhere when `mask` has no feature.
+///
+/// `mask` uses the layout of [`Grid::index`] (x fastest) and must hold
+/// `dims[0]·dims[1]·dims[2]` values; an error otherwise.
+pub fn edt_squared(mask: &[bool], dims: [usize; 3], spacing: [f64; 3]) -> Result<Vec<f32>> {
+    let mut d = edt_squared_raw(mask, dims, spacing)?;
+    d.par_iter_mut().for_each(|x| {
+        if *x >= EMPTY {
+            *x = FAR_SQ;
+        }
+    });
+    Ok(d)
+}
+
+/// Squared distance in voxel units (unit spacing): exact integers (as f32) up to 2²⁴.
+pub fn edt_squared_voxels(mask: &[bool], dims: [usize; 3]) -> Result<Vec<f32>> {
+    edt_squared(mask, dims, [1.0; 3])
+}
+
+/// Distance (mm) from every voxel centre of `grid` to the nearest voxel centre where
+/// `mask` is true; [`FAR`] everywhere when there is none.
+pub fn edt(mask: &[bool], grid: &Grid) -> Result<Vec<f32>> {
+    let sp = grid.spacing();
+    let mut d = edt_squared_raw(mask, grid.dims, [sp.x, sp.y, sp.z])?;
+    sqrt_in_place(&mut d);
+    Ok(d)
+}
+
+/// Square root of every value, `EMPTY` → [`FAR`].
+pub(crate) fn sqrt_in_place(d: &mut [f32]) {
+    d.par_iter_mut().for_each(|x| {
+        *x = if *x >= EMPTY { FAR } else { x.sqrt() };
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_dimensional_envelope_matches_brute_force() {
+        let f = [EMPTY, 4.0, EMPTY, EMPTY, 0.0, 9.0, EMPTY, 1.0];
+        let n = f.len();
+        let mut s = Scratch::default();
+        s.ensure(n);
+        s.line[..n].copy_from_slice(&f);
+        s.run(2.0, n);
+        for q in 0..n {
+            let want = (0..n)
+                .filter(|&p| f[p] < EMPTY)
+                .map(|p| 2.0 * ((q as f32 - p as f32).powi(2)) + f[p])
+                .fold(f32::INFINITY, f32::min);
+            assert_eq!(s.out[q], want, "q = {q}");
+        }
+    }
+}
