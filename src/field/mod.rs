@@ -48,6 +48,10 @@ impl DistanceFields {
 pub fn trilinear(dims: &[usize; 3], data: &[f32], v: [f64; 3]) -> f32 {
     let mut i0 = [0usize; 3];
     let mut t = [0f32; 3];
+    // Step to the upper neighbour along each axis; 0 on the last voxel centre (its
+    // weight is 0 there), so values at voxel centres come back exactly.
+    let mut step = [0usize; 3];
+    let strides = [1, dims[0], dims[0] * dims[1]];
     for a in 0..3 {
         let n = dims[a];
         let x = v[a];
@@ -56,25 +60,15 @@ pub fn trilinear(dims: &[usize; 3], data: &[f32], v: [f64; 3]) -> f32 {
         }
         let x = x.clamp(0.0, (n - 1) as f64);
         let f = x.floor();
-        let mut i = f as usize;
-        let mut frac = (x - f) as f32;
-        if i + 1 >= n {
-            if n == 1 {
-                frac = 0.0;
-            } else {
-                i = n - 2;
-                frac = 1.0;
-            }
+        let i = f as usize;
+        if i + 1 < n {
+            t[a] = (x - f) as f32;
+            step[a] = strides[a];
         }
         i0[a] = i;
-        t[a] = frac;
     }
-    let nx = dims[0];
-    let nxy = dims[0] * dims[1];
-    let sx = usize::from(dims[0] > 1);
-    let sy = if dims[1] > 1 { nx } else { 0 };
-    let sz = if dims[2] > 1 { nxy } else { 0 };
-    let base = i0[0] + nx * i0[1] + nxy * i0[2];
+    let [sx, sy, sz] = step;
+    let base = i0[0] + strides[1] * i0[1] + strides[2] * i0[2];
     let c000 = data[base];
     let c100 = data[base + sx];
     let c010 = data[base + sy];
