@@ -23,6 +23,24 @@ pub enum Command {
     Scenario(ScenarioArgs),
     /// Write the built-in brain phantom as a NIfTI label volume.
     Phantom(PhantomArgs),
+    /// Compute the distance fields (one per obstacle class) and the sulcal depth.
+    Fields(FieldsArgs),
+}
+
+/// `needleplan fields`.
+#[derive(Debug, Args)]
+pub struct FieldsArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioOpt,
+    /// Where bulk compute runs (D8).
+    #[arg(long, value_enum, default_value_t = needleplan::gpu::Backend::Auto)]
+    pub backend: needleplan::gpu::Backend,
+    /// Output folder for dist_<class>.nii.gz and sulcal_depth.nii.gz (created if needed).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Radius (mm) of the ball that closes the brain's outer hull for the sulcal depth.
+    #[arg(long, default_value_t = 10.0, value_name = "MM")]
+    pub closing_radius_mm: f64,
 }
 
 /// `needleplan scenario`.

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 
-use cli::{Cli, Command, PhantomArgs, ScenarioArgs, ScenarioOpt};
+use cli::{Cli, Command, FieldsArgs, PhantomArgs, ScenarioArgs, ScenarioOpt};
 use needleplan::volume::{nifti_io, phantom};
 use needleplan::Scenario;
 
@@ -34,11 +34,11 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Scenario(a) => cmd_scenario(a),
         Command::Phantom(a) => cmd_phantom(a),
+        Command::Fields(a) => cmd_fields(a),
     }
 }
 
 /// Loads the scenario named by `--scenario`, or the built-in default.
-#[allow(dead_code, reason = "used by the planning subcommands")]
 fn load_scenario(opt: &ScenarioOpt) -> Result<Scenario> {
     match &opt.scenario {
         Some(p) => Ok(Scenario::load(p)?),
@@ -79,5 +79,51 @@ fn cmd_phantom(a: PhantomArgs) -> Result<()> {
         vol.grid.dims[2],
         a.resolution
     );
+    Ok(())
+}
+
+fn cmd_fields(a: FieldsArgs) -> Result<()> {
+    use needleplan::field;
+    use needleplan::FloatVolume;
+
+    if !(a.closing_radius_mm.is_finite() && (0.0..=100.0).contains(&a.closing_radius_mm)) {
+        bail!("--closing-radius-mm must be between 0 and 100, got {}", a.closing_radius_mm);
+    }
+    let scn = load_scenario(&a.scenario)?;
+    let vol = scn.load_volume().context("loading the label volume")?;
+    let gpu = needleplan::gpu::select_compute(a.backend)?;
+    match &gpu {
+        Some(ctx) => log::info!("distance fields on the GPU: {}", ctx.describe()),
+        None => log::info!("distance fields on the CPU ({} threads)", rayon::current_num_threads()),
+    }
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("creating the output folder {}", a.out.display()))?;
+    let t0 = std::time::Instant::now();
+    let fields = field::compute_fields(&scn, &vol, gpu.as_ref())?;
+    log::info!("{} distance fields in {:.3} s", fields.classes(), t0.elapsed().as_secs_f64());
+    for (name, data) in fields.names.iter().zip(fields.fields) {
+        let path = a.out.join(format!("dist_{name}.nii.gz"));
+        let fv = FloatVolume {
+            grid: vol.grid.clone(),
+            data,
+        };
+        nifti_io::write_float(&path, &fv, &format!("distance to {name} (mm)"))
+            .with_context(|| format!("writing {}", path.display()))?;
+        eprintln!("wrote {}", path.display());
+    }
+    let mut outside = scn.labels.outside.clone();
+    outside.sort_unstable();
+    let brain: Vec<bool> = vol.data.iter().map(|v| outside.binary_search(v).is_err()).collect();
+    let t0 = std::time::Instant::now();
+    let depth = field::sulcal_depth(&brain, &vol.grid, a.closing_radius_mm, gpu.as_ref())?;
+    log::info!("sulcal depth in {:.3} s", t0.elapsed().as_secs_f64());
+    let path = a.out.join("sulcal_depth.nii.gz");
+    let fv = FloatVolume {
+        grid: vol.grid.clone(),
+        data: depth,
+    };
+    nifti_io::write_float(&path, &fv, "sulcal depth (mm)")
+        .with_context(|| format!("writing {}", path.display()))?;
+    eprintln!("wrote {}", path.display());
     Ok(())
 }
