@@ -25,14 +25,12 @@ pub(crate) const EMPTY: f32 = 1.0e30;
 /// Squared distance reported where a class has no feature at all (`FAR²`).
 pub const FAR_SQ: f32 = FAR * FAR;
 
-/// Scratch space for one 1-D transform of a line of up to `n` samples.
+/// Scratch space for the 1-D transforms of lines of up to `n` samples (one per task).
 #[derive(Default)]
-pub(crate) struct Scratch {
+struct Scratch {
     v: Vec<u32>,
     z: Vec<f32>,
     fv: Vec<f32>,
-    line: Vec<f32>,
-    out: Vec<f32>,
 }
 
 impl Scratch {
@@ -41,9 +39,13 @@ impl Scratch {
             self.v.resize(n, 0);
             self.z.resize(n, 0.0);
             self.fv.resize(n, 0.0);
-            self.line.resize(n, 0.0);
-            self.out.resize(n, 0.0);
         }
+    }
+
+    /// Transforms `line` in place (see [`envelope_1d`]).
+    #[inline]
+    fn run(&mut self, w: f32, line: &mut [f32]) {
+        envelope_1d(w, line, &mut self.v, &mut self.z, &mut self.fv);
     }
 }
 
@@ -56,29 +58,29 @@ fn intersect(w: f32, p: u32, fp: f32, r: u32, fr: f32) -> f32 {
     ((fr + w * rf * rf) - (fp + w * pf * pf)) / (2.0 * w * (rf - pf))
 }
 
-/// One 1-D transform: `out[q] = min_p w (q − p)² + f[p]` over sites with `f[p] < EMPTY`;
-/// `EMPTY` where the line has no site. `f`, `out`, `v`, `z` and `fv` hold at least `n`
-/// values. `v`/`fv` are the roots and heights of the envelope's parabolas, `z[k]` where
-/// parabola k starts to win.
+/// One 1-D transform in place: `f[q] ← min_p w (q − p)² + f[p]` over the sites with
+/// `f[p] < EMPTY`; a line without sites stays `EMPTY`. `v`, `z` and `fv` hold at least
+/// `f.len()` values: the roots and heights of the envelope's parabolas and `z[k]`, where
+/// parabola k starts to win. Mirrors `main` in `shaders/edt_axis.wgsl`.
 #[inline]
-fn envelope_1d(w: f32, f: &[f32], out: &mut [f32], v: &mut [u32], z: &mut [f32], fv: &mut [f32]) {
+fn envelope_1d(w: f32, f: &mut [f32], v: &mut [u32], z: &mut [f32], fv: &mut [f32]) {
     let n = f.len();
+    let (v, z, fv) = (&mut v[..n], &mut z[..n], &mut fv[..n]);
     // Build the lower envelope of the parabolas of the finite sites.
     let mut k: usize = 0;
     let mut any = false;
-    for q in 0..n {
-        let fq = f[q];
+    for (q, &fq) in f.iter().enumerate() {
         if fq >= EMPTY {
             continue;
         }
+        let qq = q as u32;
         if !any {
             any = true;
-            v[0] = q as u32;
+            v[0] = qq;
             fv[0] = fq;
             z[0] = -EMPTY;
             continue;
         }
-        let qq = q as u32;
         let mut s = intersect(w, v[k], fv[k], qq, fq);
         while s <= z[k] {
             // k > 0 here: z[0] = -EMPTY is below every intersection of finite sites.
@@ -91,13 +93,12 @@ fn envelope_1d(w: f32, f: &[f32], out: &mut [f32], v: &mut [u32], z: &mut [f32],
         z[k] = s;
     }
     if !any {
-        out[..n].fill(EMPTY);
         return;
     }
     // Read the envelope off at every sample.
     let last = k;
     let mut k = 0usize;
-    for (q, o) in out.iter_mut().enumerate().take(n) {
+    for (q, o) in f.iter_mut().enumerate() {
         let qf = q as f32;
         while k < last && z[k + 1] < qf {
             k += 1;
@@ -107,18 +108,49 @@ fn envelope_1d(w: f32, f: &[f32], out: &mut [f32], v: &mut [u32], z: &mut [f32],
     }
 }
 
-impl Scratch {
-    /// Transforms `self.line[..n]` into `self.out[..n]`.
-    #[inline]
-    fn run(&mut self, w: f32, n: usize) {
-        envelope_1d(
-            w,
-            &self.line[..n],
-            &mut self.out[..n],
-            &mut self.v,
-            &mut self.z,
-            &mut self.fv,
-        );
+/// The first pass on a row of the binary mask: squared distance `w d²` to the nearest
+/// feature along the row (two sweeps; the same value the envelope gives for heights 0).
+#[inline]
+fn binary_row(w: f32, mask: &[bool], out: &mut [f32]) {
+    let n = mask.len();
+    // Forward sweep: distance to the nearest feature at or before q.
+    let mut last: Option<usize> = None;
+    for q in 0..n {
+        if mask[q] {
+            last = Some(q);
+        }
+        out[q] = match last {
+            Some(p) => {
+                let d = (q - p) as f32;
+                w * d * d
+            }
+            None => EMPTY,
+        };
+    }
+    // Backward sweep: a feature after q may be nearer.
+    let mut next: Option<usize> = None;
+    for q in (0..n).rev() {
+        if mask[q] {
+            next = Some(q);
+        }
+        if let Some(p) = next {
+            let d = (p - q) as f32;
+            let x = w * d * d;
+            if x < out[q] {
+                out[q] = x;
+            }
+        }
+    }
+}
+
+/// Transforms each of the lines of length `n` stored one after another in `block`
+/// (`live[l]` false: line l is all `EMPTY` and is skipped).
+#[inline]
+fn run_lines(s: &mut Scratch, w: f32, block: &mut [f32], n: usize, live: &[bool]) {
+    for (line, &l) in block.chunks_exact_mut(n).zip(live) {
+        if l {
+            s.run(w, line);
+        }
     }
 }
 
@@ -155,55 +187,82 @@ pub(crate) fn weights(spacing: [f64; 3]) -> [f32; 3] {
     ]
 }
 
+/// What the last pass writes: the squared distance, or its square root (mm).
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Finish {
+    /// Squared distance; `EMPTY` where there is no feature.
+    SquaredRaw,
+    /// Distance; [`FAR`] where there is no feature.
+    Sqrt,
+}
+
+#[inline(always)]
+fn finish(x: f32, how: Finish) -> f32 {
+    match how {
+        Finish::SquaredRaw => x,
+        Finish::Sqrt => {
+            if x >= EMPTY {
+                FAR
+            } else {
+                x.sqrt()
+            }
+        }
+    }
+}
+
 /// Squared EDT with `EMPTY` where there is no feature (internal; shared with derived fields).
 pub(crate) fn edt_squared_raw(mask: &[bool], dims: [usize; 3], spacing: [f64; 3]) -> Result<Vec<f32>> {
+    edt_with(mask, dims, spacing, Finish::SquaredRaw)
+}
+
+/// The three passes. x and y run in one task per z-slice: binary rows, then the slice
+/// transposed into a block of y lines. z runs in one task per y-row (`z_pass`).
+pub(crate) fn edt_with(mask: &[bool], dims: [usize; 3], spacing: [f64; 3], how: Finish) -> Result<Vec<f32>> {
     check(mask.len(), dims, spacing)?;
     let [nx, ny, nz] = dims;
     let w = weights(spacing);
-    let mut data = vec![EMPTY; mask.len()];
-    // x and y passes, one task per z-slice.
+    // Every value is written by the x pass; zeroed memory is the cheapest to get.
+    let mut data = vec![0f32; mask.len()];
+    let last_xy = if nz == 1 { how } else { Finish::SquaredRaw };
     data.par_chunks_mut(nx * ny)
         .zip(mask.par_chunks(nx * ny))
-        .for_each_init(Scratch::default, |s, (slice, mslice)| {
-            s.ensure(nx.max(ny));
-            for (row, mrow) in slice.chunks_mut(nx).zip(mslice.chunks(nx)) {
-                for (l, &m) in s.line[..nx].iter_mut().zip(mrow) {
-                    *l = if m { 0.0 } else { EMPTY };
+        .for_each_init(
+            || (Scratch::default(), Vec::<f32>::new(), Vec::<bool>::new()),
+            |(s, block, live), (slice, mslice)| {
+                s.ensure(ny);
+                for (row, mrow) in slice.chunks_mut(nx).zip(mslice.chunks(nx)) {
+                    binary_row(w[0], mrow, row);
                 }
-                if mrow.contains(&true) {
-                    s.run(w[0], nx);
-                    row.copy_from_slice(&s.out[..nx]);
-                } else {
-                    row.fill(EMPTY);
+                if ny > 1 {
+                    block.resize(nx * ny, 0.0);
+                    live.clear();
+                    live.resize(nx, false);
+                    for (j, row) in slice.chunks(nx).enumerate() {
+                        for (i, &x) in row.iter().enumerate() {
+                            block[i * ny + j] = x;
+                            live[i] |= x < EMPTY;
+                        }
+                    }
+                    run_lines(s, w[1], block, ny, live);
+                    for (j, row) in slice.chunks_mut(nx).enumerate() {
+                        for (i, x) in row.iter_mut().enumerate() {
+                            *x = finish(block[i * ny + j], last_xy);
+                        }
+                    }
+                } else if last_xy != Finish::SquaredRaw {
+                    slice.iter_mut().for_each(|x| *x = finish(*x, last_xy));
                 }
-            }
-            if ny > 1 {
-                for i in 0..nx {
-                    let mut any = false;
-                    for j in 0..ny {
-                        let x = slice[i + nx * j];
-                        s.line[j] = x;
-                        any |= x < EMPTY;
-                    }
-                    if !any {
-                        continue;
-                    }
-                    s.run(w[1], ny);
-                    for j in 0..ny {
-                        slice[i + nx * j] = s.out[j];
-                    }
-                }
-            }
-        });
+            },
+        );
     if nz > 1 {
-        z_pass(&mut data, dims, w[2]);
+        z_pass(&mut data, dims, w[2], how);
     }
     Ok(data)
 }
 
 /// The z pass: one task per y-row j gathers the `nz` rows `(·, j, k)` into a block
-/// `[i][k]`, transforms each i line, and writes the rows back.
-fn z_pass(data: &mut [f32], dims: [usize; 3], w: f32) {
+/// `[i][k]`, transforms each i line, and writes the rows back through `how`.
+fn z_pass(data: &mut [f32], dims: [usize; 3], w: f32, how: Finish) {
     let [nx, ny, nz] = dims;
     let mut groups: Vec<Vec<&mut [f32]>> = (0..ny).map(|_| Vec::with_capacity(nz)).collect();
     for (r, row) in data.chunks_mut(nx).enumerate() {
@@ -222,18 +281,10 @@ fn z_pass(data: &mut [f32], dims: [usize; 3], w: f32) {
                     live[i] |= x < EMPTY;
                 }
             }
-            for i in 0..nx {
-                if !live[i] {
-                    continue;
-                }
-                let line = &mut block[i * nz..(i + 1) * nz];
-                s.line[..nz].copy_from_slice(line);
-                s.run(w, nz);
-                line.copy_from_slice(&s.out[..nz]);
-            }
+            run_lines(s, w, block, nz, live);
             for (k, row) in rows.iter_mut().enumerate() {
                 for (i, x) in row.iter_mut().enumerate() {
-                    *x = block[i * nz + k];
+                    *x = finish(block[i * nz + k], how);
                 }
             }
         },
@@ -264,9 +315,7 @@ pub fn edt_squared_voxels(mask: &[bool], dims: [usize; 3]) -> Result<Vec<f32>> {
 /// `mask` is true; [`FAR`] everywhere when there is none.
 pub fn edt(mask: &[bool], grid: &Grid) -> Result<Vec<f32>> {
     let sp = grid.spacing();
-    let mut d = edt_squared_raw(mask, grid.dims, [sp.x, sp.y, sp.z])?;
-    sqrt_in_place(&mut d);
-    Ok(d)
+    edt_with(mask, grid.dims, [sp.x, sp.y, sp.z], Finish::Sqrt)
 }
 
 /// Square root of every value, `EMPTY` → [`FAR`].
@@ -286,14 +335,29 @@ mod tests {
         let n = f.len();
         let mut s = Scratch::default();
         s.ensure(n);
-        s.line[..n].copy_from_slice(&f);
-        s.run(2.0, n);
+        let mut line = f;
+        s.run(2.0, &mut line);
         for q in 0..n {
             let want = (0..n)
                 .filter(|&p| f[p] < EMPTY)
                 .map(|p| 2.0 * ((q as f32 - p as f32).powi(2)) + f[p])
                 .fold(f32::INFINITY, f32::min);
-            assert_eq!(s.out[q], want, "q = {q}");
+            assert_eq!(line[q], want, "q = {q}");
         }
+    }
+
+    #[test]
+    fn binary_row_equals_envelope_of_zero_heights() {
+        let mask = [false, true, false, false, false, true, false, false, false];
+        let mut a = [0f32; 9];
+        binary_row(1.7, &mask, &mut a);
+        let mut b: Vec<f32> = mask.iter().map(|&m| if m { 0.0 } else { EMPTY }).collect();
+        let mut s = Scratch::default();
+        s.ensure(9);
+        s.run(1.7, &mut b);
+        assert_eq!(a.to_vec(), b);
+        let mut e = [0f32; 4];
+        binary_row(1.0, &[false; 4], &mut e);
+        assert!(e.iter().all(|&x| x == EMPTY));
     }
 }
