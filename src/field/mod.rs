@@ -1,7 +1,17 @@
 //! Distance fields (D2): per obstacle class, the Euclidean distance in mm from every
 //! voxel centre to the nearest voxel centre of that class, and trilinear sampling.
 
-use crate::volume::Grid;
+pub mod cpu;
+pub mod derived;
+pub mod gpu;
+
+use crate::error::{Error, Result};
+use crate::gpu::GpuContext;
+use crate::scenario::Scenario;
+use crate::volume::{Grid, LabelVolume};
+
+pub use derived::{shell_mask, sulcal_depth};
+pub use gpu::EdtPipeline;
 
 /// Distance value meaning "no obstacle of this class anywhere" (and "outside the grid").
 pub const FAR: f32 = 1.0e6;
@@ -38,6 +48,10 @@ impl DistanceFields {
 pub fn trilinear(dims: &[usize; 3], data: &[f32], v: [f64; 3]) -> f32 {
     let mut i0 = [0usize; 3];
     let mut t = [0f32; 3];
+    // Step to the upper neighbour along each axis; 0 on the last voxel centre (its
+    // weight is 0 there), so values at voxel centres come back exactly.
+    let mut step = [0usize; 3];
+    let strides = [1, dims[0], dims[0] * dims[1]];
     for a in 0..3 {
         let n = dims[a];
         let x = v[a];
@@ -46,25 +60,15 @@ pub fn trilinear(dims: &[usize; 3], data: &[f32], v: [f64; 3]) -> f32 {
         }
         let x = x.clamp(0.0, (n - 1) as f64);
         let f = x.floor();
-        let mut i = f as usize;
-        let mut frac = (x - f) as f32;
-        if i + 1 >= n {
-            if n == 1 {
-                frac = 0.0;
-            } else {
-                i = n - 2;
-                frac = 1.0;
-            }
+        let i = f as usize;
+        if i + 1 < n {
+            t[a] = (x - f) as f32;
+            step[a] = strides[a];
         }
         i0[a] = i;
-        t[a] = frac;
     }
-    let nx = dims[0];
-    let nxy = dims[0] * dims[1];
-    let sx = usize::from(dims[0] > 1);
-    let sy = if dims[1] > 1 { nx } else { 0 };
-    let sz = if dims[2] > 1 { nxy } else { 0 };
-    let base = i0[0] + nx * i0[1] + nxy * i0[2];
+    let [sx, sy, sz] = step;
+    let base = i0[0] + strides[1] * i0[1] + strides[2] * i0[2];
     let c000 = data[base];
     let c100 = data[base + sx];
     let c010 = data[base + sy];
@@ -80,4 +84,52 @@ pub fn trilinear(dims: &[usize; 3], data: &[f32], v: [f64; 3]) -> f32 {
     let c0 = c00 + (c10 - c00) * t[1];
     let c1 = c01 + (c11 - c01) * t[1];
     c0 + (c1 - c0) * t[2]
+}
+
+/// Distance (mm) from every voxel centre of `grid` to the nearest voxel centre where
+/// `mask` is true ([`FAR`] where there is none), on the GPU when `gpu` is given (one
+/// pipeline built for this call), else on the CPU ([`cpu::edt`]). Both give the same
+/// numbers (exactly for isotropic grids).
+pub fn edt(mask: &[bool], grid: &Grid, gpu: Option<&GpuContext>) -> Result<Vec<f32>> {
+    match gpu {
+        Some(ctx) => EdtPipeline::new(ctx)?.run(ctx, mask, grid),
+        None => cpu::edt(mask, grid),
+    }
+}
+
+/// One distance field per obstacle class of `scn` (`scn.labels.obstacles`, in order):
+/// the distance (mm) from each voxel centre of `vol` to the nearest voxel centre with one
+/// of the class's labels. GPU when `gpu` is given, else CPU.
+pub fn compute_fields(
+    scn: &Scenario,
+    vol: &LabelVolume,
+    gpu: Option<&GpuContext>,
+) -> Result<DistanceFields> {
+    vol.grid.validate()?;
+    if vol.data.len() != vol.grid.len() {
+        return Err(Error::Input(format!(
+            "label volume holds {} voxels but its grid {:?} has {}",
+            vol.data.len(),
+            vol.grid.dims,
+            vol.grid.len()
+        )));
+    }
+    let pipeline = gpu.map(EdtPipeline::new).transpose()?;
+    let mut names = Vec::with_capacity(scn.labels.obstacles.len());
+    let mut fields = Vec::with_capacity(scn.labels.obstacles.len());
+    for class in &scn.labels.obstacles {
+        let mask = vol.mask_of(&class.labels);
+        let d = match (gpu, &pipeline) {
+            (Some(ctx), Some(p)) => p.run(ctx, &mask, &vol.grid)?,
+            _ => cpu::edt(&mask, &vol.grid)?,
+        };
+        log::debug!("distance field {:?} (labels {:?}) done", class.name, class.labels);
+        names.push(class.name.clone());
+        fields.push(d);
+    }
+    Ok(DistanceFields {
+        grid: vol.grid.clone(),
+        names,
+        fields,
+    })
 }

@@ -1,0 +1,158 @@
+// Bulk edge evaluation (D9): one invocation per candidate edge computes f_D, the
+// minimum interpolated distance per obstacle class and the safe collision flag, with
+// the same per-element steps as the CPU twin in src/cost/cpu.rs (f32 here).
+// Keep the structs in sync with src/cost/gpu.rs (GpuEdge, GpuParams, GpuEval).
+
+struct Edge {
+    start: vec4<f32>,    // xyz start (mm), w = kappa (1/mm)
+    head: vec4<f32>,     // xyz unit heading, w = local arc length of the first element
+    normal: vec4<f32>,   // xyz unit normal toward the centre (0 when straight), w = length (mm)
+    weights: vec4<f32>,  // x = weight of the first element, y = of the last, z = L_min, w = unused
+    count: vec4<u32>,    // x = number of elements
+}
+
+struct Params {
+    voxel_from_world: mat4x4<f32>,
+    world_from_voxel: mat4x4<f32>,
+    spacing2: vec4<f32>,  // squared voxel spacing per axis (mm²)
+    dims: vec4<u32>,      // nx, ny, nz, number of classes
+    h: f32,
+    a1: f32,
+    a2: f32,
+    eps: f32,
+    r_c: f32,
+    g_max: f32,
+    n_edges: u32,
+    far: f32,
+}
+
+struct Eval {
+    min_dist: vec4<f32>,
+    cost: f32,
+    f_d: f32,
+    collides: u32,
+    elements: u32,
+}
+
+@group(0) @binding(0) var<uniform> P: Params;
+@group(0) @binding(1) var<storage, read> edges: array<Edge>;
+@group(0) @binding(2) var<storage, read_write> evals: array<Eval>;
+@group(0) @binding(3) var<storage, read> field0: array<f32>;
+@group(0) @binding(4) var<storage, read> field1: array<f32>;
+@group(0) @binding(5) var<storage, read> field2: array<f32>;
+@group(0) @binding(6) var<storage, read> field3: array<f32>;
+
+fn sinc(x: f32) -> f32 {
+    if (abs(x) < 1e-3) {
+        let x2 = x * x;
+        return 1.0 - x2 / 6.0 + x2 * x2 / 120.0;
+    }
+    return sin(x) / x;
+}
+
+fn arc_point(e: Edge, s: f32) -> vec3<f32> {
+    let x = e.start.w * s;
+    let a = s * sinc(x);
+    let b = s * sin(0.5 * x) * sinc(0.5 * x);
+    return e.start.xyz + e.head.xyz * a + e.normal.xyz * b;
+}
+
+fn corner(c: u32, idx: u32) -> f32 {
+    switch c {
+        case 0u: { return field0[idx]; }
+        case 1u: { return field1[idx]; }
+        case 2u: { return field2[idx]; }
+        default: { return field3[idx]; }
+    }
+}
+
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let ei = gid.x;
+    if (ei >= P.n_edges) {
+        return;
+    }
+    let e = edges[ei];
+    let n = e.count.x;
+    let n_o = P.dims.w;
+    var min_dist = vec4<f32>(P.far);
+    var collides = 0u;
+    var sum_wg = 0.0;
+    let nx = P.dims.x;
+    let nxy = P.dims.x * P.dims.y;
+    let sx = select(0u, 1u, P.dims.x > 1u);
+    let sy = select(0u, nx, P.dims.y > 1u);
+    let sz = select(0u, nxy, P.dims.z > 1u);
+    for (var j = 0u; j < n; j = j + 1u) {
+        var w = P.h;
+        if (j == n - 1u) { w = e.weights.y; }
+        if (j == 0u) { w = e.weights.x; }
+        if (w <= 0.0) { continue; }
+        let s_local = e.head.w + f32(j) * P.h;
+        let p = arc_point(e, s_local);
+        let v = (P.voxel_from_world * vec4<f32>(p, 1.0)).xyz;
+        var i0 = vec3<u32>(0u);
+        var t = vec3<f32>(0.0);
+        var vc = vec3<f32>(0.0);
+        for (var a = 0u; a < 3u; a = a + 1u) {
+            let na = P.dims[a];
+            let x = clamp(v[a], 0.0, f32(na - 1u));
+            vc[a] = x;
+            if (na > 1u) {
+                let f = floor(x);
+                var i = u32(f);
+                var fr = x - f;
+                if (i + 1u >= na) {
+                    i = na - 2u;
+                    fr = 1.0;
+                }
+                i0[a] = i;
+                t[a] = fr;
+            }
+        }
+        let dv = v - vc;
+        var clamp_mm = 0.0;
+        if (any(dv != vec3<f32>(0.0))) {
+            clamp_mm = length((P.world_from_voxel * vec4<f32>(dv, 0.0)).xyz);
+        }
+        let base = i0.x + nx * i0.y + nxy * i0.z;
+        let var_t = P.spacing2.x * t.x * (1.0 - t.x) + P.spacing2.y * t.y * (1.0 - t.y)
+            + P.spacing2.z * t.z * (1.0 - t.z);
+        var gsum = 0.0;
+        for (var c = 0u; c < n_o; c = c + 1u) {
+            var d = 0.0;
+            var q = 0.0;
+            for (var k = 0u; k < 8u; k = k + 1u) {
+                var o = 0u;
+                var wt = 1.0;
+                if ((k & 1u) != 0u) { o = o + sx; wt = wt * t.x; } else { wt = wt * (1.0 - t.x); }
+                if ((k & 2u) != 0u) { o = o + sy; wt = wt * t.y; } else { wt = wt * (1.0 - t.y); }
+                if ((k & 4u) != 0u) { o = o + sz; wt = wt * t.z; } else { wt = wt * (1.0 - t.z); }
+                let val = corner(c, base + o);
+                d = d + wt * val;
+                q = q + wt * val * val;
+            }
+            let lb = sqrt(max(q - var_t, 0.0)) - clamp_mm - 0.5 * P.h;
+            if (lb <= P.r_c) {
+                collides = 1u;
+            }
+            min_dist[c] = min(min_dist[c], d);
+            let den = min(d, P.eps) - P.r_c;
+            var g = P.g_max;
+            if (den > 0.0) {
+                g = min((P.eps - P.r_c) / den, P.g_max);
+            }
+            gsum = gsum + g;
+        }
+        sum_wg = sum_wg + w * gsum / f32(n_o);
+    }
+    let f_l = e.normal.w / e.weights.z;
+    let f_d = sum_wg / e.weights.z;
+    var out: Eval;
+    out.min_dist = min_dist;
+    out.cost = P.a1 * f_l + P.a2 * f_d;
+    out.f_d = f_d;
+    out.collides = collides;
+    out.elements = n;
+    evals[ei] = out;
+}
