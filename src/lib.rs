@@ -5,9 +5,12 @@
 //! Data flow: label volume → [`scenario::Scenario`] → distance fields ([`field`]) →
 //! entry points → planners → results → figures.
 
+pub mod cost;
 pub mod error;
 pub mod field;
+pub mod geometry;
 pub mod gpu;
+pub mod planner;
 pub mod scenario;
 pub mod volume;
 

@@ -1,6 +1,8 @@
 //! Distance fields (D2): per obstacle class, the Euclidean distance in mm from every
 //! voxel centre to the nearest voxel centre of that class, and trilinear sampling.
 
+pub mod naive;
+
 use crate::volume::Grid;
 
 /// Distance value meaning "no obstacle of this class anywhere" (and "outside the grid").

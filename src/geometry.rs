@@ -1,0 +1,168 @@
+//! Needle path primitives (D3): circular arcs `Curve(q_a, p)` and rigid lines
+//! `Line(q_a, p)`, with numerically robust evaluation near zero curvature.
+//!
+//! An [`Arc`] leaves `start` along the unit tangent `head` and bends toward the unit
+//! normal `normal` with curvature `kappa` (1/mm) for `length` mm. A straight arc has
+//! `kappa = 0` and `normal = 0`. Points are evaluated with `sin(x)/x` forms, so no
+//! expression divides by a tiny curvature.
+
+use glam::DVec3;
+
+/// `sin(x)/x`, exact at 0 and accurate for small `x` (Taylor series below 1e-4).
+#[inline]
+pub fn sinc(x: f64) -> f64 {
+    if x.abs() < 1e-4 {
+        let x2 = x * x;
+        1.0 - x2 / 6.0 + x2 * x2 / 120.0
+    } else {
+        x.sin() / x
+    }
+}
+
+/// A constant-curvature edge of a needle path (a circular arc or a straight segment).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Arc {
+    /// Start point (world mm).
+    pub start: DVec3,
+    /// Unit tangent at the start.
+    pub head: DVec3,
+    /// Curvature (1/mm), ≥ 0.
+    pub kappa: f64,
+    /// Arc length (mm), ≥ 0.
+    pub length: f64,
+    /// Unit normal at the start, toward the centre of curvature; zero when straight.
+    pub normal: DVec3,
+}
+
+impl Arc {
+    /// `Curve(q_a, p)` (D3): the arc that leaves `start` tangent to `head` and passes
+    /// through `p`. `None` when `p` is not ahead (chord · head ≤ 0) or `head` is not a
+    /// usable direction. Curvature is eq. (4): κ = 2‖(p − a) × h‖ / ‖p − a‖²; the arc is
+    /// straight (κ = 0) when `p` lies on the heading line (to 1e-12 relative).
+    pub fn curve(start: DVec3, head: DVec3, p: DVec3) -> Option<Arc> {
+        let hl = head.length();
+        if !(hl > 0.0) || !hl.is_finite() {
+            return None;
+        }
+        let h = head / hl;
+        let c = p - start;
+        let along = c.dot(h);
+        if !(along > 0.0) {
+            return None;
+        }
+        let cl2 = c.length_squared();
+        let cl = cl2.sqrt();
+        let perp = c - along * h;
+        let pl = perp.length();
+        if pl <= 1e-12 * cl {
+            return Some(Arc {
+                start,
+                head: h,
+                kappa: 0.0,
+                length: cl,
+                normal: DVec3::ZERO,
+            });
+        }
+        // α = angle between heading and chord, in (0, π/2); the tangent turns by 2α.
+        let alpha = pl.atan2(along);
+        let kappa = 2.0 * pl / cl2;
+        // length = 2α/κ = |c| · α / sin α (robust as α → 0).
+        let length = cl * alpha / (pl / cl);
+        Some(Arc {
+            start,
+            head: h,
+            kappa,
+            length,
+            normal: perp / pl,
+        })
+    }
+
+    /// `Line(q_a, p)`: the straight segment from `start` to `p` (ignores any heading).
+    /// When `p == start` the arc has length 0 and heading +x.
+    pub fn line(start: DVec3, p: DVec3) -> Arc {
+        let c = p - start;
+        let l = c.length();
+        let head = if l > 0.0 { c / l } else { DVec3::X };
+        Arc {
+            start,
+            head,
+            kappa: 0.0,
+            length: l,
+            normal: DVec3::ZERO,
+        }
+    }
+
+    /// True when the arc is straight.
+    #[inline]
+    pub fn is_straight(&self) -> bool {
+        self.kappa == 0.0
+    }
+
+    /// Point at arc length `s` (any real `s`: the circle or line is extended).
+    #[inline]
+    pub fn point_at(&self, s: f64) -> DVec3 {
+        // sin(κs)/κ = s·sinc(κs);  (1 − cos κs)/κ = s·sin(κs/2)·sinc(κs/2).
+        let x = self.kappa * s;
+        let a = s * sinc(x);
+        let b = s * (0.5 * x).sin() * sinc(0.5 * x);
+        self.start + self.head * a + self.normal * b
+    }
+
+    /// Unit tangent at arc length `s`.
+    #[inline]
+    pub fn tangent_at(&self, s: f64) -> DVec3 {
+        let x = self.kappa * s;
+        self.head * x.cos() + self.normal * x.sin()
+    }
+
+    /// Unit normal (toward the centre) at arc length `s`; zero when straight.
+    #[inline]
+    pub fn normal_at(&self, s: f64) -> DVec3 {
+        let x = self.kappa * s;
+        self.normal * x.cos() - self.head * x.sin()
+    }
+
+    /// End point.
+    #[inline]
+    pub fn end(&self) -> DVec3 {
+        self.point_at(self.length)
+    }
+
+    /// Unit tangent at the end (= the start heading reflected about the chord).
+    #[inline]
+    pub fn end_heading(&self) -> DVec3 {
+        self.tangent_at(self.length).normalize()
+    }
+
+    /// Splits at arc length `s` (clamped to `[0, length]`) into two arcs on the same
+    /// circle: `[0, s]` and `[s, length]`.
+    pub fn split_at(&self, s: f64) -> (Arc, Arc) {
+        let s = s.clamp(0.0, self.length);
+        let first = Arc { length: s, ..*self };
+        let second = Arc {
+            start: self.point_at(s),
+            head: self.tangent_at(s).normalize(),
+            kappa: self.kappa,
+            length: self.length - s,
+            normal: if self.is_straight() {
+                DVec3::ZERO
+            } else {
+                self.normal_at(s).normalize()
+            },
+        };
+        (first, second)
+    }
+
+    /// Polyline through the arc with segments no longer than `spacing` mm (both ends
+    /// included; at least two points).
+    pub fn sample(&self, spacing: f64) -> Vec<DVec3> {
+        let n = if spacing > 0.0 && self.length > 0.0 {
+            ((self.length / spacing).ceil() as usize).max(1)
+        } else {
+            1
+        };
+        (0..=n)
+            .map(|i| self.point_at(self.length * i as f64 / n as f64))
+            .collect()
+    }
+}

@@ -1,0 +1,307 @@
+//! Path planning (Alg. 1): LinearPath, CurvePath and RRTStarPath per entry point, then
+//! MinimumCost, with steppable planners that many entries can run in lockstep (D9).
+//!
+//! The Q_goal point used by LinearPath and CurvePath is [`World::goal_point`]: the goal
+//! centroid when its nearest voxel is a goal voxel, else the goal voxel centre nearest
+//! to the centroid (so non-convex goals such as shells still get a point inside).
+
+pub mod curve;
+pub mod linear;
+pub mod rrt_star;
+pub mod tree;
+
+use glam::{DMat4, DVec3};
+
+pub use rrt_star::EntryPlanner;
+
+use crate::cost::{EdgeEval, EdgeEvaluator, EdgeQuery, MAX_CLASSES};
+use crate::error::{Error, Result};
+use crate::field::DistanceFields;
+use crate::geometry::Arc;
+use crate::scenario::{CostParams, Needle, PlannerParams, Scenario};
+use crate::volume::LabelVolume;
+
+/// Which planner produced a path.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Method {
+    /// LinearPath: a rigid straight needle.
+    Line,
+    /// CurvePath: one constant-curvature arc.
+    Curve,
+    /// RRTStarPath: a G1 chain of arcs.
+    RrtStar,
+}
+
+impl Method {
+    /// Lower-case name for tables and JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Line => "line",
+            Method::Curve => "curve",
+            Method::RrtStar => "rrt_star",
+        }
+    }
+}
+
+/// A feasible path.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PathResult {
+    pub method: Method,
+    /// The path's edges from the entry to the goal.
+    pub arcs: Vec<Arc>,
+    /// Sum of the edges' costs (D5).
+    pub cost: f64,
+    /// Total arc length (mm).
+    pub length: f64,
+    /// Smallest interpolated distance (mm) along the path, per obstacle class.
+    pub min_dist: Vec<f64>,
+}
+
+/// Everything Alg. 1 gives for one entry.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlanOutcome {
+    pub line: Option<PathResult>,
+    pub curve: Option<PathResult>,
+    pub rrt: Option<PathResult>,
+    /// MinimumCost over the feasible paths (ties: line, then curve, then RRT*).
+    pub best: Option<Method>,
+    /// 1-based iteration after which RRT* first had a solution.
+    pub rrt_first_iteration: Option<usize>,
+    /// Best RRT* cost after each iteration (`f64::INFINITY` before the first solution).
+    pub best_cost_per_iteration: Vec<f64>,
+    /// Number of edges sent to the evaluator.
+    pub edges_evaluated: u64,
+}
+
+impl PlanOutcome {
+    /// The path MinimumCost chose.
+    pub fn best_path(&self) -> Option<&PathResult> {
+        match self.best? {
+            Method::Line => self.line.as_ref(),
+            Method::Curve => self.curve.as_ref(),
+            Method::RrtStar => self.rrt.as_ref(),
+        }
+    }
+}
+
+/// The planning environment shared by all entries of a scenario.
+#[derive(Clone, Debug)]
+pub struct World {
+    pub fields: DistanceFields,
+    /// Inside the brain and not an obstacle (the search space).
+    pub free: Vec<bool>,
+    /// Goal voxels (Q_goal).
+    pub goal: Vec<bool>,
+    /// Mean position of the goal voxels (world mm).
+    pub goal_centroid: DVec3,
+    /// The Q_goal point of LinearPath and CurvePath (see the module docs).
+    pub goal_point: DVec3,
+    pub needle: Needle,
+    pub cost: CostParams,
+    pub planner: PlannerParams,
+    /// RRT* near-radius constant γ (mm), from the scenario or the free-space volume.
+    pub gamma: f64,
+    /// Normaliser of d in eq. (5): the grid diagonal (mm).
+    pub diagonal: f64,
+    /// Element spacing h (mm).
+    pub element_spacing: f64,
+    /// Linear indices of the free voxels (SampleFree draws from these).
+    pub free_voxels: Vec<u32>,
+    /// Linear indices of the goal voxels (goal bias draws from these).
+    pub goal_voxels: Vec<u32>,
+    voxel_from_world: DMat4,
+}
+
+impl World {
+    /// Builds a world. Errors: mask sizes that do not match the grid, more than
+    /// [`MAX_CLASSES`] obstacle classes, an empty goal or free space, a goal that lies
+    /// entirely inside obstacles.
+    pub fn new(scn: &Scenario, fields: DistanceFields, free: Vec<bool>, goal: Vec<bool>) -> Result<World> {
+        scn.validate()?;
+        let grid = fields.grid.clone();
+        grid.validate()?;
+        let n = grid.len();
+        if free.len() != n || goal.len() != n || fields.fields.iter().any(|f| f.len() != n) {
+            return Err(Error::Input("free mask, goal mask and distance fields must match the grid".into()));
+        }
+        if fields.classes() == 0 || fields.classes() > MAX_CLASSES {
+            return Err(Error::Input(format!(
+                "the planner supports 1 to {MAX_CLASSES} obstacle classes, got {}",
+                fields.classes()
+            )));
+        }
+        if n > u32::MAX as usize {
+            return Err(Error::Input("volume too large for the planner".into()));
+        }
+        let goal_voxels: Vec<u32> = (0..n).filter(|&i| goal[i]).map(|i| i as u32).collect();
+        if goal_voxels.is_empty() {
+            return Err(Error::Input("the goal region is empty".into()));
+        }
+        let clear = |i: usize| fields.fields.iter().all(|f| f[i] > 0.0);
+        if !goal_voxels.iter().any(|&i| clear(i as usize)) {
+            return Err(Error::Input("the goal region lies entirely inside obstacles".into()));
+        }
+        let free_voxels: Vec<u32> = (0..n).filter(|&i| free[i]).map(|i| i as u32).collect();
+        if free_voxels.is_empty() {
+            return Err(Error::Input("there is no free space inside the brain".into()));
+        }
+        let mut sum = DVec3::ZERO;
+        for &i in &goal_voxels {
+            sum += grid.world(grid.ijk(i as usize));
+        }
+        let goal_centroid = sum / goal_voxels.len() as f64;
+        let sp = grid.spacing();
+        let voxel_volume = grid.world_from_voxel.determinant().abs();
+        let gamma = match scn.planner.gamma {
+            Some(g) => g,
+            None => {
+                // Footnote a: γ > 2 (1 + 1/d)^{1/d} (μ(X_free)/ζ_d)^{1/d}, d = 3.
+                let mu = free_voxels.len() as f64 * voxel_volume;
+                let zeta = 4.0 / 3.0 * std::f64::consts::PI;
+                2.0 * (4.0f64 / 3.0).cbrt() * (mu / zeta).cbrt()
+            }
+        };
+        let mut w = World {
+            goal_point: goal_centroid,
+            goal_centroid,
+            needle: scn.needle.clone(),
+            cost: scn.cost.clone(),
+            planner: scn.planner.clone(),
+            gamma,
+            diagonal: grid.diagonal_mm().max(sp.max_element()),
+            element_spacing: scn.cost.element_spacing_vox * sp.min_element(),
+            free_voxels,
+            goal_voxels,
+            voxel_from_world: grid.voxel_from_world(),
+            fields,
+            free,
+            goal,
+        };
+        if !w.in_goal(goal_centroid) {
+            let mut best = (f64::INFINITY, goal_centroid);
+            for &i in &w.goal_voxels {
+                let p = grid.world(grid.ijk(i as usize));
+                let d = (p - goal_centroid).length_squared();
+                if d < best.0 {
+                    best = (d, p);
+                }
+            }
+            w.goal_point = best.1;
+        }
+        Ok(w)
+    }
+
+    /// Linear index of the voxel nearest to `p`, or `None` outside the grid.
+    #[inline]
+    pub fn voxel_index(&self, p: DVec3) -> Option<usize> {
+        let v = self.voxel_from_world.transform_point3(p).round();
+        let d = self.fields.grid.dims;
+        if !(v.x >= 0.0 && v.y >= 0.0 && v.z >= 0.0) {
+            return None;
+        }
+        let (i, j, k) = (v.x as usize, v.y as usize, v.z as usize);
+        (i < d[0] && j < d[1] && k < d[2]).then(|| i + d[0] * (j + d[1] * k))
+    }
+
+    /// Goal test: the nearest voxel is a goal voxel.
+    #[inline]
+    pub fn in_goal(&self, p: DVec3) -> bool {
+        self.voxel_index(p).is_some_and(|i| self.goal[i])
+    }
+
+    /// True when the nearest voxel is free (inside the brain, not an obstacle).
+    #[inline]
+    pub fn is_free(&self, p: DVec3) -> bool {
+        self.voxel_index(p).is_some_and(|i| self.free[i])
+    }
+
+    /// L_min for an entry: the straight distance to the goal point (at least 1 µm).
+    #[inline]
+    pub fn l_min(&self, entry: DVec3) -> f64 {
+        (self.goal_point - entry).length().max(1e-3)
+    }
+}
+
+/// Builds the world of a scenario: free = not outside and not an obstacle; goal = the
+/// target label on the scenario's side, or `goal` when given (e.g. a shell mask).
+pub fn build_world(scn: &Scenario, vol: &LabelVolume, fields: DistanceFields, goal: Option<Vec<bool>>) -> Result<World> {
+    if vol.grid != fields.grid {
+        return Err(Error::Input("the distance fields are not on the volume's grid".into()));
+    }
+    let obstacles = scn.obstacle_labels();
+    let free: Vec<bool> = vol
+        .data
+        .iter()
+        .map(|l| !scn.labels.outside.contains(l) && !obstacles.contains(l))
+        .collect();
+    let goal = match goal {
+        Some(g) => g,
+        None => {
+            let side = scn.target.side;
+            (0..vol.grid.len())
+                .map(|i| vol.data[i] == scn.target.label && side.contains_x(vol.grid.world(vol.grid.ijk(i)).x))
+                .collect()
+        }
+    };
+    World::new(scn, fields, free, goal)
+}
+
+/// Plans one entry (Alg. 1), evaluating each round's edges with `eval`.
+pub fn plan_one(world: &World, eval: &dyn EdgeEvaluator, entry: DVec3, heading: DVec3, seed: u64) -> Result<PlanOutcome> {
+    let mut v = plan_lockstep(world, eval, &[(entry, heading, seed)], 1)?;
+    Ok(v.pop().expect("one outcome per entry"))
+}
+
+/// Plans many entries, `group` at a time in lockstep: per round the edges of every
+/// active planner of the group go to `eval` in one batch. Results equal [`plan_one`]'s
+/// for every entry.
+pub fn plan_lockstep(
+    world: &World,
+    eval: &dyn EdgeEvaluator,
+    entries: &[(DVec3, DVec3, u64)],
+    group: usize,
+) -> Result<Vec<PlanOutcome>> {
+    let group = group.max(1);
+    let mut outcomes = Vec::with_capacity(entries.len());
+    let mut queries: Vec<EdgeQuery> = Vec::new();
+    let mut results: Vec<EdgeEval> = Vec::new();
+    let mut ranges: Vec<(usize, usize, usize)> = Vec::new();
+    for chunk in entries.chunks(group) {
+        let mut planners: Vec<EntryPlanner> = chunk
+            .iter()
+            .map(|&(e, h, s)| EntryPlanner::new(world, e, h, s))
+            .collect();
+        let mut active: Vec<bool> = vec![true; planners.len()];
+        loop {
+            queries.clear();
+            ranges.clear();
+            for (i, p) in planners.iter_mut().enumerate() {
+                if !active[i] {
+                    continue;
+                }
+                let start = queries.len();
+                if p.propose(world, &mut queries) {
+                    ranges.push((i, start, queries.len()));
+                } else {
+                    active[i] = false;
+                }
+            }
+            if ranges.is_empty() {
+                break;
+            }
+            eval.evaluate(&queries, &mut results)?;
+            if results.len() != queries.len() {
+                return Err(Error::Input(format!(
+                    "edge evaluator returned {} results for {} edges",
+                    results.len(),
+                    queries.len()
+                )));
+            }
+            for &(i, a, b) in &ranges {
+                planners[i].accept(world, &results[a..b]);
+            }
+        }
+        outcomes.extend(planners.into_iter().map(|p| p.finish(world)));
+    }
+    Ok(outcomes)
+}

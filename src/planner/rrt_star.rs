@@ -1,0 +1,569 @@
+//! RRTStarPath (Alg. 1, D6) with the G1 rewiring rule (D4), as a steppable planner.
+//!
+//! [`EntryPlanner`] runs Alg. 1 for one entry as a sequence of rounds; each round
+//! proposes a batch of edges and then accepts their evaluations:
+//!
+//! 1. LinearPath and CurvePath edges (once);
+//! 2. per iteration: `Curve(q_nearest, q_new)` (Steer + line 6);
+//! 3. choose-parent candidates `Curve(q_near, q_new)` (lines 8–13);
+//! 4. rewire candidates `Curve(q_new, q_near)` together with every re-derived edge of
+//!    the subtree below each q_near (lines 15–20 + D4).
+//!
+//! Rounds with no edge are skipped. Candidates that cannot win are dropped before
+//! evaluation by a lower bound: every edge costs at least (a1 + a2)·L / L_min (g ≥ 1).
+//! Rewiring q_near through q_new gives q_near the end heading of `Curve(q_new, q_near)`,
+//! which re-shapes every edge below it; a rewire is accepted only when every re-derived
+//! edge is ahead, has κ ≤ κ_max and is collision-free, q_near's cost drops and no
+//! descendant's cost rises. Rewires of one round are applied in order; a candidate whose
+//! subtree an earlier rewire of the same round touched is skipped (its evaluation is
+//! stale).
+
+use glam::DVec3;
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+
+use super::tree::{Tree, VertexId};
+use super::{curve, linear, Method, PathResult, PlanOutcome, World};
+use crate::cost::{EdgeEval, EdgeQuery, MAX_CLASSES};
+use crate::geometry::Arc;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Phase {
+    AwaitStart,
+    Idle,
+    AwaitExtend,
+    AwaitParent,
+    AwaitRewire,
+    Done,
+}
+
+/// One re-derived vertex of a rewire candidate.
+#[derive(Clone, Copy, Debug)]
+struct RewireItem {
+    v: VertexId,
+    /// Index of the parent's item in the same candidate; `u32::MAX` for q_near (whose
+    /// new parent is q_new).
+    parent_item: u32,
+    arc: Arc,
+    head: DVec3,
+    s: f64,
+}
+
+/// The planner of one entry (see the module docs for the rounds).
+#[derive(Debug)]
+pub struct EntryPlanner {
+    entry: DVec3,
+    l_min: f64,
+    rng: Pcg64Mcg,
+    tree: Tree,
+    phase: Phase,
+    iteration: usize,
+    pending: Vec<EdgeQuery>,
+    line: Option<(Arc, EdgeEval)>,
+    curve: Option<(Arc, EdgeEval)>,
+    has_curve_query: bool,
+    first_iteration: Option<usize>,
+    best_cost_per_iteration: Vec<f64>,
+    edges_evaluated: u64,
+    goal_vertices: Vec<VertexId>,
+    // Scratch of the current iteration.
+    nearest: VertexId,
+    new_arc: Arc,
+    new_id: VertexId,
+    q_min: VertexId,
+    c_min: f64,
+    min_dist: [f32; MAX_CLASSES],
+    near: Vec<VertexId>,
+    parent_cands: Vec<(VertexId, Arc)>,
+    rw_items: Vec<RewireItem>,
+    rw_ranges: Vec<(usize, usize)>,
+    rw_cost: Vec<f64>,
+    stamp: Vec<u32>,
+    slot: Vec<u32>,
+    desc: Vec<VertexId>,
+    stack: Vec<VertexId>,
+}
+
+impl EntryPlanner {
+    /// A planner for `entry` (world mm) with initial `heading` (normalised here; a zero
+    /// heading points at the goal), seeded by `seed`.
+    pub fn new(world: &World, entry: DVec3, heading: DVec3, seed: u64) -> EntryPlanner {
+        let heading = heading
+            .try_normalize()
+            .or_else(|| (world.goal_point - entry).try_normalize())
+            .unwrap_or(DVec3::Z);
+        let cap = world.planner.iterations + 1;
+        let mut p = EntryPlanner {
+            entry,
+            l_min: world.l_min(entry),
+            rng: Pcg64Mcg::seed_from_u64(seed),
+            tree: Tree::with_root(entry, heading, false, cap),
+            phase: Phase::AwaitStart,
+            iteration: 0,
+            pending: Vec::new(),
+            line: None,
+            curve: None,
+            has_curve_query: false,
+            first_iteration: None,
+            best_cost_per_iteration: Vec::with_capacity(world.planner.iterations),
+            edges_evaluated: 0,
+            goal_vertices: Vec::new(),
+            nearest: 0,
+            new_arc: Arc::line(entry, entry),
+            new_id: 0,
+            q_min: 0,
+            c_min: 0.0,
+            min_dist: [0.0; MAX_CLASSES],
+            near: Vec::new(),
+            parent_cands: Vec::new(),
+            rw_items: Vec::new(),
+            rw_ranges: Vec::new(),
+            rw_cost: Vec::new(),
+            stamp: Vec::with_capacity(cap),
+            slot: Vec::with_capacity(cap),
+            desc: Vec::new(),
+            stack: Vec::new(),
+        };
+        p.stamp.push(0);
+        p.slot.push(u32::MAX);
+        p.pending.push(linear::query(world, entry));
+        if let Some(q) = curve::query(world, entry, heading) {
+            p.pending.push(q);
+            p.has_curve_query = true;
+        }
+        p
+    }
+
+    /// The tree as it stands (for inspection and tests).
+    pub fn tree(&self) -> &Tree {
+        &self.tree
+    }
+
+    /// Number of RRT* iterations completed.
+    pub fn iterations_done(&self) -> usize {
+        self.iteration
+    }
+
+    /// Appends this round's candidate edges to `out`; `false` when the planner has
+    /// finished (then nothing is appended and [`EntryPlanner::accept`] must not be called).
+    pub fn propose(&mut self, world: &World, out: &mut Vec<EdgeQuery>) -> bool {
+        loop {
+            if !self.pending.is_empty() {
+                out.extend_from_slice(&self.pending);
+                self.pending.clear();
+                return true;
+            }
+            match self.phase {
+                Phase::Done => return false,
+                Phase::Idle => self.start_iteration(world),
+                // A round is in flight (propose twice without accept): nothing to add.
+                _ => return true,
+            }
+        }
+    }
+
+    /// Takes the evaluations of exactly the edges of the last [`EntryPlanner::propose`].
+    pub fn accept(&mut self, world: &World, results: &[EdgeEval]) {
+        self.edges_evaluated += results.len() as u64;
+        match self.phase {
+            Phase::AwaitStart => {
+                let line = linear::query(world, self.entry);
+                if let Some(r) = results.first().filter(|r| !r.collides) {
+                    self.line = Some((line.arc, *r));
+                }
+                if self.has_curve_query {
+                    if let Some(r) = results.get(1).filter(|r| !r.collides) {
+                        let q = curve::query(world, self.entry, self.tree.head[0]).expect("curve query");
+                        self.curve = Some((q.arc, *r));
+                    }
+                }
+                self.phase = Phase::Idle;
+                self.check_done(world);
+            }
+            Phase::AwaitExtend => self.after_extend(world, results),
+            Phase::AwaitParent => self.after_parent(world, results),
+            Phase::AwaitRewire => self.after_rewire(world, results),
+            Phase::Idle | Phase::Done => {}
+        }
+    }
+
+    /// The results: line, curve, the best RRT* path, MinimumCost and the convergence record.
+    pub fn finish(self, world: &World) -> PlanOutcome {
+        let n_o = world.fields.classes();
+        let single = |method: Method, arc: Arc, r: &EdgeEval| PathResult {
+            method,
+            arcs: vec![arc],
+            cost: r.cost,
+            length: arc.length,
+            min_dist: r.min_dist[..n_o].iter().map(|&d| d as f64).collect(),
+        };
+        let line = self.line.as_ref().map(|(a, r)| single(Method::Line, *a, r));
+        let curve = self.curve.as_ref().map(|(a, r)| single(Method::Curve, *a, r));
+        let rrt = self.best_goal_vertex().map(|v| {
+            let mut md = vec![f64::INFINITY; n_o];
+            let mut u = v;
+            while u != 0 {
+                for (c, m) in md.iter_mut().enumerate() {
+                    *m = m.min(self.tree.edge_min_dist[u as usize][c] as f64);
+                }
+                u = self.tree.parent[u as usize];
+            }
+            PathResult {
+                method: Method::RrtStar,
+                arcs: self.tree.path_to(v),
+                cost: self.tree.cost[v as usize],
+                length: self.tree.s[v as usize],
+                min_dist: md,
+            }
+        });
+        let mut best: Option<(Method, f64)> = None;
+        for p in [&line, &curve, &rrt].into_iter().flatten() {
+            if best.is_none_or(|(_, c)| p.cost < c) {
+                best = Some((p.method, p.cost));
+            }
+        }
+        PlanOutcome {
+            line,
+            curve,
+            rrt,
+            best: best.map(|b| b.0),
+            rrt_first_iteration: self.first_iteration,
+            best_cost_per_iteration: self.best_cost_per_iteration,
+            edges_evaluated: self.edges_evaluated,
+        }
+    }
+
+    fn best_goal_vertex(&self) -> Option<VertexId> {
+        let mut best: Option<VertexId> = None;
+        for &v in &self.goal_vertices {
+            if best.is_none_or(|b| self.tree.cost[v as usize] < self.tree.cost[b as usize]) {
+                best = Some(v);
+            }
+        }
+        best
+    }
+
+    fn check_done(&mut self, world: &World) {
+        if self.iteration >= world.planner.iterations {
+            self.phase = Phase::Done;
+        }
+    }
+
+    fn end_iteration(&mut self, world: &World) {
+        self.iteration += 1;
+        let best = self
+            .best_goal_vertex()
+            .map_or(f64::INFINITY, |v| self.tree.cost[v as usize]);
+        if best.is_finite() && self.first_iteration.is_none() {
+            self.first_iteration = Some(self.iteration);
+        }
+        self.best_cost_per_iteration.push(best);
+        self.phase = Phase::Idle;
+        self.check_done(world);
+    }
+
+    /// SampleFree: a free voxel (or, with probability goal_bias, a goal voxel),
+    /// jittered uniformly within the voxel.
+    fn sample_free(&mut self, world: &World) -> DVec3 {
+        let use_goal = world.planner.goal_bias > 0.0 && self.rng.random::<f64>() < world.planner.goal_bias;
+        let list = if use_goal { &world.goal_voxels } else { &world.free_voxels };
+        let idx = list[self.rng.random_range(0..list.len())] as usize;
+        let g = &world.fields.grid;
+        let ijk = g.ijk(idx);
+        let j = DVec3::new(
+            self.rng.random::<f64>() - 0.5,
+            self.rng.random::<f64>() - 0.5,
+            self.rng.random::<f64>() - 0.5,
+        );
+        let v = DVec3::new(ijk[0] as f64, ijk[1] as f64, ijk[2] as f64) + j;
+        g.world_from_voxel.transform_point3(v)
+    }
+
+    /// NearestReachable: the vertex minimising eq. (5) among those whose Curve to `q`
+    /// is ahead with κ ≤ κ_max (ties: the lowest index).
+    fn nearest_reachable(&self, world: &World, q: DVec3) -> Option<VertexId> {
+        let inv_diag2 = 1.0 / (world.diagonal * world.diagonal);
+        let (w_d, w_t) = (world.planner.w_d, world.planner.w_theta);
+        let k2 = world.needle.kappa_max * world.needle.kappa_max;
+        let mut best = f64::INFINITY;
+        let mut arg = None;
+        for (v, (&p, &h)) in self.tree.pos.iter().zip(&self.tree.head).enumerate() {
+            let c = q - p;
+            let along = c.dot(h);
+            if along <= 0.0 {
+                continue;
+            }
+            let d2 = c.length_squared();
+            let rho_d = w_d * d2 * inv_diag2;
+            if rho_d >= best {
+                continue;
+            }
+            // κ ≤ κ_max  ⇔  4‖c × h‖² ≤ κ_max² ‖c‖⁴, with ‖c × h‖² = ‖c‖² − (c·h)².
+            let perp2 = (d2 - along * along).max(0.0);
+            if 4.0 * perp2 > k2 * d2 * d2 {
+                continue;
+            }
+            let one_minus_cos = 1.0 - along / d2.sqrt();
+            let rho = rho_d + w_t * one_minus_cos * one_minus_cos;
+            if rho < best {
+                best = rho;
+                arg = Some(v as VertexId);
+            }
+        }
+        arg
+    }
+
+    fn start_iteration(&mut self, world: &World) {
+        let q_rand = self.sample_free(world);
+        let Some(nearest) = self.nearest_reachable(world, q_rand) else {
+            return self.end_iteration(world);
+        };
+        let n = nearest as usize;
+        let Some(full) = Arc::curve(self.tree.pos[n], self.tree.head[n], q_rand) else {
+            return self.end_iteration(world);
+        };
+        // Steer: arc length η along Curve(q_nearest, q_rand), or q_rand if closer.
+        let new_pos = if full.length > world.planner.eta {
+            full.point_at(world.planner.eta)
+        } else {
+            q_rand
+        };
+        if !world.is_free(new_pos) {
+            return self.end_iteration(world);
+        }
+        let Some(arc) = Arc::curve(self.tree.pos[n], self.tree.head[n], new_pos) else {
+            return self.end_iteration(world);
+        };
+        if arc.kappa > world.needle.kappa_max || arc.length <= 0.0 {
+            return self.end_iteration(world);
+        }
+        self.nearest = nearest;
+        self.new_arc = arc;
+        self.pending.push(EdgeQuery {
+            arc,
+            s0: self.tree.s[n],
+            l_min: self.l_min,
+        });
+        self.phase = Phase::AwaitExtend;
+    }
+
+    /// Lower bound of an edge's cost: g ≥ 1, so c(E) ≥ (a1 + a2)·L / L_min.
+    #[inline]
+    fn cost_lb(&self, world: &World, length: f64) -> f64 {
+        (world.cost.a1 + world.cost.a2) * length / self.l_min
+    }
+
+    fn after_extend(&mut self, world: &World, results: &[EdgeEval]) {
+        let r = results[0];
+        if r.collides {
+            return self.end_iteration(world);
+        }
+        let nearest = self.nearest as usize;
+        self.q_min = self.nearest;
+        self.c_min = self.tree.cost[nearest] + r.cost;
+        self.min_dist = r.min_dist;
+        let new_pos = self.new_arc.end();
+        // Near: r = min(γ (log n / n)^{1/3}, η), n = card(V) before q_new is added.
+        let n = self.tree.len() as f64;
+        let radius = (world.gamma * (n.ln() / n).cbrt()).min(world.planner.eta);
+        let r2 = radius * radius;
+        self.near.clear();
+        for (v, p) in self.tree.pos.iter().enumerate() {
+            if (*p - new_pos).length_squared() <= r2 {
+                self.near.push(v as VertexId);
+            }
+        }
+        self.parent_cands.clear();
+        for i in 0..self.near.len() {
+            let v = self.near[i];
+            if v == self.nearest {
+                continue;
+            }
+            let vu = v as usize;
+            let Some(arc) = Arc::curve(self.tree.pos[vu], self.tree.head[vu], new_pos) else {
+                continue;
+            };
+            if arc.kappa > world.needle.kappa_max {
+                continue;
+            }
+            if self.tree.cost[vu] + self.cost_lb(world, arc.length) >= self.c_min {
+                continue;
+            }
+            self.parent_cands.push((v, arc));
+            self.pending.push(EdgeQuery {
+                arc,
+                s0: self.tree.s[vu],
+                l_min: self.l_min,
+            });
+        }
+        if self.pending.is_empty() {
+            self.insert_new(world);
+        } else {
+            self.phase = Phase::AwaitParent;
+        }
+    }
+
+    fn after_parent(&mut self, world: &World, results: &[EdgeEval]) {
+        for (i, r) in results.iter().enumerate() {
+            let (v, arc) = self.parent_cands[i];
+            if r.collides {
+                continue;
+            }
+            let c = self.tree.cost[v as usize] + r.cost;
+            if c < self.c_min {
+                self.q_min = v;
+                self.c_min = c;
+                self.new_arc = arc;
+                self.min_dist = r.min_dist;
+            }
+        }
+        self.insert_new(world);
+    }
+
+    fn insert_new(&mut self, world: &World) {
+        let in_goal = world.in_goal(self.new_arc.end());
+        let id = self.tree.push(self.q_min, self.new_arc, self.c_min, self.min_dist, in_goal);
+        self.stamp.push(0);
+        self.slot.push(u32::MAX);
+        if in_goal {
+            self.goal_vertices.push(id);
+        }
+        self.new_id = id;
+        let new_pos = self.tree.pos[id as usize];
+        let new_head = self.tree.head[id as usize];
+        let new_s = self.tree.s[id as usize];
+        let new_cost = self.c_min;
+        let kmax = world.needle.kappa_max;
+        self.rw_items.clear();
+        self.rw_ranges.clear();
+        let near = std::mem::take(&mut self.near);
+        for &v in &near {
+            // q_min and its ancestors would form a cycle.
+            if self.tree.is_ancestor_or_self(v, self.q_min) {
+                continue;
+            }
+            let vu = v as usize;
+            let Some(arc) = Arc::curve(new_pos, new_head, self.tree.pos[vu]) else {
+                continue;
+            };
+            if arc.kappa > kmax {
+                continue;
+            }
+            let lb_v = new_cost + self.cost_lb(world, arc.length);
+            if lb_v >= self.tree.cost[vu] {
+                continue;
+            }
+            let start = self.rw_items.len();
+            self.rw_items.push(RewireItem {
+                v,
+                parent_item: u32::MAX,
+                arc,
+                head: arc.end_heading(),
+                s: new_s + arc.length,
+            });
+            let mut lbs = vec![lb_v];
+            self.slot[vu] = start as u32;
+            self.desc.clear();
+            self.tree.descendants(v, &mut self.desc, &mut self.stack);
+            let mut ok = true;
+            for &u in &self.desc {
+                let uu = u as usize;
+                let pu = self.tree.parent[uu] as usize;
+                let pi = self.slot[pu] as usize;
+                let pitem = self.rw_items[pi];
+                let Some(a) = Arc::curve(self.tree.pos[pu], pitem.head, self.tree.pos[uu]) else {
+                    ok = false;
+                    break;
+                };
+                if a.kappa > kmax {
+                    ok = false;
+                    break;
+                }
+                let lb = lbs[pi - start] + self.cost_lb(world, a.length);
+                if lb > self.tree.cost[uu] {
+                    ok = false;
+                    break;
+                }
+                self.slot[uu] = self.rw_items.len() as u32;
+                lbs.push(lb);
+                self.rw_items.push(RewireItem {
+                    v: u,
+                    parent_item: pi as u32,
+                    arc: a,
+                    head: a.end_heading(),
+                    s: pitem.s + a.length,
+                });
+            }
+            if ok {
+                for it in &self.rw_items[start..] {
+                    let parent_s = if it.parent_item == u32::MAX {
+                        new_s
+                    } else {
+                        self.rw_items[it.parent_item as usize].s
+                    };
+                    self.pending.push(EdgeQuery {
+                        arc: it.arc,
+                        s0: parent_s,
+                        l_min: self.l_min,
+                    });
+                }
+                self.rw_ranges.push((start, self.rw_items.len()));
+            } else {
+                self.rw_items.truncate(start);
+            }
+        }
+        self.near = near;
+        if self.pending.is_empty() {
+            self.end_iteration(world);
+        } else {
+            self.phase = Phase::AwaitRewire;
+        }
+    }
+
+    fn after_rewire(&mut self, world: &World, results: &[EdgeEval]) {
+        let stamp = self.iteration as u32 + 1;
+        let new_cost = self.tree.cost[self.new_id as usize];
+        for ci in 0..self.rw_ranges.len() {
+            let (a, b) = self.rw_ranges[ci];
+            let items = &self.rw_items[a..b];
+            let res = &results[a..b];
+            if items.iter().any(|it| self.stamp[it.v as usize] == stamp) {
+                continue;
+            }
+            if res.iter().any(|r| r.collides) {
+                continue;
+            }
+            self.rw_cost.clear();
+            let mut ok = true;
+            for (k, (it, r)) in items.iter().zip(res).enumerate() {
+                let parent_cost = if it.parent_item == u32::MAX {
+                    new_cost
+                } else {
+                    self.rw_cost[it.parent_item as usize - a]
+                };
+                let c = parent_cost + r.cost;
+                let old = self.tree.cost[it.v as usize];
+                if (k == 0 && c >= old) || c > old {
+                    ok = false;
+                    break;
+                }
+                self.rw_cost.push(c);
+            }
+            if !ok {
+                continue;
+            }
+            let v0 = items[0].v;
+            self.tree.reparent(v0, self.new_id);
+            for (k, it) in items.iter().enumerate() {
+                let u = it.v as usize;
+                self.tree.head[u] = it.head;
+                self.tree.s[u] = it.s;
+                self.tree.edge[u] = it.arc;
+                self.tree.cost[u] = self.rw_cost[k];
+                self.tree.edge_min_dist[u] = res[k].min_dist;
+                self.stamp[u] = stamp;
+            }
+        }
+        self.end_iteration(world);
+    }
+}
