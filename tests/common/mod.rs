@@ -1,0 +1,116 @@
+//! Shared test helpers: brute-force exact EDT (the oracle), exact point distances to
+//! obstacle voxel centres, a synthetic phantom-like world and the MNI data folder.
+#![allow(dead_code, reason = "each test binary uses a subset of the helpers")]
+
+use std::path::PathBuf;
+
+use glam::DVec3;
+use needleplan::field::{DistanceFields, FAR};
+use needleplan::planner::World;
+use needleplan::volume::{Grid, LabelVolume, Volume};
+use needleplan::Scenario;
+
+/// World positions of the voxel centres where `mask` holds.
+pub fn centres(mask: &[bool], grid: &Grid) -> Vec<DVec3> {
+    (0..grid.len())
+        .filter(|&i| mask[i])
+        .map(|i| grid.world(grid.ijk(i)))
+        .collect()
+}
+
+/// Exact distance (mm) from `p` to the nearest of `pts` (∞ when empty).
+pub fn exact_dist(p: DVec3, pts: &[DVec3]) -> f64 {
+    pts.iter()
+        .map(|q| (*q - p).length_squared())
+        .fold(f64::INFINITY, f64::min)
+        .sqrt()
+}
+
+/// Brute-force EDT: at every voxel centre, the distance to the nearest obstacle centre.
+pub fn brute_edt(mask: &[bool], grid: &Grid) -> Vec<f32> {
+    let pts = centres(mask, grid);
+    if pts.is_empty() {
+        return vec![FAR; grid.len()];
+    }
+    (0..grid.len())
+        .map(|i| exact_dist(grid.world(grid.ijk(i)), &pts) as f32)
+        .collect()
+}
+
+/// Distance fields of `masks` (one per class) by brute force.
+pub fn brute_fields(masks: &[Vec<bool>], names: &[&str], grid: &Grid) -> DistanceFields {
+    DistanceFields {
+        grid: grid.clone(),
+        names: names.iter().map(|s| s.to_string()).collect(),
+        fields: masks.iter().map(|m| brute_edt(m, grid)).collect(),
+    }
+}
+
+/// The synthetic phantom: ellipsoid brain (label 1), a ventricle blob (2) between the
+/// top entry and the target, a vessel sphere (3) elsewhere, the target sphere (4).
+pub struct Synthetic {
+    pub vol: LabelVolume,
+    pub entry: DVec3,
+    pub target: DVec3,
+}
+
+pub fn synthetic_volume() -> Synthetic {
+    let grid = Grid::axis_aligned([53, 63, 58], DVec3::splat(2.0), DVec3::new(-52.0, -62.0, -57.0));
+    let target = DVec3::new(-10.0, -5.0, -8.0);
+    let entry = DVec3::new(-10.0, -5.0, 48.0);
+    let mut data = vec![0u32; grid.len()];
+    for (i, d) in data.iter_mut().enumerate() {
+        let p = grid.world(grid.ijk(i));
+        if (p / DVec3::new(50.0, 60.0, 55.0)).length() < 1.0 {
+            *d = 1;
+        }
+        if ((p - DVec3::new(-6.0, -5.0, 22.0)) / DVec3::new(5.0, 7.0, 5.0)).length() < 1.0 {
+            *d = 2;
+        }
+        if (p - DVec3::new(20.0, 20.0, 20.0)).length() < 3.0 {
+            *d = 3;
+        }
+        if (p - target).length() < 5.0 {
+            *d = 4;
+        }
+    }
+    Synthetic {
+        vol: Volume { grid, data },
+        entry,
+        target,
+    }
+}
+
+/// A scenario for the synthetic volume (target label 4 on the left, default parameters).
+pub fn synthetic_scenario() -> Scenario {
+    Scenario::default()
+}
+
+/// The synthetic world with brute-force fields; also returns the obstacle centres per class.
+pub fn synthetic_world(scn: &Scenario) -> (World, Synthetic, Vec<Vec<DVec3>>) {
+    let s = synthetic_volume();
+    let masks: Vec<Vec<bool>> = scn
+        .labels
+        .obstacles
+        .iter()
+        .map(|o| s.vol.mask_of(&o.labels))
+        .collect();
+    let names: Vec<&str> = scn.labels.obstacles.iter().map(|o| o.name.as_str()).collect();
+    let fields = brute_fields(&masks, &names, &s.vol.grid);
+    let pts = masks.iter().map(|m| centres(m, &s.vol.grid)).collect();
+    let w = needleplan::planner::build_world(scn, &s.vol, fields, None).expect("world");
+    (w, s, pts)
+}
+
+/// `../shared/data/mni-dbs/` beside the crate (CI) or two levels up (worktrees).
+pub fn mni_dir() -> Option<PathBuf> {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    for rel in ["../../shared/data/mni-dbs", "../shared/data/mni-dbs"] {
+        let p = root.join(rel);
+        if p.join("dbs_labels_2mm.nii.gz").exists() {
+            return Some(p);
+        }
+    }
+    eprintln!("skipping: ../shared/data/mni-dbs not found beside the crate");
+    None
+}

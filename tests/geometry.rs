@@ -1,0 +1,123 @@
+//! Property tests of the arc primitives (D3): end point, eq. (4), tangents, splits.
+
+use glam::DVec3;
+use needleplan::geometry::Arc;
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+
+fn rand_unit(rng: &mut Pcg64Mcg) -> DVec3 {
+    loop {
+        let v = DVec3::new(
+            rng.random::<f64>() * 2.0 - 1.0,
+            rng.random::<f64>() * 2.0 - 1.0,
+            rng.random::<f64>() * 2.0 - 1.0,
+        );
+        if v.length() > 0.1 && v.length() < 1.0 {
+            return v.normalize();
+        }
+    }
+}
+
+fn rand_point(rng: &mut Pcg64Mcg, scale: f64) -> DVec3 {
+    rand_unit(rng) * rng.random::<f64>() * scale
+}
+
+#[test]
+fn curve_hits_target_with_eq4_curvature_and_start_tangent() {
+    let mut rng = Pcg64Mcg::seed_from_u64(1);
+    let mut checked = 0;
+    for _ in 0..2000 {
+        let a = rand_point(&mut rng, 50.0);
+        let h = rand_unit(&mut rng);
+        let p = a + rand_point(&mut rng, 40.0);
+        let c = p - a;
+        match Arc::curve(a, h, p) {
+            None => assert!(c.dot(h) <= 0.0, "ahead point refused"),
+            Some(arc) => {
+                assert!(c.dot(h) > 0.0);
+                let err = (arc.end() - p).length();
+                assert!(err < 1e-9 * (1.0 + c.length()), "end {err}");
+                let k4 = 2.0 * c.cross(h).length() / c.length_squared();
+                assert!((arc.kappa - k4).abs() <= 1e-9 * (1.0 + k4), "{} vs {k4}", arc.kappa);
+                assert!((arc.tangent_at(0.0) - h).length() < 1e-12);
+                // End heading is the start heading reflected about the chord.
+                let u = c.normalize();
+                let refl = 2.0 * h.dot(u) * u - h;
+                assert!((arc.end_heading() - refl).length() < 1e-9);
+                // Points stay on the circle: |point − centre| = 1/κ.
+                if arc.kappa > 1e-6 {
+                    let centre = a + arc.normal / arc.kappa;
+                    for i in 0..=8 {
+                        let s = arc.length * i as f64 / 8.0;
+                        let r = (arc.point_at(s) - centre).length();
+                        assert!((r * arc.kappa - 1.0).abs() < 1e-9);
+                    }
+                }
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 500);
+}
+
+#[test]
+fn straight_and_nearly_straight_arcs_are_robust() {
+    let a = DVec3::new(1.0, 2.0, 3.0);
+    let h = DVec3::new(0.0, 0.0, 1.0);
+    let s = Arc::curve(a, h, a + 10.0 * h).unwrap();
+    assert_eq!(s.kappa, 0.0);
+    assert!((s.length - 10.0).abs() < 1e-12);
+    assert!((s.end() - (a + 10.0 * h)).length() < 1e-12);
+    for eps in [1e-3, 1e-6, 1e-9, 1e-11] {
+        let p = a + 10.0 * h + DVec3::new(eps, 0.0, 0.0);
+        let arc = Arc::curve(a, h, p).unwrap();
+        assert!((arc.end() - p).length() < 1e-10, "eps {eps}");
+        assert!(arc.kappa.is_finite() && arc.length.is_finite());
+        assert!((arc.length - 10.0).abs() < 1e-3);
+    }
+    let l = Arc::line(a, DVec3::new(4.0, 6.0, 3.0));
+    assert_eq!(l.kappa, 0.0);
+    assert!((l.length - 5.0).abs() < 1e-12);
+    assert!((l.end() - DVec3::new(4.0, 6.0, 3.0)).length() < 1e-12);
+    assert!(Arc::curve(a, h, a - h).is_none());
+    assert!(Arc::curve(a, h, a + DVec3::X).is_none(), "perpendicular is not ahead");
+}
+
+#[test]
+fn split_arcs_reproduce_the_original() {
+    let mut rng = Pcg64Mcg::seed_from_u64(2);
+    for _ in 0..500 {
+        let a = rand_point(&mut rng, 50.0);
+        let h = rand_unit(&mut rng);
+        let Some(arc) = Arc::curve(a, h, a + rand_point(&mut rng, 40.0)) else {
+            continue;
+        };
+        let s = rng.random::<f64>() * arc.length;
+        let (p, q) = arc.split_at(s);
+        assert!((p.length + q.length - arc.length).abs() < 1e-12);
+        assert!((p.end() - q.start).length() < 1e-9);
+        assert!((p.end_heading() - q.head).length() < 1e-9, "G1 at the split");
+        for i in 0..=10 {
+            let t = arc.length * i as f64 / 10.0;
+            let (pt, tg) = if t <= s {
+                (p.point_at(t), p.tangent_at(t))
+            } else {
+                (q.point_at(t - s), q.tangent_at(t - s))
+            };
+            assert!((pt - arc.point_at(t)).length() < 1e-9);
+            assert!((tg - arc.tangent_at(t)).length() < 1e-9);
+        }
+        assert_eq!(q.kappa, arc.kappa);
+    }
+}
+
+#[test]
+fn sample_spacing_and_ends() {
+    let arc = Arc::curve(DVec3::ZERO, DVec3::Z, DVec3::new(5.0, 0.0, 20.0)).unwrap();
+    let pts = arc.sample(1.0);
+    assert!((pts[0] - DVec3::ZERO).length() < 1e-12);
+    assert!((pts.last().unwrap() - arc.end()).length() < 1e-12);
+    for w in pts.windows(2) {
+        assert!((w[1] - w[0]).length() <= 1.0 + 1e-12);
+    }
+}
