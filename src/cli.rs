@@ -23,6 +23,46 @@ pub enum Command {
     Scenario(ScenarioArgs),
     /// Write the built-in brain phantom as a NIfTI label volume.
     Phantom(PhantomArgs),
+    /// Plan line, curve and RRT* paths from one entry point (Alg. 1).
+    Plan(PlanArgs),
+}
+
+/// `needleplan plan`.
+#[derive(Debug, Args)]
+pub struct PlanArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioOpt,
+    /// Entry point in world mm (RAS), e.g. `--entry=-30,10,60`.
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub entry: [f64; 3],
+    /// Initial heading (any length); default: toward the target.
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub heading: Option<[f64; 3]>,
+    /// RRT* iterations N (default: the scenario's).
+    #[arg(long, value_name = "N")]
+    pub iterations: Option<usize>,
+    /// Seed of the RRT* sampler (default: the scenario's).
+    #[arg(long, value_name = "K")]
+    pub seed: Option<u64>,
+    /// Output folder for path.json and path.mrk.json.
+    #[arg(long, value_name = "DIR", default_value = "output/plan")]
+    pub out: PathBuf,
+}
+
+/// Parses `X,Y,Z` into three finite numbers.
+pub fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        return Err(format!("expected X,Y,Z, got {s:?}"));
+    }
+    let mut v = [0.0; 3];
+    for (o, p) in v.iter_mut().zip(&parts) {
+        *o = p.parse::<f64>().map_err(|e| format!("{p:?}: {e}"))?;
+        if !o.is_finite() {
+            return Err(format!("{p:?} is not finite"));
+        }
+    }
+    Ok(v)
 }
 
 /// `needleplan scenario`.
@@ -63,5 +103,13 @@ mod tests {
     #[test]
     fn verify_cli() {
         Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn vec3_parsing() {
+        assert_eq!(parse_vec3("-1, 2.5,3").unwrap(), [-1.0, 2.5, 3.0]);
+        assert!(parse_vec3("1,2").is_err());
+        assert!(parse_vec3("1,2,nan").is_err());
+        assert!(parse_vec3("1,x,3").is_err());
     }
 }

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use anyhow::{bail, Context, Result};
 use clap::Parser;
 
-use cli::{Cli, Command, PhantomArgs, ScenarioArgs, ScenarioOpt};
+use cli::{Cli, Command, PhantomArgs, PlanArgs, ScenarioArgs, ScenarioOpt};
 use needleplan::volume::{nifti_io, phantom};
 use needleplan::Scenario;
 
@@ -34,11 +34,11 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Scenario(a) => cmd_scenario(a),
         Command::Phantom(a) => cmd_phantom(a),
+        Command::Plan(a) => cmd_plan(a),
     }
 }
 
 /// Loads the scenario named by `--scenario`, or the built-in default.
-#[allow(dead_code, reason = "used by the planning subcommands")]
 fn load_scenario(opt: &ScenarioOpt) -> Result<Scenario> {
     match &opt.scenario {
         Some(p) => Ok(Scenario::load(p)?),
@@ -79,5 +79,95 @@ fn cmd_phantom(a: PhantomArgs) -> Result<()> {
         vol.grid.dims[2],
         a.resolution
     );
+    Ok(())
+}
+
+fn cmd_plan(a: PlanArgs) -> Result<()> {
+    use glam::DVec3;
+    use needleplan::cost::{CpuEvaluator, EdgeEvaluator};
+    use needleplan::planner::{self, export};
+    use std::time::Instant;
+
+    let mut scn = load_scenario(&a.scenario)?;
+    if let Some(n) = a.iterations {
+        scn.planner.iterations = n;
+    }
+    if let Some(k) = a.seed {
+        scn.planner.seed = k;
+    }
+    scn.validate()?;
+    let vol = scn.load_volume()?;
+    let t = Instant::now();
+    // Temporary: the exact naive EDT until the fast EDT (field::compute_fields) lands.
+    let fields = needleplan::field::naive::naive_fields(&scn, &vol);
+    let world = planner::build_world(&scn, &vol, fields, None)?;
+    eprintln!("distance fields and world: {:.2} s", t.elapsed().as_secs_f64());
+    let entry = DVec3::from_array(a.entry);
+    let heading = match a.heading {
+        Some(h) => DVec3::from_array(h)
+            .try_normalize()
+            .context("--heading must not be the zero vector")?,
+        None => (world.goal_point - entry)
+            .try_normalize()
+            .context("the entry coincides with the target point")?,
+    };
+    let eval = CpuEvaluator::new(&world.fields, &world.cost)?;
+    // Line + curve alone, for their timing.
+    let t = Instant::now();
+    let mut qs = vec![planner::linear::query(&world, entry)];
+    qs.extend(planner::curve::query(&world, entry, heading));
+    let mut tmp = Vec::new();
+    eval.evaluate(&qs, &mut tmp)?;
+    let t_lc = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let out = planner::plan_one(&world, &eval, entry, heading, scn.planner.seed)?;
+    let t_all = t.elapsed().as_secs_f64();
+    println!("entry {entry:?} heading {heading:?} target point {:?}", world.goal_point);
+    for (name, p, secs) in [
+        ("line", &out.line, t_lc),
+        ("curve", &out.curve, t_lc),
+        ("rrt_star", &out.rrt, t_all),
+    ] {
+        match p {
+            Some(p) => {
+                let md: Vec<String> = world
+                    .fields
+                    .names
+                    .iter()
+                    .zip(&p.min_dist)
+                    .map(|(n, d)| format!("{n} {d:.2} mm"))
+                    .collect();
+                println!(
+                    "{name:9} feasible  cost {:.4}  length {:.1} mm  min dist {}  time {:.1} ms",
+                    p.cost,
+                    p.length,
+                    md.join(", "),
+                    secs * 1e3
+                );
+            }
+            None => println!("{name:9} infeasible  time {:.1} ms", secs * 1e3),
+        }
+    }
+    if let Some(i) = out.rrt_first_iteration {
+        println!("rrt_star first solution after {i} of {} iterations", scn.planner.iterations);
+    }
+    match out.best {
+        Some(m) => println!("best: {}", m.name()),
+        None => println!("best: none (no feasible path)"),
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let pj = a.out.join("path.json");
+    let doc = export::outcome_json(entry, heading, &out, &world.fields);
+    std::fs::write(&pj, serde_json::to_string_pretty(&doc)?)
+        .with_context(|| format!("writing {}", pj.display()))?;
+    if let Some(best) = out.best_path() {
+        let mj = a.out.join("path.mrk.json");
+        let doc = export::slicer_markups(best, best.method.name());
+        std::fs::write(&mj, serde_json::to_string_pretty(&doc)?)
+            .with_context(|| format!("writing {}", mj.display()))?;
+        eprintln!("wrote {} and {}", pj.display(), mj.display());
+    } else {
+        eprintln!("wrote {} (no feasible path, no markups)", pj.display());
+    }
     Ok(())
 }

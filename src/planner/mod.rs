@@ -6,6 +6,7 @@
 //! to the centroid (so non-convex goals such as shells still get a point inside).
 
 pub mod curve;
+pub mod export;
 pub mod linear;
 pub mod rrt_star;
 pub mod tree;
@@ -222,8 +223,8 @@ impl World {
     }
 }
 
-/// Builds the world of a scenario: free = not outside and not an obstacle; goal = the
-/// target label on the scenario's side, or `goal` when given (e.g. a shell mask).
+/// Builds the world of a scenario: free = not outside and not an obstacle; goal =
+/// `goal` when given (e.g. a precomputed shell), else [`target_goal_mask`].
 pub fn build_world(scn: &Scenario, vol: &LabelVolume, fields: DistanceFields, goal: Option<Vec<bool>>) -> Result<World> {
     if vol.grid != fields.grid {
         return Err(Error::Input("the distance fields are not on the volume's grid".into()));
@@ -234,16 +235,37 @@ pub fn build_world(scn: &Scenario, vol: &LabelVolume, fields: DistanceFields, go
         .iter()
         .map(|l| !scn.labels.outside.contains(l) && !obstacles.contains(l))
         .collect();
-    let goal = match goal {
-        Some(g) => g,
-        None => {
-            let side = scn.target.side;
-            (0..vol.grid.len())
-                .map(|i| vol.data[i] == scn.target.label && side.contains_x(vol.grid.world(vol.grid.ijk(i)).x))
+    let goal = goal.unwrap_or_else(|| target_goal_mask(scn, vol));
+    World::new(scn, fields, free, goal)
+}
+
+/// The goal mask of a scenario: the target label on the scenario's side, or, with
+/// `target.shell`, the free voxels (not outside, not obstacle) on that side whose
+/// distance to the target label lies in `[min_mm, max_mm]` (exact EDT of [`naive`]).
+///
+/// [`naive`]: crate::field::naive
+pub fn target_goal_mask(scn: &Scenario, vol: &LabelVolume) -> Vec<bool> {
+    let side = scn.target.side;
+    let g = &vol.grid;
+    let on_side: Vec<bool> = (0..g.len()).map(|i| side.contains_x(g.world(g.ijk(i)).x)).collect();
+    let target: Vec<bool> = (0..g.len()).map(|i| vol.data[i] == scn.target.label && on_side[i]).collect();
+    match scn.target.shell {
+        None => target,
+        Some(sh) => {
+            let d = crate::field::naive::exact_edt_mm(&target, g);
+            let obstacles = scn.obstacle_labels();
+            (0..g.len())
+                .map(|i| {
+                    let l = vol.data[i];
+                    on_side[i]
+                        && !scn.labels.outside.contains(&l)
+                        && !obstacles.contains(&l)
+                        && (d[i] as f64) >= sh.min_mm
+                        && (d[i] as f64) <= sh.max_mm
+                })
                 .collect()
         }
-    };
-    World::new(scn, fields, free, goal)
+    }
 }
 
 /// Plans one entry (Alg. 1), evaluating each round's edges with `eval`.
