@@ -12,6 +12,7 @@ use crate::volume::{Grid, LabelVolume};
 
 pub use derived::{shell_mask, sulcal_depth};
 pub use gpu::EdtPipeline;
+pub mod naive;
 
 /// Distance value meaning "no obstacle of this class anywhere" (and "outside the grid").
 pub const FAR: f32 = 1.0e6;
