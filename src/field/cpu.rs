@@ -143,13 +143,20 @@ fn binary_row(w: f32, mask: &[bool], out: &mut [f32]) {
     }
 }
 
-/// Transforms each of the lines of length `n` stored one after another in `block`
+/// Stride between the lines of a transposed block: odd, so that a power-of-two line
+/// length does not map every column write onto the same few cache sets.
+#[inline]
+fn block_stride(n: usize) -> usize {
+    n | 1
+}
+
+/// Transforms each line of length `n` stored at stride `block_stride(n)` in `block`
 /// (`live[l]` false: line l is all `EMPTY` and is skipped).
 #[inline]
 fn run_lines(s: &mut Scratch, w: f32, block: &mut [f32], n: usize, live: &[bool]) {
-    for (line, &l) in block.chunks_exact_mut(n).zip(live) {
+    for (line, &l) in block.chunks_mut(block_stride(n)).zip(live) {
         if l {
-            s.run(w, line);
+            s.run(w, &mut line[..n]);
         }
     }
 }
@@ -234,19 +241,20 @@ pub(crate) fn edt_with(mask: &[bool], dims: [usize; 3], spacing: [f64; 3], how: 
                     binary_row(w[0], mrow, row);
                 }
                 if ny > 1 {
-                    block.resize(nx * ny, 0.0);
+                    let st = block_stride(ny);
+                    block.resize(nx * st, 0.0);
                     live.clear();
                     live.resize(nx, false);
                     for (j, row) in slice.chunks(nx).enumerate() {
                         for (i, &x) in row.iter().enumerate() {
-                            block[i * ny + j] = x;
+                            block[i * st + j] = x;
                             live[i] |= x < EMPTY;
                         }
                     }
                     run_lines(s, w[1], block, ny, live);
                     for (j, row) in slice.chunks_mut(nx).enumerate() {
                         for (i, x) in row.iter_mut().enumerate() {
-                            *x = finish(block[i * ny + j], last_xy);
+                            *x = finish(block[i * st + j], last_xy);
                         }
                     }
                 } else if last_xy != Finish::SquaredRaw {
@@ -272,19 +280,20 @@ fn z_pass(data: &mut [f32], dims: [usize; 3], w: f32, how: Finish) {
         || (Scratch::default(), Vec::<f32>::new(), Vec::<bool>::new()),
         |(s, block, live), mut rows| {
             s.ensure(nz);
-            block.resize(nx * nz, 0.0);
+            let st = block_stride(nz);
+            block.resize(nx * st, 0.0);
             live.clear();
             live.resize(nx, false);
             for (k, row) in rows.iter().enumerate() {
                 for (i, &x) in row.iter().enumerate() {
-                    block[i * nz + k] = x;
+                    block[i * st + k] = x;
                     live[i] |= x < EMPTY;
                 }
             }
             run_lines(s, w, block, nz, live);
             for (k, row) in rows.iter_mut().enumerate() {
                 for (i, x) in row.iter_mut().enumerate() {
-                    *x = finish(block[i * nz + k], how);
+                    *x = finish(block[i * st + k], how);
                 }
             }
         },
