@@ -40,7 +40,11 @@ fn check(mask: &[bool], grid: &Grid, d: &[f32]) {
             .map(|f| f.distance_squared(p))
             .fold(f64::INFINITY, f64::min)
             .sqrt();
-        assert!((d[i] as f64 - want).abs() < 1e-3, "voxel {i}: {} vs {want}", d[i]);
+        assert!(
+            (d[i] as f64 - want).abs() < 1e-3,
+            "voxel {i}: {} vs {want}",
+            d[i]
+        );
     }
 }
 
@@ -56,7 +60,9 @@ fn cases() -> Vec<(String, Grid, Vec<bool>)> {
     }
     let grid = Grid::axis_aligned([256; 3], DVec3::ONE, DVec3::ZERO);
     let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
-    let mask = (0..grid.len()).map(|_| rng.random::<f64>() < 0.001).collect();
+    let mask = (0..grid.len())
+        .map(|_| rng.random::<f64>() < 0.001)
+        .collect();
     out.push(("random256_0.1pct".into(), grid, mask));
     out
 }
@@ -69,7 +75,9 @@ fn bench(c: &mut Criterion) {
             .map_err(|e| eprintln!("no GPU benchmark: {e}"))
             .ok()
     };
-    let pipe = gpu.as_ref().map(|ctx| EdtPipeline::new(ctx).expect("pipeline"));
+    let pipe = gpu
+        .as_ref()
+        .map(|ctx| EdtPipeline::new(ctx).expect("pipeline"));
     let mut g = c.benchmark_group("edt");
     g.sample_size(10);
     for (name, grid, mask) in cases() {
@@ -83,7 +91,9 @@ fn bench(c: &mut Criterion) {
             let sp = grid.spacing();
             let dims = grid.dims;
             let a = cpu::edt_squared(&mask, dims, [sp.x, sp.y, sp.z]).expect("cpu");
-            let b = p.run_squared(ctx, &mask, dims, [sp.x, sp.y, sp.z]).expect("gpu");
+            let b = p
+                .run_squared(ctx, &mask, dims, [sp.x, sp.y, sp.z])
+                .expect("gpu");
             assert_eq!(a, b, "{name}: GPU differs from CPU");
             g.bench_function(format!("gpu/{name} ({})", ctx.info.name), |b| {
                 b.iter(|| p.run(ctx, &mask, &grid).expect("gpu edt"))

@@ -87,20 +87,30 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
     use needleplan::FloatVolume;
 
     if !(a.closing_radius_mm.is_finite() && (0.0..=100.0).contains(&a.closing_radius_mm)) {
-        bail!("--closing-radius-mm must be between 0 and 100, got {}", a.closing_radius_mm);
+        bail!(
+            "--closing-radius-mm must be between 0 and 100, got {}",
+            a.closing_radius_mm
+        );
     }
     let scn = load_scenario(&a.scenario)?;
     let vol = scn.load_volume().context("loading the label volume")?;
     let gpu = needleplan::gpu::select_compute(a.backend)?;
     match &gpu {
         Some(ctx) => log::info!("distance fields on the GPU: {}", ctx.describe()),
-        None => log::info!("distance fields on the CPU ({} threads)", rayon::current_num_threads()),
+        None => log::info!(
+            "distance fields on the CPU ({} threads)",
+            rayon::current_num_threads()
+        ),
     }
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("creating the output folder {}", a.out.display()))?;
     let t0 = std::time::Instant::now();
     let fields = field::compute_fields(&scn, &vol, gpu.as_ref())?;
-    log::info!("{} distance fields in {:.3} s", fields.classes(), t0.elapsed().as_secs_f64());
+    log::info!(
+        "{} distance fields in {:.3} s",
+        fields.classes(),
+        t0.elapsed().as_secs_f64()
+    );
     for (name, data) in fields.names.iter().zip(fields.fields) {
         let path = a.out.join(format!("dist_{name}.nii.gz"));
         let fv = FloatVolume {
@@ -113,7 +123,11 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
     }
     let mut outside = scn.labels.outside.clone();
     outside.sort_unstable();
-    let brain: Vec<bool> = vol.data.iter().map(|v| outside.binary_search(v).is_err()).collect();
+    let brain: Vec<bool> = vol
+        .data
+        .iter()
+        .map(|v| outside.binary_search(v).is_err())
+        .collect();
     let t0 = std::time::Instant::now();
     let depth = field::sulcal_depth(&brain, &vol.grid, a.closing_radius_mm, gpu.as_ref())?;
     log::info!("sulcal depth in {:.3} s", t0.elapsed().as_secs_f64());

@@ -12,11 +12,21 @@ use rand_pcg::Pcg64;
 fn brute_squared(mask: &[bool], dims: [usize; 3], sp: [f64; 3]) -> Vec<f64> {
     let feats: Vec<[usize; 3]> = (0..mask.len())
         .filter(|&i| mask[i])
-        .map(|i| [i % dims[0], (i / dims[0]) % dims[1], i / (dims[0] * dims[1])])
+        .map(|i| {
+            [
+                i % dims[0],
+                (i / dims[0]) % dims[1],
+                i / (dims[0] * dims[1]),
+            ]
+        })
         .collect();
     (0..mask.len())
         .map(|i| {
-            let p = [i % dims[0], (i / dims[0]) % dims[1], i / (dims[0] * dims[1])];
+            let p = [
+                i % dims[0],
+                (i / dims[0]) % dims[1],
+                i / (dims[0] * dims[1]),
+            ];
             feats
                 .iter()
                 .map(|f| {
@@ -115,7 +125,15 @@ fn empty_and_full_grids() {
 fn single_voxel_at_each_corner_and_thin_grids() {
     let sp = [1.5, 0.7, 2.0];
     let mut shapes = vec![[9, 8, 7]];
-    shapes.extend([[1, 9, 6], [9, 1, 6], [9, 6, 1], [1, 1, 11], [1, 11, 1], [11, 1, 1], [1, 1, 1]]);
+    shapes.extend([
+        [1, 9, 6],
+        [9, 1, 6],
+        [9, 6, 1],
+        [1, 1, 11],
+        [1, 11, 1],
+        [11, 1, 1],
+        [1, 1, 1],
+    ]);
     for dims in shapes {
         for c in 0..8 {
             let ijk = [
@@ -128,7 +146,12 @@ fn single_voxel_at_each_corner_and_thin_grids() {
             let got = cpu::edt_squared(&mask, dims, sp).unwrap();
             let want = brute_squared(&mask, dims, sp);
             for i in 0..want.len() {
-                assert_rel(got[i], want[i], 1e-6, &format!("dims {dims:?} corner {ijk:?} voxel {i}"));
+                assert_rel(
+                    got[i],
+                    want[i],
+                    1e-6,
+                    &format!("dims {dims:?} corner {ijk:?} voxel {i}"),
+                );
             }
         }
     }
@@ -149,7 +172,11 @@ fn gpu_equals_cpu_exactly_isotropic_and_closely_anisotropic_chunked_too() {
     let pipe = EdtPipeline::new(&ctx).unwrap();
     for seed in 0..12u64 {
         let mut rng = Pcg64::seed_from_u64(2000 + seed);
-        let dims = if seed == 0 { [1, 1, 1] } else { random_dims(&mut rng, 40) };
+        let dims = if seed == 0 {
+            [1, 1, 1]
+        } else {
+            random_dims(&mut rng, 40)
+        };
         let mask = random_mask(&mut rng, dims);
         let want = cpu::edt_squared_voxels(&mask, dims).unwrap();
         let got = pipe.run_squared(&ctx, &mask, dims, [1.0; 3]).unwrap();
@@ -158,11 +185,18 @@ fn gpu_equals_cpu_exactly_isotropic_and_closely_anisotropic_chunked_too() {
         let want = cpu::edt_squared(&mask, dims, sp).unwrap();
         let got = pipe.run_squared(&ctx, &mask, dims, sp).unwrap();
         for i in 0..want.len() {
-            assert_rel(got[i], want[i] as f64, 1e-5, &format!("aniso seed {seed} voxel {i}"));
+            assert_rel(
+                got[i],
+                want[i] as f64,
+                1e-5,
+                &format!("aniso seed {seed} voxel {i}"),
+            );
         }
     }
     // Chunked == unchunked: a limit of three z-slices / three y-rows forces many chunks.
-    let chunked = EdtPipeline::new(&ctx).unwrap().with_chunk_limit(3 * 37 * 29 * 4);
+    let chunked = EdtPipeline::new(&ctx)
+        .unwrap()
+        .with_chunk_limit(3 * 37 * 29 * 4);
     for seed in 0..4u64 {
         let mut rng = Pcg64::seed_from_u64(3000 + seed);
         let dims = [37, 29 + seed as usize, 29];
@@ -174,7 +208,9 @@ fn gpu_equals_cpu_exactly_isotropic_and_closely_anisotropic_chunked_too() {
     }
     // A limit below one slice is refused with an error, not a panic.
     let tiny = EdtPipeline::new(&ctx).unwrap().with_chunk_limit(64);
-    assert!(tiny.run_squared(&ctx, &[true; 1000], [10, 10, 10], [1.0; 3]).is_err());
+    assert!(tiny
+        .run_squared(&ctx, &[true; 1000], [10, 10, 10], [1.0; 3])
+        .is_err());
     ctx.check_errors().unwrap();
 }
 
@@ -209,7 +245,10 @@ fn trilinear_hits_voxel_values_and_stays_within_neighbours() {
                 mx = mx.max(at(i, j, k));
             }
             let s = trilinear(&dims, &data, v);
-            assert!(s >= mn - 1e-4 && s <= mx + 1e-4, "seed {seed} at {v:?}: {s} not in [{mn}, {mx}]");
+            assert!(
+                s >= mn - 1e-4 && s <= mx + 1e-4,
+                "seed {seed} at {v:?}: {s} not in [{mn}, {mx}]"
+            );
         }
     }
 }
@@ -231,10 +270,12 @@ fn slotted_ball() -> (Grid, Vec<bool>) {
 fn sulcal_depth_is_small_on_crowns_and_deep_in_a_slot() {
     let (grid, brain) = slotted_ball();
     let depth = sulcal_depth(&brain, &grid, 10.0, None).unwrap();
-    let at = |p: DVec3| depth[{
-        let v = grid.nearest_voxel(p).unwrap();
-        grid.index(v[0], v[1], v[2])
-    }];
+    let at = |p: DVec3| {
+        depth[{
+            let v = grid.nearest_voxel(p).unwrap();
+            grid.index(v[0], v[1], v[2])
+        }]
+    };
     // Crown: the ball's surface away from the slot.
     let crown = at(DVec3::new(0.5, 0.5, -19.0));
     assert!(crown > 0.0 && crown <= 2.0, "crown depth {crown}");
@@ -259,7 +300,12 @@ fn shell_mask_selects_free_voxels_in_the_distance_band() {
     let shell = shell_mask(&label, &free, &grid, 1.0, 4.0, None).unwrap();
     for i in 0..grid.len() {
         let d = (grid.world(grid.ijk(i)) - DVec3::splat(10.0)).length();
-        assert_eq!(shell[i], free[i] && (1.0..=4.0).contains(&d), "voxel {:?}", grid.ijk(i));
+        assert_eq!(
+            shell[i],
+            free[i] && (1.0..=4.0).contains(&d),
+            "voxel {:?}",
+            grid.ijk(i)
+        );
     }
     assert!(shell_mask(&label, &free, &grid, 4.0, 1.0, None).is_err());
 }
@@ -301,9 +347,17 @@ fn real_anatomy_fields_match_brute_force_at_sampled_voxels() {
             let i = rng.random_range(0..vol.data.len());
             let [x, y, z] = vol.grid.ijk(i);
             let p = DVec3::new(x as f64, y as f64, z as f64) * sp;
-            let want = feats.iter().map(|f| f.distance_squared(p)).fold(f64::INFINITY, f64::min).sqrt();
+            let want = feats
+                .iter()
+                .map(|f| f.distance_squared(p))
+                .fold(f64::INFINITY, f64::min)
+                .sqrt();
             let got = fields.fields[c][i] as f64;
-            assert!((got - want).abs() <= 1e-3, "{}: voxel {i}: {got} vs {want}", class.name);
+            assert!(
+                (got - want).abs() <= 1e-3,
+                "{}: voxel {i}: {got} vs {want}",
+                class.name
+            );
         }
     }
 }

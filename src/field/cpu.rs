@@ -163,7 +163,9 @@ fn run_lines(s: &mut Scratch, w: f32, block: &mut [f32], n: usize, live: &[bool]
 
 pub(crate) fn check(mask_len: usize, dims: [usize; 3], spacing: [f64; 3]) -> Result<()> {
     if dims.contains(&0) {
-        return Err(Error::Input(format!("EDT: grid has a zero dimension: {dims:?}")));
+        return Err(Error::Input(format!(
+            "EDT: grid has a zero dimension: {dims:?}"
+        )));
     }
     let n = dims[0]
         .checked_mul(dims[1])
@@ -175,7 +177,9 @@ pub(crate) fn check(mask_len: usize, dims: [usize; 3], spacing: [f64; 3]) -> Res
         )));
     }
     if dims.iter().any(|&d| d > u32::MAX as usize / 2) {
-        return Err(Error::Input(format!("EDT: grid {dims:?} is too long along an axis")));
+        return Err(Error::Input(format!(
+            "EDT: grid {dims:?} is too long along an axis"
+        )));
     }
     if spacing.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
         return Err(Error::Input(format!(
@@ -218,13 +222,22 @@ fn finish(x: f32, how: Finish) -> f32 {
 }
 
 /// Squared EDT with `EMPTY` where there is no feature (internal; shared with derived fields).
-pub(crate) fn edt_squared_raw(mask: &[bool], dims: [usize; 3], spacing: [f64; 3]) -> Result<Vec<f32>> {
+pub(crate) fn edt_squared_raw(
+    mask: &[bool],
+    dims: [usize; 3],
+    spacing: [f64; 3],
+) -> Result<Vec<f32>> {
     edt_with(mask, dims, spacing, Finish::SquaredRaw)
 }
 
 /// The three passes. x and y run in one task per z-slice: binary rows, then the slice
 /// transposed into a block of y lines. z runs in one task per y-row (`z_pass`).
-pub(crate) fn edt_with(mask: &[bool], dims: [usize; 3], spacing: [f64; 3], how: Finish) -> Result<Vec<f32>> {
+pub(crate) fn edt_with(
+    mask: &[bool],
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    how: Finish,
+) -> Result<Vec<f32>> {
     check(mask.len(), dims, spacing)?;
     let [nx, ny, nz] = dims;
     let w = weights(spacing);
@@ -346,12 +359,12 @@ mod tests {
         s.ensure(n);
         let mut line = f;
         s.run(2.0, &mut line);
-        for q in 0..n {
+        for (q, &got) in line.iter().enumerate() {
             let want = (0..n)
                 .filter(|&p| f[p] < EMPTY)
                 .map(|p| 2.0 * ((q as f32 - p as f32).powi(2)) + f[p])
                 .fold(f32::INFINITY, f32::min);
-            assert_eq!(line[q], want, "q = {q}");
+            assert_eq!(got, want, "q = {q}");
         }
     }
 

@@ -69,10 +69,12 @@ pub fn sulcal_depth(
     let spacing = [sp.x, sp.y, sp.z];
     let r = closing_radius_mm as f32;
     // Padding in voxels per side: beyond r of any brain voxel, so never dilated.
-    let pad: [usize; 3] = std::array::from_fn(|a| (closing_radius_mm / spacing[a]).ceil() as usize + 1);
+    let pad: [usize; 3] =
+        std::array::from_fn(|a| (closing_radius_mm / spacing[a]).ceil() as usize + 1);
     let [nx, ny, nz] = grid.dims;
     let pd = [nx + 2 * pad[0], ny + 2 * pad[1], nz + 2 * pad[2]];
-    let pidx = |i: usize, j: usize, k: usize| (i + pad[0]) + pd[0] * ((j + pad[1]) + pd[1] * (k + pad[2]));
+    let pidx =
+        |i: usize, j: usize, k: usize| (i + pad[0]) + pd[0] * ((j + pad[1]) + pd[1] * (k + pad[2]));
     let mut padded = vec![false; pd[0] * pd[1] * pd[2]];
     for k in 0..nz {
         for j in 0..ny {

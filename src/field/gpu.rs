@@ -170,7 +170,9 @@ impl EdtPipeline {
             return Err(too_big("y-row block"));
         }
         if mask.len() > u32::MAX as usize {
-            return Err(Error::Gpu(format!("EDT: grid {dims:?} has too many voxels for u32 indices")));
+            return Err(Error::Gpu(format!(
+                "EDT: grid {dims:?} has too many voxels for u32 indices"
+            )));
         }
         let mut data: Vec<f32> = mask.iter().map(|&m| if m { 0.0 } else { EMPTY }).collect();
         if mask.len() <= voxels_fit {
@@ -183,7 +185,14 @@ impl EdtPipeline {
         for k0 in (0..nz).step_by(kz) {
             let k1 = (k0 + kz).min(nz);
             let range = nx * ny * k0..nx * ny * k1;
-            let out = self.run_box(ctx, &bufs, [nx, ny, k1 - k0], &[0, 1], w, &data[range.clone()])?;
+            let out = self.run_box(
+                ctx,
+                &bufs,
+                [nx, ny, k1 - k0],
+                &[0, 1],
+                w,
+                &data[range.clone()],
+            )?;
             data[range].copy_from_slice(&out);
         }
         drop(bufs);
@@ -242,7 +251,8 @@ impl EdtPipeline {
         w: [f32; 3],
         host: &[f32],
     ) -> Result<Vec<f32>> {
-        ctx.queue.write_buffer(&bufs.data, 0, bytemuck::cast_slice(host));
+        ctx.queue
+            .write_buffer(&bufs.data, 0, bytemuck::cast_slice(host));
         let mut enc = ctx
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("edt") });

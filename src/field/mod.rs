@@ -123,7 +123,11 @@ pub fn compute_fields(
             (Some(ctx), Some(p)) => p.run(ctx, &mask, &vol.grid)?,
             _ => cpu::edt(&mask, &vol.grid)?,
         };
-        log::debug!("distance field {:?} (labels {:?}) done", class.name, class.labels);
+        log::debug!(
+            "distance field {:?} (labels {:?}) done",
+            class.name,
+            class.labels
+        );
         names.push(class.name.clone());
         fields.push(d);
     }
