@@ -361,3 +361,31 @@ fn real_anatomy_fields_match_brute_force_at_sampled_voxels() {
         }
     }
 }
+
+#[test]
+fn fields_command_writes_one_float_volume_per_class_and_the_sulcal_depth() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fields");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_needleplan"))
+        .args(["fields", "--backend", "cpu", "--out"])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let scn = Scenario::default();
+    let vol = scn.load_volume().unwrap();
+    let want = field::compute_fields(&scn, &vol, None).unwrap();
+    for (name, data) in want.names.iter().zip(&want.fields) {
+        let got = nifti_io::read_float(&out.join(format!("dist_{name}.nii.gz"))).unwrap();
+        assert_eq!(got.grid.dims, vol.grid.dims);
+        let a = got.grid.world_from_voxel.to_cols_array();
+        let b = vol.grid.world_from_voxel.to_cols_array();
+        assert!(
+            a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-4),
+            "{name}: affine"
+        );
+        assert_eq!(&got.data, data, "{name}");
+    }
+    let depth = nifti_io::read_float(&out.join("sulcal_depth.nii.gz")).unwrap();
+    assert!(depth.data.iter().any(|&d| d > 0.0));
+}
