@@ -75,7 +75,18 @@ pub fn sulcal_depth(
     let pd = [nx + 2 * pad[0], ny + 2 * pad[1], nz + 2 * pad[2]];
     let pidx =
         |i: usize, j: usize, k: usize| (i + pad[0]) + pd[0] * ((j + pad[1]) + pd[1] * (k + pad[2]));
-    let mut padded = vec![false; pd[0] * pd[1] * pd[2]];
+    let padded_len = pd[0]
+        .checked_mul(pd[1])
+        .and_then(|v| v.checked_mul(pd[2]))
+        .filter(|&n| n <= 1 << 31)
+        .ok_or_else(|| Error::Param {
+            name: "closing_radius_mm",
+            msg: format!(
+                "{closing_radius_mm} mm pads the {:?} grid to {pd:?} voxels, too many",
+                grid.dims
+            ),
+        })?;
+    let mut padded = vec![false; padded_len];
     for k in 0..nz {
         for j in 0..ny {
             let src = nx * (j + ny * k);
