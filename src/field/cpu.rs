@@ -143,20 +143,29 @@ fn binary_row(w: f32, mask: &[bool], out: &mut [f32]) {
     }
 }
 
-/// Transforms each of the lines of length `n` stored one after another in `block`
+/// Stride between the lines of a transposed block: odd, so that a power-of-two line
+/// length does not map every column write onto the same few cache sets.
+#[inline]
+fn block_stride(n: usize) -> usize {
+    n | 1
+}
+
+/// Transforms each line of length `n` stored at stride `block_stride(n)` in `block`
 /// (`live[l]` false: line l is all `EMPTY` and is skipped).
 #[inline]
 fn run_lines(s: &mut Scratch, w: f32, block: &mut [f32], n: usize, live: &[bool]) {
-    for (line, &l) in block.chunks_exact_mut(n).zip(live) {
+    for (line, &l) in block.chunks_mut(block_stride(n)).zip(live) {
         if l {
-            s.run(w, line);
+            s.run(w, &mut line[..n]);
         }
     }
 }
 
 pub(crate) fn check(mask_len: usize, dims: [usize; 3], spacing: [f64; 3]) -> Result<()> {
     if dims.contains(&0) {
-        return Err(Error::Input(format!("EDT: grid has a zero dimension: {dims:?}")));
+        return Err(Error::Input(format!(
+            "EDT: grid has a zero dimension: {dims:?}"
+        )));
     }
     let n = dims[0]
         .checked_mul(dims[1])
@@ -168,7 +177,9 @@ pub(crate) fn check(mask_len: usize, dims: [usize; 3], spacing: [f64; 3]) -> Res
         )));
     }
     if dims.iter().any(|&d| d > u32::MAX as usize / 2) {
-        return Err(Error::Input(format!("EDT: grid {dims:?} is too long along an axis")));
+        return Err(Error::Input(format!(
+            "EDT: grid {dims:?} is too long along an axis"
+        )));
     }
     if spacing.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
         return Err(Error::Input(format!(
@@ -211,13 +222,22 @@ fn finish(x: f32, how: Finish) -> f32 {
 }
 
 /// Squared EDT with `EMPTY` where there is no feature (internal; shared with derived fields).
-pub(crate) fn edt_squared_raw(mask: &[bool], dims: [usize; 3], spacing: [f64; 3]) -> Result<Vec<f32>> {
+pub(crate) fn edt_squared_raw(
+    mask: &[bool],
+    dims: [usize; 3],
+    spacing: [f64; 3],
+) -> Result<Vec<f32>> {
     edt_with(mask, dims, spacing, Finish::SquaredRaw)
 }
 
 /// The three passes. x and y run in one task per z-slice: binary rows, then the slice
 /// transposed into a block of y lines. z runs in one task per y-row (`z_pass`).
-pub(crate) fn edt_with(mask: &[bool], dims: [usize; 3], spacing: [f64; 3], how: Finish) -> Result<Vec<f32>> {
+pub(crate) fn edt_with(
+    mask: &[bool],
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    how: Finish,
+) -> Result<Vec<f32>> {
     check(mask.len(), dims, spacing)?;
     let [nx, ny, nz] = dims;
     let w = weights(spacing);
@@ -234,19 +254,20 @@ pub(crate) fn edt_with(mask: &[bool], dims: [usize; 3], spacing: [f64; 3], how: 
                     binary_row(w[0], mrow, row);
                 }
                 if ny > 1 {
-                    block.resize(nx * ny, 0.0);
+                    let st = block_stride(ny);
+                    block.resize(nx * st, 0.0);
                     live.clear();
                     live.resize(nx, false);
                     for (j, row) in slice.chunks(nx).enumerate() {
                         for (i, &x) in row.iter().enumerate() {
-                            block[i * ny + j] = x;
+                            block[i * st + j] = x;
                             live[i] |= x < EMPTY;
                         }
                     }
                     run_lines(s, w[1], block, ny, live);
                     for (j, row) in slice.chunks_mut(nx).enumerate() {
                         for (i, x) in row.iter_mut().enumerate() {
-                            *x = finish(block[i * ny + j], last_xy);
+                            *x = finish(block[i * st + j], last_xy);
                         }
                     }
                 } else if last_xy != Finish::SquaredRaw {
@@ -272,19 +293,20 @@ fn z_pass(data: &mut [f32], dims: [usize; 3], w: f32, how: Finish) {
         || (Scratch::default(), Vec::<f32>::new(), Vec::<bool>::new()),
         |(s, block, live), mut rows| {
             s.ensure(nz);
-            block.resize(nx * nz, 0.0);
+            let st = block_stride(nz);
+            block.resize(nx * st, 0.0);
             live.clear();
             live.resize(nx, false);
             for (k, row) in rows.iter().enumerate() {
                 for (i, &x) in row.iter().enumerate() {
-                    block[i * nz + k] = x;
+                    block[i * st + k] = x;
                     live[i] |= x < EMPTY;
                 }
             }
             run_lines(s, w, block, nz, live);
             for (k, row) in rows.iter_mut().enumerate() {
                 for (i, x) in row.iter_mut().enumerate() {
-                    *x = finish(block[i * nz + k], how);
+                    *x = finish(block[i * st + k], how);
                 }
             }
         },
@@ -337,12 +359,12 @@ mod tests {
         s.ensure(n);
         let mut line = f;
         s.run(2.0, &mut line);
-        for q in 0..n {
+        for (q, &got) in line.iter().enumerate() {
             let want = (0..n)
                 .filter(|&p| f[p] < EMPTY)
                 .map(|p| 2.0 * ((q as f32 - p as f32).powi(2)) + f[p])
                 .fold(f32::INFINITY, f32::min);
-            assert_eq!(line[q], want, "q = {q}");
+            assert_eq!(got, want, "q = {q}");
         }
     }
 
