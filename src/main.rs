@@ -253,8 +253,7 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     scn.validate()?;
     let vol = scn.load_volume()?;
     let t = Instant::now();
-    // Temporary: the exact naive EDT until the fast EDT (field::compute_fields) lands.
-    let fields = needleplan::field::naive::naive_fields(&scn, &vol);
+    let fields = needleplan::field::compute_fields(&scn, &vol, None)?;
     let world = planner::build_world(&scn, &vol, fields, None)?;
     eprintln!("distance fields and world: {:.2} s", t.elapsed().as_secs_f64());
     let entry = DVec3::from_array(a.entry);

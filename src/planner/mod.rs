@@ -16,6 +16,7 @@ use glam::{DMat4, DVec3};
 pub use rrt_star::EntryPlanner;
 
 use crate::cost::{EdgeEval, EdgeEvaluator, EdgeQuery, MAX_CLASSES};
+use crate::gpu::GpuContext;
 use crate::error::{Error, Result};
 use crate::field::DistanceFields;
 use crate::geometry::Arc;
@@ -235,35 +236,32 @@ pub fn build_world(scn: &Scenario, vol: &LabelVolume, fields: DistanceFields, go
         .iter()
         .map(|l| !scn.labels.outside.contains(l) && !obstacles.contains(l))
         .collect();
-    let goal = goal.unwrap_or_else(|| target_goal_mask(scn, vol));
+    let goal = match goal {
+        Some(g) => g,
+        None => target_goal_mask(scn, vol, None)?,
+    };
     World::new(scn, fields, free, goal)
 }
 
 /// The goal mask of a scenario: the target label on the scenario's side, or, with
 /// `target.shell`, the free voxels (not outside, not obstacle) on that side whose
-/// distance to the target label lies in `[min_mm, max_mm]` (exact EDT of [`naive`]).
-///
-/// [`naive`]: crate::field::naive
-pub fn target_goal_mask(scn: &Scenario, vol: &LabelVolume) -> Vec<bool> {
+/// distance to the target label lies in `[min_mm, max_mm]` (exact EDT, CPU or GPU).
+pub fn target_goal_mask(scn: &Scenario, vol: &LabelVolume, gpu: Option<&GpuContext>) -> Result<Vec<bool>> {
     let side = scn.target.side;
     let g = &vol.grid;
     let on_side: Vec<bool> = (0..g.len()).map(|i| side.contains_x(g.world(g.ijk(i)).x)).collect();
     let target: Vec<bool> = (0..g.len()).map(|i| vol.data[i] == scn.target.label && on_side[i]).collect();
     match scn.target.shell {
-        None => target,
+        None => Ok(target),
         Some(sh) => {
-            let d = crate::field::naive::exact_edt_mm(&target, g);
             let obstacles = scn.obstacle_labels();
-            (0..g.len())
+            let free: Vec<bool> = (0..g.len())
                 .map(|i| {
                     let l = vol.data[i];
-                    on_side[i]
-                        && !scn.labels.outside.contains(&l)
-                        && !obstacles.contains(&l)
-                        && (d[i] as f64) >= sh.min_mm
-                        && (d[i] as f64) <= sh.max_mm
+                    on_side[i] && !scn.labels.outside.contains(&l) && !obstacles.contains(&l)
                 })
-                .collect()
+                .collect();
+            crate::field::shell_mask(&target, &free, g, sh.min_mm, sh.max_mm, gpu)
         }
     }
 }

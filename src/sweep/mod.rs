@@ -49,23 +49,9 @@ pub fn prepare(scn: &Scenario, gpu: Option<&GpuContext>) -> Result<Prepared> {
         .collect();
     let sulcal_depth = field::derived::sulcal_depth(&brain, &vol.grid, 10.0, gpu)?;
     let fields_seconds = t.elapsed().as_secs_f64();
-    let goal = match scn.target.shell {
-        Some(sh) => {
-            let grid = &vol.grid;
-            let label: Vec<bool> = vol
-                .data
-                .iter()
-                .enumerate()
-                .map(|(i, &l)| l == scn.target.label && scn.target.side.contains_x(grid.world(grid.ijk(i)).x))
-                .collect();
-            let obstacle = vol.mask_of(&scn.obstacle_labels());
-            let free: Vec<bool> = brain.iter().zip(&obstacle).map(|(&b, &o)| b && !o).collect();
-            Some(field::derived::shell_mask(&label, &free, grid, sh.min_mm, sh.max_mm, gpu)?)
-        }
-        None => None,
-    };
+    let goal = planner::target_goal_mask(scn, &vol, gpu)?;
     let classes = fields.names.clone();
-    let world = planner::build_world(scn, &vol, fields, goal)?;
+    let world = planner::build_world(scn, &vol, fields, Some(goal))?;
     let (entries, filters) = entries::find_entries(scn, &vol, &sulcal_depth, world.goal_centroid)?;
     Ok(Prepared {
         vol,
