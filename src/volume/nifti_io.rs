@@ -123,6 +123,13 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<NiftiHeader> {
             ),
         ));
     }
+    let magic = &bytes[344..348];
+    if magic != b"n+1\0" && magic != b"ni1\0" {
+        return Err(Error::nifti(
+            path,
+            format!("wrong magic {magic:?}, expected \"n+1\" (not a NIfTI-1 file)"),
+        ));
+    }
     let header = NiftiHeader::from_reader(&bytes[..348])
         .map_err(|e| Error::nifti(path, format!("bad NIfTI header: {e}")))?;
     if header.sizeof_hdr != 348 {
@@ -453,7 +460,14 @@ pub(crate) fn temp_beside(path: &Path) -> PathBuf {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let tmp = format!(".{}.partial-{}-{}", name, std::process::id(), unique());
+    // No dots inside the name: the nifti writer rewrites everything after the last dot
+    // of the stem, so ".x.nii.partial.nii" would be written as ".x.nii.nii".
+    let tmp = format!(
+        ".{}_partial_{}_{}",
+        name.replace('.', "_"),
+        std::process::id(),
+        unique()
+    );
     let tmp = path.with_file_name(tmp);
     // nifti's writer derives the format from the extension.
     let suffix = if name.ends_with(".nii.gz") { ".nii.gz" } else if name.ends_with(".nii") { ".nii" } else { "" };
