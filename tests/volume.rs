@@ -74,6 +74,34 @@ fn labels_round_trip_keep_data_and_affine() {
     }
 }
 
+/// A header's i16 field at byte `off` (little-endian, as needleplan writes).
+fn header_i16(path: &Path, off: usize) -> i16 {
+    let b = std::fs::read(path).unwrap();
+    i16::from_le_bytes([b[off], b[off + 1]])
+}
+
+#[test]
+fn qform_is_written_only_for_rigid_times_scale_affines() {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, grid) in grids() {
+        let vol = LabelVolume::filled(grid, 1);
+        let path = dir.path().join(format!("{name}.nii"));
+        write_labels(&path, &vol).unwrap();
+        let (qform, sform) = (header_i16(&path, 252), header_i16(&path, 254));
+        assert_eq!(sform, 1, "{name}");
+        assert_eq!(qform, i16::from(name != "sheared"), "{name}: qform_code");
+        if qform > 0 {
+            // The qform alone must give the same affine: drop the sform and re-read.
+            let mut b = std::fs::read(&path).unwrap();
+            b[254..256].copy_from_slice(&0i16.to_le_bytes());
+            let q_only = dir.path().join(format!("{name}_q.nii"));
+            std::fs::write(&q_only, b).unwrap();
+            let g = read_grid(&q_only).unwrap();
+            assert_affine_eq(g.world_from_voxel, vol.grid.world_from_voxel, name);
+        }
+    }
+}
+
 #[test]
 fn labels_are_stored_in_the_smallest_type() {
     let dir = tempfile::tempdir().unwrap();

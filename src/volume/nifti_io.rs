@@ -401,8 +401,12 @@ fn decode(bytes: &[u8], dtype: NiftiType, little: bool) -> Raw {
 /// times a scaling) qform, with units of mm, so nibabel and 3D Slicer agree on it.
 fn header_for(grid: &Grid, description: &str) -> NiftiHeader {
     let m = grid.world_from_voxel;
+    // The nifti crate's default header has qform_code 1; it is set below only when
+    // the affine can be expressed as a qform, else readers would see two different
+    // transforms.
     let mut h = NiftiHeader {
         sform_code: XForm::ScannerAnat as i16,
+        qform_code: 0,
         ..NiftiHeader::default()
     };
     let row = |r: usize| {
