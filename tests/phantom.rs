@@ -148,33 +148,54 @@ fn seg_dist2(p: DVec3, a: DVec3, ab: DVec3, inv_len2: f64) -> f64 {
 }
 
 #[test]
-fn straight_paths_to_the_left_stn_are_often_blocked() {
-    let vol = phantom::generate(2.0);
-    let target = vol.centroid_where(|v, p| v == 4 && p.x < 0.0).unwrap();
-    let obstacles: Vec<DVec3> = vol
-        .data
+fn straight_paths_to_the_left_stn_are_often_blocked_2mm() {
+    blocked_fraction(2.0);
+}
+
+#[test]
+fn straight_paths_to_the_left_stn_are_often_blocked_1mm() {
+    blocked_fraction(1.0);
+}
+
+/// Entries whose straight segment to `target` passes within 2 mm of an obstacle centre.
+fn count_blocked(entries: &[DVec3], target: DVec3, obstacles: &[DVec3]) -> usize {
+    entries
         .iter()
-        .enumerate()
-        .filter(|(_, &v)| v == 2 || v == 3)
-        .map(|(i, _)| vol.grid.world(vol.grid.ijk(i)))
-        .collect();
+        .filter(|&&e| {
+            let ab = target - e;
+            let inv = 1.0 / ab.length_squared();
+            let (lo, hi) = (e.min(target) - 2.0, e.max(target) + 2.0);
+            obstacles.iter().any(|&o| {
+                o.cmpge(lo).all() && o.cmple(hi).all() && seg_dist2(o, e, ab, inv) < 4.0
+            })
+        })
+        .count()
+}
+
+fn blocked_fraction(res: f64) {
+    let vol = phantom::generate(res);
+    let target = vol.centroid_where(|v, p| v == 4 && p.x < 0.0).unwrap();
+    let centres = |labels: &[u32]| -> Vec<DVec3> {
+        vol.data
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| labels.contains(v))
+            .map(|(i, _)| vol.grid.world(vol.grid.ijk(i)))
+            .collect()
+    };
     let entries = left_entries(&vol);
     assert!(entries.len() > 200, "only {} entries", entries.len());
-    let mut blocked = 0usize;
-    for &e in &entries {
-        let ab = target - e;
-        let inv = 1.0 / ab.length_squared();
-        let (lo, hi) = (e.min(target) - 2.0, e.max(target) + 2.0);
-        let hit = obstacles.iter().any(|&o| {
-            o.cmpge(lo).all() && o.cmple(hi).all() && seg_dist2(o, e, ab, inv) < 4.0
-        });
-        blocked += usize::from(hit);
-    }
+    let blocked = count_blocked(&entries, target, &centres(&[2, 3]));
+    let by_ventricles = count_blocked(&entries, target, &centres(&[2]));
+    let by_vessels = count_blocked(&entries, target, &centres(&[3]));
     let frac = blocked as f64 / entries.len() as f64;
     println!(
-        "straight paths to the left STN: {blocked} of {} entries blocked ({:.0} %)",
+        "{res} mm: straight paths to the left STN: {blocked} of {} entries blocked ({:.0} %; \
+         by ventricles {by_ventricles}, by vessels {by_vessels})",
         entries.len(),
         100.0 * frac
     );
     assert!((0.2..=0.8).contains(&frac), "blocked fraction {frac}");
+    // Both obstacle kinds matter.
+    assert!(by_ventricles > entries.len() / 20 && by_vessels > entries.len() / 20);
 }
