@@ -21,11 +21,16 @@ fn check_anatomy(vol: &LabelVolume) {
     for l in 0..=6 {
         assert!(vol.count(l) > 0, "label {l} missing at {res} mm");
     }
-    assert!(vol.data.iter().all(|&v| v <= 6), "unexpected label at {res} mm");
+    assert!(
+        vol.data.iter().all(|&v| v <= 6),
+        "unexpected label at {res} mm"
+    );
     let brain = ml(vol, |v, _| v != 0);
     let stn_l = ml(vol, |v, p| v == 4 && p.x < 0.0);
     let stn_r = ml(vol, |v, p| v == 4 && p.x > 0.0);
-    let lat = ml(vol, |v, p| v == 2 && p.x.abs() > 3.0 && p.z > -25.0 && p.y > -75.0);
+    let lat = ml(vol, |v, p| {
+        v == 2 && p.x.abs() > 3.0 && p.z > -25.0 && p.y > -75.0
+    });
     let vent = vol.volume_ml(2);
     let vessels = vol.volume_ml(3);
     let fornix = vol.volume_ml(5);
@@ -48,7 +53,10 @@ fn check_anatomy(vol: &LabelVolume) {
     let cl = vol.centroid_where(|v, p| v == 4 && p.x < 0.0).unwrap();
     let cr = vol.centroid_where(|v, p| v == 4 && p.x > 0.0).unwrap();
     let want_r = DVec3::new(-STN_LEFT_CENTRE.x, STN_LEFT_CENTRE.y, STN_LEFT_CENTRE.z);
-    assert!((cl - STN_LEFT_CENTRE).length() < 1.5, "left STN centroid {cl}");
+    assert!(
+        (cl - STN_LEFT_CENTRE).length() < 1.5,
+        "left STN centroid {cl}"
+    );
     assert!((cr - want_r).length() < 1.5, "right STN centroid {cr}");
     let stn_x_max = vol
         .data
@@ -73,7 +81,9 @@ fn check_anatomy(vol: &LabelVolume) {
         assert!(near.is_some(), "no fornix near the mammillary body {m}");
     }
     // Third ventricle: a thin midline slit.
-    let third = vol.centroid_where(|v, p| v == 2 && p.x.abs() < 2.0 && p.z > -10.0 && p.z < 10.0 && p.y > -20.0 && p.y < 0.0);
+    let third = vol.centroid_where(|v, p| {
+        v == 2 && p.x.abs() < 2.0 && p.z > -10.0 && p.z < 10.0 && p.y > -20.0 && p.y < 0.0
+    });
     assert!(third.is_some(), "no third ventricle");
 }
 
@@ -165,9 +175,9 @@ fn count_blocked(entries: &[DVec3], target: DVec3, obstacles: &[DVec3]) -> usize
             let ab = target - e;
             let inv = 1.0 / ab.length_squared();
             let (lo, hi) = (e.min(target) - 2.0, e.max(target) + 2.0);
-            obstacles.iter().any(|&o| {
-                o.cmpge(lo).all() && o.cmple(hi).all() && seg_dist2(o, e, ab, inv) < 4.0
-            })
+            obstacles
+                .iter()
+                .any(|&o| o.cmpge(lo).all() && o.cmple(hi).all() && seg_dist2(o, e, ab, inv) < 4.0)
         })
         .count()
 }

@@ -25,7 +25,10 @@ fn an_obstacle_label_absent_from_the_volume_is_named() {
     assert!(m.contains("nerves") && m.contains("42"), "{m}");
     // The same scenario with only labels the phantom has loads.
     let ok = "[labels]\nobstacles = [{ name = \"vessels\", labels = [3] }, { name = \"ventricles\", labels = [2] }]\n";
-    let vol = Scenario::from_toml(ok, Path::new(".")).unwrap().load_volume().unwrap();
+    let vol = Scenario::from_toml(ok, Path::new("."))
+        .unwrap()
+        .load_volume()
+        .unwrap();
     assert!(vol.count(4) > 0);
 }
 
@@ -38,7 +41,9 @@ fn unknown_keys_are_named() {
         ("[planner]\niterationz = 5\n", "iterationz"),
         ("[bogus]\nx = 1\n", "bogus"),
     ] {
-        let m = Scenario::from_toml(text, Path::new(".")).unwrap_err().to_string();
+        let m = Scenario::from_toml(text, Path::new("."))
+            .unwrap_err()
+            .to_string();
         assert!(m.contains(key), "{text}: {m}");
         assert!(!m.contains('\n'), "{m}");
     }
@@ -69,7 +74,9 @@ fn every_shipped_scenario_parses_and_its_volume_loads() {
         let s = Scenario::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         n += 1;
         if s.uses_phantom() {
-            let vol = s.load_volume().unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            let vol = s
+                .load_volume()
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
             assert!(vol.count(s.target.label) > 0);
             continue;
         }
@@ -89,7 +96,9 @@ fn every_shipped_scenario_parses_and_its_volume_loads() {
             );
             continue;
         }
-        let vol = s.load_volume().unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let vol = s
+            .load_volume()
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         assert!(vol.count(s.target.label) > 0, "{}", path.display());
     }
     assert!(n >= 4, "only {n} scenarios found");

@@ -29,7 +29,10 @@ fn assert_affine_eq(got: DMat4, want: DMat4, what: &str) {
 /// Grids used in round trips: isotropic, anisotropic, oblique (rotated), sheared.
 fn grids() -> Vec<(&'static str, Grid)> {
     let oblique = affine(
-        DMat3::from_quat(DQuat::from_axis_angle(DVec3::new(1.0, 2.0, 3.0).normalize(), 0.5)),
+        DMat3::from_quat(DQuat::from_axis_angle(
+            DVec3::new(1.0, 2.0, 3.0).normalize(),
+            0.5,
+        )),
         DVec3::new(1.5, 2.0, 2.5),
         DVec3::new(-10.0, 20.0, 5.0),
     );
@@ -42,11 +45,39 @@ fn grids() -> Vec<(&'static str, Grid)> {
     sheared.y_axis.x = 0.3;
     sheared.w_axis = DVec4::new(1.0, 2.0, 3.0, 1.0);
     vec![
-        ("isotropic", Grid::axis_aligned([6, 5, 4], DVec3::splat(2.0), DVec3::new(-5.0, -4.0, -3.0))),
-        ("anisotropic", Grid::axis_aligned([7, 3, 5], DVec3::new(0.5, 1.0, 3.0), DVec3::new(1.0, 2.0, 3.0))),
-        ("oblique", Grid { dims: [5, 6, 3], world_from_voxel: oblique }),
-        ("flipped", Grid { dims: [4, 4, 4], world_from_voxel: flipped }),
-        ("sheared", Grid { dims: [3, 4, 5], world_from_voxel: sheared }),
+        (
+            "isotropic",
+            Grid::axis_aligned([6, 5, 4], DVec3::splat(2.0), DVec3::new(-5.0, -4.0, -3.0)),
+        ),
+        (
+            "anisotropic",
+            Grid::axis_aligned(
+                [7, 3, 5],
+                DVec3::new(0.5, 1.0, 3.0),
+                DVec3::new(1.0, 2.0, 3.0),
+            ),
+        ),
+        (
+            "oblique",
+            Grid {
+                dims: [5, 6, 3],
+                world_from_voxel: oblique,
+            },
+        ),
+        (
+            "flipped",
+            Grid {
+                dims: [4, 4, 4],
+                world_from_voxel: flipped,
+            },
+        ),
+        (
+            "sheared",
+            Grid {
+                dims: [3, 4, 5],
+                world_from_voxel: sheared,
+            },
+        ),
     ]
 }
 
@@ -56,10 +87,17 @@ fn labels_round_trip_keep_data_and_affine() {
     for (name, grid) in grids() {
         for (kind, max) in [("u8", 200u32), ("u16", 60000), ("u32", 100_000)] {
             let n = grid.len() as u32;
-            let data: Vec<u32> = (0..n).map(|i| (i * 7919) % (max + 1)).chain([max]).take(n as usize).collect();
+            let data: Vec<u32> = (0..n)
+                .map(|i| (i * 7919) % (max + 1))
+                .chain([max])
+                .take(n as usize)
+                .collect();
             let mut data = data;
             data[0] = max;
-            let vol = Volume { grid: grid.clone(), data };
+            let vol = Volume {
+                grid: grid.clone(),
+                data,
+            };
             for ext in ["nii", "nii.gz"] {
                 let path = dir.path().join(format!("{name}_{kind}.{ext}"));
                 write_labels(&path, &vol).unwrap();
@@ -112,7 +150,8 @@ fn labels_are_stored_in_the_smallest_type() {
         let path = dir.path().join(format!("t{max}.nii"));
         write_labels(&path, &vol).unwrap();
         let len = std::fs::metadata(&path).unwrap().len() as usize;
-        let off = f32::from_le_bytes(std::fs::read(&path).unwrap()[108..112].try_into().unwrap()) as usize;
+        let off = f32::from_le_bytes(std::fs::read(&path).unwrap()[108..112].try_into().unwrap())
+            as usize;
         assert_eq!(len - off, 8 * bytes, "max {max}");
         assert_eq!(read_labels(&path).unwrap().data, vol.data);
     }
@@ -122,8 +161,13 @@ fn labels_are_stored_in_the_smallest_type() {
 fn floats_round_trip_keep_data_and_affine() {
     let dir = tempfile::tempdir().unwrap();
     for (name, grid) in grids() {
-        let data: Vec<f32> = (0..grid.len()).map(|i| (i as f32 * 0.37).sin() * 1e3 - 0.125).collect();
-        let vol = FloatVolume { grid: grid.clone(), data };
+        let data: Vec<f32> = (0..grid.len())
+            .map(|i| (i as f32 * 0.37).sin() * 1e3 - 0.125)
+            .collect();
+        let vol = FloatVolume {
+            grid: grid.clone(),
+            data,
+        };
         for ext in ["nii", "nii.gz"] {
             let path = dir.path().join(format!("{name}.{ext}"));
             write_float(&path, &vol, "test").unwrap();
@@ -139,9 +183,13 @@ fn writing_to_a_bad_name_or_folder_fails_cleanly() {
     let grid = Grid::axis_aligned([2, 2, 2], DVec3::ONE, DVec3::ZERO);
     let vol = LabelVolume::filled(grid, 1);
     let dir = tempfile::tempdir().unwrap();
-    let e = write_labels(&dir.path().join("x.txt"), &vol).unwrap_err().to_string();
+    let e = write_labels(&dir.path().join("x.txt"), &vol)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("x.txt") && e.contains(".nii"), "{e}");
-    let e = write_labels(&dir.path().join("missing/x.nii"), &vol).unwrap_err().to_string();
+    let e = write_labels(&dir.path().join("missing/x.nii"), &vol)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("x.nii"), "{e}");
     let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
     assert!(left.is_empty(), "partial files left behind");
@@ -167,7 +215,11 @@ fn check_fixture_labels(vol: &LabelVolume, what: &str) {
 fn nibabel_oblique_sform_wins_over_a_distinct_qform() {
     let vol = read_labels(&fixture("labels_oblique_i16.nii")).unwrap();
     check_fixture_labels(&vol, "oblique");
-    let s1 = affine(rot_deg(DVec3::new(1.0, 2.0, 3.0), 30.0), DVec3::new(1.5, 2.0, 2.5), DVec3::new(-10.0, 20.0, 5.0));
+    let s1 = affine(
+        rot_deg(DVec3::new(1.0, 2.0, 3.0), 30.0),
+        DVec3::new(1.5, 2.0, 2.5),
+        DVec3::new(-10.0, 20.0, 5.0),
+    );
     assert_affine_eq(vol.grid.world_from_voxel, s1, "oblique sform");
     // Spot-check against nibabel's own numbers (printed by make_fixtures.py).
     let c = vol.grid.world_from_voxel.x_axis;
@@ -183,10 +235,16 @@ fn nibabel_float_gz_reads_values_and_spacing() {
         let want = 0.25 * i as f32 - 1.5 * j as f32 + 10.0 * k as f32 + 0.125;
         assert_eq!(vol.data[idx], want, "at {:?}", [i, j, k]);
     }
-    let want = affine(DMat3::IDENTITY, DVec3::new(0.5, 0.75, 3.0), DVec3::new(100.0, -50.0, 0.25));
+    let want = affine(
+        DMat3::IDENTITY,
+        DVec3::new(0.5, 0.75, 3.0),
+        DVec3::new(100.0, -50.0, 0.25),
+    );
     assert_affine_eq(vol.grid.world_from_voxel, want, "float sform");
     // Fractional values are not labels.
-    let e = read_labels(&fixture("float_f32.nii.gz")).unwrap_err().to_string();
+    let e = read_labels(&fixture("float_f32.nii.gz"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("float_f32.nii.gz") && e.contains("label"), "{e}");
 }
 
@@ -203,7 +261,11 @@ fn nibabel_qform_only_file_uses_the_qform() {
 fn nibabel_big_endian_file_reads() {
     let vol = read_labels(&fixture("labels_big_endian.nii")).unwrap();
     check_fixture_labels(&vol, "big endian");
-    let s1 = affine(rot_deg(DVec3::new(1.0, 2.0, 3.0), 30.0), DVec3::new(1.5, 2.0, 2.5), DVec3::new(-10.0, 20.0, 5.0));
+    let s1 = affine(
+        rot_deg(DVec3::new(1.0, 2.0, 3.0), 30.0),
+        DVec3::new(1.5, 2.0, 2.5),
+        DVec3::new(-10.0, 20.0, 5.0),
+    );
     assert_affine_eq(vol.grid.world_from_voxel, s1, "big-endian sform");
 }
 
@@ -213,7 +275,10 @@ fn nibabel_big_endian_file_reads() {
 fn valid_nii() -> Vec<u8> {
     let dir = tempfile::tempdir().unwrap();
     let grid = Grid::axis_aligned([4, 3, 2], DVec3::new(1.0, 2.0, 3.0), DVec3::ZERO);
-    let vol = Volume { grid, data: (0..24).collect() };
+    let vol = Volume {
+        grid,
+        data: (0..24).collect(),
+    };
     let p = dir.path().join("ok.nii");
     write_labels(&p, &vol).unwrap();
     std::fs::read(p).unwrap()
@@ -245,8 +310,13 @@ fn expect_error(dir: &Path, name: &str, bytes: &[u8], want: &str) {
     ];
     println!("{name}: {}", msgs[0]);
     for m in msgs {
-        assert!(m.contains(name), "{name}: message does not name the file: {m}");
-        let problem = m.replacen(&path.display().to_string(), "", 1).to_lowercase();
+        assert!(
+            m.contains(name),
+            "{name}: message does not name the file: {m}"
+        );
+        let problem = m
+            .replacen(&path.display().to_string(), "", 1)
+            .to_lowercase();
         assert!(problem.contains(want), "{name}: expected {want:?} in: {m}");
         assert!(!m.contains('\n'), "{name}: multi-line message: {m}");
     }
@@ -257,18 +327,26 @@ fn malformed_files_give_errors_naming_the_problem() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let ok = valid_nii();
-    assert_eq!(read_labels(&{
-        let p = d.join("valid.nii");
-        std::fs::write(&p, &ok).unwrap();
-        p
-    })
-    .unwrap()
-    .data, (0..24).collect::<Vec<u32>>());
+    assert_eq!(
+        read_labels(&{
+            let p = d.join("valid.nii");
+            std::fs::write(&p, &ok).unwrap();
+            p
+        })
+        .unwrap()
+        .data,
+        (0..24).collect::<Vec<u32>>()
+    );
 
     expect_error(d, "empty.nii", &[], "truncated");
     expect_error(d, "short_header.nii", &ok[..200], "truncated");
     expect_error(d, "short_data.nii", &ok[..ok.len() - 5], "truncated");
-    expect_error(d, "short_data.nii.gz", &gz(&ok[..ok.len() - 5]), "truncated");
+    expect_error(
+        d,
+        "short_data.nii.gz",
+        &gz(&ok[..ok.len() - 5]),
+        "truncated",
+    );
 
     let mut b = ok.clone();
     b[344..348].copy_from_slice(b"abc\0");
@@ -291,7 +369,11 @@ fn malformed_files_give_errors_naming_the_problem() {
     put_i16(&mut b, 44, -3);
     expect_error(d, "negative.nii", &b, "negative");
 
-    for (name, v) in [("nan_spacing.nii", f32::NAN), ("inf_spacing.nii", f32::INFINITY), ("neg_spacing.nii", -1.0)] {
+    for (name, v) in [
+        ("nan_spacing.nii", f32::NAN),
+        ("inf_spacing.nii", f32::INFINITY),
+        ("neg_spacing.nii", -1.0),
+    ] {
         let mut b = ok.clone();
         put_i16(&mut b, 252, 0); // no qform
         put_i16(&mut b, 254, 0); // no sform: spacing comes from pixdim
@@ -350,5 +432,8 @@ fn malformed_files_give_errors_naming_the_problem() {
     std::fs::write(&p, &b).unwrap();
     assert!(read_float(&p).unwrap().data.iter().all(|&v| v == -1.0));
     let m = read_labels(&p).unwrap_err().to_string();
-    assert!(m.contains("negative_label.nii") && m.contains("label value -1"), "{m}");
+    assert!(
+        m.contains("negative_label.nii") && m.contains("label value -1"),
+        "{m}"
+    );
 }

@@ -101,10 +101,7 @@ pub fn generate(resolution_mm: f64) -> LabelVolume {
             }
         });
     let mut vol = Volume { grid, data };
-    let mut st = Stamper {
-        vol: &mut vol,
-        res,
-    };
+    let mut st = Stamper { vol: &mut vol, res };
     for side in [-1.0, 1.0] {
         lateral_ventricle(&mut st, side);
     }
@@ -141,7 +138,7 @@ impl Shape {
             artery_r: tube_radius(1.1, res),
             waves: SULCUS_WAVES
                 .iter()
-                .map(|&(d, l, ph, amp)| (wave(d, l) , ph, amp))
+                .map(|&(d, l, ph, amp)| (wave(d, l), ph, amp))
                 .collect(),
             depth: (wave(DEPTH_WAVE.0, DEPTH_WAVE.1), DEPTH_WAVE.2),
             artery: (wave(ARTERY_WAVE.0, ARTERY_WAVE.1), ARTERY_WAVE.2),
@@ -150,12 +147,20 @@ impl Shape {
 
     fn base_label(&self, p: DVec3) -> u32 {
         let q = p - CEREBRUM_C;
-        let c = if q.z >= 0.0 { CEREBRUM_TOP } else { CEREBRUM_BOTTOM };
+        let c = if q.z >= 0.0 {
+            CEREBRUM_TOP
+        } else {
+            CEREBRUM_BOTTOM
+        };
         let re = DVec3::new(q.x / CEREBRUM_A, q.y / CEREBRUM_B, q.z / c).length();
         let in_cerebrum = re < 1.0;
         let in_cerebellum = (p - DVec3::new(0.0, -58.0, -40.0)) / DVec3::new(48.0, 28.0, 20.0);
         let in_cerebellum = in_cerebellum.length_squared() < 1.0;
-        let in_stem = dist_to_segment(p, DVec3::new(0.0, -18.0, -12.0), DVec3::new(0.0, -36.0, -68.0)) < 11.0;
+        let in_stem = dist_to_segment(
+            p,
+            DVec3::new(0.0, -18.0, -12.0),
+            DVec3::new(0.0, -36.0, -68.0),
+        ) < 11.0;
         if !(in_cerebrum || in_cerebellum || in_stem) {
             return OUTSIDE;
         }
@@ -289,9 +294,18 @@ impl Stamper<'_> {
             let f = if up { f.ceil() } else { f.floor() };
             f.clamp(0.0, (n - 1) as f64) as usize
         };
-        let (i0, i1) = (to_i(lo.x, ORIGIN.x, dims[0], false), to_i(hi.x, ORIGIN.x, dims[0], true));
-        let (j0, j1) = (to_i(lo.y, ORIGIN.y, dims[1], false), to_i(hi.y, ORIGIN.y, dims[1], true));
-        let (k0, k1) = (to_i(lo.z, ORIGIN.z, dims[2], false), to_i(hi.z, ORIGIN.z, dims[2], true));
+        let (i0, i1) = (
+            to_i(lo.x, ORIGIN.x, dims[0], false),
+            to_i(hi.x, ORIGIN.x, dims[0], true),
+        );
+        let (j0, j1) = (
+            to_i(lo.y, ORIGIN.y, dims[1], false),
+            to_i(hi.y, ORIGIN.y, dims[1], true),
+        );
+        let (k0, k1) = (
+            to_i(lo.z, ORIGIN.z, dims[2], false),
+            to_i(hi.z, ORIGIN.z, dims[2], true),
+        );
         let r = rank(label);
         for k in k0..=k1 {
             for j in j0..=j1 {
@@ -393,32 +407,57 @@ fn deep_vessels(st: &mut Stamper) {
     st.tube(&aca, 1.25, VESSEL);
     // Callosomarginal artery, higher in the fissure.
     st.tube(
-        &[v(0.0, 37.0, 10.0), v(0.0, 42.0, 26.0), v(0.0, 32.0, 42.0), v(0.0, 12.0, 50.0), v(0.0, -15.0, 52.0)],
+        &[
+            v(0.0, 37.0, 10.0),
+            v(0.0, 42.0, 26.0),
+            v(0.0, 32.0, 42.0),
+            v(0.0, 12.0, 50.0),
+            v(0.0, -15.0, 52.0),
+        ],
         1.0,
         VESSEL,
     );
     for s in [-1.0, 1.0] {
         // Middle cerebral artery: M1 to the insula, M2 along the Sylvian fissure.
-        let mut mca = vec![v(s * 4.0, 4.0, -14.0), v(s * 14.0, 4.0, -13.0), v(s * 26.0, 6.0, -9.0)];
+        let mut mca = vec![
+            v(s * 4.0, 4.0, -14.0),
+            v(s * 14.0, 4.0, -13.0),
+            v(s * 26.0, 6.0, -9.0),
+        ];
         for y in [6.0, -5.0, -20.0, -35.0] {
             mca.push(v(s * (38.0 + 0.3 * (6.0 - y)), y, sylvian_z(y)));
         }
         st.tube(&mca, 1.4, VESSEL);
         // Internal cerebral vein along the roof of the third ventricle.
         st.tube(
-            &[v(s * 1.5, -1.0, 10.5), v(s * 1.5, -12.0, 11.0), v(s * 1.5, -25.0, 11.5), v(s * 1.0, -36.0, 9.0)],
+            &[
+                v(s * 1.5, -1.0, 10.5),
+                v(s * 1.5, -12.0, 11.0),
+                v(s * 1.5, -25.0, 11.5),
+                v(s * 1.0, -36.0, 9.0),
+            ],
             1.0,
             VESSEL,
         );
         // Thalamostriate vein along the floor of the lateral ventricle.
         st.tube(
-            &[v(s * 17.0, -22.0, 14.5), v(s * 14.0, -10.0, 14.0), v(s * 10.0, -2.0, 13.0), v(s * 5.0, 0.0, 12.0), v(s * 1.5, -1.0, 10.5)],
+            &[
+                v(s * 17.0, -22.0, 14.5),
+                v(s * 14.0, -10.0, 14.0),
+                v(s * 10.0, -2.0, 13.0),
+                v(s * 5.0, 0.0, 12.0),
+                v(s * 1.5, -1.0, 10.5),
+            ],
             1.0,
             VESSEL,
         );
     }
     // Great cerebral vein (of Galen) behind the splenium.
-    st.tube(&[v(0.0, -36.0, 9.0), v(0.0, -44.0, 8.0), v(0.0, -50.0, 12.0)], 1.5, VESSEL);
+    st.tube(
+        &[v(0.0, -36.0, 9.0), v(0.0, -44.0, 8.0), v(0.0, -50.0, 12.0)],
+        1.5,
+        VESSEL,
+    );
 }
 
 /// The fornix of one side: from the hippocampal tail up the crus, forward under the
