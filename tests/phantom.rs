@@ -112,10 +112,18 @@ fn phantom_1mm_is_anatomical() {
 
 #[test]
 fn odd_resolutions_do_not_panic() {
-    for r in [f64::NAN, -1.0, 0.0, 3.0, 100.0] {
+    for (r, used) in [
+        (f64::NAN, 2.0),
+        (f64::INFINITY, 2.0),
+        (-1.0, 1.0),
+        (0.0, 1.0),
+        (3.0, 3.0),
+        (100.0, 4.0),
+    ] {
         let v = phantom::generate(r);
         assert!(v.grid.validate().is_ok(), "{r}");
-        assert!(v.count(1) > 0, "{r}");
+        assert_eq!(v.grid.spacing(), DVec3::splat(used), "{r}");
+        assert!(v.count(1) > 0 && v.count(4) > 0, "{r}");
     }
 }
 
@@ -208,4 +216,69 @@ fn blocked_fraction(res: f64) {
     assert!((0.2..=0.8).contains(&frac), "blocked fraction {frac}");
     // Both obstacle kinds matter.
     assert!(by_ventricles > entries.len() / 20 && by_vessels > entries.len() / 20);
+}
+
+/// Number of 26-connected components of the voxels satisfying `keep`.
+fn components(vol: &LabelVolume, keep: impl Fn(u32, DVec3) -> bool) -> usize {
+    let [nx, ny, nz] = vol.grid.dims;
+    let inside: Vec<bool> = (0..vol.grid.len())
+        .map(|i| keep(vol.data[i], vol.grid.world(vol.grid.ijk(i))))
+        .collect();
+    let mut seen = vec![false; inside.len()];
+    let mut n = 0;
+    for start in 0..inside.len() {
+        if !inside[start] || seen[start] {
+            continue;
+        }
+        n += 1;
+        seen[start] = true;
+        let mut stack = vec![start];
+        while let Some(idx) = stack.pop() {
+            let [i, j, k] = vol.grid.ijk(idx);
+            for dk in -1i64..=1 {
+                for dj in -1i64..=1 {
+                    for di in -1i64..=1 {
+                        let (a, b, c) = (i as i64 + di, j as i64 + dj, k as i64 + dk);
+                        if a < 0
+                            || b < 0
+                            || c < 0
+                            || a >= nx as i64
+                            || b >= ny as i64
+                            || c >= nz as i64
+                        {
+                            continue;
+                        }
+                        let m = vol.grid.index(a as usize, b as usize, c as usize);
+                        if inside[m] && !seen[m] {
+                            seen[m] = true;
+                            stack.push(m);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    n
+}
+
+#[test]
+fn thin_structures_stay_connected_at_both_resolutions() {
+    for res in [2.0, 1.0] {
+        let vol = phantom::generate(res);
+        for (side, s) in [("left", -1.0), ("right", 1.0)] {
+            let on_side = move |p: DVec3| p.x * s > 0.0;
+            let fornix = components(&vol, |v, p| v == 5 && on_side(p) && p.x.abs() > 0.5);
+            assert_eq!(fornix, 1, "{side} fornix at {res} mm");
+            let stn = components(&vol, |v, p| v == 4 && on_side(p));
+            assert_eq!(stn, 1, "{side} STN at {res} mm");
+            // The lateral ventricle, away from the midline where it joins the third.
+            let lat = components(&vol, |v, p| {
+                v == 2 && p.x * s > 3.0 && p.z > -25.0 && p.y > -75.0
+            });
+            assert_eq!(lat, 1, "{side} lateral ventricle at {res} mm");
+        }
+        // All ventricles together (lateral, third, via the foramina) apart from the fourth.
+        let supra = components(&vol, |v, p| v == 2 && p.z > -20.0 || v == 2 && p.y > -30.0);
+        assert_eq!(supra, 1, "supratentorial ventricles at {res} mm");
+    }
 }

@@ -195,12 +195,14 @@ fn check_header(path: &Path, h: &NiftiHeader) -> Result<(Grid, NiftiType, usize)
     let nvox = dims.iter().try_fold(1usize, |acc, &d| acc.checked_mul(d));
     let nvox = match nvox {
         Some(n) if n <= MAX_VOXELS => n,
-        _ => return Err(Error::nifti(
-            path,
-            format!(
+        _ => {
+            return Err(Error::nifti(
+                path,
+                format!(
                 "dimensions {dims:?} exceed the limit of {MAX_VOXELS} voxels; refusing to allocate"
             ),
-        )),
+            ))
+        }
     };
     let _ = nvox;
     let dtype = h

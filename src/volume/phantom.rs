@@ -76,11 +76,11 @@ fn rank(label: u32) -> u8 {
 
 /// Generates the phantom at `resolution_mm` (1 or 2) in an MNI-like frame.
 ///
-/// Other values are accepted (clamped to 0.5..=4 mm; non-finite gives 2 mm) so the
+/// Other values are accepted (clamped to 1..=4 mm; non-finite gives 2 mm) so the
 /// function never panics; scenarios and the CLI only allow 1 and 2.
 pub fn generate(resolution_mm: f64) -> LabelVolume {
     let res = if resolution_mm.is_finite() {
-        resolution_mm.clamp(0.5, 4.0)
+        resolution_mm.clamp(1.0, 4.0)
     } else {
         2.0
     };
@@ -379,8 +379,17 @@ fn lateral_ventricle(st: &mut Stamper, s: f64) {
         (v(s * 20.0, -62.0, 6.0), v(2.0, 2.0, 2.0)),
     ];
     st.sweep(&occipital, VENTRICLE);
-    // Interventricular foramen (of Monro) to the third ventricle.
-    st.tube(&[v(s * 6.0, 1.0, 13.0), v(0.0, -1.0, 8.0)], 1.5, VENTRICLE);
+    // Interventricular foramen (of Monro): from the body, behind the fornix column
+    // and in front of the venous angle, down into the third ventricle.
+    st.tube(
+        &[
+            v(s * 9.0, -1.5, 15.0),
+            v(s * 4.0, -2.5, 10.0),
+            v(0.0, -3.0, 6.0),
+        ],
+        1.8,
+        VENTRICLE,
+    );
 }
 
 /// The third ventricle (a thin midline slit between the thalami) and the fourth.
@@ -431,7 +440,7 @@ fn deep_vessels(st: &mut Stamper) {
         // Internal cerebral vein along the roof of the third ventricle.
         st.tube(
             &[
-                v(s * 1.5, -1.0, 10.5),
+                v(s * 1.5, -5.0, 10.5),
                 v(s * 1.5, -12.0, 11.0),
                 v(s * 1.5, -25.0, 11.5),
                 v(s * 1.0, -36.0, 9.0),
@@ -444,9 +453,9 @@ fn deep_vessels(st: &mut Stamper) {
             &[
                 v(s * 17.0, -22.0, 14.5),
                 v(s * 14.0, -10.0, 14.0),
-                v(s * 10.0, -2.0, 13.0),
-                v(s * 5.0, 0.0, 12.0),
-                v(s * 1.5, -1.0, 10.5),
+                v(s * 9.0, -6.0, 13.0),
+                v(s * 4.0, -5.5, 11.5),
+                v(s * 1.5, -5.0, 10.5),
             ],
             1.0,
             VESSEL,
