@@ -278,7 +278,7 @@ fn thin_structures_stay_connected_at_both_resolutions() {
             assert_eq!(lat, 1, "{side} lateral ventricle at {res} mm");
         }
         // All ventricles together (lateral, third, via the foramina) apart from the fourth.
-        let supra = components(&vol, |v, p| v == 2 && p.z > -20.0 || v == 2 && p.y > -30.0);
+        let supra = components(&vol, |v, p| v == 2 && (p.z > -20.0 || p.y > -30.0));
         assert_eq!(supra, 1, "supratentorial ventricles at {res} mm");
     }
 }
