@@ -19,7 +19,11 @@ fn cases(default: u32) -> u32 {
 
 /// A valid little NIfTI file (uncompressed) to mutate.
 fn seed_file() -> Vec<u8> {
-    let grid = Grid::axis_aligned([5, 4, 3], DVec3::new(1.0, 2.0, 3.0), DVec3::new(-2.0, 3.0, 1.0));
+    let grid = Grid::axis_aligned(
+        [5, 4, 3],
+        DVec3::new(1.0, 2.0, 3.0),
+        DVec3::new(-2.0, 3.0, 1.0),
+    );
     let data: Vec<u32> = (0..grid.len() as u32).map(|i| i % 7).collect();
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("seed.nii");
@@ -94,7 +98,11 @@ proptest! {
 fn scenario_text() -> impl Strategy<Value = String> {
     let value = prop_oneof![
         any::<i64>().prop_map(|v| v.to_string()),
-        any::<f64>().prop_map(|v| if v.is_finite() { format!("{v:?}") } else { "nan".into() }),
+        any::<f64>().prop_map(|v| if v.is_finite() {
+            format!("{v:?}")
+        } else {
+            "nan".into()
+        }),
         Just("\"phantom\"".to_string()),
         Just("\"left\"".to_string()),
         Just("true".to_string()),
