@@ -8,6 +8,7 @@
 pub mod error;
 pub mod field;
 pub mod gpu;
+pub mod render;
 pub mod scenario;
 pub mod volume;
 

@@ -1,0 +1,2 @@
+//! Figure painters (placeholder).
+pub fn save_png() {}
