@@ -35,7 +35,7 @@ fn main() -> anyhow::Result<()> {
 
     let t = Instant::now();
     let mut cortex = mesh::surface_nets(&brain, grid, 1)?;
-    mesh::smooth_taubin(&mut cortex, 6);
+    mesh::smooth_taubin(&mut cortex, 10);
     println!("mesh 2 mm: {} vertices, {} triangles in {:.3} s", cortex.positions.len(), cortex.triangle_count(), t.elapsed().as_secs_f64());
     let labels1 = nifti_io::read_labels(&dir.join("dbs_labels_1mm.nii.gz"))?;
     let brain1: Vec<bool> = labels1.data.iter().map(|&l| l != 0).collect();
@@ -67,7 +67,7 @@ fn main() -> anyhow::Result<()> {
             }
         }
     }
-    let step = (surface.len() / 1000).max(1);
+    let step = surface.len().div_ceil(1000).max(1);
     let entries: Vec<DVec3> = surface.into_iter().step_by(step).take(1000).collect();
     let target = DVec3::new(-11.1, -12.7, -7.6);
     let value = |p: &DVec3, salt: f64| -> Option<f64> {

@@ -249,7 +249,7 @@ pub fn entry_map_panel_views(
     let mut img = RgbaImage::from_pixel(w, h, WHITE);
     let title_px = fpx * 1.35;
     let top = (title_px * 1.6 + fpx * 1.4) as u32;
-    let bottom = (fpx * 5.2) as u32;
+    let bottom = (fpx * 6.6) as u32;
     let view_h = h.saturating_sub(top + bottom).max(10);
     let view_w = w / 2;
     let views = [
@@ -280,7 +280,7 @@ pub fn entry_map_panel_views(
     let bar_x = (w as i64 - bar_w) / 2 - (fpx * 4.0) as i64;
     let bar_y = (h - bottom) as i64 + (fpx * 0.6) as i64;
     colorbar(&mut img, bar_x, bar_y, bar_w, (fpx * 1.1) as i64, &map, &data.label, fpx, true);
-    draw_text(&mut img, &note, w as f32 / 2.0, h as f32 - fpx * 1.4, fpx * 0.85, [70, 70, 70], Align::Center);
+    draw_text(&mut img, &note, w as f32 / 2.0, h as f32 - fpx * 1.25, fpx * 0.85, [70, 70, 70], Align::Center);
     Ok((img, placed))
 }
 
@@ -489,7 +489,8 @@ impl Projector {
     }
 }
 
-/// Resizes a single-channel float map (row-major `dims`) to `w` × `h` bilinearly.
+/// Resizes a single-channel float map (row-major `dims`, values in [0, 1], which the
+/// resampler clamps to) to `w` × `h` bilinearly.
 fn resize_map(map: &[f32], dims: [usize; 2], w: u32, h: u32) -> Vec<f32> {
     let img = image::ImageBuffer::<image::Luma<f32>, Vec<f32>>::from_raw(dims[0] as u32, dims[1] as u32, map.to_vec())
         .unwrap_or_else(|| image::ImageBuffer::new(1, 1));
@@ -505,6 +506,7 @@ fn projection_panel(img: &mut RgbaImage, data: &Fig5Data, u: DVec3, v: DVec3, re
         _ => proj.project(data.grid, |i| f32::from(u8::from(data.brain[i])), |_| true),
     };
     let max = bg.iter().cloned().fold(0.0f32, f32::max).max(1e-12);
+    let bg: Vec<f32> = bg.iter().map(|v| v / max).collect();
     // Fit the bins into the rectangle with equal scale on both axes.
     let scale = (rw as f64 / proj.dims[0] as f64).min(rh as f64 / proj.dims[1] as f64);
     let (pw, ph) = ((proj.dims[0] as f64 * scale) as u32, (proj.dims[1] as f64 * scale) as u32);
@@ -512,7 +514,7 @@ fn projection_panel(img: &mut RgbaImage, data: &Fig5Data, u: DVec3, v: DVec3, re
     let big = resize_map(&bg, proj.dims, pw, ph);
     for yy in 0..ph {
         for xx in 0..pw {
-            let g = (big[(yy * pw + xx) as usize] / max).clamp(0.0, 1.0);
+            let g = big[(yy * pw + xx) as usize].clamp(0.0, 1.0);
             let c = (20.0 + 215.0 * g) as u8;
             img.put_pixel(ox + xx, oy + yy, Rgba([c, c, c, 255]));
         }
@@ -533,7 +535,7 @@ fn projection_panel(img: &mut RgbaImage, data: &Fig5Data, u: DVec3, v: DVec3, re
                     continue;
                 }
                 let edge = !inside(xx - 1, yy) || !inside(xx + 1, yy) || !inside(xx, yy - 1) || !inside(xx, yy + 1);
-                let a = if edge { 1.0 } else { 0.3 };
+                let a = if edge { 1.0 } else { 0.12 };
                 super::text::blend(img, ox as i64 + xx, oy as i64 + yy, ob.color, a);
             }
         }
@@ -663,6 +665,8 @@ pub struct ConvergenceSeries {
     pub hi: Vec<f64>,
     /// Fraction of trials with a path, in [0, 1].
     pub success: Vec<f64>,
+    /// What `lo` and `hi` are (named in the legend).
+    pub band: Band,
 }
 
 impl ConvergenceSeries {
@@ -693,6 +697,7 @@ impl ConvergenceSeries {
             lo: Vec::new(),
             hi: Vec::new(),
             success: Vec::new(),
+            band,
         };
         for i in 0..iterations.len() {
             let mut v: Vec<f64> = trials.iter().filter_map(|t| t[i]).filter(|c| c.is_finite()).collect();
@@ -751,10 +756,11 @@ pub fn fig6(series: &[ConvergenceSeries], title: &str, cost_label: &str, width: 
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| plot_err(&e))?;
-        let root = root
-            .titled(title, ("sans-serif", (fpx as f32 * 1.35) as u32))
-            .map_err(|e| plot_err(&e))?;
-        let (upper, lower) = root.split_vertically((h as f32 * 0.55) as u32);
+        // The title is drawn afterwards with the shared text code; keep its band free.
+        let title_h = (fpx as f32 * 2.6) as u32;
+        let (_, body) = root.split_vertically(title_h);
+        let body = body.margin(0, 0, 0, fpx * 2);
+        let (upper, lower) = body.split_vertically(((h - title_h) as f32 * 0.56) as u32);
         let finite = |v: &f64| v.is_finite();
         let x_max = series
             .iter()
@@ -789,6 +795,8 @@ pub fn fig6(series: &[ConvergenceSeries], title: &str, cost_label: &str, width: 
         cost.configure_mesh()
             .x_desc("iterations")
             .y_desc(cost_label)
+            .x_label_formatter(&|v| trim_number(*v))
+            .y_label_formatter(&|v| trim_number(*v))
             .label_style(label_font)
             .axis_desc_style(label_font)
             .light_line_style(RGBColor(235, 235, 235))
@@ -812,7 +820,14 @@ pub fn fig6(series: &[ConvergenceSeries], title: &str, cost_label: &str, width: 
             }
             cost.draw_series(LineSeries::new(pts(&s.mean), c.stroke_width(3)))
                 .map_err(|e| plot_err(&e))?
-                .label(format!("{} (mean, band: spread)", s.name))
+                .label(format!(
+                "{}: mean, band {}",
+                s.name,
+                match s.band {
+                    Band::StdDev => "±1 sd",
+                    Band::Percentile10To90 => "10–90 %",
+                }
+            ))
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3)));
         }
         cost.configure_series_labels()
@@ -831,6 +846,8 @@ pub fn fig6(series: &[ConvergenceSeries], title: &str, cost_label: &str, width: 
         rate.configure_mesh()
             .x_desc("iterations")
             .y_desc("success rate (%)")
+            .x_label_formatter(&|v| trim_number(*v))
+            .y_label_formatter(&|v| trim_number(*v))
             .label_style(label_font)
             .axis_desc_style(label_font)
             .light_line_style(RGBColor(235, 235, 235))
@@ -860,7 +877,21 @@ pub fn fig6(series: &[ConvergenceSeries], title: &str, cost_label: &str, width: 
         root.present().map_err(|e| plot_err(&e))?;
     }
     let rgb = image::RgbImage::from_raw(w, h, buf).ok_or_else(|| Error::Input("fig6: buffer size".into()))?;
-    Ok(image::DynamicImage::ImageRgb8(rgb).to_rgba8())
+    let mut img = image::DynamicImage::ImageRgb8(rgb).to_rgba8();
+    let title_px = fpx as f32 * 1.35;
+    draw_text(&mut img, title, w as f32 / 2.0, title_px * 0.45, title_px, INK, Align::Center);
+    Ok(img)
+}
+
+/// An axis number without trailing zeros (at most three decimals).
+fn trim_number(v: f64) -> String {
+    let s = format!("{v:.3}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" {
+        "0".into()
+    } else {
+        s.into()
+    }
 }
 
 #[cfg(test)]

@@ -377,8 +377,10 @@ pub fn tube(points: &[Vec3], radius: f32, sides: usize) -> Mesh {
             mesh.normals.push(dir);
         }
         for s in 0..sd {
-            mesh.indices
-                .extend_from_slice(&[base, base + 1 + s, base + 1 + (s + 1) % sd]);
+            let (a, b) = (base + 1 + s, base + 1 + (s + 1) % sd);
+            // Counter-clockwise seen from outside: the start cap faces −t.
+            let tri = if end == 0 { [base, b, a] } else { [base, a, b] };
+            mesh.indices.extend_from_slice(&tri);
         }
     }
     mesh.colors = vec![[1.0; 4]; mesh.positions.len()];

@@ -10,4 +10,4 @@ pub mod text;
 
 pub use figures::save_png;
 pub use mesh::Mesh;
-pub use renderer::{Camera, Projection, Renderer, Scene, View};
+pub use renderer::{Camera, Projection, Renderer, Scene, SceneItem, View};

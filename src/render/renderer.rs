@@ -55,10 +55,21 @@ pub fn shade_cpu(color: [f32; 4], normal: Vec3, light_dir: Vec3) -> [f32; 4] {
     [c(color[0]), c(color[1]), c(color[2]), color[3]]
 }
 
-/// What to draw: meshes, each with an opacity (1 = opaque), and a background colour.
+/// One mesh in a [`Scene`].
+#[derive(Clone, Debug)]
+pub struct SceneItem {
+    pub mesh: Mesh,
+    /// 1 = opaque; below 1 the mesh is blended (no depth writes, drawn after opaque).
+    pub opacity: f32,
+    /// Draw back faces too. Off for closed meshes wound counter-clockwise seen from
+    /// outside (all generated meshes here), whose back faces are culled when opaque.
+    pub two_sided: bool,
+}
+
+/// What to draw: meshes with opacities, and a background colour.
 #[derive(Clone, Debug)]
 pub struct Scene {
-    pub items: Vec<(Mesh, f32)>,
+    pub items: Vec<SceneItem>,
     /// sRGB background, [0, 1].
     pub background: [f32; 3],
 }
@@ -73,16 +84,30 @@ impl Default for Scene {
 }
 
 impl Scene {
-    /// Adds `mesh` drawn with `opacity` in (0, 1] (values below 1 are transparent).
+    /// Adds a closed, outward-wound `mesh` drawn with `opacity` in (0, 1] (values
+    /// below 1 are transparent).
     pub fn add(&mut self, mesh: Mesh, opacity: f32) {
-        self.items.push((mesh, opacity.clamp(0.0, 1.0)));
+        self.items.push(SceneItem {
+            mesh,
+            opacity: opacity.clamp(0.0, 1.0),
+            two_sided: false,
+        });
+    }
+
+    /// Adds an open or arbitrarily wound `mesh`; both sides are drawn.
+    pub fn add_two_sided(&mut self, mesh: Mesh, opacity: f32) {
+        self.items.push(SceneItem {
+            mesh,
+            opacity: opacity.clamp(0.0, 1.0),
+            two_sided: true,
+        });
     }
 
     /// Bounds of all meshes, or `None` when there are none.
     pub fn bounds(&self) -> Option<(Vec3, Vec3)> {
         self.items
             .iter()
-            .filter_map(|(m, _)| m.bounds())
+            .filter_map(|it| it.mesh.bounds())
             .reduce(|(a, b), (c, d)| (a.min(c), b.max(d)))
     }
 }
@@ -216,7 +241,9 @@ impl Camera {
 
 /// Pipelines for drawing meshes offscreen. Build once per [`GpuContext`].
 pub struct Renderer {
+    /// Opaque with back faces culled, opaque two-sided, transparent (two-sided).
     opaque: wgpu::RenderPipeline,
+    opaque_two_sided: wgpu::RenderPipeline,
     transparent: wgpu::RenderPipeline,
     layout: wgpu::BindGroupLayout,
 }
@@ -257,7 +284,7 @@ impl Renderer {
             immediate_size: 0,
         });
         let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x4];
-        let make = |transparent: bool| {
+        let make = |transparent: bool, cull: bool| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(if transparent { "mesh transparent" } else { "mesh opaque" }),
                 layout: Some(&pl),
@@ -273,7 +300,7 @@ impl Renderer {
                 },
                 primitive: wgpu::PrimitiveState {
                     topology: wgpu::PrimitiveTopology::TriangleList,
-                    cull_mode: None,
+                    cull_mode: cull.then_some(wgpu::Face::Back),
                     ..Default::default()
                 },
                 depth_stencil: Some(wgpu::DepthStencilState {
@@ -302,14 +329,23 @@ impl Renderer {
                 cache: None,
             })
         };
-        let opaque = make(false);
-        let transparent = make(true);
-        ctx.check_errors()?;
-        Ok(Renderer {
-            opaque,
-            transparent,
+        let renderer = Renderer {
+            opaque: make(false, true),
+            opaque_two_sided: make(false, false),
+            transparent: make(true, false),
             layout,
-        })
+        };
+        ctx.check_errors()?;
+        // One tiny frame with every pipeline, so that shader compilation (slow on
+        // software rasterisers) happens here rather than in the first figure.
+        let mut warm = Scene::default();
+        let tri = Mesh::new(vec![Vec3::ZERO, Vec3::X, Vec3::Y], vec![0, 1, 2]);
+        warm.add(tri.clone(), 1.0);
+        warm.add_two_sided(tri.clone(), 1.0);
+        warm.add(tri, 0.5);
+        let cam = Camera::framing(View::Frontal, Projection::Orthographic, Vec3::ZERO, Vec3::ONE, 1.0, 0.0);
+        renderer.render(ctx, &warm, &cam, 8, 8)?;
+        Ok(renderer)
     }
 
     /// Renders `scene` through `camera` into a `width` × `height` image. Opaque meshes
@@ -323,8 +359,8 @@ impl Renderer {
                 msg: format!("{width}×{height} is outside 1..={max}"),
             });
         }
-        for (m, _) in &scene.items {
-            m.validate()?;
+        for it in &scene.items {
+            it.mesh.validate()?;
         }
         let device = &ctx.device;
         let globals = Globals {
@@ -351,16 +387,17 @@ impl Renderer {
                 .map(|(lo, hi)| (camera.view_from_world * ((lo + hi) * 0.5).extend(1.0)).z)
                 .unwrap_or(0.0)
         };
-        let mut order: Vec<usize> = (0..scene.items.len()).filter(|&i| scene.items[i].1 >= 1.0).collect();
-        let mut trans: Vec<usize> = (0..scene.items.len())
-            .filter(|&i| scene.items[i].1 < 1.0 && scene.items[i].1 > 0.0)
+        let items = &scene.items;
+        let mut order: Vec<usize> = (0..items.len()).filter(|&i| items[i].opacity >= 1.0).collect();
+        let mut trans: Vec<usize> = (0..items.len())
+            .filter(|&i| items[i].opacity < 1.0 && items[i].opacity > 0.0)
             .collect();
-        trans.sort_by(|&a, &b| depth_of(&scene.items[a].0).total_cmp(&depth_of(&scene.items[b].0)));
-        let n_opaque = order.len();
+        trans.sort_by(|&a, &b| depth_of(&items[a].mesh).total_cmp(&depth_of(&items[b].mesh)));
         order.extend(trans);
         let mut buffers = Vec::new();
         for &i in &order {
-            let (m, opacity) = &scene.items[i];
+            let it = &items[i];
+            let m = &it.mesh;
             if m.indices.is_empty() {
                 continue;
             }
@@ -370,7 +407,7 @@ impl Renderer {
                     Vertex {
                         position: m.positions[v].to_array(),
                         normal: m.normals[v].to_array(),
-                        color: [c[0], c[1], c[2], c[3] * opacity],
+                        color: [c[0], c[1], c[2], c[3] * it.opacity],
                     }
                 })
                 .collect();
@@ -384,9 +421,15 @@ impl Renderer {
                 contents: bytemuck::cast_slice(&m.indices),
                 usage: wgpu::BufferUsages::INDEX,
             });
-            buffers.push((vb, ib, m.indices.len() as u32, *opacity < 1.0));
+            let pipeline = if it.opacity < 1.0 {
+                &self.transparent
+            } else if it.two_sided {
+                &self.opaque_two_sided
+            } else {
+                &self.opaque
+            };
+            buffers.push((vb, ib, m.indices.len() as u32, pipeline));
         }
-        let _ = n_opaque;
         let size = wgpu::Extent3d {
             width,
             height,
@@ -449,8 +492,8 @@ impl Renderer {
                 multiview_mask: None,
             });
             pass.set_bind_group(0, &bind, &[]);
-            for (vb, ib, count, transparent) in &buffers {
-                pass.set_pipeline(if *transparent { &self.transparent } else { &self.opaque });
+            for (vb, ib, count, pipeline) in &buffers {
+                pass.set_pipeline(pipeline);
                 pass.set_vertex_buffer(0, vb.slice(..));
                 pass.set_index_buffer(ib.slice(..), wgpu::IndexFormat::Uint32);
                 pass.draw_indexed(0..*count, 0, 0..1);
