@@ -379,7 +379,10 @@ impl Scenario {
         if c.r_c >= c.epsilon_d {
             return Err(Error::Param {
                 name: "cost.r_c",
-                msg: format!("r_c = {} must be smaller than epsilon_d = {}", c.r_c, c.epsilon_d),
+                msg: format!(
+                    "r_c = {} must be smaller than epsilon_d = {}",
+                    c.r_c, c.epsilon_d
+                ),
             });
         }
         finite_in("cost.element_spacing_vox", c.element_spacing_vox, 0.01, 4.0)?;
@@ -418,7 +421,12 @@ impl Scenario {
         }
         let e = &self.entry;
         finite_in("entry.max_sulcal_depth_mm", e.max_sulcal_depth_mm, 0.0, 1e3)?;
-        finite_in("entry.cone_half_angle_deg", e.cone_half_angle_deg, 0.0, 89.0)?;
+        finite_in(
+            "entry.cone_half_angle_deg",
+            e.cone_half_angle_deg,
+            0.0,
+            89.0,
+        )?;
         if e.stride == 0 {
             return Err(Error::Param {
                 name: "entry.stride",
@@ -432,7 +440,9 @@ impl Scenario {
             });
         }
         if self.labels.obstacles.is_empty() {
-            return Err(Error::Scenario("labels.obstacles: at least one obstacle class is required".into()));
+            return Err(Error::Scenario(
+                "labels.obstacles: at least one obstacle class is required".into(),
+            ));
         }
         let mut seen = std::collections::BTreeSet::new();
         for o in &self.labels.obstacles {
@@ -443,7 +453,10 @@ impl Scenario {
                 )));
             }
             if !seen.insert(o.name.clone()) {
-                return Err(Error::Scenario(format!("labels.obstacles: class {:?} appears twice", o.name)));
+                return Err(Error::Scenario(format!(
+                    "labels.obstacles: class {:?} appears twice",
+                    o.name
+                )));
             }
             for l in &o.labels {
                 if self.labels.outside.contains(l) {
@@ -591,7 +604,9 @@ mod tests {
             ("[planner]\niterations = 0\n", "iterations"),
             ("[planner]\neta = nan\n", "eta"),
         ] {
-            let m = Scenario::from_toml(t, Path::new(".")).unwrap_err().to_string();
+            let m = Scenario::from_toml(t, Path::new("."))
+                .unwrap_err()
+                .to_string();
             assert!(m.contains(key), "{t}: {m}");
         }
     }

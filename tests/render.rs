@@ -28,17 +28,28 @@ fn check_golden(name: &str, img: &RgbaImage) {
         return;
     }
     let reference = image::open(&path)
-        .unwrap_or_else(|e| panic!("{}: {e}; run with NEEDLEPLAN_UPDATE_GOLDEN=1", path.display()))
+        .unwrap_or_else(|e| {
+            panic!(
+                "{}: {e}; run with NEEDLEPLAN_UPDATE_GOLDEN=1",
+                path.display()
+            )
+        })
         .to_rgba8();
     let fail_dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("output");
     let write_failure = |diff: &RgbaImage| {
         std::fs::create_dir_all(&fail_dir).unwrap();
-        img.save(fail_dir.join(format!("{name}-actual.png"))).unwrap();
-        diff.save(fail_dir.join(format!("{name}-diff.png"))).unwrap();
+        img.save(fail_dir.join(format!("{name}-actual.png")))
+            .unwrap();
+        diff.save(fail_dir.join(format!("{name}-diff.png")))
+            .unwrap();
     };
     if reference.dimensions() != img.dimensions() {
         write_failure(img);
-        panic!("{name}: size {:?} vs reference {:?}", img.dimensions(), reference.dimensions());
+        panic!(
+            "{name}: size {:?} vs reference {:?}",
+            img.dimensions(),
+            reference.dimensions()
+        );
     }
     let mut diff = RgbaImage::new(img.width(), img.height());
     let mut per_pixel = Vec::with_capacity(img.len() / 4);
@@ -48,7 +59,12 @@ fn check_golden(name: &str, img: &RgbaImage) {
         sum += ch.iter().map(|&v| v as f64).sum::<f64>();
         let m = *ch.iter().max().unwrap();
         per_pixel.push(m);
-        *d = Rgba([m.saturating_mul(4), m.saturating_mul(4), m.saturating_mul(4), 255]);
+        *d = Rgba([
+            m.saturating_mul(4),
+            m.saturating_mul(4),
+            m.saturating_mul(4),
+            255,
+        ]);
     }
     let mean = sum / (3 * per_pixel.len()) as f64;
     per_pixel.sort_unstable();
@@ -62,7 +78,10 @@ fn check_golden(name: &str, img: &RgbaImage) {
 
 fn sphere_scene() -> (Scene, Camera) {
     let mut scene = Scene::default();
-    scene.add(sphere(Vec3::ZERO, 10.0, 48).with_color([0.9, 0.45, 0.1, 1.0]), 1.0);
+    scene.add(
+        sphere(Vec3::ZERO, 10.0, 48).with_color([0.9, 0.45, 0.1, 1.0]),
+        1.0,
+    );
     let cam = Camera::framing(
         View::Orbit {
             azimuth_deg: 30.0,
@@ -78,8 +97,10 @@ fn sphere_scene() -> (Scene, Camera) {
 }
 
 fn cube_tube_scene() -> (Scene, Camera) {
-    let mut scene = Scene::default();
-    scene.background = [0.95, 0.95, 0.97];
+    let mut scene = Scene {
+        background: [0.95, 0.95, 0.97],
+        ..Default::default()
+    };
     let pts: Vec<Vec3> = (0..=60)
         .map(|i| {
             let t = i as f32 / 60.0;
@@ -88,8 +109,14 @@ fn cube_tube_scene() -> (Scene, Camera) {
         })
         .collect();
     scene.add(tube(&pts, 1.2, 12).with_color([0.85, 0.1, 0.1, 1.0]), 1.0);
-    scene.add(sphere(Vec3::new(6.0, 0.0, -12.0), 2.0, 16).with_color([0.1, 0.6, 0.2, 1.0]), 1.0);
-    scene.add(cuboid(Vec3::splat(-9.0), Vec3::splat(9.0)).with_color([0.2, 0.4, 0.9, 1.0]), 0.35);
+    scene.add(
+        sphere(Vec3::new(6.0, 0.0, -12.0), 2.0, 16).with_color([0.1, 0.6, 0.2, 1.0]),
+        1.0,
+    );
+    scene.add(
+        cuboid(Vec3::splat(-9.0), Vec3::splat(9.0)).with_color([0.2, 0.4, 0.9, 1.0]),
+        0.35,
+    );
     let cam = Camera::framing(
         View::Orbit {
             azimuth_deg: 35.0,
@@ -106,7 +133,12 @@ fn cube_tube_scene() -> (Scene, Camera) {
 
 fn expect_backend(ctx: &GpuContext) {
     if let Ok(want) = std::env::var("NEEDLEPLAN_EXPECT_BACKEND") {
-        assert_eq!(format!("{:?}", ctx.info.backend).to_lowercase(), want, "adapter {}", ctx.describe());
+        assert_eq!(
+            format!("{:?}", ctx.info.backend).to_lowercase(),
+            want,
+            "adapter {}",
+            ctx.describe()
+        );
     }
 }
 
@@ -135,11 +167,36 @@ fn golden_cube_tube() {
 fn shading_matches_cpu_twin() {
     let Some(ctx) = test_context() else { return };
     let r = Renderer::new(&ctx).unwrap();
-    for (seed, color) in [[0.9f32, 0.2, 0.1], [0.3, 0.7, 0.5], [0.1, 0.1, 0.8], [1.0, 1.0, 1.0]].iter().enumerate() {
-        for view in [View::Frontal, View::Orbit { azimuth_deg: 25.0 + 10.0 * seed as f32, elevation_deg: 30.0 }] {
+    for (seed, color) in [
+        [0.9f32, 0.2, 0.1],
+        [0.3, 0.7, 0.5],
+        [0.1, 0.1, 0.8],
+        [1.0, 1.0, 1.0],
+    ]
+    .iter()
+    .enumerate()
+    {
+        for view in [
+            View::Frontal,
+            View::Orbit {
+                azimuth_deg: 25.0 + 10.0 * seed as f32,
+                elevation_deg: 30.0,
+            },
+        ] {
             let mut scene = Scene::default();
-            scene.add(cuboid(Vec3::splat(-5.0), Vec3::splat(5.0)).with_color([color[0], color[1], color[2], 1.0]), 1.0);
-            let cam = Camera::framing(view, Projection::Orthographic, Vec3::splat(-5.0), Vec3::splat(5.0), 1.0, 0.05);
+            scene.add(
+                cuboid(Vec3::splat(-5.0), Vec3::splat(5.0))
+                    .with_color([color[0], color[1], color[2], 1.0]),
+                1.0,
+            );
+            let cam = Camera::framing(
+                view,
+                Projection::Orthographic,
+                Vec3::splat(-5.0),
+                Vec3::splat(5.0),
+                1.0,
+                0.05,
+            );
             let img = r.render(&ctx, &scene, &cam, 64, 64).unwrap();
             // The +y face is nearest to a frontal or front-orbit camera at mid-left.
             let p = Vec3::new(0.0, 5.0, 0.0);
@@ -148,7 +205,10 @@ fn shading_matches_cpu_twin() {
             let want = shade_cpu([color[0], color[1], color[2], 1.0], Vec3::Y, cam.toward_eye);
             for c in 0..3 {
                 let w = (want[c] * 255.0).round();
-                assert!((got[c] as f32 - w).abs() <= 2.0, "{view:?} colour {color:?}: got {got:?}, want {want:?}");
+                assert!(
+                    (got[c] as f32 - w).abs() <= 2.0,
+                    "{view:?} colour {color:?}: got {got:?}, want {want:?}"
+                );
             }
         }
     }
@@ -161,15 +221,28 @@ fn sphere_silhouette_area() {
     let r = Renderer::new(&ctx).unwrap();
     for (w, h, margin) in [(200u32, 200u32, 0.0f32), (300, 150, 0.1), (120, 240, 0.2)] {
         let (scene, _) = sphere_scene();
-        let cam = Camera::framing(View::Superior, Projection::Orthographic, Vec3::splat(-10.0), Vec3::splat(10.0), w as f32 / h as f32, margin);
+        let cam = Camera::framing(
+            View::Superior,
+            Projection::Orthographic,
+            Vec3::splat(-10.0),
+            Vec3::splat(10.0),
+            w as f32 / h as f32,
+            margin,
+        );
         let img = r.render(&ctx, &scene, &cam, w, h).unwrap();
-        let covered = img.pixels().filter(|p| p[0] < 250 || p[1] < 250 || p[2] < 250).count() as f64;
+        let covered = img
+            .pixels()
+            .filter(|p| p[0] < 250 || p[1] < 250 || p[2] < 250)
+            .count() as f64;
         // Pixel radius from projecting a point on the silhouette.
         let c = cam.project(Vec3::ZERO, w, h).unwrap();
         let e = cam.project(Vec3::new(10.0, 0.0, 0.0), w, h).unwrap();
         let rad = (e.x - c.x).abs() as f64;
         let expect = std::f64::consts::PI * rad * rad;
-        assert!((covered / expect - 1.0).abs() < 0.04, "{w}×{h}: covered {covered}, expected {expect:.0}");
+        assert!(
+            (covered / expect - 1.0).abs() < 0.04,
+            "{w}×{h}: covered {covered}, expected {expect:.0}"
+        );
         assert!((c.x - w as f32 / 2.0).abs() < 0.5 && (c.y - h as f32 / 2.0).abs() < 0.5);
     }
 }
@@ -191,8 +264,15 @@ fn golden_on_gl_backend() {
             .env("NEEDLEPLAN_REQUIRE_GPU", "1")
             .output()
             .unwrap();
-        let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-        assert!(out.status.success() && text.contains("1 passed"), "GL run of {name} failed:\n{text}");
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(
+            out.status.success() && text.contains("1 passed"),
+            "GL run of {name} failed:\n{text}"
+        );
     }
 }
 
@@ -210,8 +290,8 @@ fn render_rejects_bad_sizes() {
 use glam::DVec3;
 use needleplan::render::colormap::NO_PATH_GREY;
 use needleplan::render::figures::{
-    self, Band, ConvergenceSeries, CortexFigureOptions, EntryMap, FeasibilityComparison, Fig5Data, Fig5Obstacle,
-    Fig5Path, FEASIBLE_COLOR,
+    self, Band, ConvergenceSeries, CortexFigureOptions, EntryMap, FeasibilityComparison, Fig5Data,
+    Fig5Obstacle, Fig5Path, FEASIBLE_COLOR,
 };
 use needleplan::render::mesh::{smooth_taubin, surface_nets, Mesh};
 use needleplan::volume::Grid;
@@ -234,7 +314,9 @@ fn is_grey(p: &Rgba<u8>) -> bool {
 /// A ball "brain" of radius 30 mm on a 2 mm grid, and entries on its upper half.
 fn synthetic_brain() -> (Grid, Vec<bool>, Mesh, Vec<DVec3>) {
     let grid = Grid::axis_aligned([40, 40, 40], DVec3::splat(2.0), DVec3::splat(-39.0));
-    let brain: Vec<bool> = (0..grid.len()).map(|i| grid.world(grid.ijk(i)).length() <= 30.0).collect();
+    let brain: Vec<bool> = (0..grid.len())
+        .map(|i| grid.world(grid.ijk(i)).length() <= 30.0)
+        .collect();
     let mut cortex = surface_nets(&brain, &grid, 1).unwrap();
     smooth_taubin(&mut cortex, 6);
     // Rings of entries about 9 mm apart, so that patches of radius 4 mm never touch.
@@ -279,7 +361,11 @@ fn fig7_panel_size_content_and_grey_entries() {
         range: None,
     };
     let (img, views) = figures::entry_map_panel_views(&ctx, &r, &data, &small_opts()).unwrap();
-    figures::save_png(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("output/test-fig7-panel.png"), &img).unwrap();
+    figures::save_png(
+        &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("output/test-fig7-panel.png"),
+        &img,
+    )
+    .unwrap();
     assert_eq!(img.dimensions(), (640, 480));
     assert!(luma_variance(&img) > 200.0, "panel looks blank");
     let superior = &views[1];
@@ -288,7 +374,9 @@ fn fig7_panel_size_content_and_grey_entries() {
         if p.z < 20.0 {
             continue; // seen obliquely from above; patches are foreshortened
         }
-        let (x, y) = superior.pixel_of(*p).expect("entry inside the superior view");
+        let (x, y) = superior
+            .pixel_of(*p)
+            .expect("entry inside the superior view");
         let px = img.get_pixel(x, y);
         if v.is_none() {
             assert!(is_grey(px), "entry {p} without a path is {px:?}, not grey");
@@ -298,14 +386,20 @@ fn fig7_panel_size_content_and_grey_entries() {
             colour_checked += 1;
         }
     }
-    assert!(grey_checked >= 5 && colour_checked >= 5, "{grey_checked} {colour_checked}");
+    assert!(
+        grey_checked >= 5 && colour_checked >= 5,
+        "{grey_checked} {colour_checked}"
+    );
     // A mismatched value list is an error, not a panic.
-    let bad = EntryMap { values: &values[1..], ..data.clone() };
+    let bad = EntryMap {
+        values: &values[1..],
+        ..data.clone()
+    };
     assert!(figures::entry_map_panel(&ctx, &r, &bad, &small_opts()).is_err());
     // The composite puts four panels in a 2 × 2 grid.
     let panels = vec![data.clone(), data.clone(), data.clone(), data];
     let comp = figures::fig7(&ctx, &r, &panels, &small_opts()).unwrap();
-    let gap = (480 / 60).max(4);
+    let gap = 480 / 60; // fig7 uses height / 60, at least 4
     assert_eq!(comp.dimensions(), (2 * 640 + 3 * gap, 2 * 480 + 3 * gap));
     assert!(luma_variance(&comp) > 200.0);
 }
@@ -338,7 +432,10 @@ fn fig8_counts_and_colours() {
             let px = img.get_pixel(x, y);
             if ok {
                 // Shaded FEASIBLE_COLOR keeps green the strongest channel.
-                assert!(px[1] > px[0] + 40 && px[1] > px[2] + 20, "feasible {p}: {px:?}");
+                assert!(
+                    px[1] > px[0] + 40 && px[1] > px[2] + 20,
+                    "feasible {p}: {px:?}"
+                );
             } else {
                 assert!(is_grey(px), "infeasible {p}: {px:?}");
             }
@@ -347,7 +444,10 @@ fn fig8_counts_and_colours() {
     }
     assert!(checked > 10);
     let _ = FEASIBLE_COLOR;
-    let bad = FeasibilityComparison { curved: &curved[1..], ..data };
+    let bad = FeasibilityComparison {
+        curved: &curved[1..],
+        ..data
+    };
     assert!(figures::fig8(&ctx, &r, &bad, &small_opts()).is_err());
 }
 
@@ -361,7 +461,9 @@ fn fig5_draws_obstacles_paths_and_projections() {
         .collect();
     let target = DVec3::new(-5.0, -3.0, -8.0);
     let entry = DVec3::new(-12.0, 10.0, 27.0);
-    let line: Vec<DVec3> = (0..=10).map(|i| entry.lerp(target, i as f64 / 10.0)).collect();
+    let line: Vec<DVec3> = (0..=10)
+        .map(|i| entry.lerp(target, i as f64 / 10.0))
+        .collect();
     let arc: Vec<DVec3> = (0..=20)
         .map(|i| {
             let s = i as f64 / 20.0;
@@ -380,8 +482,16 @@ fn fig5_draws_obstacles_paths_and_projections() {
         }],
         target,
         paths: vec![
-            Fig5Path { name: "line".into(), points: line, color: path_color },
-            Fig5Path { name: "arc".into(), points: arc, color: [30, 170, 90] },
+            Fig5Path {
+                name: "line".into(),
+                points: line,
+                color: path_color,
+            },
+            Fig5Path {
+                name: "arc".into(),
+                points: arc,
+                color: [30, 170, 90],
+            },
         ],
         background: None,
         title: "Paths".into(),
@@ -389,7 +499,11 @@ fn fig5_draws_obstacles_paths_and_projections() {
         height: 400,
     };
     let img = figures::fig5(&ctx, &r, &data).unwrap();
-    figures::save_png(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("output/test-fig5.png"), &img).unwrap();
+    figures::save_png(
+        &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("output/test-fig5.png"),
+        &img,
+    )
+    .unwrap();
     assert_eq!(img.dimensions(), (900, 400));
     assert!(luma_variance(&img) > 200.0);
     // The orange path shows up in the 3D view and in both projections.
@@ -401,9 +515,15 @@ fn fig5_draws_obstacles_paths_and_projections() {
                 p[0].abs_diff(path_color[0]) < 40 && p[1].abs_diff(path_color[1]) < 40 && p[2] < 60
             })
             .count();
-        assert!(n > 15, "path hardly visible in columns {x0}..{x1}: {n} pixels");
+        assert!(
+            n > 15,
+            "path hardly visible in columns {x0}..{x1}: {n} pixels"
+        );
     }
-    let bad = Fig5Data { brain: &brain[1..], ..data };
+    let bad = Fig5Data {
+        brain: &brain[1..],
+        ..data
+    };
     assert!(figures::fig5(&ctx, &r, &bad).is_err());
 }
 
@@ -411,9 +531,14 @@ fn fig5_draws_obstacles_paths_and_projections() {
 fn fig6_plots_without_gpu() {
     let its: Vec<f64> = (1..=20).map(|i| i as f64 * 50.0).collect();
     let trials: Vec<Vec<Option<f64>>> = (0..30)
-        .map(|t| its.iter().map(|&n| (n > (t * 13 % 300) as f64).then(|| 10.0 + 500.0 / n + (t % 7) as f64)).collect())
+        .map(|t| {
+            its.iter()
+                .map(|&n| (n > (t * 13 % 300) as f64).then(|| 10.0 + 500.0 / n + (t % 7) as f64))
+                .collect()
+        })
         .collect();
-    let s = ConvergenceSeries::from_trials("RRT*", [30, 100, 200], &its, &trials, Band::StdDev).unwrap();
+    let s = ConvergenceSeries::from_trials("RRT*", [30, 100, 200], &its, &trials, Band::StdDev)
+        .unwrap();
     let img = figures::fig6(&[s], "Convergence", "best cost", 800, 600).unwrap();
     assert_eq!(img.dimensions(), (800, 600));
     assert!(luma_variance(&img) > 50.0);
@@ -425,7 +550,12 @@ fn fig6_plots_without_gpu() {
 
 #[test]
 fn grey_constant_is_neutral() {
-    assert!(is_grey(&Rgba([NO_PATH_GREY[0], NO_PATH_GREY[1], NO_PATH_GREY[2], 255])));
+    assert!(is_grey(&Rgba([
+        NO_PATH_GREY[0],
+        NO_PATH_GREY[1],
+        NO_PATH_GREY[2],
+        255
+    ])));
 }
 
 /// The shared real-anatomy folder, tried beside a worktree and beside a clone.
@@ -444,13 +574,18 @@ fn mni_dbs() -> Option<PathBuf> {
 #[test]
 fn real_brain_1mm_meshes_fast_and_to_size() {
     let Some(dir) = mni_dbs() else { return };
-    let labels = needleplan::volume::nifti_io::read_labels(&dir.join("dbs_labels_1mm.nii.gz")).unwrap();
+    let labels =
+        needleplan::volume::nifti_io::read_labels(&dir.join("dbs_labels_1mm.nii.gz")).unwrap();
     let brain: Vec<bool> = labels.data.iter().map(|&l| l != 0).collect();
     let t = std::time::Instant::now();
     let mut m = surface_nets(&brain, &labels.grid, 1).unwrap();
     smooth_taubin(&mut m, 6);
     let secs = t.elapsed().as_secs_f64();
-    eprintln!("1 mm brain: {} vertices, {} triangles in {secs:.3} s", m.positions.len(), m.triangle_count());
+    eprintln!(
+        "1 mm brain: {} vertices, {} triangles in {secs:.3} s",
+        m.positions.len(),
+        m.triangle_count()
+    );
     assert!(secs < 3.0, "meshing took {secs:.2} s");
     let (lo, hi) = m.bounds().unwrap();
     let size = hi - lo;
@@ -464,7 +599,10 @@ fn real_brain_1mm_meshes_fast_and_to_size() {
 #[test]
 fn shaders_validate() {
     let module = naga::front::wgsl::parse_str(needleplan::render::renderer::MESH_WGSL).unwrap();
-    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
-        .validate(&module)
-        .unwrap();
+    naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::all(),
+    )
+    .validate(&module)
+    .unwrap();
 }

@@ -14,7 +14,11 @@ pub const INK: [u8; 3] = [20, 20, 20];
 pub fn fill_rect(img: &mut RgbaImage, x0: i64, y0: i64, w: i64, h: i64, color: [u8; 3]) {
     for y in y0.max(0)..(y0 + h).min(img.height() as i64) {
         for x in x0.max(0)..(x0 + w).min(img.width() as i64) {
-            img.put_pixel(x as u32, y as u32, Rgba([color[0], color[1], color[2], 255]));
+            img.put_pixel(
+                x as u32,
+                y as u32,
+                Rgba([color[0], color[1], color[2], 255]),
+            );
         }
     }
 }
@@ -46,8 +50,14 @@ pub fn draw_line(img: &mut RgbaImage, a: [f32; 2], b: [f32; 2], width: f32, colo
     let (lo_y, hi_y) = (a[1].min(b[1]) - r - 1.0, a[1].max(b[1]) + r + 1.0);
     let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
     let len2 = dx * dx + dy * dy;
-    let (x0, x1) = (lo_x.floor().max(0.0) as i64, hi_x.ceil().min(img.width() as f32) as i64);
-    let (y0, y1) = (lo_y.floor().max(0.0) as i64, hi_y.ceil().min(img.height() as f32) as i64);
+    let (x0, x1) = (
+        lo_x.floor().max(0.0) as i64,
+        hi_x.ceil().min(img.width() as f32) as i64,
+    );
+    let (y0, y1) = (
+        lo_y.floor().max(0.0) as i64,
+        hi_y.ceil().min(img.height() as f32) as i64,
+    );
     for y in y0..y1 {
         for x in x0..x1 {
             let (px, py) = (x as f32 + 0.5, y as f32 + 0.5);
@@ -82,7 +92,10 @@ pub fn blit(dst: &mut RgbaImage, src: &RgbaImage, x: i64, y: i64) {
 /// Tick values for a range: about `n` round numbers (1, 2, 2.5 or 5 × 10^k apart)
 /// inside [lo, hi], always including values near both ends when the range is narrow.
 pub fn nice_ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
-    if !(hi > lo) || !lo.is_finite() || !hi.is_finite() {
+    if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater)
+        || !lo.is_finite()
+        || !hi.is_finite()
+    {
         return vec![lo];
     }
     let raw = (hi - lo) / n.max(1) as f64;
@@ -135,31 +148,86 @@ pub fn colorbar(
     }
     stroke_rect(img, x - 1, y - 1, w + 2, h + 2, INK);
     let ticks = nice_ticks(map.lo, map.hi, 5);
-    let step = if ticks.len() > 1 { ticks[1] - ticks[0] } else { 1.0 };
+    let step = if ticks.len() > 1 {
+        ticks[1] - ticks[0]
+    } else {
+        1.0
+    };
     for t in &ticks {
         let tx = x as f32 + map.normalise(*t) as f32 * (w - 1) as f32;
-        fill_rect(img, tx.round() as i64, y + h, 1, (font_px * 0.3) as i64, INK);
-        draw_text(img, &format_tick(*t, step), tx, (y + h) as f32 + font_px * 0.35, font_px, INK, Align::Center);
+        fill_rect(
+            img,
+            tx.round() as i64,
+            y + h,
+            1,
+            (font_px * 0.3) as i64,
+            INK,
+        );
+        draw_text(
+            img,
+            &format_tick(*t, step),
+            tx,
+            (y + h) as f32 + font_px * 0.35,
+            font_px,
+            INK,
+            Align::Center,
+        );
     }
     let label_y = (y + h) as f32 + font_px * 1.6;
-    draw_text(img, label, (x + w / 2) as f32, label_y, font_px, INK, Align::Center);
+    draw_text(
+        img,
+        label,
+        (x + w / 2) as f32,
+        label_y,
+        font_px,
+        INK,
+        Align::Center,
+    );
     if show_no_path {
         let sx = x + w + (font_px * 1.5) as i64;
         fill_rect(img, sx, y, h, h, NO_PATH_GREY);
         stroke_rect(img, sx - 1, y - 1, h + 2, h + 2, INK);
-        draw_text(img, "no feasible path", (sx + h) as f32 + font_px * 0.4, y as f32 + (h as f32 - font_px * 1.15) / 2.0, font_px, INK, Align::Left);
+        draw_text(
+            img,
+            "no feasible path",
+            (sx + h) as f32 + font_px * 0.4,
+            y as f32 + (h as f32 - font_px * 1.15) / 2.0,
+            font_px,
+            INK,
+            Align::Left,
+        );
     }
     (label_y + font_px * 1.3) as i64 - y
 }
 
 /// A legend: one colour swatch (a short thick line) and label per entry, stacked at
 /// (x, y). Returns the height used.
-pub fn legend(img: &mut RgbaImage, x: i64, y: i64, entries: &[(String, [u8; 3])], font_px: f32) -> i64 {
+pub fn legend(
+    img: &mut RgbaImage,
+    x: i64,
+    y: i64,
+    entries: &[(String, [u8; 3])],
+    font_px: f32,
+) -> i64 {
     let line_h = font_px * 1.5;
     for (i, (name, color)) in entries.iter().enumerate() {
         let cy = y as f32 + i as f32 * line_h + line_h / 2.0;
-        draw_line(img, [x as f32, cy], [x as f32 + font_px * 2.0, cy], font_px * 0.35, *color);
-        draw_text(img, name, x as f32 + font_px * 2.6, cy - font_px * 0.58, font_px, INK, Align::Left);
+        draw_line(
+            img,
+            [x as f32, cy],
+            [x as f32 + font_px * 2.0, cy],
+            font_px * 0.35,
+            *color,
+        );
+        draw_text(
+            img,
+            name,
+            x as f32 + font_px * 2.6,
+            cy - font_px * 0.58,
+            font_px,
+            INK,
+            Align::Left,
+        );
     }
     (entries.len() as f32 * line_h).ceil() as i64
 }
@@ -195,7 +263,15 @@ pub fn compose_grid(panels: &[RgbaImage], cols: usize, gap: u32, letters: bool) 
             let px = (ch as f32 * 0.045).clamp(18.0, 64.0);
             // Drawn twice, one pixel apart, for a heavier stroke.
             for off in [0.0, 1.0] {
-                draw_text(&mut out, &letter, x as f32 + px * 0.4 + off, y as f32 + px * 0.3, px, INK, Align::Left);
+                draw_text(
+                    &mut out,
+                    &letter,
+                    x as f32 + px * 0.4 + off,
+                    y as f32 + px * 0.3,
+                    px,
+                    INK,
+                    Align::Left,
+                );
             }
         }
     }
@@ -208,13 +284,24 @@ mod tests {
 
     #[test]
     fn ticks_are_round_and_inside() {
-        for (lo, hi) in [(0.0, 1.0), (3.2, 47.9), (-5.0, 5.0), (0.013, 0.021), (100.0, 4000.0)] {
+        for (lo, hi) in [
+            (0.0, 1.0),
+            (3.2, 47.9),
+            (-5.0, 5.0),
+            (0.013, 0.021),
+            (100.0, 4000.0),
+        ] {
             let t = nice_ticks(lo, hi, 5);
             assert!(t.len() >= 2 && t.len() <= 11, "{lo}..{hi}: {t:?}");
             assert!(t.iter().all(|v| *v >= lo - 1e-12 && *v <= hi + 1e-12));
             let step = t[1] - t[0];
             let m = step / 10f64.powf(step.log10().floor());
-            assert!([1.0, 2.0, 2.5, 5.0, 10.0].iter().any(|x| (x - m).abs() < 1e-6), "step {step}");
+            assert!(
+                [1.0, 2.0, 2.5, 5.0, 10.0]
+                    .iter()
+                    .any(|x| (x - m).abs() < 1e-6),
+                "step {step}"
+            );
         }
         assert_eq!(format_tick(2.5, 2.5), "2.5");
         assert_eq!(format_tick(10.0, 5.0), "10");

@@ -43,7 +43,7 @@ pub struct ScalarMap {
 impl ScalarMap {
     /// A map over `[lo, hi]`; a degenerate range is widened by ±0.5 so it still works.
     pub fn new(lo: f64, hi: f64) -> Self {
-        if !(hi > lo) {
+        if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
             ScalarMap {
                 lo: lo - 0.5,
                 hi: lo + 0.5,

@@ -10,7 +10,9 @@ use std::path::Path;
 use glam::{DVec3, Vec3};
 use image::{imageops, Rgba, RgbaImage};
 
-use super::annotate::{self, colorbar, compose_grid, fill_disc, fill_rect, legend, legend_width, INK};
+use super::annotate::{
+    self, colorbar, compose_grid, fill_disc, fill_rect, legend, legend_width, INK,
+};
 use super::colormap::{rgba_f32, ScalarMap, CORTEX_NEUTRAL, NO_PATH_GREY};
 use super::mesh::{self, Mesh};
 use super::renderer::{Camera, Projection, Renderer, Scene, View};
@@ -30,7 +32,11 @@ pub fn save_png(path: &Path, img: &RgbaImage) -> Result<()> {
     let name = path
         .file_name()
         .ok_or_else(|| Error::Input(format!("{}: not a file path", path.display())))?;
-    let tmp = path.with_file_name(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
+    let tmp = path.with_file_name(format!(
+        ".{}.tmp{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
     let write = || -> std::io::Result<()> {
         let file = std::fs::File::create(&tmp)?;
         let mut w = std::io::BufWriter::new(file);
@@ -111,7 +117,12 @@ pub struct EntryMap<'a> {
 /// Colours the cortex: each vertex within `radius_mm` of an entry takes the colour of
 /// the nearest such entry; the rest are [`CORTEX_NEUTRAL`]. `colors` has one sRGB
 /// colour per entry.
-pub fn color_cortex(cortex: &Mesh, entries: &[DVec3], colors: &[[u8; 3]], radius_mm: f32) -> Result<Mesh> {
+pub fn color_cortex(
+    cortex: &Mesh,
+    entries: &[DVec3],
+    colors: &[[u8; 3]],
+    radius_mm: f32,
+) -> Result<Mesh> {
     if entries.len() != colors.len() {
         return Err(Error::Input(format!(
             "{} entries but {} colours",
@@ -120,17 +131,23 @@ pub fn color_cortex(cortex: &Mesh, entries: &[DVec3], colors: &[[u8; 3]], radius
         )));
     }
     let mut out = cortex.clone().with_color(rgba_f32(CORTEX_NEUTRAL, 1.0));
-    if entries.is_empty() || !(radius_mm > 0.0) {
+    if entries.is_empty() || radius_mm.is_nan() || radius_mm <= 0.0 {
         return Ok(out);
     }
     // Uniform buckets of side `radius_mm` over the entries.
     let pts: Vec<Vec3> = entries.iter().map(|p| p.as_vec3()).collect();
-    let lo = pts.iter().fold(Vec3::splat(f32::INFINITY), |a, p| a.min(*p));
-    let hi = pts.iter().fold(Vec3::splat(f32::NEG_INFINITY), |a, p| a.max(*p));
+    let lo = pts
+        .iter()
+        .fold(Vec3::splat(f32::INFINITY), |a, p| a.min(*p));
+    let hi = pts
+        .iter()
+        .fold(Vec3::splat(f32::NEG_INFINITY), |a, p| a.max(*p));
     let cell = radius_mm;
     let dims = ((hi - lo) / cell).floor().as_ivec3() + 1;
     if dims.min_element() <= 0 || (dims.x as i64 * dims.y as i64 * dims.z as i64) > 50_000_000 {
-        return Err(Error::Input("entry positions are not finite or too spread out".into()));
+        return Err(Error::Input(
+            "entry positions are not finite or too spread out".into(),
+        ));
     }
     let key = |c: glam::IVec3| (c.x + dims.x * (c.y + dims.y * c.z)) as usize;
     let mut start = vec![0u32; (dims.x * dims.y * dims.z) as usize + 1];
@@ -192,7 +209,14 @@ fn render_views(
     let mut placed = Vec::new();
     for (view, [x, y, w, h]) in views {
         let (w, h) = ((*w).max(1), (*h).max(1));
-        let cam = Camera::framing(*view, Projection::Orthographic, bounds.0, bounds.1, w as f32 / h as f32, 0.04);
+        let cam = Camera::framing(
+            *view,
+            Projection::Orthographic,
+            bounds.0,
+            bounds.1,
+            w as f32 / h as f32,
+            0.04,
+        );
         let part = renderer.render(ctx, scene, &cam, w, h)?;
         annotate::blit(img, &part, *x as i64, *y as i64);
         placed.push(PlacedView {
@@ -257,8 +281,20 @@ pub fn entry_map_panel_views(
         (opts.views[1], [view_w, top, w - view_w, view_h]),
     ];
     let placed = render_views(ctx, renderer, &mut img, &scene, bounds, &views)?;
-    let feasible = data.values.iter().filter(|v| v.is_some_and(f64::is_finite)).count();
-    draw_text(&mut img, &data.title, w as f32 / 2.0, title_px * 0.35, title_px, INK, Align::Center);
+    let feasible = data
+        .values
+        .iter()
+        .filter(|v| v.is_some_and(f64::is_finite))
+        .count();
+    draw_text(
+        &mut img,
+        &data.title,
+        w as f32 / 2.0,
+        title_px * 0.35,
+        title_px,
+        INK,
+        Align::Center,
+    );
     for (i, pv) in placed.iter().enumerate() {
         draw_text(
             &mut img,
@@ -279,20 +315,48 @@ pub fn entry_map_panel_views(
     let bar_w = (w as f32 * 0.45) as i64;
     let bar_x = (w as i64 - bar_w) / 2 - (fpx * 4.0) as i64;
     let bar_y = (h - bottom) as i64 + (fpx * 0.6) as i64;
-    colorbar(&mut img, bar_x, bar_y, bar_w, (fpx * 1.1) as i64, &map, &data.label, fpx, true);
-    draw_text(&mut img, &note, w as f32 / 2.0, h as f32 - fpx * 1.25, fpx * 0.85, [70, 70, 70], Align::Center);
+    colorbar(
+        &mut img,
+        bar_x,
+        bar_y,
+        bar_w,
+        (fpx * 1.1) as i64,
+        &map,
+        &data.label,
+        fpx,
+        true,
+    );
+    draw_text(
+        &mut img,
+        &note,
+        w as f32 / 2.0,
+        h as f32 - fpx * 1.25,
+        fpx * 0.85,
+        [70, 70, 70],
+        Align::Center,
+    );
     Ok((img, placed))
 }
 
 /// One Fig. 7 panel: the cortex from two views, coloured at the entries by value,
 /// with title and colour bar.
-pub fn entry_map_panel(ctx: &GpuContext, renderer: &Renderer, data: &EntryMap, opts: &CortexFigureOptions) -> Result<RgbaImage> {
+pub fn entry_map_panel(
+    ctx: &GpuContext,
+    renderer: &Renderer,
+    data: &EntryMap,
+    opts: &CortexFigureOptions,
+) -> Result<RgbaImage> {
     entry_map_panel_views(ctx, renderer, data, opts).map(|(img, _)| img)
 }
 
 /// Fig. 7: the panels (usually four: feasibility / sulcal depth, distance to vessels,
 /// distance to ventricles, total cost) in a 2 × 2 grid with letters a–d.
-pub fn fig7(ctx: &GpuContext, renderer: &Renderer, panels: &[EntryMap], opts: &CortexFigureOptions) -> Result<RgbaImage> {
+pub fn fig7(
+    ctx: &GpuContext,
+    renderer: &Renderer,
+    panels: &[EntryMap],
+    opts: &CortexFigureOptions,
+) -> Result<RgbaImage> {
     let imgs = panels
         .iter()
         .map(|p| entry_map_panel(ctx, renderer, p, opts))
@@ -343,46 +407,106 @@ pub fn fig8_views(
     let bottom = (fpx * 2.6) as u32;
     let half = w / 2;
     let view_h = (h.saturating_sub(top + bottom) / 2).max(10);
-    draw_text(&mut img, &data.title, w as f32 / 2.0, title_px * 0.35, title_px, INK, Align::Center);
+    draw_text(
+        &mut img,
+        &data.title,
+        w as f32 / 2.0,
+        title_px * 0.35,
+        title_px,
+        INK,
+        Align::Center,
+    );
     let mut placed = Vec::new();
-    for (col, (flags, what)) in [(data.curved, "Curved paths"), (data.straight, "Straight paths")]
-        .into_iter()
-        .enumerate()
+    for (col, (flags, what)) in [
+        (data.curved, "Curved paths"),
+        (data.straight, "Straight paths"),
+    ]
+    .into_iter()
+    .enumerate()
     {
         let colors: Vec<[u8; 3]> = flags
             .iter()
             .map(|&f| if f { FEASIBLE_COLOR } else { NO_PATH_GREY })
             .collect();
         let mut scene = Scene::default();
-        scene.add(color_cortex(data.cortex, data.entries, &colors, opts.patch_radius_mm)?, 1.0);
+        scene.add(
+            color_cortex(data.cortex, data.entries, &colors, opts.patch_radius_mm)?,
+            1.0,
+        );
         let x0 = col as u32 * half;
         let cw = if col == 0 { half } else { w - half };
         let views = [
             (opts.views[0], [x0, top, cw, view_h]),
             (opts.views[1], [x0, top + view_h, cw, view_h]),
         ];
-        placed.extend(render_views(ctx, renderer, &mut img, &scene, bounds, &views)?);
+        placed.extend(render_views(
+            ctx, renderer, &mut img, &scene, bounds, &views,
+        )?);
         let k = flags.iter().filter(|&&f| f).count();
-        let sub = format!("{what}: {k} of {n} entries feasible ({:.1} %)", 100.0 * k as f64 / n.max(1) as f64);
-        draw_text(&mut img, &sub, (x0 + cw / 2) as f32, title_px * 1.6, fpx, INK, Align::Center);
+        let sub = format!(
+            "{what}: {k} of {n} entries feasible ({:.1} %)",
+            100.0 * k as f64 / n.max(1) as f64
+        );
+        draw_text(
+            &mut img,
+            &sub,
+            (x0 + cw / 2) as f32,
+            title_px * 1.6,
+            fpx,
+            INK,
+            Align::Center,
+        );
     }
-    fill_rect(&mut img, half as i64, top as i64, 1, (2 * view_h) as i64, [200, 200, 200]);
+    fill_rect(
+        &mut img,
+        half as i64,
+        top as i64,
+        1,
+        (2 * view_h) as i64,
+        [200, 200, 200],
+    );
     // Legend: two swatches centred under the views.
-    let items = [("feasible entry", FEASIBLE_COLOR), ("no feasible path", NO_PATH_GREY)];
-    let total: f32 = items.iter().map(|(t, _)| text_size(t, fpx).0 + fpx * 3.0).sum();
+    let items = [
+        ("feasible entry", FEASIBLE_COLOR),
+        ("no feasible path", NO_PATH_GREY),
+    ];
+    let total: f32 = items
+        .iter()
+        .map(|(t, _)| text_size(t, fpx).0 + fpx * 3.0)
+        .sum();
     let mut x = (w as f32 - total) / 2.0;
     let y = h as f32 - bottom as f32 + fpx * 0.6;
     for (t, c) in items {
         fill_rect(&mut img, x as i64, y as i64, fpx as i64, fpx as i64, c);
-        annotate::stroke_rect(&mut img, x as i64 - 1, y as i64 - 1, fpx as i64 + 2, fpx as i64 + 2, INK);
-        draw_text(&mut img, t, x + fpx * 1.4, y - fpx * 0.1, fpx, INK, Align::Left);
+        annotate::stroke_rect(
+            &mut img,
+            x as i64 - 1,
+            y as i64 - 1,
+            fpx as i64 + 2,
+            fpx as i64 + 2,
+            INK,
+        );
+        draw_text(
+            &mut img,
+            t,
+            x + fpx * 1.4,
+            y - fpx * 0.1,
+            fpx,
+            INK,
+            Align::Left,
+        );
         x += text_size(t, fpx).0 + fpx * 3.0;
     }
     Ok((img, placed))
 }
 
 /// Fig. 8: entries feasible with curved paths vs with straight paths.
-pub fn fig8(ctx: &GpuContext, renderer: &Renderer, data: &FeasibilityComparison, opts: &CortexFigureOptions) -> Result<RgbaImage> {
+pub fn fig8(
+    ctx: &GpuContext,
+    renderer: &Renderer,
+    data: &FeasibilityComparison,
+    opts: &CortexFigureOptions,
+) -> Result<RgbaImage> {
     fig8_views(ctx, renderer, data, opts).map(|(img, _)| img)
 }
 
@@ -454,8 +578,17 @@ impl Projector {
         }
         let s = grid.spacing();
         let bin = s.x.min(s.y).min(s.z).max(1e-6);
-        let dims = [((hi[0] - lo[0]) / bin) as usize + 1, ((hi[1] - lo[1]) / bin) as usize + 1];
-        Projector { u, v, lo, bin, dims }
+        let dims = [
+            ((hi[0] - lo[0]) / bin) as usize + 1,
+            ((hi[1] - lo[1]) / bin) as usize + 1,
+        ];
+        Projector {
+            u,
+            v,
+            lo,
+            bin,
+            dims,
+        }
     }
 
     /// Bin (column, row from the top) of world point p, as floats.
@@ -467,7 +600,12 @@ impl Projector {
 
     /// Mean along the rays of `value(voxel)` over voxels where `keep` holds, and the
     /// fraction of rays covered by `keep` (both per bin, row-major from the top).
-    fn project(&self, grid: &Grid, value: impl Fn(usize) -> f32, keep: impl Fn(usize) -> bool) -> (Vec<f32>, Vec<f32>) {
+    fn project(
+        &self,
+        grid: &Grid,
+        value: impl Fn(usize) -> f32,
+        keep: impl Fn(usize) -> bool,
+    ) -> (Vec<f32>, Vec<f32>) {
         let n = self.dims[0] * self.dims[1];
         let (mut sum, mut hit, mut all) = (vec![0f32; n], vec![0f32; n], vec![0f32; n]);
         for idx in 0..grid.len() {
@@ -483,8 +621,15 @@ impl Projector {
                 hit[k] += 1.0;
             }
         }
-        let mean = sum.iter().zip(&all).map(|(s, a)| if *a > 0.0 { s / a } else { 0.0 }).collect();
-        let any = hit.iter().map(|h| if *h > 0.0 { 1.0 } else { 0.0 }).collect();
+        let mean = sum
+            .iter()
+            .zip(&all)
+            .map(|(s, a)| if *a > 0.0 { s / a } else { 0.0 })
+            .collect();
+        let any = hit
+            .iter()
+            .map(|h| if *h > 0.0 { 1.0 } else { 0.0 })
+            .collect();
         (mean, any)
     }
 }
@@ -492,24 +637,41 @@ impl Projector {
 /// Resizes a single-channel float map (row-major `dims`, values in [0, 1], which the
 /// resampler clamps to) to `w` × `h` bilinearly.
 fn resize_map(map: &[f32], dims: [usize; 2], w: u32, h: u32) -> Vec<f32> {
-    let img = image::ImageBuffer::<image::Luma<f32>, Vec<f32>>::from_raw(dims[0] as u32, dims[1] as u32, map.to_vec())
-        .unwrap_or_else(|| image::ImageBuffer::new(1, 1));
+    let img = image::ImageBuffer::<image::Luma<f32>, Vec<f32>>::from_raw(
+        dims[0] as u32,
+        dims[1] as u32,
+        map.to_vec(),
+    )
+    .unwrap_or_else(|| image::ImageBuffer::new(1, 1));
     imageops::resize(&img, w, h, imageops::FilterType::Triangle).into_raw()
 }
 
 /// Draws one projection panel of Fig. 5 into `img` at the rectangle.
-fn projection_panel(img: &mut RgbaImage, data: &Fig5Data, u: DVec3, v: DVec3, rect: [u32; 4], labels: [&str; 4], fpx: f32) {
+fn projection_panel(
+    img: &mut RgbaImage,
+    data: &Fig5Data,
+    u: DVec3,
+    v: DVec3,
+    rect: [u32; 4],
+    labels: [&str; 4],
+    fpx: f32,
+) {
     let [x0, y0, rw, rh] = rect;
     let proj = Projector::new(data.grid, u, v);
     let (bg, _) = match data.background {
-        Some(vol) if vol.grid.dims == data.grid.dims => proj.project(data.grid, |i| vol.data[i], |_| true),
+        Some(vol) if vol.grid.dims == data.grid.dims => {
+            proj.project(data.grid, |i| vol.data[i], |_| true)
+        }
         _ => proj.project(data.grid, |i| f32::from(u8::from(data.brain[i])), |_| true),
     };
     let max = bg.iter().cloned().fold(0.0f32, f32::max).max(1e-12);
     let bg: Vec<f32> = bg.iter().map(|v| v / max).collect();
     // Fit the bins into the rectangle with equal scale on both axes.
     let scale = (rw as f64 / proj.dims[0] as f64).min(rh as f64 / proj.dims[1] as f64);
-    let (pw, ph) = ((proj.dims[0] as f64 * scale) as u32, (proj.dims[1] as f64 * scale) as u32);
+    let (pw, ph) = (
+        (proj.dims[0] as f64 * scale) as u32,
+        (proj.dims[1] as f64 * scale) as u32,
+    );
     let (ox, oy) = (x0 + (rw - pw) / 2, y0 + (rh - ph) / 2);
     let big = resize_map(&bg, proj.dims, pw, ph);
     for yy in 0..ph {
@@ -527,14 +689,21 @@ fn projection_panel(img: &mut RgbaImage, data: &Fig5Data, u: DVec3, v: DVec3, re
         let (_, any) = proj.project(data.grid, |_| 0.0, |i| ob.mask[i]);
         let cover = resize_map(&any, proj.dims, pw, ph);
         let inside = |xx: i64, yy: i64| {
-            xx >= 0 && yy >= 0 && xx < pw as i64 && yy < ph as i64 && cover[(yy as u32 * pw + xx as u32) as usize] >= 0.5
+            xx >= 0
+                && yy >= 0
+                && xx < pw as i64
+                && yy < ph as i64
+                && cover[(yy as u32 * pw + xx as u32) as usize] >= 0.5
         };
         for yy in 0..ph as i64 {
             for xx in 0..pw as i64 {
                 if !inside(xx, yy) {
                     continue;
                 }
-                let edge = !inside(xx - 1, yy) || !inside(xx + 1, yy) || !inside(xx, yy - 1) || !inside(xx, yy + 1);
+                let edge = !inside(xx - 1, yy)
+                    || !inside(xx + 1, yy)
+                    || !inside(xx, yy - 1)
+                    || !inside(xx, yy + 1);
                 let a = if edge { 1.0 } else { 0.12 };
                 super::text::blend(img, ox as i64 + xx, oy as i64 + yy, ob.color, a);
             }
@@ -542,7 +711,10 @@ fn projection_panel(img: &mut RgbaImage, data: &Fig5Data, u: DVec3, v: DVec3, re
     }
     let to_px = |p: DVec3| {
         let b = proj.bin_of(p);
-        [ox as f32 + ((b[0] + 0.5) * scale) as f32, oy as f32 + ((b[1] + 0.5) * scale) as f32]
+        [
+            ox as f32 + ((b[0] + 0.5) * scale) as f32,
+            oy as f32 + ((b[1] + 0.5) * scale) as f32,
+        ]
     };
     for path in &data.paths {
         let pts: Vec<[f32; 2]> = path.points.iter().map(|p| to_px(*p)).collect();
@@ -556,15 +728,55 @@ fn projection_panel(img: &mut RgbaImage, data: &Fig5Data, u: DVec3, v: DVec3, re
     fill_disc(img, t[0], t[1], fpx * 0.28, [230, 30, 30]);
     // Orientation letters: left, right, top, bottom.
     let lc = [250, 250, 250];
-    draw_text(img, labels[0], ox as f32 + fpx * 0.3, (oy + ph / 2) as f32 - fpx * 0.6, fpx, lc, Align::Left);
-    draw_text(img, labels[1], (ox + pw) as f32 - fpx * 0.3, (oy + ph / 2) as f32 - fpx * 0.6, fpx, lc, Align::Right);
-    draw_text(img, labels[2], (ox + pw / 2) as f32, oy as f32 + fpx * 0.2, fpx, lc, Align::Center);
-    draw_text(img, labels[3], (ox + pw / 2) as f32, (oy + ph) as f32 - fpx * 1.3, fpx, lc, Align::Center);
+    draw_text(
+        img,
+        labels[0],
+        ox as f32 + fpx * 0.3,
+        (oy + ph / 2) as f32 - fpx * 0.6,
+        fpx,
+        lc,
+        Align::Left,
+    );
+    draw_text(
+        img,
+        labels[1],
+        (ox + pw) as f32 - fpx * 0.3,
+        (oy + ph / 2) as f32 - fpx * 0.6,
+        fpx,
+        lc,
+        Align::Right,
+    );
+    draw_text(
+        img,
+        labels[2],
+        (ox + pw / 2) as f32,
+        oy as f32 + fpx * 0.2,
+        fpx,
+        lc,
+        Align::Center,
+    );
+    draw_text(
+        img,
+        labels[3],
+        (ox + pw / 2) as f32,
+        (oy + ph) as f32 - fpx * 1.3,
+        fpx,
+        lc,
+        Align::Center,
+    );
     // A 20 mm scale bar in the bottom-left corner.
     let bar = (20.0 / proj.bin * scale) as f32;
     let (bx, by) = (ox as f32 + fpx * 0.6, (oy + ph) as f32 - fpx * 0.8);
     annotate::draw_line(img, [bx, by], [bx + bar, by], 3.0, lc);
-    draw_text(img, "20 mm", bx + bar + fpx * 0.3, by - fpx * 0.6, fpx * 0.9, lc, Align::Left);
+    draw_text(
+        img,
+        "20 mm",
+        bx + bar + fpx * 0.3,
+        by - fpx * 0.6,
+        fpx * 0.9,
+        lc,
+        Align::Left,
+    );
 }
 
 /// Fig. 5: obstacles (semi-transparent), target, brain outline and paths in 3D, plus
@@ -573,18 +785,31 @@ fn projection_panel(img: &mut RgbaImage, data: &Fig5Data, u: DVec3, v: DVec3, re
 pub fn fig5(ctx: &GpuContext, renderer: &Renderer, data: &Fig5Data) -> Result<RgbaImage> {
     let grid = data.grid;
     if data.brain.len() != grid.len() {
-        return Err(Error::Input("fig5: brain mask does not match the grid".into()));
+        return Err(Error::Input(
+            "fig5: brain mask does not match the grid".into(),
+        ));
     }
     for ob in &data.obstacles {
         if ob.mask.len() != grid.len() {
-            return Err(Error::Input(format!("fig5: mask of {} does not match the grid", ob.name)));
+            return Err(Error::Input(format!(
+                "fig5: mask of {} does not match the grid",
+                ob.name
+            )));
         }
     }
     let (w, h) = (data.width.max(400), data.height.max(200));
     let fpx = font_px(h) * 0.9;
     let title_px = fpx * 1.4;
     let mut img = RgbaImage::from_pixel(w, h, WHITE);
-    draw_text(&mut img, &data.title, w as f32 / 2.0, title_px * 0.3, title_px, INK, Align::Center);
+    draw_text(
+        &mut img,
+        &data.title,
+        w as f32 / 2.0,
+        title_px * 0.3,
+        title_px,
+        INK,
+        Align::Center,
+    );
 
     let mut scene = Scene::default();
     let mut brain = mesh::surface_nets(data.brain, grid, 1)?;
@@ -593,18 +818,33 @@ pub fn fig5(ctx: &GpuContext, renderer: &Renderer, data: &Fig5Data) -> Result<Rg
     for ob in &data.obstacles {
         let mut m = mesh::surface_nets(ob.mask, grid, 1)?;
         mesh::smooth_taubin(&mut m, 2);
-        scene.add(m.with_color(rgba_f32(ob.color, 1.0)), ob.opacity.clamp(0.05, 1.0));
+        scene.add(
+            m.with_color(rgba_f32(ob.color, 1.0)),
+            ob.opacity.clamp(0.05, 1.0),
+        );
     }
     let tube_r = (grid.spacing().min_element() as f32 * 0.45).max(0.5);
     for p in &data.paths {
         let pts: Vec<Vec3> = p.points.iter().map(|q| q.as_vec3()).collect();
-        scene.add(mesh::tube(&pts, tube_r, 10).with_color(rgba_f32(p.color, 1.0)), 1.0);
+        scene.add(
+            mesh::tube(&pts, tube_r, 10).with_color(rgba_f32(p.color, 1.0)),
+            1.0,
+        );
         if let Some(first) = pts.first() {
-            scene.add(mesh::sphere(*first, tube_r * 2.0, 16).with_color(rgba_f32(p.color, 1.0)), 1.0);
+            scene.add(
+                mesh::sphere(*first, tube_r * 2.0, 16).with_color(rgba_f32(p.color, 1.0)),
+                1.0,
+            );
         }
     }
-    scene.add(mesh::sphere(data.target.as_vec3(), tube_r * 3.0, 20).with_color(rgba_f32([230, 30, 30], 1.0)), 1.0);
-    let bounds = scene.bounds().ok_or_else(|| Error::Input("fig5: nothing to draw".into()))?;
+    scene.add(
+        mesh::sphere(data.target.as_vec3(), tube_r * 3.0, 20)
+            .with_color(rgba_f32([230, 30, 30], 1.0)),
+        1.0,
+    );
+    let bounds = scene
+        .bounds()
+        .ok_or_else(|| Error::Input("fig5: nothing to draw".into()))?;
 
     let top = (title_px * 1.5 + fpx * 1.5) as u32;
     let bottom = (fpx * 2.4) as u32;
@@ -615,18 +855,69 @@ pub fn fig5(ctx: &GpuContext, renderer: &Renderer, data: &Fig5Data) -> Result<Rg
         azimuth_deg: -50.0,
         elevation_deg: 25.0,
     };
-    render_views(ctx, renderer, &mut img, &scene, bounds, &[(view, [0, top, w3, ph])])?;
+    render_views(
+        ctx,
+        renderer,
+        &mut img,
+        &scene,
+        bounds,
+        &[(view, [0, top, w3, ph])],
+    )?;
     let sub_y = title_px * 1.5;
-    draw_text(&mut img, "3D view (front left, above)", (w3 / 2) as f32, sub_y, fpx, [70, 70, 70], Align::Center);
+    draw_text(
+        &mut img,
+        "3D view (front left, above)",
+        (w3 / 2) as f32,
+        sub_y,
+        fpx,
+        [70, 70, 70],
+        Align::Center,
+    );
     let frontal = [w3 + 4, top, wp - 8, ph];
-    projection_panel(&mut img, data, -DVec3::X, DVec3::Z, frontal, ["R", "L", "S", "I"], fpx);
-    draw_text(&mut img, "Frontal projection", (w3 + wp / 2) as f32, sub_y, fpx, [70, 70, 70], Align::Center);
+    projection_panel(
+        &mut img,
+        data,
+        -DVec3::X,
+        DVec3::Z,
+        frontal,
+        ["R", "L", "S", "I"],
+        fpx,
+    );
+    draw_text(
+        &mut img,
+        "Frontal projection",
+        (w3 + wp / 2) as f32,
+        sub_y,
+        fpx,
+        [70, 70, 70],
+        Align::Center,
+    );
     let lateral = [w3 + wp + 4, top, wp - 8, ph];
-    projection_panel(&mut img, data, -DVec3::Y, DVec3::Z, lateral, ["A", "P", "S", "I"], fpx);
-    draw_text(&mut img, "Lateral projection (from the left)", (w3 + wp + wp / 2) as f32, sub_y, fpx, [70, 70, 70], Align::Center);
+    projection_panel(
+        &mut img,
+        data,
+        -DVec3::Y,
+        DVec3::Z,
+        lateral,
+        ["A", "P", "S", "I"],
+        fpx,
+    );
+    draw_text(
+        &mut img,
+        "Lateral projection (from the left)",
+        (w3 + wp + wp / 2) as f32,
+        sub_y,
+        fpx,
+        [70, 70, 70],
+        Align::Center,
+    );
 
     // Legend across the bottom: paths, obstacles, target.
-    let mut items: Vec<(String, [u8; 3])> = data.paths.iter().map(|p| (p.name.clone(), p.color)).collect();
+    let mut items: Vec<(String, [u8; 3])> = data
+        .paths
+        .iter()
+        .map(|p| (p.name.clone(), p.color))
+        .collect();
     items.extend(data.obstacles.iter().map(|o| (o.name.clone(), o.color)));
     items.push(("target".into(), [230, 30, 30]));
     let widths: Vec<f32> = items
@@ -700,7 +991,11 @@ impl ConvergenceSeries {
             band,
         };
         for i in 0..iterations.len() {
-            let mut v: Vec<f64> = trials.iter().filter_map(|t| t[i]).filter(|c| c.is_finite()).collect();
+            let mut v: Vec<f64> = trials
+                .iter()
+                .filter_map(|t| t[i])
+                .filter(|c| c.is_finite())
+                .collect();
             s.success.push(v.len() as f64 / trials.len() as f64);
             if v.is_empty() {
                 s.mean.push(f64::NAN);
@@ -737,13 +1032,23 @@ fn register_plot_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         // Fails only for a malformed font, which the text tests would catch.
-        let _ = plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, FONT_BYTES);
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            plotters::style::FontStyle::Normal,
+            FONT_BYTES,
+        );
     });
 }
 
 /// Fig. 6: mean best cost with its spread band (top) and success rate (bottom)
 /// against iterations, one curve per series; `cost_label` names the cost and unit.
-pub fn fig6(series: &[ConvergenceSeries], title: &str, cost_label: &str, width: u32, height: u32) -> Result<RgbaImage> {
+pub fn fig6(
+    series: &[ConvergenceSeries],
+    title: &str,
+    cost_label: &str,
+    width: u32,
+    height: u32,
+) -> Result<RgbaImage> {
     use plotters::prelude::*;
     if series.is_empty() {
         return Err(Error::Input("fig6: no series".into()));
@@ -775,7 +1080,12 @@ pub fn fig6(series: &[ConvergenceSeries], title: &str, cost_label: &str, width: 
             .min(0.0);
         let (mut y_lo, mut y_hi) = (f64::INFINITY, f64::NEG_INFINITY);
         for s in series {
-            for v in s.lo.iter().chain(&s.hi).chain(&s.mean).filter(|v| v.is_finite()) {
+            for v in
+                s.lo.iter()
+                    .chain(&s.hi)
+                    .chain(&s.mean)
+                    .filter(|v| v.is_finite())
+            {
                 y_lo = y_lo.min(*v);
                 y_hi = y_hi.max(*v);
             }
@@ -821,14 +1131,16 @@ pub fn fig6(series: &[ConvergenceSeries], title: &str, cost_label: &str, width: 
             cost.draw_series(LineSeries::new(pts(&s.mean), c.stroke_width(3)))
                 .map_err(|e| plot_err(&e))?
                 .label(format!(
-                "{}: mean, band {}",
-                s.name,
-                match s.band {
-                    Band::StdDev => "±1 sd",
-                    Band::Percentile10To90 => "10–90 %",
-                }
-            ))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3)));
+                    "{}: mean, band {}",
+                    s.name,
+                    match s.band {
+                        Band::StdDev => "±1 sd",
+                        Band::Percentile10To90 => "10–90 %",
+                    }
+                ))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3))
+                });
         }
         cost.configure_series_labels()
             .label_font(label_font)
@@ -865,7 +1177,9 @@ pub fn fig6(series: &[ConvergenceSeries], title: &str, cost_label: &str, width: 
             rate.draw_series(LineSeries::new(pts, c.stroke_width(3)))
                 .map_err(|e| plot_err(&e))?
                 .label(s.name.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3))
+                });
         }
         rate.configure_series_labels()
             .label_font(label_font)
@@ -876,10 +1190,19 @@ pub fn fig6(series: &[ConvergenceSeries], title: &str, cost_label: &str, width: 
             .map_err(|e| plot_err(&e))?;
         root.present().map_err(|e| plot_err(&e))?;
     }
-    let rgb = image::RgbImage::from_raw(w, h, buf).ok_or_else(|| Error::Input("fig6: buffer size".into()))?;
+    let rgb = image::RgbImage::from_raw(w, h, buf)
+        .ok_or_else(|| Error::Input("fig6: buffer size".into()))?;
     let mut img = image::DynamicImage::ImageRgb8(rgb).to_rgba8();
     let title_px = fpx as f32 * 1.35;
-    draw_text(&mut img, title, w as f32 / 2.0, title_px * 0.45, title_px, INK, Align::Center);
+    draw_text(
+        &mut img,
+        title,
+        w as f32 / 2.0,
+        title_px * 0.45,
+        title_px,
+        INK,
+        Align::Center,
+    );
     Ok(img)
 }
 
@@ -906,14 +1229,19 @@ mod tests {
             vec![None, None, Some(6.0)],
             vec![Some(12.0), Some(12.0), Some(10.0)],
         ];
-        let s = ConvergenceSeries::from_trials("rrt", [0, 0, 0], &its, &trials, Band::StdDev).unwrap();
+        let s =
+            ConvergenceSeries::from_trials("rrt", [0, 0, 0], &its, &trials, Band::StdDev).unwrap();
         assert_eq!(s.success, vec![1.0 / 3.0, 2.0 / 3.0, 1.0]);
         assert_eq!(s.mean[0], 12.0);
         assert_eq!(s.mean[1], 11.0);
         assert!((s.hi[2] - s.mean[2] - (8.0f64 / 3.0).sqrt()).abs() < 1e-12);
-        let p = ConvergenceSeries::from_trials("rrt", [0, 0, 0], &its, &trials, Band::Percentile10To90).unwrap();
+        let p =
+            ConvergenceSeries::from_trials("rrt", [0, 0, 0], &its, &trials, Band::Percentile10To90)
+                .unwrap();
         assert!((p.lo[2] - 6.4).abs() < 1e-12 && (p.hi[2] - 9.6).abs() < 1e-12);
-        assert!(ConvergenceSeries::from_trials("x", [0; 3], &its, &[vec![None]], Band::StdDev).is_err());
+        assert!(
+            ConvergenceSeries::from_trials("x", [0; 3], &its, &[vec![None]], Band::StdDev).is_err()
+        );
         assert!(ConvergenceSeries::from_trials("x", [0; 3], &its, &[], Band::StdDev).is_err());
     }
 

@@ -80,10 +80,14 @@ impl Mesh {
     pub fn validate(&self) -> Result<()> {
         let n = self.positions.len();
         if self.normals.len() != n || self.colors.len() != n {
-            return Err(Error::Input("mesh: attribute arrays differ in length".into()));
+            return Err(Error::Input(
+                "mesh: attribute arrays differ in length".into(),
+            ));
         }
         if self.indices.len() % 3 != 0 {
-            return Err(Error::Input("mesh: index count is not a multiple of 3".into()));
+            return Err(Error::Input(
+                "mesh: index count is not a multiple of 3".into(),
+            ));
         }
         if self.indices.iter().any(|&i| i as usize >= n) {
             return Err(Error::Input("mesh: index out of range".into()));
@@ -111,7 +115,11 @@ pub fn surface_nets(mask: &[bool], grid: &Grid, stride: usize) -> Result<Mesh> {
         });
     }
     let [nx, ny, nz] = grid.dims;
-    let m = [nx.div_ceil(stride), ny.div_ceil(stride), nz.div_ceil(stride)];
+    let m = [
+        nx.div_ceil(stride),
+        ny.div_ceil(stride),
+        nz.div_ceil(stride),
+    ];
     // Padded samples: p = sample + 1, with a false border of one sample.
     let p = [m[0] + 2, m[1] + 2, m[2] + 2];
     let pidx = |i: usize, j: usize, k: usize| i + p[0] * (j + p[1] * k);
@@ -288,7 +296,11 @@ pub fn sphere(center: Vec3, radius: f32, segments: usize) -> Mesh {
             pos.push(
                 center
                     + radius
-                        * Vec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos()),
+                        * Vec3::new(
+                            theta.sin() * phi.cos(),
+                            theta.sin() * phi.sin(),
+                            theta.cos(),
+                        ),
             );
         }
     }
@@ -335,22 +347,23 @@ pub fn tube(points: &[Vec3], radius: f32, sides: usize) -> Mesh {
     let mut u = t0.cross(helper).normalize();
     let mut pos = Vec::new();
     let mut nor = Vec::new();
-    let mut prev_t = t0;
-    for i in 0..pts.len() {
+    for (i, centre) in pts.iter().enumerate() {
         let t = tangent(i);
         // Parallel transport: remove the component of u along the new tangent.
-        u = (u - t * u.dot(t)).normalize_or(u);
-        if u.length_squared() < 0.5 {
-            u = prev_t.cross(t).normalize_or(helper);
-        }
+        let w = u - t * u.dot(t);
+        u = if w.length_squared() > 1e-8 {
+            w.normalize()
+        } else {
+            // u along the tangent (a U-turn): any perpendicular will do.
+            t.any_orthonormal_vector()
+        };
         let v = t.cross(u);
         for s in 0..sides {
             let a = std::f32::consts::TAU * s as f32 / sides as f32;
             let d = u * a.cos() + v * a.sin();
-            pos.push(pts[i] + radius * d);
+            pos.push(*centre + radius * d);
             nor.push(d);
         }
-        prev_t = t;
     }
     let mut idx = Vec::new();
     let sd = sides as u32;
@@ -367,7 +380,10 @@ pub fn tube(points: &[Vec3], radius: f32, sides: usize) -> Mesh {
         normals: nor,
         indices: idx,
     };
-    for (end, dir) in [(0usize, -tangent(0)), (pts.len() - 1, tangent(pts.len() - 1))] {
+    for (end, dir) in [
+        (0usize, -tangent(0)),
+        (pts.len() - 1, tangent(pts.len() - 1)),
+    ] {
         let base = mesh.positions.len() as u32;
         mesh.positions.push(pts[end]);
         mesh.normals.push(dir);
@@ -421,7 +437,11 @@ mod tests {
     use super::*;
 
     fn ball_mask(n: usize, r: f64) -> (Vec<bool>, Grid) {
-        let g = Grid::axis_aligned([n, n, n], DVec3::splat(1.0), DVec3::splat(-(n as f64 - 1.0) / 2.0));
+        let g = Grid::axis_aligned(
+            [n, n, n],
+            DVec3::splat(1.0),
+            DVec3::splat(-(n as f64 - 1.0) / 2.0),
+        );
         let mut m = vec![false; g.len()];
         for (idx, v) in m.iter_mut().enumerate() {
             *v = g.world(g.ijk(idx)).length() <= r;
@@ -457,7 +477,10 @@ mod tests {
             assert!(edges.values().all(|&c| c == 2), "surface not closed");
             let vol = signed_volume(&mesh);
             let expect = 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
-            assert!((vol / expect - 1.0).abs() < 0.15, "volume {vol} vs {expect}");
+            assert!(
+                (vol / expect - 1.0).abs() < 0.15,
+                "volume {vol} vs {expect}"
+            );
             smooth_taubin(&mut mesh, 5);
             let radii: Vec<f64> = mesh.positions.iter().map(|p| p.length() as f64).collect();
             let mean = radii.iter().sum::<f64>() / radii.len() as f64;
@@ -502,9 +525,9 @@ mod tests {
         t.validate().unwrap();
         assert_eq!(t.positions.len(), 20 * 8 + 2 * 9);
         // Every ring vertex lies at the tube radius from its centre point.
-        for i in 0..20 {
+        for (i, centre) in pts.iter().enumerate() {
             for s in 0..8 {
-                let d = t.positions[i * 8 + s].distance(pts[i]);
+                let d = t.positions[i * 8 + s].distance(*centre);
                 assert!((d - 0.5).abs() < 1e-4, "ring {i} side {s}: {d}");
             }
         }

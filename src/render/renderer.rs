@@ -134,7 +134,10 @@ pub enum View {
     Frontal,
     /// Orbit: azimuth in degrees about +z from the +y (front) direction towards +x,
     /// elevation in degrees above the horizontal plane.
-    Orbit { azimuth_deg: f32, elevation_deg: f32 },
+    Orbit {
+        azimuth_deg: f32,
+        elevation_deg: f32,
+    },
 }
 
 impl View {
@@ -151,7 +154,11 @@ impl View {
             } => {
                 let (az, el) = (azimuth_deg.to_radians(), elevation_deg.to_radians());
                 let dir = Vec3::new(az.sin() * el.cos(), az.cos() * el.cos(), el.sin());
-                let up = if el.cos().abs() < 1e-3 { Vec3::Y } else { Vec3::Z };
+                let up = if el.cos().abs() < 1e-3 {
+                    Vec3::Y
+                } else {
+                    Vec3::Z
+                };
                 (dir, up)
             }
         }
@@ -170,11 +177,22 @@ pub struct Camera {
 impl Camera {
     /// Frames the box `lo..hi` (mm) from `view` for an image `width`/`height`, with a
     /// margin of `margin` (fraction of the box, e.g. 0.05).
-    pub fn framing(view: View, projection: Projection, lo: Vec3, hi: Vec3, aspect: f32, margin: f32) -> Camera {
+    pub fn framing(
+        view: View,
+        projection: Projection,
+        lo: Vec3,
+        hi: Vec3,
+        aspect: f32,
+        margin: f32,
+    ) -> Camera {
         let center = (lo + hi) * 0.5;
         let radius = ((hi - lo).length() * 0.5).max(1e-3);
         let (dir, up) = view.eye_dir_up();
-        let aspect = if aspect.is_finite() && aspect > 0.0 { aspect } else { 1.0 };
+        let aspect = if aspect.is_finite() && aspect > 0.0 {
+            aspect
+        } else {
+            1.0
+        };
         let corners: Vec<Vec3> = (0..8)
             .map(|c| {
                 Vec3::new(
@@ -196,7 +214,14 @@ impl Camera {
                 }
                 let half_h = ey.max(ex / aspect) * (1.0 + margin);
                 let half_w = half_h * aspect;
-                let proj = Mat4::orthographic_rh(-half_w, half_w, -half_h, half_h, radius * 1.5, radius * 4.5);
+                let proj = Mat4::orthographic_rh(
+                    -half_w,
+                    half_w,
+                    -half_h,
+                    half_h,
+                    radius * 1.5,
+                    radius * 4.5,
+                );
                 Camera {
                     view_from_world: view_m,
                     clip_from_view: proj,
@@ -211,7 +236,12 @@ impl Camera {
                 let eye = center + dir * dist;
                 Camera {
                     view_from_world: Mat4::look_at_rh(eye, center, up),
-                    clip_from_view: Mat4::perspective_rh(fov, aspect, (dist - radius * 1.2).max(dist * 0.01), dist + radius * 1.2),
+                    clip_from_view: Mat4::perspective_rh(
+                        fov,
+                        aspect,
+                        (dist - radius * 1.2).max(dist * 0.01),
+                        dist + radius * 1.2,
+                    ),
                     toward_eye: dir,
                 }
             }
@@ -286,7 +316,11 @@ impl Renderer {
         let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x4];
         let make = |transparent: bool, cull: bool| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some(if transparent { "mesh transparent" } else { "mesh opaque" }),
+                label: Some(if transparent {
+                    "mesh transparent"
+                } else {
+                    "mesh opaque"
+                }),
                 layout: Some(&pl),
                 vertex: wgpu::VertexState {
                     module: &module,
@@ -343,7 +377,14 @@ impl Renderer {
         warm.add(tri.clone(), 1.0);
         warm.add_two_sided(tri.clone(), 1.0);
         warm.add(tri, 0.5);
-        let cam = Camera::framing(View::Frontal, Projection::Orthographic, Vec3::ZERO, Vec3::ONE, 1.0, 0.0);
+        let cam = Camera::framing(
+            View::Frontal,
+            Projection::Orthographic,
+            Vec3::ZERO,
+            Vec3::ONE,
+            1.0,
+            0.0,
+        );
         renderer.render(ctx, &warm, &cam, 8, 8)?;
         Ok(renderer)
     }
@@ -351,7 +392,14 @@ impl Renderer {
     /// Renders `scene` through `camera` into a `width` × `height` image. Opaque meshes
     /// are drawn first with depth writes; transparent ones after, farthest first, with
     /// depth test but no depth writes.
-    pub fn render(&self, ctx: &GpuContext, scene: &Scene, camera: &Camera, width: u32, height: u32) -> Result<RgbaImage> {
+    pub fn render(
+        &self,
+        ctx: &GpuContext,
+        scene: &Scene,
+        camera: &Camera,
+        width: u32,
+        height: u32,
+    ) -> Result<RgbaImage> {
         let max = ctx.limits.max_texture_dimension_2d;
         if width == 0 || height == 0 || width > max || height > max {
             return Err(Error::Param {
@@ -365,7 +413,11 @@ impl Renderer {
         let device = &ctx.device;
         let globals = Globals {
             view_proj: camera.clip_from_world().to_cols_array_2d(),
-            light_dir: camera.toward_eye.normalize_or(Vec3::Z).extend(0.0).to_array(),
+            light_dir: camera
+                .toward_eye
+                .normalize_or(Vec3::Z)
+                .extend(0.0)
+                .to_array(),
             params: [AMBIENT, DIFFUSE, SPECULAR, SHININESS],
         };
         let ubuf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -388,7 +440,9 @@ impl Renderer {
                 .unwrap_or(0.0)
         };
         let items = &scene.items;
-        let mut order: Vec<usize> = (0..items.len()).filter(|&i| items[i].opacity >= 1.0).collect();
+        let mut order: Vec<usize> = (0..items.len())
+            .filter(|&i| items[i].opacity >= 1.0)
+            .collect();
         let mut trans: Vec<usize> = (0..items.len())
             .filter(|&i| items[i].opacity < 1.0 && items[i].opacity > 0.0)
             .collect();
@@ -447,20 +501,32 @@ impl Renderer {
                 view_formats: &[],
             })
         };
-        let msaa = tex("msaa colour", COLOR_FORMAT, SAMPLES, wgpu::TextureUsages::RENDER_ATTACHMENT);
+        let msaa = tex(
+            "msaa colour",
+            COLOR_FORMAT,
+            SAMPLES,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        );
         let resolve = tex(
             "resolved colour",
             COLOR_FORMAT,
             1,
             wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
         );
-        let depth = tex("depth", DEPTH_FORMAT, SAMPLES, wgpu::TextureUsages::RENDER_ATTACHMENT);
+        let depth = tex(
+            "depth",
+            DEPTH_FORMAT,
+            SAMPLES,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        );
         let (msaa_v, resolve_v, depth_v) = (
             msaa.create_view(&Default::default()),
             resolve.create_view(&Default::default()),
             depth.create_view(&Default::default()),
         );
-        let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render") });
+        let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("render"),
+        });
         {
             let bg = scene.background;
             let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -500,7 +566,8 @@ impl Renderer {
             }
         }
         let row = width * 4;
-        let padded = row.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let padded =
+            row.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
         let out = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("render readback"),
             size: padded as u64 * height as u64,
@@ -534,6 +601,7 @@ impl Renderer {
         for a in pixels.iter_mut().skip(3).step_by(4) {
             *a = 255;
         }
-        RgbaImage::from_raw(width, height, pixels).ok_or_else(|| Error::Gpu("readback size mismatch".into()))
+        RgbaImage::from_raw(width, height, pixels)
+            .ok_or_else(|| Error::Gpu("readback size mismatch".into()))
     }
 }

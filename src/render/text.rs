@@ -43,7 +43,15 @@ pub fn text_size(text: &str, px: f32) -> (f32, f32) {
 
 /// Draws `text` with its top edge at `y` (the line's ascent) and x placed by `align`,
 /// blending `color` by glyph coverage. Pixels outside the image are skipped.
-pub fn draw_text(img: &mut RgbaImage, text: &str, x: f32, y: f32, px: f32, color: [u8; 3], align: Align) {
+pub fn draw_text(
+    img: &mut RgbaImage,
+    text: &str,
+    x: f32,
+    y: f32,
+    px: f32,
+    color: [u8; 3],
+    align: Align,
+) {
     let f = font().as_scaled(PxScale::from(px));
     let (w, _) = text_size(text, px);
     let mut pen = match align {
@@ -97,7 +105,15 @@ mod tests {
         let mut img = RgbaImage::from_pixel(300, 60, Rgba([255, 255, 255, 255]));
         let (w, h) = text_size("Cost (mm) 12.5", 24.0);
         assert!(w > 100.0 && w < 250.0 && h > 20.0 && h < 35.0, "{w} {h}");
-        draw_text(&mut img, "Cost (mm) 12.5", 150.0, 10.0, 24.0, [0, 0, 0], Align::Center);
+        draw_text(
+            &mut img,
+            "Cost (mm) 12.5",
+            150.0,
+            10.0,
+            24.0,
+            [0, 0, 0],
+            Align::Center,
+        );
         let mut dark = 0;
         for (x, y, p) in img.enumerate_pixels() {
             if p[0] < 128 {

@@ -100,8 +100,11 @@ impl Grid {
     /// World position (mm) of the centre of voxel (i, j, k).
     #[inline]
     pub fn world(&self, ijk: [usize; 3]) -> DVec3 {
-        self.world_from_voxel
-            .transform_point3(DVec3::new(ijk[0] as f64, ijk[1] as f64, ijk[2] as f64))
+        self.world_from_voxel.transform_point3(DVec3::new(
+            ijk[0] as f64,
+            ijk[1] as f64,
+            ijk[2] as f64,
+        ))
     }
 
     /// True when the continuous voxel coordinate lies within the voxel-centre box.

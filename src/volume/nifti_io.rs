@@ -158,12 +158,20 @@ fn check_header(path: &Path, h: &NiftiHeader) -> Result<(Grid, NiftiType, usize)
             format!("dim[0] = {} is not a valid dimensionality", h.dim[0]),
         ));
     }
-    let dim: Vec<usize> = h.dim[1..=ndim].iter().map(|&d| d as i16 as i64).map(|d| d.max(0) as usize).collect();
+    let dim: Vec<usize> = h.dim[1..=ndim]
+        .iter()
+        .map(|&d| d as i16 as i64)
+        .map(|d| d.max(0) as usize)
+        .collect();
     for (a, &d) in dim.iter().enumerate() {
         if d == 0 || (h.dim[a + 1] as i16) < 0 {
             return Err(Error::nifti(
                 path,
-                format!("dimension {} is {} (zero or negative)", a + 1, h.dim[a + 1] as i16),
+                format!(
+                    "dimension {} is {} (zero or negative)",
+                    a + 1,
+                    h.dim[a + 1] as i16
+                ),
             ));
         }
     }
@@ -184,8 +192,8 @@ fn check_header(path: &Path, h: &NiftiHeader) -> Result<(Grid, NiftiType, usize)
             return Err(Error::nifti(
                 path,
                 format!(
-                    "dimensions {dims:?} exceed the limit of {MAX_VOXELS} voxels; refusing to allocate"
-                ),
+                "dimensions {dims:?} exceed the limit of {MAX_VOXELS} voxels; refusing to allocate"
+            ),
             ))
         }
     };
@@ -209,7 +217,9 @@ fn check_header(path: &Path, h: &NiftiHeader) -> Result<(Grid, NiftiType, usize)
     if !supported {
         return Err(Error::nifti(
             path,
-            format!("unsupported datatype {dtype:?}; needleplan reads integer and real scalar volumes"),
+            format!(
+                "unsupported datatype {dtype:?}; needleplan reads integer and real scalar volumes"
+            ),
         ));
     }
     if h.bitpix as usize != dtype.size_of() * 8 {
@@ -233,7 +243,8 @@ fn check_header(path: &Path, h: &NiftiHeader) -> Result<(Grid, NiftiType, usize)
         dims,
         world_from_voxel: affine_of(path, h)?,
     };
-    grid.validate().map_err(|e| Error::nifti(path, e.to_string()))?;
+    grid.validate()
+        .map_err(|e| Error::nifti(path, e.to_string()))?;
     Ok((grid, dtype, off as usize))
 }
 
@@ -241,7 +252,8 @@ fn check_header(path: &Path, h: &NiftiHeader) -> Result<(Grid, NiftiType, usize)
 fn affine_of(path: &Path, h: &NiftiHeader) -> Result<DMat4> {
     let pix = [h.pixdim[1] as f64, h.pixdim[2] as f64, h.pixdim[3] as f64];
     if h.sform_code > 0 {
-        let r = |row: [f32; 4]| DVec4::new(row[0] as f64, row[1] as f64, row[2] as f64, row[3] as f64);
+        let r =
+            |row: [f32; 4]| DVec4::new(row[0] as f64, row[1] as f64, row[2] as f64, row[3] as f64);
         let (x, y, z) = (r(h.srow_x), r(h.srow_y), r(h.srow_z));
         return Ok(DMat4::from_cols(
             DVec4::new(x.x, y.x, z.x, 0.0),
@@ -268,10 +280,17 @@ fn affine_of(path: &Path, h: &NiftiHeader) -> Result<DMat4> {
         let scale = DMat3::from_diagonal(DVec3::new(pix[0], pix[1], pix[2] * qfac));
         let m = rot * scale;
         let mut out = DMat4::from_mat3(m);
-        out.w_axis = DVec4::new(h.quatern_x as f64, h.quatern_y as f64, h.quatern_z as f64, 1.0);
+        out.w_axis = DVec4::new(
+            h.quatern_x as f64,
+            h.quatern_y as f64,
+            h.quatern_z as f64,
+            1.0,
+        );
         return Ok(out);
     }
-    Ok(DMat4::from_diagonal(DVec4::new(pix[0], pix[1], pix[2], 1.0)))
+    Ok(DMat4::from_diagonal(DVec4::new(
+        pix[0], pix[1], pix[2], 1.0,
+    )))
 }
 
 fn read_raw(path: &Path) -> Result<(Grid, Raw)> {
@@ -301,8 +320,9 @@ fn read_raw(path: &Path) -> Result<(Grid, Raw)> {
     let mut chunk = vec![0u8; 1 << 20];
     while data.len() < nbytes {
         let want = (nbytes - data.len()).min(chunk.len());
-        let got = read_fully(&mut reader, &mut chunk[..want])
-            .map_err(|e| Error::nifti(path, format!("cannot decompress or read voxel data: {e}")))?;
+        let got = read_fully(&mut reader, &mut chunk[..want]).map_err(|e| {
+            Error::nifti(path, format!("cannot decompress or read voxel data: {e}"))
+        })?;
         data.extend_from_slice(&chunk[..got]);
         if got < want {
             break;
@@ -321,10 +341,13 @@ fn read_raw(path: &Path) -> Result<(Grid, Raw)> {
     let little = header.endianness == nifti::Endianness::Little;
     let slope = header.scl_slope as f64;
     let inter = header.scl_inter as f64;
-    let scaled = slope != 0.0 && slope.is_finite() && inter.is_finite() && (slope != 1.0 || inter != 0.0);
+    let scaled =
+        slope != 0.0 && slope.is_finite() && inter.is_finite() && (slope != 1.0 || inter != 0.0);
     let raw = decode(&data, dtype, little);
     let raw = match (raw, scaled) {
-        (Raw::Int(v), true) => Raw::Float(v.into_iter().map(|x| x as f64 * slope + inter).collect()),
+        (Raw::Int(v), true) => {
+            Raw::Float(v.into_iter().map(|x| x as f64 * slope + inter).collect())
+        }
         (Raw::Float(v), true) => Raw::Float(v.into_iter().map(|x| x * slope + inter).collect()),
         (r, false) => r,
     };
@@ -354,7 +377,11 @@ fn decode(bytes: &[u8], dtype: NiftiType, little: bool) -> Raw {
                     .chunks_exact(n)
                     .map(|c| {
                         let a: [u8; std::mem::size_of::<$t>()] = c.try_into().expect("chunk size");
-                        (if little { <$t>::from_le_bytes(a) } else { <$t>::from_be_bytes(a) }) as i64
+                        (if little {
+                            <$t>::from_le_bytes(a)
+                        } else {
+                            <$t>::from_be_bytes(a)
+                        }) as i64
                     })
                     .collect(),
             )
@@ -368,7 +395,11 @@ fn decode(bytes: &[u8], dtype: NiftiType, little: bool) -> Raw {
                     .chunks_exact(n)
                     .map(|c| {
                         let a: [u8; std::mem::size_of::<$t>()] = c.try_into().expect("chunk size");
-                        (if little { <$t>::from_le_bytes(a) } else { <$t>::from_be_bytes(a) }) as f64
+                        (if little {
+                            <$t>::from_le_bytes(a)
+                        } else {
+                            <$t>::from_be_bytes(a)
+                        }) as f64
                     })
                     .collect(),
             )
@@ -410,9 +441,18 @@ fn header_for(grid: &Grid, description: &str) -> NiftiHeader {
     h.srow_y = row(1);
     h.srow_z = row(2);
     let sp = grid.spacing();
-    h.pixdim = [1.0, sp.x as f32, sp.y as f32, sp.z as f32, 1.0, 1.0, 1.0, 1.0];
+    h.pixdim = [
+        1.0,
+        sp.x as f32,
+        sp.y as f32,
+        sp.z as f32,
+        1.0,
+        1.0,
+        1.0,
+        1.0,
+    ];
     h.xyzt_units = 2; // NIFTI_UNITS_MM
-    // qform: the rotation part must be orthonormal once spacing is divided out.
+                      // qform: the rotation part must be orthonormal once spacing is divided out.
     let r = DMat3::from_cols(
         m.x_axis.truncate() / sp.x,
         m.y_axis.truncate() / sp.y,
@@ -456,7 +496,13 @@ pub(crate) fn temp_beside(path: &Path) -> PathBuf {
     let tmp = format!(".{}.partial-{}-{}", name, std::process::id(), unique());
     let tmp = path.with_file_name(tmp);
     // nifti's writer derives the format from the extension.
-    let suffix = if name.ends_with(".nii.gz") { ".nii.gz" } else if name.ends_with(".nii") { ".nii" } else { "" };
+    let suffix = if name.ends_with(".nii.gz") {
+        ".nii.gz"
+    } else if name.ends_with(".nii") {
+        ".nii"
+    } else {
+        ""
+    };
     PathBuf::from(format!("{}{}", tmp.display(), suffix))
 }
 
