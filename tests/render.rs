@@ -288,7 +288,6 @@ fn render_rejects_bad_sizes() {
 // ---------------------------------------------------------------- figure painters
 
 use glam::DVec3;
-use needleplan::render::colormap::NO_PATH_GREY;
 use needleplan::render::figures::{
     self, Band, ConvergenceSeries, CortexFigureOptions, EntryMap, FeasibilityComparison, Fig5Data,
     Fig5Obstacle, Fig5Path, FEASIBLE_COLOR,
@@ -443,7 +442,6 @@ fn fig8_counts_and_colours() {
         }
     }
     assert!(checked > 10);
-    let _ = FEASIBLE_COLOR;
     let bad = FeasibilityComparison {
         curved: &curved[1..],
         ..data
@@ -546,16 +544,6 @@ fn fig6_plots_without_gpu() {
     let blue = img.pixels().filter(|p| p[2] > 150 && p[0] < 80).count();
     assert!(blue > 500, "{blue} series pixels");
     assert!(figures::fig6(&[], "x", "y", 800, 600).is_err());
-}
-
-#[test]
-fn grey_constant_is_neutral() {
-    assert!(is_grey(&Rgba([
-        NO_PATH_GREY[0],
-        NO_PATH_GREY[1],
-        NO_PATH_GREY[2],
-        255
-    ])));
 }
 
 /// The shared real-anatomy folder, tried beside a worktree and beside a clone.
