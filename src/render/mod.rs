@@ -1,5 +1,10 @@
 //! Offscreen rendering and the paper's figures (D11): surface meshes from masks,
 //! a wgpu mesh renderer, colour maps, text and annotation, and the figure painters.
+//!
+//! Typical use (see `examples/figures.rs` for a complete run on the MNI brain):
+//! build the cortex once with [`mesh::surface_nets`] + [`mesh::smooth_taubin`] on the
+//! brain mask, create one [`Renderer`] per [`crate::gpu::GpuContext`], then call the
+//! painters in [`figures`] with plain per-entry data and write with [`save_png`].
 
 pub mod annotate;
 pub mod colormap;
