@@ -248,7 +248,8 @@ fn sphere_silhouette_area() {
 }
 
 /// Rendering also works on the GL backend (llvmpipe): reruns the golden tests in a
-/// child process restricted to GL.
+/// child process restricted to GL. The child inherits `NEEDLEPLAN_REQUIRE_GPU`, so a
+/// missing GL driver fails under it and skips otherwise.
 #[test]
 fn golden_on_gl_backend() {
     if std::env::var("NEEDLEPLAN_EXPECT_BACKEND").is_ok() {
@@ -261,7 +262,6 @@ fn golden_on_gl_backend() {
             .args(["--exact", name, "--nocapture", "--test-threads=1"])
             .env("NEEDLEPLAN_GPU_BACKEND", "gl")
             .env("NEEDLEPLAN_EXPECT_BACKEND", "gl")
-            .env("NEEDLEPLAN_REQUIRE_GPU", "1")
             .output()
             .unwrap();
         let text = format!(
