@@ -430,9 +430,12 @@ fn fig8_counts_and_colours() {
             let (x, y) = view.pixel_of(*p).unwrap();
             let px = img.get_pixel(x, y);
             if ok {
-                // Shaded FEASIBLE_COLOR keeps green the strongest channel.
+                // Shading scales FEASIBLE_COLOR (plus a little white), so the
+                // channel order and most of the green-red gap survive.
+                let [r0, g0, b0] = FEASIBLE_COLOR.map(|c| c as i32);
+                let [r1, g1, b1] = [px[0], px[1], px[2]].map(|c| c as i32);
                 assert!(
-                    px[1] > px[0] + 40 && px[1] > px[2] + 20,
+                    g1 - r1 > (g0 - r0) / 2 && g1 - b1 > (g0 - b0) / 2,
                     "feasible {p}: {px:?}"
                 );
             } else {
