@@ -11,6 +11,7 @@ pub mod field;
 pub mod geometry;
 pub mod gpu;
 pub mod planner;
+pub mod render;
 pub mod scenario;
 pub mod sweep;
 pub mod volume;
