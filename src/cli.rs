@@ -31,6 +31,50 @@ pub enum Command {
     Fields(FieldsArgs),
     /// Plan line, curve and RRT* paths from one entry point (Alg. 1).
     Plan(PlanArgs),
+    /// Render Fig. 5–8 from a sweep's results (running the sweep if it is missing).
+    Figures(FiguresArgs),
+}
+
+/// `needleplan figures`.
+#[derive(Debug, Args)]
+pub struct FiguresArgs {
+    /// Scenario (default: the one in --from's manifest, else the built-in default).
+    #[command(flatten)]
+    pub scenario: ScenarioOpt,
+    /// Folder holding a sweep's results (a sweep is run into it when none is there).
+    #[arg(long, default_value = "output")]
+    pub from: PathBuf,
+    /// Folder for the PNGs (default: --from).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Size of each panel in pixels.
+    #[arg(long, value_name = "WxH", default_value = "1600x1200", value_parser = parse_size)]
+    pub size: (u32, u32),
+    /// Seeded RRT* trials for Fig. 6.
+    #[arg(long, default_value_t = 100)]
+    pub trials: usize,
+    /// Entry id for Fig. 5 and 6 (default: the cheapest entry whose straight path is blocked).
+    #[arg(long)]
+    pub entry: Option<usize>,
+}
+
+/// Parses `WxH` (each 64..=8192).
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("{s:?} is not WxH"))?;
+    let w: u32 = w
+        .trim()
+        .parse()
+        .map_err(|_| format!("{w:?} is not a number"))?;
+    let h: u32 = h
+        .trim()
+        .parse()
+        .map_err(|_| format!("{h:?} is not a number"))?;
+    if !(64..=8192).contains(&w) || !(64..=8192).contains(&h) {
+        return Err(format!("size {w}x{h}: each side must be 64..8192 pixels"));
+    }
+    Ok((w, h))
 }
 
 /// `needleplan fields`.
@@ -143,8 +187,14 @@ fn parse_shard(s: &str) -> Result<(usize, usize), String> {
     let (k, n) = s
         .split_once('/')
         .ok_or_else(|| format!("{s:?} is not K/N"))?;
-    let k: usize = k.trim().parse().map_err(|_| format!("{k:?} is not a number"))?;
-    let n: usize = n.trim().parse().map_err(|_| format!("{n:?} is not a number"))?;
+    let k: usize = k
+        .trim()
+        .parse()
+        .map_err(|_| format!("{k:?} is not a number"))?;
+    let n: usize = n
+        .trim()
+        .parse()
+        .map_err(|_| format!("{n:?} is not a number"))?;
     if n == 0 || k >= n {
         return Err(format!("shard {k}/{n}: need 0 ≤ K < N"));
     }
@@ -197,6 +247,13 @@ mod tests {
         assert!(parse_vec3("1,2").is_err());
         assert!(parse_vec3("1,2,nan").is_err());
         assert!(parse_vec3("1,x,3").is_err());
+    }
+
+    #[test]
+    fn size_parsing() {
+        assert_eq!(parse_size("1600x1200").unwrap(), (1600, 1200));
+        assert!(parse_size("10x10").is_err());
+        assert!(parse_size("1600").is_err());
     }
 
     #[test]

@@ -8,6 +8,7 @@
 pub mod cost;
 pub mod error;
 pub mod field;
+pub mod figures;
 pub mod geometry;
 pub mod gpu;
 pub mod planner;

@@ -8,7 +8,8 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 
 use cli::{
-    Cli, Command, FieldsArgs, MergeArgs, PhantomArgs, PlanArgs, ScenarioArgs, ScenarioOpt, SweepArgs,
+    Cli, Command, FieldsArgs, FiguresArgs, MergeArgs, PhantomArgs, PlanArgs, ScenarioArgs,
+    ScenarioOpt, SweepArgs,
 };
 use needleplan::volume::{nifti_io, phantom};
 use needleplan::Scenario;
@@ -40,6 +41,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Merge(a) => cmd_merge(a),
         Command::Fields(a) => cmd_fields(a),
         Command::Plan(a) => cmd_plan(a),
+        Command::Figures(a) => cmd_figures(a),
     }
 }
 
@@ -124,7 +126,10 @@ fn cmd_sweep(a: SweepArgs) -> Result<()> {
     let rep = needleplan::sweep::run_sweep(&scn, &opts)
         .with_context(|| format!("sweep of scenario {:?}", scn.name))?;
     eprintln!("entry filters: {}", rep.filters);
-    eprintln!("compute: {}; distance fields {:.2} s", rep.compute_device, rep.fields_seconds);
+    eprintln!(
+        "compute: {}; distance fields {:.2} s",
+        rep.compute_device, rep.fields_seconds
+    );
     if rep.resumed > 0 {
         eprintln!("resumed: {} entries were already done", rep.resumed);
     }
@@ -170,11 +175,76 @@ fn cmd_merge(a: MergeArgs) -> Result<()> {
     Ok(())
 }
 
-/// Renders Fig. 7 and 8 from a finished sweep in `dir`.
-fn figures_after_sweep(_scn: &Scenario, _dir: &std::path::Path) -> Result<()> {
+/// Renders Fig. 7 and 8 from a finished sweep in `dir`; a missing GPU adapter only
+/// skips them with a warning (the results are already written).
+fn figures_after_sweep(scn: &Scenario, dir: &std::path::Path) -> Result<()> {
+    let painter = match needleplan::figures::Painter::new() {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("warning: Fig. 7 and 8 skipped: {e}");
+            return Ok(());
+        }
+    };
+    let res = needleplan::sweep::results::read_results(dir)?;
+    let vol = scn.load_volume()?;
+    let cortex = needleplan::figures::cortex_mesh(scn, &vol)?;
+    let w = needleplan::figures::sweep_figures(&painter, scn, &cortex, &res, dir, (1600, 1200))?;
+    report_written(&w);
     Ok(())
 }
 
+fn report_written(w: &[needleplan::figures::Written]) {
+    for f in w {
+        eprintln!("wrote {} ({:.2} s)", f.path.display(), f.seconds);
+    }
+}
+
+fn cmd_figures(a: FiguresArgs) -> Result<()> {
+    use needleplan::figures;
+    let out = a.out.clone().unwrap_or_else(|| a.from.clone());
+    let scn = match (
+        &a.scenario.scenario,
+        needleplan::sweep::Manifest::read(&a.from),
+    ) {
+        (Some(p), _) => Scenario::load(p)?,
+        (None, Ok(m)) => Scenario::from_toml(&m.scenario, std::path::Path::new(&m.scenario_dir))?,
+        (None, Err(_)) => Scenario::default(),
+    };
+    let painter = figures::Painter::new()?;
+    if !a.from.join("results.json").exists() {
+        eprintln!(
+            "no sweep results in {}: running the sweep first",
+            a.from.display()
+        );
+        let opts = needleplan::sweep::SweepOptions {
+            out: a.from.clone(),
+            command_line: std::env::args().collect(),
+            ..Default::default()
+        };
+        needleplan::sweep::run_sweep(&scn, &opts)?;
+    }
+    let res = needleplan::sweep::results::read_results(&a.from)?;
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let prep = needleplan::sweep::prepare(&scn, None)?;
+    let cortex = figures::cortex_mesh(&scn, &prep.vol)?;
+    let mut written = figures::sweep_figures(&painter, &scn, &cortex, &res, &out, a.size)?;
+    let row = match a.entry {
+        Some(id) => res
+            .entries
+            .iter()
+            .find(|r| r.id == id)
+            .with_context(|| format!("--entry {id}: no such entry in {}", a.from.display()))?,
+        None => figures::showcase_entry(&res).context("the sweep has no entries")?,
+    };
+    if a.trials == 0 {
+        bail!("--trials must be at least 1");
+    }
+    written.extend(figures::planning_figures(
+        &painter, &scn, &prep, row, &out, a.size, a.trials,
+    )?);
+    report_written(&written);
+    Ok(())
+}
 
 fn cmd_fields(a: FieldsArgs) -> Result<()> {
     use needleplan::field;
@@ -236,7 +306,6 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
     Ok(())
 }
 
-
 fn cmd_plan(a: PlanArgs) -> Result<()> {
     use glam::DVec3;
     use needleplan::cost::{CpuEvaluator, EdgeEvaluator};
@@ -255,7 +324,10 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     let t = Instant::now();
     let fields = needleplan::field::compute_fields(&scn, &vol, None)?;
     let world = planner::build_world(&scn, &vol, fields, None)?;
-    eprintln!("distance fields and world: {:.2} s", t.elapsed().as_secs_f64());
+    eprintln!(
+        "distance fields and world: {:.2} s",
+        t.elapsed().as_secs_f64()
+    );
     let entry = DVec3::from_array(a.entry);
     let heading = match a.heading {
         Some(h) => DVec3::from_array(h)
@@ -276,7 +348,10 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     let t = Instant::now();
     let out = planner::plan_one(&world, &eval, entry, heading, scn.planner.seed)?;
     let t_all = t.elapsed().as_secs_f64();
-    println!("entry {entry:?} heading {heading:?} target point {:?}", world.goal_point);
+    println!(
+        "entry {entry:?} heading {heading:?} target point {:?}",
+        world.goal_point
+    );
     for (name, p, secs) in [
         ("line", &out.line, t_lc),
         ("curve", &out.curve, t_lc),
@@ -303,7 +378,10 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
         }
     }
     if let Some(i) = out.rrt_first_iteration {
-        println!("rrt_star first solution after {i} of {} iterations", scn.planner.iterations);
+        println!(
+            "rrt_star first solution after {i} of {} iterations",
+            scn.planner.iterations
+        );
     }
     match out.best {
         Some(m) => println!("best: {}", m.name()),

@@ -48,8 +48,14 @@ fn rand_arc(rng: &mut Pcg64Mcg, len: f64) -> Arc {
 fn naive_edt_matches_brute_force_on_anisotropic_grids() {
     let mut rng = Pcg64Mcg::seed_from_u64(7);
     for trial in 0..5 {
-        let grid = Grid::axis_aligned([9 + trial, 7, 6], DVec3::new(1.0, 1.5, 2.5), DVec3::new(-3.0, 1.0, 2.0));
-        let mask: Vec<bool> = (0..grid.len()).map(|_| rng.random::<f64>() < 0.05).collect();
+        let grid = Grid::axis_aligned(
+            [9 + trial, 7, 6],
+            DVec3::new(1.0, 1.5, 2.5),
+            DVec3::new(-3.0, 1.0, 2.0),
+        );
+        let mask: Vec<bool> = (0..grid.len())
+            .map(|_| rng.random::<f64>() < 0.05)
+            .collect();
         let a = exact_edt_mm(&mask, &grid);
         let b = brute_edt(&mask, &grid);
         for (x, y) in a.iter().zip(&b) {
@@ -81,23 +87,39 @@ fn splitting_an_edge_leaves_the_path_cost_unchanged() {
         let mut done = 0.0;
         for c in cuts {
             let (a, b) = rest.split_at(c - done);
-            pieces.push(EdgeQuery { arc: a, s0: s0 + done, l_min });
+            pieces.push(EdgeQuery {
+                arc: a,
+                s0: s0 + done,
+                l_min,
+            });
             done = c;
             rest = b;
         }
-        pieces.push(EdgeQuery { arc: rest, s0: s0 + done, l_min });
-        eval.evaluate(&[EdgeQuery { arc, s0, l_min }], &mut out).unwrap();
+        pieces.push(EdgeQuery {
+            arc: rest,
+            s0: s0 + done,
+            l_min,
+        });
+        eval.evaluate(&[EdgeQuery { arc, s0, l_min }], &mut out)
+            .unwrap();
         let whole = out[0];
         eval.evaluate(&pieces, &mut out).unwrap();
         let sum: f64 = out.iter().map(|e| e.cost).sum();
         let sum_fd: f64 = out.iter().map(|e| e.f_d).sum();
-        assert!((sum - whole.cost).abs() <= 1e-9 * whole.cost, "{sum} vs {}", whole.cost);
+        assert!(
+            (sum - whole.cost).abs() <= 1e-9 * whole.cost,
+            "{sum} vs {}",
+            whole.cost
+        );
         assert!((sum_fd - whole.f_d).abs() <= 1e-9 * whole.f_d);
         if whole.f_d > 1.05 * arc.length / l_min {
             nontrivial += 1;
         }
     }
-    assert!(nontrivial > 50, "too few edges near obstacles: {nontrivial}");
+    assert!(
+        nontrivial > 50,
+        "too few edges near obstacles: {nontrivial}"
+    );
 }
 
 #[test]
@@ -108,14 +130,25 @@ fn a_straight_path_far_from_obstacles_costs_a1_plus_a2() {
     let fields = DistanceFields {
         grid: grid.clone(),
         names: vec!["a".into(), "b".into()],
-        fields: vec![brute_edt(&mask, &grid), vec![needleplan::field::FAR; grid.len()]],
+        fields: vec![
+            brute_edt(&mask, &grid),
+            vec![needleplan::field::FAR; grid.len()],
+        ],
     };
     for (a1, a2) in [(0.1, 0.9), (0.5, 0.5), (1.0, 0.0), (0.3, 0.2)] {
-        let cost = CostParams { a1, a2, ..CostParams::default() };
+        let cost = CostParams {
+            a1,
+            a2,
+            ..CostParams::default()
+        };
         let eval = CpuEvaluator::new(&fields, &cost).unwrap();
         let a = DVec3::new(40.0, 40.0, 30.0);
         let b = DVec3::new(60.0, 70.0, 75.0);
-        let q = EdgeQuery { arc: Arc::line(a, b), s0: 0.0, l_min: (b - a).length() };
+        let q = EdgeQuery {
+            arc: Arc::line(a, b),
+            s0: 0.0,
+            l_min: (b - a).length(),
+        };
         let mut out = Vec::new();
         eval.evaluate(&[q], &mut out).unwrap();
         assert!((out[0].cost - (a1 + a2)).abs() < 1e-12, "{}", out[0].cost);
@@ -140,7 +173,11 @@ fn f_d_rises_as_the_path_nears_an_obstacle() {
     for z in [25.0, 18.0, 12.0, 8.0, 5.0, 3.5, 2.6] {
         let a = DVec3::new(3.0, 5.0, z);
         let b = DVec3::new(25.0, 20.0, z);
-        let q = EdgeQuery { arc: Arc::line(a, b), s0: 0.0, l_min: 20.0 };
+        let q = EdgeQuery {
+            arc: Arc::line(a, b),
+            s0: 0.0,
+            l_min: 20.0,
+        };
         eval.evaluate(&[q], &mut out).unwrap();
         let e = out[0];
         assert!(e.f_d > prev, "f_D {} at z = {z} not above {prev}", e.f_d);
@@ -166,7 +203,11 @@ fn accepted_edges_are_clear_of_every_obstacle_voxel_centre() {
         let Some(arc) = Arc::curve(start, h, start + (aim - start) * 2.0) else {
             continue;
         };
-        let q = EdgeQuery { arc, s0: rng.random::<f64>() * 10.0, l_min: 50.0 };
+        let q = EdgeQuery {
+            arc,
+            s0: rng.random::<f64>() * 10.0,
+            l_min: 50.0,
+        };
         eval.evaluate(&[q], &mut out).unwrap();
         if out[0].collides {
             rejected += 1;
@@ -187,8 +228,14 @@ fn accepted_edges_are_clear_of_every_obstacle_voxel_centre() {
             close += 1;
         }
     }
-    assert!(accepted > 50 && rejected > 50, "accepted {accepted}, rejected {rejected}");
-    assert!(close > 10, "too few accepted edges near the margin: {close}");
+    assert!(
+        accepted > 50 && rejected > 50,
+        "accepted {accepted}, rejected {rejected}"
+    );
+    assert!(
+        close > 10,
+        "too few accepted edges near the margin: {close}"
+    );
 }
 
 #[test]

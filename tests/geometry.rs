@@ -38,7 +38,11 @@ fn curve_hits_target_with_eq4_curvature_and_start_tangent() {
                 let err = (arc.end() - p).length();
                 assert!(err < 1e-9 * (1.0 + c.length()), "end {err}");
                 let k4 = 2.0 * c.cross(h).length() / c.length_squared();
-                assert!((arc.kappa - k4).abs() <= 1e-9 * (1.0 + k4), "{} vs {k4}", arc.kappa);
+                assert!(
+                    (arc.kappa - k4).abs() <= 1e-9 * (1.0 + k4),
+                    "{} vs {k4}",
+                    arc.kappa
+                );
                 assert!((arc.tangent_at(0.0) - h).length() < 1e-12);
                 // End heading is the start heading reflected about the chord.
                 let u = c.normalize();
@@ -80,7 +84,10 @@ fn straight_and_nearly_straight_arcs_are_robust() {
     assert!((l.length - 5.0).abs() < 1e-12);
     assert!((l.end() - DVec3::new(4.0, 6.0, 3.0)).length() < 1e-12);
     assert!(Arc::curve(a, h, a - h).is_none());
-    assert!(Arc::curve(a, h, a + DVec3::X).is_none(), "perpendicular is not ahead");
+    assert!(
+        Arc::curve(a, h, a + DVec3::X).is_none(),
+        "perpendicular is not ahead"
+    );
 }
 
 #[test]
@@ -96,7 +103,10 @@ fn split_arcs_reproduce_the_original() {
         let (p, q) = arc.split_at(s);
         assert!((p.length + q.length - arc.length).abs() < 1e-12);
         assert!((p.end() - q.start).length() < 1e-9);
-        assert!((p.end_heading() - q.head).length() < 1e-9, "G1 at the split");
+        assert!(
+            (p.end_heading() - q.head).length() < 1e-9,
+            "G1 at the split"
+        );
         for i in 0..=10 {
             let t = arc.length * i as f64 / 10.0;
             let (pt, tg) = if t <= s {

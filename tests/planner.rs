@@ -10,18 +10,34 @@ use needleplan::cost::{CpuEvaluator, EdgeEvaluator};
 use needleplan::planner::{plan_lockstep, plan_one, EntryPlanner, Method, PathResult, World};
 
 /// Checks every property D4/D6 promise for a returned path.
-fn check_path(world: &World, p: &PathResult, pts: &[Vec<DVec3>], entry: DVec3, heading: Option<DVec3>) {
+fn check_path(
+    world: &World,
+    p: &PathResult,
+    pts: &[Vec<DVec3>],
+    entry: DVec3,
+    heading: Option<DVec3>,
+) {
     let first = p.arcs.first().expect("a path has edges");
     assert!((first.start - entry).length() < 1e-9, "starts at the entry");
     if let Some(h) = heading {
-        assert!(first.head.angle_between(h) < 1e-6, "leaves along the entry heading");
+        assert!(
+            first.head.angle_between(h) < 1e-6,
+            "leaves along the entry heading"
+        );
     }
     let mut len = 0.0;
     for (i, a) in p.arcs.iter().enumerate() {
-        assert!(a.kappa <= world.needle.kappa_max + 1e-12, "κ = {} on edge {i}", a.kappa);
+        assert!(
+            a.kappa <= world.needle.kappa_max + 1e-12,
+            "κ = {} on edge {i}",
+            a.kappa
+        );
         len += a.length;
         if let Some(b) = p.arcs.get(i + 1) {
-            assert!((a.end() - b.start).length() < 1e-9, "continuous at vertex {i}");
+            assert!(
+                (a.end() - b.start).length() < 1e-9,
+                "continuous at vertex {i}"
+            );
             let ang = a.end_heading().angle_between(b.head);
             assert!(ang < 1e-6, "G1 broken at vertex {i}: {ang} rad");
         }
@@ -30,12 +46,18 @@ fn check_path(world: &World, p: &PathResult, pts: &[Vec<DVec3>], entry: DVec3, h
             let q = a.point_at(a.length * k as f64 / n as f64);
             for class in pts {
                 let d = exact_dist(q, class);
-                assert!(d > world.cost.r_c, "edge {i} passes {d} mm from an obstacle centre");
+                assert!(
+                    d > world.cost.r_c,
+                    "edge {i} passes {d} mm from an obstacle centre"
+                );
             }
         }
     }
     assert!((len - p.length).abs() < 1e-6 * len.max(1.0));
-    assert!(world.in_goal(p.arcs.last().unwrap().end()), "ends inside the target");
+    assert!(
+        world.in_goal(p.arcs.last().unwrap().end()),
+        "ends inside the target"
+    );
 }
 
 fn heading_down() -> DVec3 {
@@ -128,7 +150,10 @@ fn rewiring_never_raises_a_cost_nor_breaks_g1() {
                 let e = &t.edge[v];
                 let par = t.parent[v] as usize;
                 assert!((e.start - t.pos[par]).length() < 1e-9);
-                assert!(e.head.angle_between(t.head[par]) < 1e-6, "G1 at the parent of {v}");
+                assert!(
+                    e.head.angle_between(t.head[par]) < 1e-6,
+                    "G1 at the parent of {v}"
+                );
                 assert!((e.end() - t.pos[v]).length() < 1e-9);
                 assert!(e.end_heading().angle_between(t.head[v]) < 1e-6);
                 assert!(e.kappa <= world.needle.kappa_max);
@@ -146,7 +171,10 @@ fn rewiring_never_raises_a_cost_nor_breaks_g1() {
         }
     }
     eprintln!("rewires observed: {rewires}");
-    assert!(rewires > 0, "no rewire happened; the check above was vacuous");
+    assert!(
+        rewires > 0,
+        "no rewire happened; the check above was vacuous"
+    );
 }
 
 #[test]
@@ -167,15 +195,25 @@ fn results_are_deterministic_and_lockstep_equals_one_by_one() {
     let again = plan_one(&world, &eval, entries[0].0, entries[0].1, entries[0].2).unwrap();
     assert_eq!(again, one[0]);
     for group in [1, 4, 6] {
-        assert_eq!(plan_lockstep(&world, &eval, &entries, group).unwrap(), one, "group {group}");
+        assert_eq!(
+            plan_lockstep(&world, &eval, &entries, group).unwrap(),
+            one,
+            "group {group}"
+        );
     }
     for threads in [1, 2] {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
         let got = pool.install(|| plan_lockstep(&world, &eval, &entries, 6).unwrap());
         assert_eq!(got, one, "{threads} threads");
     }
     let other = plan_one(&world, &eval, entries[0].0, entries[0].1, 999).unwrap();
-    assert_ne!(other.best_cost_per_iteration, one[0].best_cost_per_iteration, "the seed matters");
+    assert_ne!(
+        other.best_cost_per_iteration, one[0].best_cost_per_iteration,
+        "the seed matters"
+    );
 }
 
 #[test]
@@ -184,7 +222,8 @@ fn world_errors_are_clear() {
     let s = synthetic_volume();
     let fields = needleplan::field::naive::naive_fields(&scn, &s.vol);
     let n = s.vol.grid.len();
-    let e = needleplan::planner::build_world(&scn, &s.vol, fields.clone(), Some(vec![false; n])).unwrap_err();
+    let e = needleplan::planner::build_world(&scn, &s.vol, fields.clone(), Some(vec![false; n]))
+        .unwrap_err();
     assert!(e.to_string().contains("empty"), "{e}");
     let vent = s.vol.mask_of(&[2]);
     let e = needleplan::planner::build_world(&scn, &s.vol, fields, Some(vent)).unwrap_err();

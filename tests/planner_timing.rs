@@ -12,7 +12,11 @@ use needleplan::planner::{build_world, plan_lockstep, Method};
 use needleplan::Scenario;
 
 fn one_thread<T: Send>(f: impl FnOnce() -> T + Send) -> T {
-    rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap().install(f)
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap()
+        .install(f)
 }
 
 #[test]
@@ -27,7 +31,10 @@ fn timing_synthetic_100_seeds() {
         let t = Instant::now();
         let out = one_thread(|| plan_lockstep(&world, &eval, &entries, 1).unwrap());
         let dt = t.elapsed().as_secs_f64();
-        let ok: Vec<f64> = out.iter().filter_map(|o| o.rrt.as_ref().map(|p| p.cost)).collect();
+        let ok: Vec<f64> = out
+            .iter()
+            .filter_map(|o| o.rrt.as_ref().map(|p| p.cost))
+            .collect();
         let edges: u64 = out.iter().map(|o| o.edges_evaluated).sum();
         eprintln!(
             "synthetic goal_bias {bias}: RRT* success {}/100, mean cost {:.4}, {:.2} ms per entry, {:.0} edges per entry",
@@ -64,12 +71,23 @@ fn timing_mni_stn_left_2mm() {
                 if p.x >= -5.0 || p.z <= 10.0 || p.y <= -50.0 || p.y >= 40.0 {
                     continue;
                 }
-                let outside_nb = [(1i64, 0i64, 0i64), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)]
-                    .iter()
-                    .any(|&(a, b, c)| {
-                        let n = g.index((i as i64 + a) as usize, (j as i64 + b) as usize, (k as i64 + c) as usize);
-                        vol.data[n] == 0
-                    });
+                let outside_nb = [
+                    (1i64, 0i64, 0i64),
+                    (-1, 0, 0),
+                    (0, 1, 0),
+                    (0, -1, 0),
+                    (0, 0, 1),
+                    (0, 0, -1),
+                ]
+                .iter()
+                .any(|&(a, b, c)| {
+                    let n = g.index(
+                        (i as i64 + a) as usize,
+                        (j as i64 + b) as usize,
+                        (k as i64 + c) as usize,
+                    );
+                    vol.data[n] == 0
+                });
                 if outside_nb {
                     entries.push(p);
                 }
@@ -88,11 +106,15 @@ fn timing_mni_stn_left_2mm() {
     let out = one_thread(|| plan_lockstep(&world, &eval, &entries, 1).unwrap());
     let dt = t.elapsed().as_secs_f64();
     let n = entries.len() as f64;
-    let count = |m: Method| out.iter().filter(|o| match m {
-        Method::Line => o.line.is_some(),
-        Method::Curve => o.curve.is_some(),
-        Method::RrtStar => o.rrt.is_some(),
-    }).count();
+    let count = |m: Method| {
+        out.iter()
+            .filter(|o| match m {
+                Method::Line => o.line.is_some(),
+                Method::Curve => o.curve.is_some(),
+                Method::RrtStar => o.rrt.is_some(),
+            })
+            .count()
+    };
     let any = out.iter().filter(|o| o.best.is_some()).count();
     eprintln!(
         "MNI 2 mm STN left: {} entries, line {} curve {} rrt* {} any {}; {:.2} ms per entry (N = {}, 1 thread)",

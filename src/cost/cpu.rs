@@ -169,7 +169,11 @@ impl<'a> CpuEvaluator<'a> {
         } else {
             (self.world_from_voxel3 * dv).length()
         };
-        let clamp_mm = if clamp_mm.is_finite() { clamp_mm } else { f64::INFINITY };
+        let clamp_mm = if clamp_mm.is_finite() {
+            clamp_mm
+        } else {
+            f64::INFINITY
+        };
         Sample { i0, t, clamp_mm }
     }
 }

@@ -178,7 +178,12 @@ impl<'a> GpuEvaluator<'a> {
         let params = GpuParams {
             voxel_from_world: mat(fields.grid.voxel_from_world()),
             world_from_voxel: mat(fields.grid.world_from_voxel),
-            spacing2: [(sp.x * sp.x) as f32, (sp.y * sp.y) as f32, (sp.z * sp.z) as f32, 0.0],
+            spacing2: [
+                (sp.x * sp.x) as f32,
+                (sp.y * sp.y) as f32,
+                (sp.z * sp.z) as f32,
+                0.0,
+            ],
             dims: [d[0] as u32, d[1] as u32, d[2] as u32, n_o as u32],
             h: h as f32,
             a1: cost.a1 as f32,
@@ -235,16 +240,43 @@ impl<'a> GpuEvaluator<'a> {
             label: Some("edge_cost"),
             layout: &self.layout,
             entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: self.uniform.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: edges.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: evals.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 3, resource: f(0) },
-                wgpu::BindGroupEntry { binding: 4, resource: f(1) },
-                wgpu::BindGroupEntry { binding: 5, resource: f(2) },
-                wgpu::BindGroupEntry { binding: 6, resource: f(3) },
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: self.uniform.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: edges.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: evals.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 3,
+                    resource: f(0),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 4,
+                    resource: f(1),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 5,
+                    resource: f(2),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 6,
+                    resource: f(3),
+                },
             ],
         });
-        Buffers { capacity, edges, evals, readback, bind }
+        Buffers {
+            capacity,
+            edges,
+            evals,
+            readback,
+            bind,
+        }
     }
 
     /// Packs one query; the element cells and end weights are computed in f64 exactly
@@ -253,13 +285,29 @@ impl<'a> GpuEvaluator<'a> {
         let h = self.h;
         let (k0, k1) = cells(q.s0, q.arc.length, h);
         let n = (k1 - k0).max(0) as u32;
-        let w_of = |k: i64| ((k + 1) as f64 * h).min(q.s0 + q.arc.length) - (k as f64 * h).max(q.s0);
+        let w_of =
+            |k: i64| ((k + 1) as f64 * h).min(q.s0 + q.arc.length) - (k as f64 * h).max(q.s0);
         let s_first = (k0 as f64 + 0.5) * h - q.s0;
         let a = &q.arc;
         GpuEdge {
-            start: [a.start.x as f32, a.start.y as f32, a.start.z as f32, a.kappa as f32],
-            head: [a.head.x as f32, a.head.y as f32, a.head.z as f32, s_first as f32],
-            normal: [a.normal.x as f32, a.normal.y as f32, a.normal.z as f32, a.length as f32],
+            start: [
+                a.start.x as f32,
+                a.start.y as f32,
+                a.start.z as f32,
+                a.kappa as f32,
+            ],
+            head: [
+                a.head.x as f32,
+                a.head.y as f32,
+                a.head.z as f32,
+                s_first as f32,
+            ],
+            normal: [
+                a.normal.x as f32,
+                a.normal.y as f32,
+                a.normal.z as f32,
+                a.length as f32,
+            ],
             weights: [
                 if n > 0 { w_of(k0) as f32 } else { 0.0 },
                 if n > 0 { w_of(k1 - 1) as f32 } else { 0.0 },
@@ -294,7 +342,9 @@ impl EdgeEvaluator for GpuEvaluator<'_> {
         let mut enc = self
             .ctx
             .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("edge_cost") });
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("edge_cost"),
+            });
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("edge_cost"),

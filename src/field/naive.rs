@@ -66,7 +66,12 @@ pub fn naive_fields(scn: &Scenario, vol: &LabelVolume) -> DistanceFields {
         .collect();
     DistanceFields {
         grid: vol.grid.clone(),
-        names: scn.labels.obstacles.iter().map(|o| o.name.clone()).collect(),
+        names: scn
+            .labels
+            .obstacles
+            .iter()
+            .map(|o| o.name.clone())
+            .collect(),
         fields,
     }
 }

@@ -45,7 +45,12 @@ pub fn path_json(p: &PathResult, fields: &DistanceFields) -> Value {
 }
 
 /// The outcome of one entry as JSON (every method, the chosen one, convergence data).
-pub fn outcome_json(entry: DVec3, heading: DVec3, out: &PlanOutcome, fields: &DistanceFields) -> Value {
+pub fn outcome_json(
+    entry: DVec3,
+    heading: DVec3,
+    out: &PlanOutcome,
+    fields: &DistanceFields,
+) -> Value {
     let opt = |p: &Option<PathResult>| p.as_ref().map_or(Value::Null, |p| path_json(p, fields));
     json!({
         "entry_mm": v3(entry),

@@ -16,10 +16,10 @@ use glam::{DMat4, DVec3};
 pub use rrt_star::EntryPlanner;
 
 use crate::cost::{EdgeEval, EdgeEvaluator, EdgeQuery, MAX_CLASSES};
-use crate::gpu::GpuContext;
 use crate::error::{Error, Result};
 use crate::field::DistanceFields;
 use crate::geometry::Arc;
+use crate::gpu::GpuContext;
 use crate::scenario::{CostParams, Needle, PlannerParams, Scenario};
 use crate::volume::LabelVolume;
 
@@ -118,13 +118,20 @@ impl World {
     /// Builds a world. Errors: mask sizes that do not match the grid, more than
     /// [`MAX_CLASSES`] obstacle classes, an empty goal or free space, a goal that lies
     /// entirely inside obstacles.
-    pub fn new(scn: &Scenario, fields: DistanceFields, free: Vec<bool>, goal: Vec<bool>) -> Result<World> {
+    pub fn new(
+        scn: &Scenario,
+        fields: DistanceFields,
+        free: Vec<bool>,
+        goal: Vec<bool>,
+    ) -> Result<World> {
         scn.validate()?;
         let grid = fields.grid.clone();
         grid.validate()?;
         let n = grid.len();
         if free.len() != n || goal.len() != n || fields.fields.iter().any(|f| f.len() != n) {
-            return Err(Error::Input("free mask, goal mask and distance fields must match the grid".into()));
+            return Err(Error::Input(
+                "free mask, goal mask and distance fields must match the grid".into(),
+            ));
         }
         if fields.classes() == 0 || fields.classes() > MAX_CLASSES {
             return Err(Error::Input(format!(
@@ -141,11 +148,15 @@ impl World {
         }
         let clear = |i: usize| fields.fields.iter().all(|f| f[i] > 0.0);
         if !goal_voxels.iter().any(|&i| clear(i as usize)) {
-            return Err(Error::Input("the goal region lies entirely inside obstacles".into()));
+            return Err(Error::Input(
+                "the goal region lies entirely inside obstacles".into(),
+            ));
         }
         let free_voxels: Vec<u32> = (0..n).filter(|&i| free[i]).map(|i| i as u32).collect();
         if free_voxels.is_empty() {
-            return Err(Error::Input("there is no free space inside the brain".into()));
+            return Err(Error::Input(
+                "there is no free space inside the brain".into(),
+            ));
         }
         let mut sum = DVec3::ZERO;
         for &i in &goal_voxels {
@@ -226,9 +237,16 @@ impl World {
 
 /// Builds the world of a scenario: free = not outside and not an obstacle; goal =
 /// `goal` when given (e.g. a precomputed shell), else [`target_goal_mask`].
-pub fn build_world(scn: &Scenario, vol: &LabelVolume, fields: DistanceFields, goal: Option<Vec<bool>>) -> Result<World> {
+pub fn build_world(
+    scn: &Scenario,
+    vol: &LabelVolume,
+    fields: DistanceFields,
+    goal: Option<Vec<bool>>,
+) -> Result<World> {
     if vol.grid != fields.grid {
-        return Err(Error::Input("the distance fields are not on the volume's grid".into()));
+        return Err(Error::Input(
+            "the distance fields are not on the volume's grid".into(),
+        ));
     }
     let obstacles = scn.obstacle_labels();
     let free: Vec<bool> = vol
@@ -246,11 +264,19 @@ pub fn build_world(scn: &Scenario, vol: &LabelVolume, fields: DistanceFields, go
 /// The goal mask of a scenario: the target label on the scenario's side, or, with
 /// `target.shell`, the free voxels (not outside, not obstacle) on that side whose
 /// distance to the target label lies in `[min_mm, max_mm]` (exact EDT, CPU or GPU).
-pub fn target_goal_mask(scn: &Scenario, vol: &LabelVolume, gpu: Option<&GpuContext>) -> Result<Vec<bool>> {
+pub fn target_goal_mask(
+    scn: &Scenario,
+    vol: &LabelVolume,
+    gpu: Option<&GpuContext>,
+) -> Result<Vec<bool>> {
     let side = scn.target.side;
     let g = &vol.grid;
-    let on_side: Vec<bool> = (0..g.len()).map(|i| side.contains_x(g.world(g.ijk(i)).x)).collect();
-    let target: Vec<bool> = (0..g.len()).map(|i| vol.data[i] == scn.target.label && on_side[i]).collect();
+    let on_side: Vec<bool> = (0..g.len())
+        .map(|i| side.contains_x(g.world(g.ijk(i)).x))
+        .collect();
+    let target: Vec<bool> = (0..g.len())
+        .map(|i| vol.data[i] == scn.target.label && on_side[i])
+        .collect();
     match scn.target.shell {
         None => Ok(target),
         Some(sh) => {
@@ -267,7 +293,13 @@ pub fn target_goal_mask(scn: &Scenario, vol: &LabelVolume, gpu: Option<&GpuConte
 }
 
 /// Plans one entry (Alg. 1), evaluating each round's edges with `eval`.
-pub fn plan_one(world: &World, eval: &dyn EdgeEvaluator, entry: DVec3, heading: DVec3, seed: u64) -> Result<PlanOutcome> {
+pub fn plan_one(
+    world: &World,
+    eval: &dyn EdgeEvaluator,
+    entry: DVec3,
+    heading: DVec3,
+    seed: u64,
+) -> Result<PlanOutcome> {
     let mut v = plan_lockstep(world, eval, &[(entry, heading, seed)], 1)?;
     Ok(v.pop().expect("one outcome per entry"))
 }

@@ -173,7 +173,8 @@ impl EntryPlanner {
                 }
                 if self.has_curve_query {
                     if let Some(r) = results.get(1).filter(|r| !r.collides) {
-                        let q = curve::query(world, self.entry, self.tree.head[0]).expect("curve query");
+                        let q = curve::query(world, self.entry, self.tree.head[0])
+                            .expect("curve query");
                         self.curve = Some((q.arc, *r));
                     }
                 }
@@ -198,7 +199,10 @@ impl EntryPlanner {
             min_dist: r.min_dist[..n_o].iter().map(|&d| d as f64).collect(),
         };
         let line = self.line.as_ref().map(|(a, r)| single(Method::Line, *a, r));
-        let curve = self.curve.as_ref().map(|(a, r)| single(Method::Curve, *a, r));
+        let curve = self
+            .curve
+            .as_ref()
+            .map(|(a, r)| single(Method::Curve, *a, r));
         let rrt = self.best_goal_vertex().map(|v| {
             let mut md = vec![f64::INFINITY; n_o];
             let mut u = v;
@@ -265,8 +269,13 @@ impl EntryPlanner {
     /// SampleFree: a free voxel (or, with probability goal_bias, a goal voxel),
     /// jittered uniformly within the voxel.
     fn sample_free(&mut self, world: &World) -> DVec3 {
-        let use_goal = world.planner.goal_bias > 0.0 && self.rng.random::<f64>() < world.planner.goal_bias;
-        let list = if use_goal { &world.goal_voxels } else { &world.free_voxels };
+        let use_goal =
+            world.planner.goal_bias > 0.0 && self.rng.random::<f64>() < world.planner.goal_bias;
+        let list = if use_goal {
+            &world.goal_voxels
+        } else {
+            &world.free_voxels
+        };
         let idx = list[self.rng.random_range(0..list.len())] as usize;
         let g = &world.fields.grid;
         let ijk = g.ijk(idx);
@@ -422,7 +431,9 @@ impl EntryPlanner {
 
     fn insert_new(&mut self, world: &World) {
         let in_goal = world.in_goal(self.new_arc.end());
-        let id = self.tree.push(self.q_min, self.new_arc, self.c_min, self.min_dist, in_goal);
+        let id = self
+            .tree
+            .push(self.q_min, self.new_arc, self.c_min, self.min_dist, in_goal);
         self.stamp.push(0);
         self.slot.push(u32::MAX);
         if in_goal {

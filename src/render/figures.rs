@@ -924,11 +924,33 @@ pub fn fig5(ctx: &GpuContext, renderer: &Renderer, data: &Fig5Data) -> Result<Rg
         .iter()
         .map(|it| legend_width(std::slice::from_ref(it), fpx) + fpx * 1.5)
         .collect();
-    let mut x = ((w as f32 - widths.iter().sum::<f32>()) / 2.0).max(0.0);
-    let y = (h - bottom) as i64 + (fpx * 0.4) as i64;
-    for (it, wd) in items.iter().zip(widths) {
-        legend(&mut img, x as i64, y, std::slice::from_ref(it), fpx);
-        x += wd;
+    // Greedy rows no wider than the figure, each centred; extra rows grow upwards.
+    let max_w = w as f32 - 2.0 * fpx;
+    let mut rows: Vec<Vec<usize>> = vec![Vec::new()];
+    let mut row_w = 0.0;
+    for (i, wd) in widths.iter().enumerate() {
+        if row_w + wd > max_w && !rows.last().is_some_and(Vec::is_empty) {
+            rows.push(Vec::new());
+            row_w = 0.0;
+        }
+        rows.last_mut().expect("a row").push(i);
+        row_w += wd;
+    }
+    let line_h = (fpx * 1.5) as i64;
+    let y0 = (h - bottom) as i64 + (fpx * 0.4) as i64 - (rows.len() as i64 - 1) * line_h;
+    for (r, row) in rows.iter().enumerate() {
+        let total: f32 = row.iter().map(|&i| widths[i]).sum();
+        let mut x = ((w as f32 - total) / 2.0).max(0.0);
+        for &i in row {
+            legend(
+                &mut img,
+                x as i64,
+                y0 + r as i64 * line_h,
+                std::slice::from_ref(&items[i]),
+                fpx,
+            );
+            x += widths[i];
+        }
     }
     Ok(img)
 }

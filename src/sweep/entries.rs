@@ -89,7 +89,12 @@ fn inward_normal(grid: &Grid, brain: &[bool], v: [usize; 3], radius: i64) -> DVe
                     continue;
                 }
                 let (x, y, z) = (v[0] as i64 + dx, v[1] as i64 + dy, v[2] as i64 + dz);
-                if x < 0 || y < 0 || z < 0 || x >= d[0] as i64 || y >= d[1] as i64 || z >= d[2] as i64
+                if x < 0
+                    || y < 0
+                    || z < 0
+                    || x >= d[0] as i64
+                    || y >= d[1] as i64
+                    || z >= d[2] as i64
                 {
                     continue;
                 }
@@ -146,7 +151,8 @@ pub fn find_entries(
                 if !brain[idx] {
                     continue;
                 }
-                let on_edge = i == 0 || j == 0 || k == 0 || i + 1 == d[0] || j + 1 == d[1] || k + 1 == d[2];
+                let on_edge =
+                    i == 0 || j == 0 || k == 0 || i + 1 == d[0] || j + 1 == d[1] || k + 1 == d[2];
                 let touches_outside = on_edge
                     || !brain[idx - 1]
                     || !brain[idx + 1]
@@ -165,21 +171,30 @@ pub fn find_entries(
         ..Default::default()
     };
     let mut cands = surface;
-    let mut filter = |name: &str, cands: &mut Vec<[usize; 3]>, keep: &dyn Fn([usize; 3]) -> bool| {
-        let before = cands.len();
-        cands.retain(|&v| keep(v));
-        report.removed.push((name.to_string(), before - cands.len()));
-    };
+    let mut filter =
+        |name: &str, cands: &mut Vec<[usize; 3]>, keep: &dyn Fn([usize; 3]) -> bool| {
+            let before = cands.len();
+            cands.retain(|&v| keep(v));
+            report
+                .removed
+                .push((name.to_string(), before - cands.len()));
+        };
     let side = entry_side(scn);
-    filter("other hemisphere", &mut cands, &|v| side.contains_x(grid.world(v).x));
+    filter("other hemisphere", &mut cands, &|v| {
+        side.contains_x(grid.world(v).x)
+    });
     if let Some(y) = scn.entry.hairline_y_mm {
-        filter("anterior to the hairline", &mut cands, &|v| grid.world(v).y <= y);
+        filter("anterior to the hairline", &mut cands, &|v| {
+            grid.world(v).y <= y
+        });
     }
     if let Some(y) = scn.entry.posterior_y_mm {
         filter("posterior limit", &mut cands, &|v| grid.world(v).y >= y);
     }
     if let Some(z) = scn.entry.min_z_mm {
-        filter("below the axial limit", &mut cands, &|v| grid.world(v).z >= z);
+        filter("below the axial limit", &mut cands, &|v| {
+            grid.world(v).z >= z
+        });
     }
     filter("obstacle or no-entry label", &mut cands, &|v| {
         let idx = grid.index(v[0], v[1], v[2]);
@@ -191,16 +206,22 @@ pub fn find_entries(
     });
     if let Some(spec) = &scn.entry.sulcus_mask {
         let m = load_mask(scn, spec, grid, "entry.sulcus_mask")?;
-        filter("on the sulcus mask", &mut cands, &|v| !m[grid.index(v[0], v[1], v[2])]);
+        filter("on the sulcus mask", &mut cands, &|v| {
+            !m[grid.index(v[0], v[1], v[2])]
+        });
     }
     if let Some(spec) = &scn.entry.region_mask {
         let m = load_mask(scn, spec, grid, "entry.region_mask")?;
-        filter("outside the region mask", &mut cands, &|v| m[grid.index(v[0], v[1], v[2])]);
+        filter("outside the region mask", &mut cands, &|v| {
+            m[grid.index(v[0], v[1], v[2])]
+        });
     }
     if scn.entry.stride > 1 {
         let before = cands.len();
         cands = cands.into_iter().step_by(scn.entry.stride).collect();
-        report.removed.push(("thinned by stride".into(), before - cands.len()));
+        report
+            .removed
+            .push(("thinned by stride".into(), before - cands.len()));
     }
     report.kept = cands.len();
     if cands.is_empty() {

@@ -71,7 +71,10 @@ pub fn scenario_inputs(scn: &Scenario) -> Result<Vec<InputFile>> {
     if let Some(t1) = &scn.volume.t1 {
         paths.push(t1.clone());
     }
-    for m in [&scn.entry.sulcus_mask, &scn.entry.region_mask].into_iter().flatten() {
+    for m in [&scn.entry.sulcus_mask, &scn.entry.region_mask]
+        .into_iter()
+        .flatten()
+    {
         paths.push(m.path.clone());
     }
     paths

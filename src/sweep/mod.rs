@@ -285,7 +285,12 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
     let prep = prepare(scn, gpu.as_ref())?;
     let total = prep.entries.len();
     let mine: Vec<Entry> = match opts.shard {
-        Some((k, n)) => prep.entries.iter().filter(|e| e.id % n == k).cloned().collect(),
+        Some((k, n)) => prep
+            .entries
+            .iter()
+            .filter(|e| e.id % n == k)
+            .cloned()
+            .collect(),
         None => prep.entries.clone(),
     };
     let mut manifest = Manifest {
@@ -313,7 +318,11 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
     manifest.write(&opts.out)?;
     let (mut journal, done_lines) = results::Journal::open(&opts.out, opts.resume)?;
     let done: std::collections::BTreeSet<usize> = done_lines.iter().map(|l| l.row.id).collect();
-    let todo: Vec<Entry> = mine.iter().filter(|e| !done.contains(&e.id)).cloned().collect();
+    let todo: Vec<Entry> = mine
+        .iter()
+        .filter(|e| !done.contains(&e.id))
+        .cloned()
+        .collect();
     let resumed = mine.len() - todo.len();
     let eval = CpuEvaluator::new(&prep.world.fields, &scn.cost)?;
     let bar = if opts.progress {
@@ -410,7 +419,11 @@ pub fn write_maps_from(dir: &Path, vol: &LabelVolume, res: &results::ResultsFile
         }
     }
     use crate::volume::nifti_io;
-    nifti_io::write_float(&dir.join("map_cost.nii.gz"), &cost, "needleplan best path cost")?;
+    nifti_io::write_float(
+        &dir.join("map_cost.nii.gz"),
+        &cost,
+        "needleplan best path cost",
+    )?;
     nifti_io::write_labels(&dir.join("map_feasible.nii.gz"), &status)?;
     for (c, d) in dist.iter().enumerate() {
         let name = &res.obstacle_classes[c];
@@ -445,7 +458,10 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary> {
     };
     let mut seen = vec![Vec::new(); n];
     for (d, m) in &manifests {
-        if m.fingerprint != m0.fingerprint || m.needleplan_version != m0.needleplan_version || m.seed != m0.seed {
+        if m.fingerprint != m0.fingerprint
+            || m.needleplan_version != m0.needleplan_version
+            || m.seed != m0.seed
+        {
             return Err(Error::Input(format!(
                 "merge: {} comes from another scenario, input, seed or version than {}",
                 d.display(),
@@ -469,7 +485,10 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary> {
         .map(|(k, _)| k.to_string())
         .collect();
     if !dup.is_empty() {
-        return Err(Error::Input(format!("merge: duplicate shards {}", dup.join(", "))));
+        return Err(Error::Input(format!(
+            "merge: duplicate shards {}",
+            dup.join(", ")
+        )));
     }
     let missing: Vec<String> = seen
         .iter()
@@ -504,7 +523,12 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary> {
         lines.extend(l);
     }
     let scn = Scenario::from_toml(&m0.scenario, Path::new(&m0.scenario_dir))?;
-    let classes: Vec<String> = scn.labels.obstacles.iter().map(|o| o.name.clone()).collect();
+    let classes: Vec<String> = scn
+        .labels
+        .obstacles
+        .iter()
+        .map(|o| o.name.clone())
+        .collect();
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let _lock = manifest::DirLock::acquire(out)?;
     let summary = results::write_final(out, lines, &classes)?;

@@ -198,7 +198,9 @@ pub fn to_csv(rows: &[EntryRow], classes: &[String]) -> String {
         }
         s.push_str(&format!(
             ",{},{}\n",
-            r.rrt_first_iteration.map(|v| v.to_string()).unwrap_or_default(),
+            r.rrt_first_iteration
+                .map(|v| v.to_string())
+                .unwrap_or_default(),
             r.edges_evaluated
         ));
     }
@@ -243,7 +245,11 @@ impl Summary {
                 (name.clone(), m)
             })
             .collect();
-        let count = |m: &str| rows.iter().filter(|r| r.method.as_deref() == Some(m)).count();
+        let count = |m: &str| {
+            rows.iter()
+                .filter(|r| r.method.as_deref() == Some(m))
+                .count()
+        };
         Summary {
             entries: rows.len(),
             feasible_straight: rows.iter().filter(|r| r.line_feasible).count(),
@@ -296,11 +302,20 @@ impl std::fmt::Display for Summary {
             pct(self.feasible_any)
         )?;
         let c = |v: Option<f64>| v.map(|x| format!("{x:.4}")).unwrap_or_else(|| "-".into());
-        writeln!(f, "best / median cost:       {} / {}", c(self.best_cost), c(self.median_cost))?;
+        writeln!(
+            f,
+            "best / median cost:       {} / {}",
+            c(self.best_cost),
+            c(self.median_cost)
+        )?;
         for (name, d) in &self.min_clearance_mm {
             writeln!(f, "min clearance {name:<11} {} mm", c(*d))?;
         }
-        let chosen: Vec<String> = self.chosen.iter().map(|(m, n)| format!("{m} {n}")).collect();
+        let chosen: Vec<String> = self
+            .chosen
+            .iter()
+            .map(|(m, n)| format!("{m} {n}"))
+            .collect();
         write!(f, "chosen method:            {}", chosen.join(", "))
     }
 }

@@ -55,7 +55,11 @@ pub struct Synthetic {
 }
 
 pub fn synthetic_volume() -> Synthetic {
-    let grid = Grid::axis_aligned([53, 63, 58], DVec3::splat(2.0), DVec3::new(-52.0, -62.0, -57.0));
+    let grid = Grid::axis_aligned(
+        [53, 63, 58],
+        DVec3::splat(2.0),
+        DVec3::new(-52.0, -62.0, -57.0),
+    );
     let target = DVec3::new(-10.0, -5.0, -8.0);
     let entry = DVec3::new(-10.0, -5.0, 48.0);
     let mut data = vec![0u32; grid.len()];
@@ -95,7 +99,12 @@ pub fn synthetic_world(scn: &Scenario) -> (World, Synthetic, Vec<Vec<DVec3>>) {
         .iter()
         .map(|o| s.vol.mask_of(&o.labels))
         .collect();
-    let names: Vec<&str> = scn.labels.obstacles.iter().map(|o| o.name.as_str()).collect();
+    let names: Vec<&str> = scn
+        .labels
+        .obstacles
+        .iter()
+        .map(|o| o.name.as_str())
+        .collect();
     let fields = brute_fields(&masks, &names, &s.vol.grid);
     let pts = masks.iter().map(|m| centres(m, &s.vol.grid)).collect();
     let w = needleplan::planner::build_world(scn, &s.vol, fields, None).expect("world");
