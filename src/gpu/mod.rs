@@ -58,34 +58,44 @@ fn rank(info: &wgpu::AdapterInfo) -> (u8, u8) {
     (kind, backend)
 }
 
-fn backends_from_env() -> wgpu::Backends {
+/// The backends to try, in order: the one named by `NEEDLEPLAN_GPU_BACKEND`, else the
+/// native APIs first and GL only when they offer no adapter (probing GL through EGL
+/// prints warnings on machines without a display server).
+fn backend_tiers() -> Vec<wgpu::Backends> {
     match std::env::var("NEEDLEPLAN_GPU_BACKEND").ok().as_deref() {
-        Some("vulkan") => wgpu::Backends::VULKAN,
-        Some("gl") => wgpu::Backends::GL,
-        Some("metal") => wgpu::Backends::METAL,
-        Some("dx12") => wgpu::Backends::DX12,
-        _ => wgpu::Backends::all(),
+        Some("vulkan") => vec![wgpu::Backends::VULKAN],
+        Some("gl") => vec![wgpu::Backends::GL],
+        Some("metal") => vec![wgpu::Backends::METAL],
+        Some("dx12") => vec![wgpu::Backends::DX12],
+        _ => vec![wgpu::Backends::PRIMARY, wgpu::Backends::GL],
     }
 }
 
 impl GpuContext {
     /// Creates a headless context. `validation` turns on API validation (tests).
     pub fn new(validation: bool) -> Result<Self> {
-        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
-        desc.backends = backends_from_env();
-        desc.flags = if validation {
-            wgpu::InstanceFlags::VALIDATION | wgpu::InstanceFlags::DEBUG
-        } else {
-            wgpu::InstanceFlags::empty()
-        };
-        let instance = wgpu::Instance::new(desc);
-        let mut adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
-        if let Ok(want) = std::env::var("NEEDLEPLAN_ADAPTER") {
-            let want = want.to_lowercase();
-            adapters.retain(|a| a.get_info().name.to_lowercase().contains(&want));
+        let want = std::env::var("NEEDLEPLAN_ADAPTER").ok().map(|w| w.to_lowercase());
+        let mut found = None;
+        for backends in backend_tiers() {
+            let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+            desc.backends = backends;
+            desc.flags = if validation {
+                wgpu::InstanceFlags::VALIDATION | wgpu::InstanceFlags::DEBUG
+            } else {
+                wgpu::InstanceFlags::empty()
+            };
+            let instance = wgpu::Instance::new(desc);
+            let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
+            if let Some(want) = &want {
+                adapters.retain(|a| a.get_info().name.to_lowercase().contains(want));
+            }
+            adapters.sort_by_key(|a| rank(&a.get_info()));
+            if let Some(a) = adapters.into_iter().next() {
+                found = Some(a);
+                break;
+            }
         }
-        adapters.sort_by_key(|a| rank(&a.get_info()));
-        let adapter = adapters.into_iter().next().ok_or_else(|| {
+        let adapter = found.ok_or_else(|| {
             Error::Gpu(
                 "no GPU adapter found; install a Vulkan or GL driver (Debian: apt-get install \
                  libvulkan1 mesa-vulkan-drivers libegl1 libegl-mesa0 libgl1-mesa-dri)"
@@ -147,7 +157,9 @@ impl GpuContext {
 
     /// Largest storage buffer binding in bytes.
     pub fn max_storage_binding(&self) -> u64 {
-        (self.limits.max_storage_buffer_binding_size as u64).min(self.limits.max_buffer_size)
+        self.limits
+            .max_storage_buffer_binding_size
+            .min(self.limits.max_buffer_size)
     }
 
     /// Takes the device errors seen since the last call; an error if there were any.
