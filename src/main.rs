@@ -44,7 +44,9 @@ fn headless_runtime_dir() {
     #[cfg(unix)]
     let user = {
         use std::os::unix::fs::MetadataExt;
-        std::fs::metadata("/proc/self").map(|m| m.uid()).unwrap_or(0)
+        std::fs::metadata("/proc/self")
+            .map(|m| m.uid())
+            .unwrap_or(0)
     };
     #[cfg(not(unix))]
     let user = 0;
@@ -190,7 +192,7 @@ fn cmd_sweep(a: SweepArgs) -> Result<()> {
 }
 
 fn cmd_merge(a: MergeArgs) -> Result<()> {
-    let s = needleplan::sweep::merge(&a.shards, &a.out).context("merging shards")?;
+    let s = needleplan::sweep::merge(&a.shards, &a.out)?;
     println!("{s}");
     if !a.no_figures {
         let m = needleplan::sweep::Manifest::read(&a.out)?;

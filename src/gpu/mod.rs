@@ -74,7 +74,9 @@ fn backend_tiers() -> Vec<wgpu::Backends> {
 impl GpuContext {
     /// Creates a headless context. `validation` turns on API validation (tests).
     pub fn new(validation: bool) -> Result<Self> {
-        let want = std::env::var("NEEDLEPLAN_ADAPTER").ok().map(|w| w.to_lowercase());
+        let want = std::env::var("NEEDLEPLAN_ADAPTER")
+            .ok()
+            .map(|w| w.to_lowercase());
         let mut found = None;
         for backends in backend_tiers() {
             let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();

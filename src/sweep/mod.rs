@@ -443,10 +443,20 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary> {
         return Err(Error::Input("merge: no shard directories given".into()));
     }
     let mut manifests = Vec::new();
+    let mut unreadable = Vec::new();
     for d in dirs {
-        manifests.push((d.clone(), Manifest::read(d)?));
+        if d.join("manifest.json").exists() {
+            manifests.push((d.clone(), Manifest::read(d)?));
+        } else {
+            unreadable.push(d.display().to_string());
+        }
     }
-    let (d0, m0) = &manifests[0];
+    let Some((d0, m0)) = manifests.first() else {
+        return Err(Error::Input(format!(
+            "merge: no shard output found (no manifest.json in {})",
+            unreadable.join(", ")
+        )));
+    };
     let n = match m0.shard {
         Some([_, n]) => n,
         None => {
@@ -497,8 +507,13 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary> {
         .map(|(k, _)| k.to_string())
         .collect();
     if !missing.is_empty() {
+        let why = if unreadable.is_empty() {
+            String::new()
+        } else {
+            format!(" (no manifest.json in {})", unreadable.join(", "))
+        };
         return Err(Error::Input(format!(
-            "merge: missing shards {} of {n}",
+            "merge: missing shards {} of {n}{why}; rerun them (sweep --shard K/{n} --resume) and merge again",
             missing.join(", ")
         )));
     }
