@@ -10,7 +10,7 @@ root="$(pwd)"
 bin="$root/target/release/needleplan"
 scenario="$root/scenarios/mni-stn-left-2mm.toml"
 sweep_args="${SLURM_TEST_SWEEP_ARGS:---iterations 300}"
-[ -x "$bin" ] || cargo build --release --locked
+[ -x "$bin" ] || cargo build --release --locked --bin needleplan
 if [ ! -f "$root/../shared/data/mni-dbs/dbs_labels_2mm.nii.gz" ]; then
   echo "slurm test: ../shared/data/mni-dbs is missing" >&2
   exit 1

@@ -28,6 +28,8 @@ pub struct Written {
     pub name: String,
     pub path: PathBuf,
     pub seconds: f64,
+    /// What the figure found, in one line (e.g. Fig. 6's success rate).
+    pub note: Option<String>,
 }
 
 /// The renderer and its device, built once for all figures.
@@ -80,6 +82,7 @@ fn save(
         name: name.to_string(),
         path,
         seconds: t.elapsed().as_secs_f64(),
+        note: None,
     });
     Ok(())
 }
@@ -371,5 +374,30 @@ pub fn planning_figures(
         size.1.min(1000),
     )?;
     save(out, "fig6", &f6, t, &mut written)?;
+    let finals: Vec<f64> = runs
+        .iter()
+        .filter_map(|r| r.last().copied().flatten())
+        .collect();
+    let firsts: Vec<f64> = runs
+        .iter()
+        .filter_map(|r| r.iter().position(Option::is_some).map(|i| (i + 1) as f64))
+        .collect();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let sd = |v: &[f64]| {
+        let m = mean(v);
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len().max(1) as f64).sqrt()
+    };
+    if let Some(w) = written.last_mut() {
+        w.note = Some(format!(
+            "RRT* from entry {} (straight path {}): success {}/{trials} at N = {n}; best cost {:.4} ± {:.4}; first solution after {:.1} ± {:.1} iterations",
+            entry.id,
+            if row.line_feasible { "feasible" } else { "blocked" },
+            finals.len(),
+            mean(&finals),
+            sd(&finals),
+            mean(&firsts),
+            sd(&firsts)
+        ));
+    }
     Ok(written)
 }

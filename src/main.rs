@@ -15,7 +15,8 @@ use needleplan::volume::{nifti_io, phantom};
 use needleplan::Scenario;
 
 fn main() -> ExitCode {
-    headless_runtime_dir();
+    // Before any thread starts (see gpu::headless_runtime_dir).
+    needleplan::gpu::headless_runtime_dir();
     let cli = Cli::parse();
     let level = match cli.verbose {
         0 => "warn",
@@ -31,33 +32,6 @@ fn main() -> ExitCode {
             eprintln!("error: {err:#}");
             ExitCode::from(2)
         }
-    }
-}
-
-/// On a headless machine without `XDG_RUNTIME_DIR`, the Vulkan and EGL window-system
-/// probes print "XDG_RUNTIME_DIR is invalid" although no window is ever opened; give
-/// them a private runtime folder (set before any thread starts).
-fn headless_runtime_dir() {
-    if std::env::var_os("XDG_RUNTIME_DIR").is_some() {
-        return;
-    }
-    #[cfg(unix)]
-    let user = {
-        use std::os::unix::fs::MetadataExt;
-        std::fs::metadata("/proc/self")
-            .map(|m| m.uid())
-            .unwrap_or(0)
-    };
-    #[cfg(not(unix))]
-    let user = 0;
-    let dir = std::env::temp_dir().join(format!("needleplan-runtime-{user}"));
-    if std::fs::create_dir_all(&dir).is_ok() {
-        #[cfg(unix)]
-        {
-            use std::os::unix::fs::PermissionsExt;
-            let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
-        }
-        std::env::set_var("XDG_RUNTIME_DIR", &dir);
     }
 }
 
@@ -224,6 +198,9 @@ fn figures_after_sweep(scn: &Scenario, dir: &std::path::Path) -> Result<()> {
 fn report_written(w: &[needleplan::figures::Written]) {
     for f in w {
         eprintln!("wrote {} ({:.2} s)", f.path.display(), f.seconds);
+        if let Some(n) = &f.note {
+            eprintln!("  {n}");
+        }
     }
 }
 

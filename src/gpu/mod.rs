@@ -71,9 +71,39 @@ fn backend_tiers() -> Vec<wgpu::Backends> {
     }
 }
 
+/// On a headless machine without `XDG_RUNTIME_DIR`, the Vulkan and EGL window-system
+/// probes print "XDG_RUNTIME_DIR is invalid" although no window is ever opened; give
+/// them a private runtime folder (called once by [`GpuContext::new`];
+/// the binary calls it first thing, before any thread starts).
+pub fn headless_runtime_dir() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_some() {
+        return;
+    }
+    #[cfg(unix)]
+    let user = {
+        use std::os::unix::fs::MetadataExt;
+        std::fs::metadata("/proc/self")
+            .map(|m| m.uid())
+            .unwrap_or(0)
+    };
+    #[cfg(not(unix))]
+    let user = 0;
+    let dir = std::env::temp_dir().join(format!("needleplan-runtime-{user}"));
+    if std::fs::create_dir_all(&dir).is_ok() {
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
+        }
+        std::env::set_var("XDG_RUNTIME_DIR", &dir);
+    }
+}
+
 impl GpuContext {
     /// Creates a headless context. `validation` turns on API validation (tests).
     pub fn new(validation: bool) -> Result<Self> {
+        static RUNTIME_DIR: std::sync::Once = std::sync::Once::new();
+        RUNTIME_DIR.call_once(headless_runtime_dir);
         let want = std::env::var("NEEDLEPLAN_ADAPTER")
             .ok()
             .map(|w| w.to_lowercase());
