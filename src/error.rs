@@ -8,12 +8,13 @@ use std::path::PathBuf;
 /// line, so the binary can print it as `error: ...` without further context.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    /// Reading or writing a file failed at the operating-system level.
-    #[error("{path}: {source}")]
+    /// Reading or writing a file failed at the operating-system level. The cause is
+    /// part of the message and deliberately not a `#[source]`, so that error chains
+    /// (`{:#}`) print it once.
+    #[error("{path}: {cause}")]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A NIfTI file is malformed, truncated or unsupported.
     #[error("{path}: {msg}")]
@@ -36,7 +37,7 @@ impl Error {
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Error::Io {
             path: path.into(),
-            source,
+            cause: source,
         }
     }
     pub(crate) fn nifti(path: impl Into<PathBuf>, msg: impl Into<String>) -> Self {

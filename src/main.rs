@@ -51,6 +51,44 @@ fn load_scenario(opt: &ScenarioOpt) -> Result<Scenario> {
     }
 }
 
+/// Creates the output folder `dir`, locks it against a second run writing into it at
+/// once and starts its manifest (written now, finished by [`finish_output`]).
+fn start_output(
+    dir: &std::path::Path,
+    subcommand: &str,
+    scn: &Scenario,
+    backend: needleplan::gpu::Backend,
+    device: &str,
+) -> Result<(needleplan::sweep::manifest::DirLock, needleplan::sweep::Manifest)> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| needleplan::Error::Io {
+            path: dir.to_path_buf(),
+            cause: e,
+        })
+        .context("creating the output folder")?;
+    let lock = needleplan::sweep::manifest::DirLock::acquire(dir)?;
+    let m = needleplan::sweep::Manifest::start(
+        subcommand,
+        scn,
+        backend,
+        device,
+        std::env::args().collect(),
+    )?;
+    m.write(dir)?;
+    Ok((lock, m))
+}
+
+/// Completes and rewrites the manifest of a finished run in `dir`.
+fn finish_output(
+    dir: &std::path::Path,
+    mut m: needleplan::sweep::Manifest,
+    t0: std::time::Instant,
+) -> Result<()> {
+    m.finish(t0.elapsed().as_secs_f64());
+    m.write(dir)?;
+    Ok(())
+}
+
 fn cmd_scenario(a: ScenarioArgs) -> Result<()> {
     if a.print_default {
         print!("{}", Scenario::default().to_toml());
@@ -74,8 +112,7 @@ fn cmd_scenario(a: ScenarioArgs) -> Result<()> {
 
 fn cmd_phantom(a: PhantomArgs) -> Result<()> {
     let vol = phantom::generate(a.resolution as f64);
-    nifti_io::write_labels(&a.out, &vol)
-        .with_context(|| format!("writing the phantom to {}", a.out.display()))?;
+    nifti_io::write_labels(&a.out, &vol)?;
     eprintln!(
         "wrote {} ({}×{}×{} voxels of {} mm)",
         a.out.display(),
@@ -189,15 +226,13 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
     let scn = load_scenario(&a.scenario)?;
     let vol = scn.load_volume().context("loading the label volume")?;
     let gpu = needleplan::gpu::select_compute(a.backend)?;
-    match &gpu {
-        Some(ctx) => log::info!("distance fields on the GPU: {}", ctx.describe()),
-        None => log::info!(
-            "distance fields on the CPU ({} threads)",
-            rayon::current_num_threads()
-        ),
-    }
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("creating the output folder {}", a.out.display()))?;
+    let device = match &gpu {
+        Some(ctx) => ctx.describe(),
+        None => format!("CPU ({} threads)", rayon::current_num_threads()),
+    };
+    log::info!("distance fields on {device}");
+    let t_run = std::time::Instant::now();
+    let (_lock, manifest) = start_output(&a.out, "fields", &scn, a.backend, &device)?;
     let t0 = std::time::Instant::now();
     let fields = field::compute_fields(&scn, &vol, gpu.as_ref())?;
     log::info!(
@@ -211,8 +246,7 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
             grid: vol.grid.clone(),
             data,
         };
-        nifti_io::write_float(&path, &fv, &format!("distance to {name} (mm)"))
-            .with_context(|| format!("writing {}", path.display()))?;
+        nifti_io::write_float(&path, &fv, &format!("distance to {name} (mm)"))?;
         eprintln!("wrote {}", path.display());
     }
     let mut outside = scn.labels.outside.clone();
@@ -230,10 +264,9 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
         grid: vol.grid.clone(),
         data: depth,
     };
-    nifti_io::write_float(&path, &fv, "sulcal depth (mm)")
-        .with_context(|| format!("writing {}", path.display()))?;
+    nifti_io::write_float(&path, &fv, "sulcal depth (mm)")?;
     eprintln!("wrote {}", path.display());
-    Ok(())
+    finish_output(&a.out, manifest, t_run)
 }
 
 
@@ -252,6 +285,14 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     }
     scn.validate()?;
     let vol = scn.load_volume()?;
+    let t_run = Instant::now();
+    let (_lock, manifest) = start_output(
+        &a.out,
+        "plan",
+        &scn,
+        needleplan::gpu::Backend::Cpu,
+        &format!("CPU ({} threads)", rayon::current_num_threads()),
+    )?;
     let t = Instant::now();
     let fields = needleplan::field::compute_fields(&scn, &vol, None)?;
     let world = planner::build_world(&scn, &vol, fields, None)?;
@@ -309,19 +350,16 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
         Some(m) => println!("best: {}", m.name()),
         None => println!("best: none (no feasible path)"),
     }
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let pj = a.out.join("path.json");
     let doc = export::outcome_json(entry, heading, &out, &world.fields);
-    std::fs::write(&pj, serde_json::to_string_pretty(&doc)?)
-        .with_context(|| format!("writing {}", pj.display()))?;
+    needleplan::sweep::results::write_atomic(&pj, serde_json::to_string_pretty(&doc)?.as_bytes())?;
     if let Some(best) = out.best_path() {
         let mj = a.out.join("path.mrk.json");
         let doc = export::slicer_markups(best, best.method.name());
-        std::fs::write(&mj, serde_json::to_string_pretty(&doc)?)
-            .with_context(|| format!("writing {}", mj.display()))?;
+        needleplan::sweep::results::write_atomic(&mj, serde_json::to_string_pretty(&doc)?.as_bytes())?;
         eprintln!("wrote {} and {}", pj.display(), mj.display());
     } else {
         eprintln!("wrote {} (no feasible path, no markups)", pj.display());
     }
-    Ok(())
+    finish_output(&a.out, manifest, t_run)
 }

@@ -21,6 +21,9 @@ pub struct InputFile {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
     pub needleplan_version: String,
+    /// The subcommand that wrote the folder (`sweep`, `fields`, `plan`, `merge`).
+    #[serde(default)]
+    pub subcommand: Option<String>,
     /// Identifies scenario + inputs + seed + version: shards and resumed runs must match.
     pub fingerprint: String,
     pub scenario_name: String,
@@ -125,6 +128,49 @@ pub fn now_utc() -> String {
 }
 
 impl Manifest {
+    /// A manifest of a run of `subcommand` on `scn` that starts now: version, resolved
+    /// scenario, input checksums, seed, backend and device, command line, start time.
+    /// Entry counts and the shard are left for the caller (0 and none).
+    pub fn start(
+        subcommand: &str,
+        scn: &Scenario,
+        backend: crate::gpu::Backend,
+        compute_device: &str,
+        command_line: Vec<String>,
+    ) -> Result<Manifest> {
+        let started_utc = now_utc();
+        let inputs = scenario_inputs(scn)?;
+        Ok(Manifest {
+            needleplan_version: env!("CARGO_PKG_VERSION").to_string(),
+            subcommand: Some(subcommand.to_string()),
+            fingerprint: fingerprint(scn, &inputs),
+            scenario_name: scn.name.clone(),
+            scenario: scn.to_toml(),
+            scenario_dir: std::fs::canonicalize(&scn.base_dir)
+                .unwrap_or_else(|_| scn.base_dir.clone())
+                .display()
+                .to_string(),
+            inputs,
+            seed: scn.planner.seed,
+            iterations: scn.planner.iterations,
+            backend: format!("{backend:?}").to_lowercase(),
+            compute_device: compute_device.to_string(),
+            command_line,
+            shard: None,
+            entries_total: 0,
+            entries_planned: 0,
+            started_utc,
+            finished_utc: None,
+            wall_seconds: None,
+        })
+    }
+
+    /// Marks the run finished now, `wall_seconds` after it started.
+    pub fn finish(&mut self, wall_seconds: f64) {
+        self.finished_utc = Some(now_utc());
+        self.wall_seconds = Some(wall_seconds);
+    }
+
     /// Reads `manifest.json` from a directory.
     pub fn read(dir: &Path) -> Result<Manifest> {
         let p = dir.join("manifest.json");

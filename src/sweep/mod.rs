@@ -12,7 +12,7 @@ use std::time::Instant;
 use glam::DVec3;
 use rayon::prelude::*;
 
-use crate::cost::{CpuEvaluator, EdgeEvaluator};
+use crate::cost::{CpuEvaluator, EdgeEvaluator, GpuEvaluator};
 use crate::error::{Error, Result};
 use crate::field::{self, DistanceFields};
 use crate::gpu::{Backend, GpuContext};
@@ -23,6 +23,10 @@ use crate::volume::LabelVolume;
 pub use entries::{Entry, FilterReport};
 pub use manifest::Manifest;
 pub use results::{EntryRow, JournalLine, PathRecord, Summary};
+
+/// Entries per lockstep group when edges are evaluated on the GPU (one large batch per
+/// round keeps the device busy).
+const GPU_GROUP: usize = 512;
 
 /// Everything a sweep needs before planning: volume, fields, world and entries.
 pub struct Prepared {
@@ -268,8 +272,15 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
         .as_ref()
         .map(|g| g.describe())
         .unwrap_or_else(|| format!("CPU ({} threads)", rayon::current_num_threads()));
-    let inputs = manifest::scenario_inputs(scn)?;
-    let fingerprint = manifest::fingerprint(scn, &inputs);
+    let mut manifest = Manifest::start(
+        "sweep",
+        scn,
+        opts.backend,
+        &compute_device,
+        opts.command_line.clone(),
+    )?;
+    manifest.started_utc = started;
+    let fingerprint = manifest.fingerprint.clone();
     if opts.resume {
         if let Ok(old) = Manifest::read(&opts.out) {
             if old.fingerprint != fingerprint || old.shard != opts.shard.map(|(k, n)| [k, n]) {
@@ -288,34 +299,33 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
         Some((k, n)) => prep.entries.iter().filter(|e| e.id % n == k).cloned().collect(),
         None => prep.entries.clone(),
     };
-    let mut manifest = Manifest {
-        needleplan_version: env!("CARGO_PKG_VERSION").to_string(),
-        fingerprint,
-        scenario_name: scn.name.clone(),
-        scenario: scn.to_toml(),
-        scenario_dir: std::fs::canonicalize(&scn.base_dir)
-            .unwrap_or_else(|_| scn.base_dir.clone())
-            .display()
-            .to_string(),
-        inputs,
-        seed: scn.planner.seed,
-        iterations: scn.planner.iterations,
-        backend: format!("{:?}", opts.backend).to_lowercase(),
-        compute_device: compute_device.clone(),
-        command_line: opts.command_line.clone(),
-        shard: opts.shard.map(|(k, n)| [k, n]),
-        entries_total: total,
-        entries_planned: mine.len(),
-        started_utc: started,
-        finished_utc: None,
-        wall_seconds: None,
-    };
+    manifest.shard = opts.shard.map(|(k, n)| [k, n]);
+    manifest.entries_total = total;
+    manifest.entries_planned = mine.len();
     manifest.write(&opts.out)?;
     let (mut journal, done_lines) = results::Journal::open(&opts.out, opts.resume)?;
     let done: std::collections::BTreeSet<usize> = done_lines.iter().map(|l| l.row.id).collect();
     let todo: Vec<Entry> = mine.iter().filter(|e| !done.contains(&e.id)).cloned().collect();
     let resumed = mine.len() - todo.len();
-    let eval = CpuEvaluator::new(&prep.world.fields, &scn.cost)?;
+    let cpu_eval = CpuEvaluator::new(&prep.world.fields, &scn.cost)?;
+    // Edge batches go to a real GPU when there is one and the fields fit its storage
+    // binding; otherwise (no GPU, software adapter, too large a volume) to the CPU.
+    let gpu_eval = match gpu.as_ref() {
+        Some(ctx) if !ctx.is_software() => {
+            match GpuEvaluator::new(ctx, &prep.world.fields, &scn.cost) {
+                Ok(e) => Some(e),
+                Err(e) => {
+                    eprintln!("warning: {e}; evaluating edges on the CPU");
+                    None
+                }
+            }
+        }
+        _ => None,
+    };
+    let (eval, parallel, group): (&(dyn EdgeEvaluator + Sync), bool, usize) = match &gpu_eval {
+        Some(g) => (g, false, opts.group.max(GPU_GROUP)),
+        None => (&cpu_eval, true, opts.group),
+    };
     let bar = if opts.progress {
         indicatif::ProgressBar::new(mine.len() as u64)
     } else {
@@ -340,7 +350,12 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
             Some(s) => &c[..c.len().min(s - planned_now)],
             None => c,
         };
-        let lines = plan_entries(&prep.world, &eval, c, scn.planner.seed, opts.group, true)?;
+        let lines = plan_entries(&prep.world, eval, c, scn.planner.seed, group, parallel)?;
+        if let Some(ctx) = gpu.as_ref() {
+            // A device lost or faulted mid-run is an error, never silently bad results;
+            // the journal keeps what was done, so `--resume` continues.
+            ctx.check_errors()?;
+        }
         edges += lines.iter().map(|l| l.row.edges_evaluated).sum::<u64>();
         journal.append(&lines)?;
         planned_now += lines.len();
@@ -429,6 +444,8 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary> {
     if dirs.is_empty() {
         return Err(Error::Input("merge: no shard directories given".into()));
     }
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let _lock = manifest::DirLock::acquire(out)?;
     let mut manifests = Vec::new();
     for d in dirs {
         manifests.push((d.clone(), Manifest::read(d)?));
@@ -505,13 +522,12 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary> {
     }
     let scn = Scenario::from_toml(&m0.scenario, Path::new(&m0.scenario_dir))?;
     let classes: Vec<String> = scn.labels.obstacles.iter().map(|o| o.name.clone()).collect();
-    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
-    let _lock = manifest::DirLock::acquire(out)?;
     let summary = results::write_final(out, lines, &classes)?;
     let vol = scn.load_volume()?;
     write_maps_from(out, &vol, &results::read_results(out)?)?;
     let mut m = m0.clone();
     m.shard = None;
+    m.subcommand = Some("merge".into());
     m.entries_planned = m.entries_total;
     m.command_line = std::env::args().collect();
     m.finished_utc = Some(manifest::now_utc());

@@ -312,10 +312,11 @@ fn read_raw(path: &Path) -> Result<(Grid, Raw)> {
     let elem = dtype.size_of();
     let nbytes = nvox * elem;
     // Skip the extensions up to vox_offset.
-    let mut skip = vec![0u8; offset - 348];
-    let got = read_fully(&mut reader, &mut skip)
+    // (streamed, not buffered: a lying vox_offset must not make us allocate).
+    let want = (offset - 348) as u64;
+    let got = std::io::copy(&mut (&mut reader).take(want), &mut std::io::sink())
         .map_err(|e| Error::nifti(path, format!("cannot decompress or read: {e}")))?;
-    if got < skip.len() {
+    if got < want {
         return Err(Error::nifti(
             path,
             format!("truncated: file ends before vox_offset {offset}"),
@@ -557,7 +558,10 @@ where
         .write_nifti(&arr);
     if let Err(e) = res {
         let _ = std::fs::remove_file(&tmp);
-        return Err(Error::nifti(path, format!("cannot write: {e}")));
+        return Err(match e {
+            nifti::NiftiError::Io(io) => Error::io(path, io),
+            e => Error::nifti(path, format!("cannot write: {e}")),
+        });
     }
     std::fs::rename(&tmp, path).map_err(|e| {
         let _ = std::fs::remove_file(&tmp);
