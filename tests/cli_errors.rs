@@ -140,7 +140,10 @@ fn refuse_volume(fx: &Fixture, file: &str, what: &str) {
     let out = fx.s(&format!("out_{name}"));
     for args in volume_commands(&scn, &out) {
         let o = run_in(fx.path(), &args, &[]);
-        let line = expect_error(&o, &[&name, what]);
+        let line = expect_error(&o, &[&name]);
+        // The problem itself, not just the file name, must be in the message.
+        let rest = line.replace(file, "").to_lowercase();
+        assert!(rest.contains(&what.to_lowercase()), "{name}: {what:?} not in {line}");
         eprintln!("{} {name}: {line}", args[0]);
         no_partial(Path::new(&out));
     }
@@ -163,6 +166,16 @@ fn nifti_hostile_headers_are_refused() {
                 }
             }),
             "refusing to allocate",
+        ),
+        // Large but under the voxel limit, with almost no data: found truncated while
+        // reading in bounded chunks, never allocated up front.
+        (
+            fx.patched("bigdims.nii", |b| {
+                for a in 1..=3 {
+                    put_i16(b, DIM + 2 * a, 1000);
+                }
+            }),
+            "truncated",
         ),
         (
             fx.patched("negdim.nii", |b| put_i16(b, DIM + 2, -5)),
@@ -192,12 +205,25 @@ fn nifti_hostile_headers_are_refused() {
             }),
             "pixdim[3]",
         ),
-        // sform present but all zero: a singular voxel-to-world affine.
+        // sform present but all zero: no spacing at all.
         (
-            fx.patched("singular.nii", |b| {
+            fx.patched("zeroaffine.nii", |b| {
                 put_i16(b, SFORM, 1);
                 for k in 0..12 {
                     put_f32(b, SROW_X + 4 * k, 0.0);
+                }
+            }),
+            "spacing",
+        ),
+        // sform with two parallel columns: a singular voxel-to-world affine.
+        (
+            fx.patched("singular.nii", |b| {
+                put_i16(b, SFORM, 1);
+                let rows = [[2.0, 2.0, 0.0, -90.0], [0.0, 0.0, 2.0, -126.0], [2.0, 2.0, 0.0, -72.0]];
+                for (r, row) in rows.iter().enumerate() {
+                    for (c, v) in row.iter().enumerate() {
+                        put_f32(b, SROW_X + 16 * r + 4 * c, *v);
+                    }
                 }
             }),
             "singular",
@@ -334,7 +360,6 @@ fn scenario_errors_name_the_key_or_label() {
         // Errors found in the file itself are caught by every subcommand; the ones that
         // need the volume or the entry search only where those are used.
         let cmds: Vec<Vec<&str>> = match name.as_str() {
-            "nolabel.toml" | "inobstacle.toml" => volume_commands(scn, &out)[1..].to_vec(),
             "noentry.toml" => vec![volume_commands(scn, &out)[3].clone()],
             _ => volume_commands(scn, &out),
         };

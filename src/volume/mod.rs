@@ -49,7 +49,8 @@ impl Grid {
         let sp = self.spacing();
         if sp.min_element() <= 0.0 || !sp.is_finite() {
             return Err(Error::Input(format!(
-                "voxel spacing must be positive and finite, got {sp:?}"
+                "voxel spacing must be positive and finite, got [{}, {}, {}] mm",
+                sp.x, sp.y, sp.z
             )));
         }
         let det = self.world_from_voxel.determinant();
