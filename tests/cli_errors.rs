@@ -33,14 +33,27 @@ fn volume_commands<'a>(scn: &'a str, out: &'a str) -> Vec<Vec<&'a str>> {
         vec!["scenario", "--check", scn],
         vec!["fields", "--backend", "cpu", "-s", scn, "--out", out],
         vec!["plan", "-s", scn, "--entry=-30,10,60", "--out", out],
-        vec!["sweep", "--backend", "cpu", "-s", scn, "--out", out, "--no-figures"],
+        vec![
+            "sweep",
+            "--backend",
+            "cpu",
+            "-s",
+            scn,
+            "--out",
+            out,
+            "--no-figures",
+        ],
     ]
 }
 
 /// Checks that a broken volume `file` is refused by every subcommand that reads it,
 /// naming the file and `what`.
 fn refuse_volume(fx: &Fixture, file: &str, what: &str) {
-    let name = Path::new(file).file_name().unwrap().to_string_lossy().into_owned();
+    let name = Path::new(file)
+        .file_name()
+        .unwrap()
+        .to_string_lossy()
+        .into_owned();
     let scn = fx.scenario(&format!("{name}.toml"), &name, "");
     let out = fx.s(&format!("out_{name}"));
     for args in volume_commands(&scn, &out) {
@@ -48,7 +61,10 @@ fn refuse_volume(fx: &Fixture, file: &str, what: &str) {
         let line = expect_error(&o, &[&name]);
         // The problem itself, not just the file name, must be in the message.
         let rest = line.replace(file, "").to_lowercase();
-        assert!(rest.contains(&what.to_lowercase()), "{name}: {what:?} not in {line}");
+        assert!(
+            rest.contains(&what.to_lowercase()),
+            "{name}: {what:?} not in {line}"
+        );
         eprintln!("{} {name}: {line}", args[0]);
         no_partial(Path::new(&out));
     }
@@ -124,7 +140,11 @@ fn nifti_hostile_headers_are_refused() {
         (
             fx.patched("singular.nii", |b| {
                 put_i16(b, SFORM, 1);
-                let rows = [[2.0, 2.0, 0.0, -90.0], [0.0, 0.0, 2.0, -126.0], [2.0, 2.0, 0.0, -72.0]];
+                let rows = [
+                    [2.0, 2.0, 0.0, -90.0],
+                    [0.0, 0.0, 2.0, -126.0],
+                    [2.0, 2.0, 0.0, -72.0],
+                ];
                 for (r, row) in rows.iter().enumerate() {
                     for (c, v) in row.iter().enumerate() {
                         put_f32(b, SROW_X + 16 * r + 4 * c, *v);
@@ -172,7 +192,10 @@ fn nifti_hostile_headers_are_refused() {
         ),
         (fx.patched("magic.nii", |b| b[344] = b'x'), "magic"),
         (fx.patched("short.nii", |b| b.truncate(200)), "truncated"),
-        (fx.patched("halfdata.nii", |b| b.truncate(b.len() / 2)), "truncated"),
+        (
+            fx.patched("halfdata.nii", |b| b.truncate(b.len() / 2)),
+            "truncated",
+        ),
         (fx.patched("empty.nii", |b| b.clear()), "truncated"),
         // gzip magic followed by garbage, and a real gzip stream cut short.
         (
@@ -217,7 +240,9 @@ fn scenario_errors_name_the_key_or_label() {
             vec!["iterations"],
         ),
         (
-            fx.default_scenario("syntax.toml", "vol.nii", |t| t.replace("[needle]", "[needle")),
+            fx.default_scenario("syntax.toml", "vol.nii", |t| {
+                t.replace("[needle]", "[needle")
+            }),
             vec!["syntax.toml"],
         ),
         (
@@ -233,7 +258,9 @@ fn scenario_errors_name_the_key_or_label() {
             vec!["kappa_max"],
         ),
         (
-            fx.default_scenario("rc.toml", "vol.nii", |t| t.replace("r_c = 2.0", "r_c = 20.0")),
+            fx.default_scenario("rc.toml", "vol.nii", |t| {
+                t.replace("r_c = 2.0", "r_c = 20.0")
+            }),
             vec!["r_c"],
         ),
         (
@@ -243,7 +270,9 @@ fn scenario_errors_name_the_key_or_label() {
             vec!["iterations"],
         ),
         (
-            fx.default_scenario("nolabel.toml", "vol.nii", |t| t.replace("label = 4", "label = 99")),
+            fx.default_scenario("nolabel.toml", "vol.nii", |t| {
+                t.replace("label = 4", "label = 99")
+            }),
             vec!["99"],
         ),
         (
@@ -261,7 +290,11 @@ fn scenario_errors_name_the_key_or_label() {
         (fx.s("nosuch.toml"), vec!["nosuch.toml"]),
     ];
     for (scn, needles) in &cases {
-        let name = Path::new(scn).file_name().unwrap().to_string_lossy().into_owned();
+        let name = Path::new(scn)
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+            .into_owned();
         // Errors found in the file itself are caught by every subcommand; the ones that
         // need the volume or the entry search only where those are used.
         let cmds: Vec<Vec<&str>> = match name.as_str() {
@@ -277,8 +310,23 @@ fn scenario_errors_name_the_key_or_label() {
     }
     // N = 0 and a zero thread count from the command line.
     for args in [
-        vec!["sweep", "--backend", "cpu", "--iterations", "0", "--out", &out],
-        vec!["plan", "--iterations", "0", "--entry=-30,10,60", "--out", &out],
+        vec![
+            "sweep",
+            "--backend",
+            "cpu",
+            "--iterations",
+            "0",
+            "--out",
+            &out,
+        ],
+        vec![
+            "plan",
+            "--iterations",
+            "0",
+            "--entry=-30,10,60",
+            "--out",
+            &out,
+        ],
     ] {
         let o = run_in(fx.path(), &args, &[]);
         expect_error(&o, &["iterations"]);
@@ -295,7 +343,14 @@ fn unwritable_output_is_refused() {
     let cmds: Vec<Vec<&str>> = vec![
         vec!["phantom", "--out", "afile/p.nii.gz"],
         vec!["fields", "--backend", "cpu", "--out", &under],
-        vec!["plan", "--entry=-30,10,60", "--iterations", "50", "--out", &under],
+        vec![
+            "plan",
+            "--entry=-30,10,60",
+            "--iterations",
+            "50",
+            "--out",
+            &under,
+        ],
         vec!["sweep", "--backend", "cpu", "--out", &under, "--no-figures"],
         vec!["merge", "--out", &under, "--no-figures", "afile"],
     ];
@@ -305,10 +360,7 @@ fn unwritable_output_is_refused() {
         eprintln!("{}: {line}", args[0]);
         // The OS cause appears once, not twice.
         let cause = "Not a directory";
-        assert!(
-            line.matches(cause).count() <= 1,
-            "cause repeated: {line}"
-        );
+        assert!(line.matches(cause).count() <= 1, "cause repeated: {line}");
     }
     let o = run_in(fx.path(), &["phantom", "--out", "p.txt"], &[]);
     expect_error(&o, &["p.txt"]);
@@ -321,12 +373,23 @@ fn second_run_into_a_locked_dir_is_refused() {
     let out = fx.p("busy");
     std::fs::create_dir_all(&out).unwrap();
     // A live pid holds the lock: this test's own process.
-    std::fs::write(out.join(".needleplan.lock"), format!("{}\n", std::process::id())).unwrap();
+    std::fs::write(
+        out.join(".needleplan.lock"),
+        format!("{}\n", std::process::id()),
+    )
+    .unwrap();
     let o_s = out.display().to_string();
     for args in [
         vec!["sweep", "--backend", "cpu", "--out", &o_s, "--no-figures"],
         vec!["fields", "--backend", "cpu", "--out", &o_s],
-        vec!["plan", "--entry=-30,10,60", "--iterations", "50", "--out", &o_s],
+        vec![
+            "plan",
+            "--entry=-30,10,60",
+            "--iterations",
+            "50",
+            "--out",
+            &o_s,
+        ],
         vec!["merge", "--out", &o_s, "--no-figures", &o_s],
     ] {
         let o = run_in(fx.path(), &args, &[]);
@@ -346,12 +409,20 @@ fn merge_of_bad_shards_is_refused() {
     let fx = Fixture::new();
     let out = fx.s("merged");
     // Not a shard folder at all.
-    let o = run_in(fx.path(), &["merge", "--out", &out, "--no-figures", "nowhere"], &[]);
+    let o = run_in(
+        fx.path(),
+        &["merge", "--out", &out, "--no-figures", "nowhere"],
+        &[],
+    );
     expect_error(&o, &["nowhere"]);
     // A manifest that is not JSON.
     std::fs::create_dir_all(fx.p("junk")).unwrap();
     std::fs::write(fx.p("junk/manifest.json"), b"{ not json").unwrap();
-    let o = run_in(fx.path(), &["merge", "--out", &out, "--no-figures", "junk"], &[]);
+    let o = run_in(
+        fx.path(),
+        &["merge", "--out", &out, "--no-figures", "junk"],
+        &[],
+    );
     expect_error(&o, &["junk", "manifest.json"]);
     no_partial(Path::new(&out));
 }

@@ -40,7 +40,13 @@ fn check_manifest(m: &serde_json::Value, subcommand: &str, fx: &Fixture, seed: u
     assert_eq!(inputs[0]["sha256"], sha256_hex(&fx.p("vol.nii")));
     // The scenario as resolved: every default spelled out, and it parses back.
     let scn = m["scenario"].as_str().unwrap();
-    for key in ["kappa_max", "epsilon_d", "r_c", "iterations", "cone_samples"] {
+    for key in [
+        "kappa_max",
+        "epsilon_d",
+        "r_c",
+        "iterations",
+        "cone_samples",
+    ] {
         assert!(scn.contains(key), "resolved scenario lacks {key}");
     }
     let back = needleplan::Scenario::from_toml(scn, Path::new(m["scenario_dir"].as_str().unwrap()))
@@ -53,7 +59,10 @@ fn check_manifest(m: &serde_json::Value, subcommand: &str, fx: &Fixture, seed: u
         .map(|v| v.as_str().unwrap())
         .collect();
     assert!(cmd.contains(&subcommand), "{cmd:?}");
-    let (s, f) = (m["started_utc"].as_str().unwrap(), m["finished_utc"].as_str().unwrap());
+    let (s, f) = (
+        m["started_utc"].as_str().unwrap(),
+        m["finished_utc"].as_str().unwrap(),
+    );
     assert!(s.ends_with('Z') && f.ends_with('Z') && s <= f, "{s} {f}");
     assert!(m["wall_seconds"].as_f64().unwrap() >= 0.0);
     assert!(!m["compute_device"].as_str().unwrap().is_empty());
@@ -64,18 +73,36 @@ fn fields_and_plan_write_manifests() {
     let fx = Fixture::new();
     let scn = quick_scenario(&fx);
     let out = fx.s("fields");
-    let o = run_in(fx.path(), &["fields", "--backend", "cpu", "-s", &scn, "--out", &out], &[]);
+    let o = run_in(
+        fx.path(),
+        &["fields", "--backend", "cpu", "-s", &scn, "--out", &out],
+        &[],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let m = manifest(Path::new(&out));
     check_manifest(&m, "fields", &fx, 11);
     assert_eq!(m["backend"], "cpu");
     assert!(m["compute_device"].as_str().unwrap().starts_with("CPU"));
-    assert!(!Path::new(&out).join(".needleplan.lock").exists(), "lock released");
+    assert!(
+        !Path::new(&out).join(".needleplan.lock").exists(),
+        "lock released"
+    );
 
     let out = fx.s("plan");
     let o = run_in(
         fx.path(),
-        &["plan", "-s", &scn, "--entry=-30,10,60", "--seed", "5", "--iterations", "60", "--out", &out],
+        &[
+            "plan",
+            "-s",
+            &scn,
+            "--entry=-30,10,60",
+            "--seed",
+            "5",
+            "--iterations",
+            "60",
+            "--out",
+            &out,
+        ],
         &[],
     );
     assert!(o.status.success(), "{}", stderr(&o));
@@ -87,7 +114,16 @@ fn fields_and_plan_write_manifests() {
     let out = fx.s("sweep");
     let o = run_in(
         fx.path(),
-        &["sweep", "--backend", "cpu", "-s", &scn, "--no-figures", "--out", &out],
+        &[
+            "sweep",
+            "--backend",
+            "cpu",
+            "-s",
+            &scn,
+            "--no-figures",
+            "--out",
+            &out,
+        ],
         &[],
     );
     assert!(o.status.success(), "{}", stderr(&o));
@@ -107,12 +143,22 @@ fn no_adapter_auto_falls_back_and_gpu_fails() {
         }
         let o = run_in(fx.path(), &args, &env);
         let err = stderr(&o);
-        assert!(o.status.success(), "{sub} auto without adapter failed:\n{err}");
+        assert!(
+            o.status.success(),
+            "{sub} auto without adapter failed:\n{err}"
+        );
         let warnings: Vec<&str> = err.lines().filter(|l| l.starts_with("warning:")).collect();
         assert_eq!(warnings.len(), 1, "{sub}: want one warning line:\n{err}");
-        assert!(warnings[0].contains("CPU") && warnings[0].contains("adapter"), "{}", warnings[0]);
+        assert!(
+            warnings[0].contains("CPU") && warnings[0].contains("adapter"),
+            "{}",
+            warnings[0]
+        );
         let m = manifest(Path::new(&out));
-        assert!(m["compute_device"].as_str().unwrap().starts_with("CPU"), "{m}");
+        assert!(
+            m["compute_device"].as_str().unwrap().starts_with("CPU"),
+            "{m}"
+        );
 
         let out = fx.s(&format!("gpu_{sub}"));
         let mut args = vec![sub, "--backend", "gpu", "-s", &scn, "--out", &out];
@@ -131,7 +177,16 @@ fn stopped_and_resumed_sweep_matches_an_uninterrupted_one() {
     let scn = quick_scenario(&fx);
     let (full, part) = (fx.s("full"), fx.s("part"));
     let sweep = |out: &str, extra: &[&str]| {
-        let mut args = vec!["sweep", "--backend", "cpu", "-s", &scn, "--no-figures", "--out", out];
+        let mut args = vec![
+            "sweep",
+            "--backend",
+            "cpu",
+            "-s",
+            &scn,
+            "--no-figures",
+            "--out",
+            out,
+        ];
         args.extend_from_slice(extra);
         let o = run_in(fx.path(), &args, &[]);
         assert!(o.status.success(), "{}", stderr(&o));
@@ -148,5 +203,8 @@ fn stopped_and_resumed_sweep_matches_an_uninterrupted_one() {
     let a = std::fs::read(Path::new(&full).join("results.csv")).unwrap();
     let b = std::fs::read(Path::new(&part).join("results.csv")).unwrap();
     assert!(a.len() > 100, "results.csv has rows");
-    assert!(a == b, "resumed results.csv differs from the uninterrupted run");
+    assert!(
+        a == b,
+        "resumed results.csv differs from the uninterrupted run"
+    );
 }

@@ -37,10 +37,17 @@ pub fn stderr(o: &Output) -> String {
 /// stderr, and that line mentions every one of `needles` (case-insensitive).
 pub fn expect_error(o: &Output, needles: &[&str]) -> String {
     let err = stderr(o);
-    assert!(!o.status.success(), "expected failure, got success; stderr:\n{err}");
+    assert!(
+        !o.status.success(),
+        "expected failure, got success; stderr:\n{err}"
+    );
     assert!(!err.contains("panicked"), "panic:\n{err}");
     let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error: ")).collect();
-    assert_eq!(lines.len(), 1, "want exactly one error line, stderr:\n{err}");
+    assert_eq!(
+        lines.len(),
+        1,
+        "want exactly one error line, stderr:\n{err}"
+    );
     let line = lines[0].to_lowercase();
     for n in needles {
         assert!(
@@ -60,7 +67,11 @@ pub fn no_partial(dir: &Path) {
     for e in std::fs::read_dir(dir).unwrap() {
         let e = e.unwrap();
         let name = e.file_name().to_string_lossy().into_owned();
-        assert!(!name.contains("partial"), "half-written file left: {}", e.path().display());
+        assert!(
+            !name.contains("partial"),
+            "half-written file left: {}",
+            e.path().display()
+        );
         if e.path().is_dir() {
             no_partial(&e.path());
         }
@@ -103,7 +114,12 @@ impl Fixture {
         self.s(name)
     }
     /// The default scenario's TOML on `volume` with `edit` applied to the text.
-    pub fn default_scenario(&self, name: &str, volume: &str, edit: impl FnOnce(String) -> String) -> String {
+    pub fn default_scenario(
+        &self,
+        name: &str,
+        volume: &str,
+        edit: impl FnOnce(String) -> String,
+    ) -> String {
         let o = run_in(self.path(), &["scenario", "--print-default"], &[]);
         assert!(o.status.success());
         let text = String::from_utf8(o.stdout)
@@ -113,4 +129,3 @@ impl Fixture {
         self.s(name)
     }
 }
-
