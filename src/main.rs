@@ -285,6 +285,13 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     }
     scn.validate()?;
     let vol = scn.load_volume()?;
+    if vol.grid.nearest_voxel(DVec3::from_array(a.entry)).is_none() {
+        bail!(
+            "--entry {:?} mm lies outside the volume of scenario {:?}",
+            a.entry,
+            scn.name
+        );
+    }
     let t_run = Instant::now();
     let (_lock, manifest) = start_output(
         &a.out,

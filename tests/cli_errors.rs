@@ -331,6 +331,13 @@ fn scenario_errors_name_the_key_or_label() {
         let o = run_in(fx.path(), &args, &[]);
         expect_error(&o, &["iterations"]);
     }
+    // An entry point outside the volume is an error, not a silently infeasible plan.
+    let o = run_in(
+        fx.path(),
+        &["plan", "--entry=500,0,0", "--iterations", "20", "--out", &out],
+        &[],
+    );
+    expect_error(&o, &["--entry", "outside the volume"]);
     let o = run_in(fx.path(), &["sweep", "--threads", "0", "--out", &out], &[]);
     expect_error(&o, &["--threads"]);
 }

@@ -81,6 +81,7 @@ pub fn scenario_inputs(scn: &Scenario) -> Result<Vec<InputFile>> {
         .into_iter()
         .map(|p| {
             let full = scn.resolve(&p);
+            let full = std::fs::canonicalize(&full).unwrap_or(full);
             Ok(InputFile {
                 sha256: sha256_file(&full)?,
                 path: full.display().to_string(),
