@@ -31,6 +31,21 @@ pub enum Command {
     Fields(FieldsArgs),
     /// Plan line, curve and RRT* paths from one entry point (Alg. 1).
     Plan(PlanArgs),
+    /// Measure every speed figure (EDT, edges, planning, sweep, figures, scaling).
+    Bench(BenchArgs),
+}
+
+/// `needleplan bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioOpt,
+    /// Small sizes (under 30 s): every stage and check runs, timings mean little.
+    #[arg(long)]
+    pub quick: bool,
+    /// Where to write the JSON report.
+    #[arg(long, value_name = "FILE", default_value = "output/bench.json")]
+    pub json: PathBuf,
 }
 
 /// `needleplan fields`.

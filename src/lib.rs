@@ -5,6 +5,7 @@
 //! Data flow: label volume → [`scenario::Scenario`] → distance fields ([`field`]) →
 //! entry points → planners → results → figures.
 
+pub mod bench;
 pub mod cost;
 pub mod error;
 pub mod field;

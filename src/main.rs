@@ -8,7 +8,7 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 
 use cli::{
-    Cli, Command, FieldsArgs, MergeArgs, PhantomArgs, PlanArgs, ScenarioArgs, ScenarioOpt, SweepArgs,
+    BenchArgs, Cli, Command, FieldsArgs, MergeArgs, PhantomArgs, PlanArgs, ScenarioArgs, ScenarioOpt, SweepArgs,
 };
 use needleplan::volume::{nifti_io, phantom};
 use needleplan::Scenario;
@@ -40,6 +40,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Merge(a) => cmd_merge(a),
         Command::Fields(a) => cmd_fields(a),
         Command::Plan(a) => cmd_plan(a),
+        Command::Bench(a) => cmd_bench(a),
     }
 }
 
@@ -322,6 +323,35 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
         eprintln!("wrote {} and {}", pj.display(), mj.display());
     } else {
         eprintln!("wrote {} (no feasible path, no markups)", pj.display());
+    }
+    Ok(())
+}
+
+fn cmd_bench(a: BenchArgs) -> Result<()> {
+    let scn = load_scenario(&a.scenario)?;
+    scn.validate()?;
+    let gpu = match needleplan::gpu::GpuContext::new(false) {
+        Ok(c) => Some(c),
+        Err(e) => {
+            eprintln!("no GPU adapter ({e}): GPU stages are skipped");
+            None
+        }
+    };
+    let opts = needleplan::bench::BenchOptions {
+        quick: a.quick,
+        ..Default::default()
+    };
+    let rep = needleplan::bench::run(&scn, gpu.as_ref(), &opts)
+        .with_context(|| format!("benchmark of scenario {:?}", scn.name))?;
+    print!("{}", rep.table());
+    if let Some(dir) = a.json.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let text = serde_json::to_string_pretty(&serde_json::Value::Object(rep.json))?;
+    std::fs::write(&a.json, text).with_context(|| format!("writing {}", a.json.display()))?;
+    eprintln!("wrote {}", a.json.display());
+    if !rep.failed_checks.is_empty() {
+        bail!("agreement checks failed: {}", rep.failed_checks.join(", "));
     }
     Ok(())
 }

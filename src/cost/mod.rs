@@ -20,6 +20,7 @@
 //! Collision (D2) is decided for the exact distance to obstacle voxel centres, see
 //! [`cpu`] for the bound.
 
+pub mod brute;
 pub mod cpu;
 pub mod gpu;
 

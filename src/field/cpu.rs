@@ -108,6 +108,19 @@ fn envelope_1d(w: f32, f: &mut [f32], v: &mut [u32], z: &mut [f32], fv: &mut [f3
     }
 }
 
+/// One 1-D squared-distance transform in place (the row pass of the EDT, public for
+/// the kernel benchmark): `f[q] ← min_p w (q − p)² + f[p]` over the sites with
+/// `f[p] < EMPTY`. The scratch vectors grow to `f.len()` as needed.
+pub fn envelope_row(w: f32, f: &mut [f32], v: &mut Vec<u32>, z: &mut Vec<f32>, fv: &mut Vec<f32>) {
+    let n = f.len();
+    if v.len() < n {
+        v.resize(n, 0);
+        z.resize(n, 0.0);
+        fv.resize(n, 0.0);
+    }
+    envelope_1d(w, f, v, z, fv);
+}
+
 /// The first pass on a row of the binary mask: squared distance `w d²` to the nearest
 /// feature along the row (two sweeps; the same value the envelope gives for heights 0).
 #[inline]

@@ -282,35 +282,7 @@ impl EntryPlanner {
     /// NearestReachable: the vertex minimising eq. (5) among those whose Curve to `q`
     /// is ahead with κ ≤ κ_max (ties: the lowest index).
     fn nearest_reachable(&self, world: &World, q: DVec3) -> Option<VertexId> {
-        let inv_diag2 = 1.0 / (world.diagonal * world.diagonal);
-        let (w_d, w_t) = (world.planner.w_d, world.planner.w_theta);
-        let k2 = world.needle.kappa_max * world.needle.kappa_max;
-        let mut best = f64::INFINITY;
-        let mut arg = None;
-        for (v, (&p, &h)) in self.tree.pos.iter().zip(&self.tree.head).enumerate() {
-            let c = q - p;
-            let along = c.dot(h);
-            if along <= 0.0 {
-                continue;
-            }
-            let d2 = c.length_squared();
-            let rho_d = w_d * d2 * inv_diag2;
-            if rho_d >= best {
-                continue;
-            }
-            // κ ≤ κ_max  ⇔  4‖c × h‖² ≤ κ_max² ‖c‖⁴, with ‖c × h‖² = ‖c‖² − (c·h)².
-            let perp2 = (d2 - along * along).max(0.0);
-            if 4.0 * perp2 > k2 * d2 * d2 {
-                continue;
-            }
-            let one_minus_cos = 1.0 - along / d2.sqrt();
-            let rho = rho_d + w_t * one_minus_cos * one_minus_cos;
-            if rho < best {
-                best = rho;
-                arg = Some(v as VertexId);
-            }
-        }
-        arg
+        nearest_reachable_scan(world, &self.tree.pos, &self.tree.head, q).map(|v| v as VertexId)
     }
 
     fn start_iteration(&mut self, world: &World) {
@@ -566,4 +538,40 @@ impl EntryPlanner {
         }
         self.end_iteration(world);
     }
+}
+
+/// NearestReachable as a linear scan (the body of the planner's step, public for the
+/// kernel benchmark): the index `v` minimising eq. (5) among the vertices `(pos[v],
+/// head[v])` whose Curve to `q` is ahead with κ ≤ κ_max (ties: the lowest index).
+/// `head` holds unit tangents; the two slices have the same length.
+pub fn nearest_reachable_scan(world: &World, pos: &[DVec3], head: &[DVec3], q: DVec3) -> Option<usize> {
+    let inv_diag2 = 1.0 / (world.diagonal * world.diagonal);
+    let (w_d, w_t) = (world.planner.w_d, world.planner.w_theta);
+    let k2 = world.needle.kappa_max * world.needle.kappa_max;
+    let mut best = f64::INFINITY;
+    let mut arg = None;
+    for (v, (&p, &h)) in pos.iter().zip(head).enumerate() {
+        let c = q - p;
+        let along = c.dot(h);
+        if along <= 0.0 {
+            continue;
+        }
+        let d2 = c.length_squared();
+        let rho_d = w_d * d2 * inv_diag2;
+        if rho_d >= best {
+            continue;
+        }
+        // κ ≤ κ_max  ⇔  4‖c × h‖² ≤ κ_max² ‖c‖⁴, with ‖c × h‖² = ‖c‖² − (c·h)².
+        let perp2 = (d2 - along * along).max(0.0);
+        if 4.0 * perp2 > k2 * d2 * d2 {
+            continue;
+        }
+        let one_minus_cos = 1.0 - along / d2.sqrt();
+        let rho = rho_d + w_t * one_minus_cos * one_minus_cos;
+        if rho < best {
+            best = rho;
+            arg = Some(v);
+        }
+    }
+    arg
 }
