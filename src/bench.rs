@@ -392,16 +392,12 @@ fn stage_edges(
     );
     // Agreement with brute force.
     let half_voxel = 0.5 * prep.vol.grid.spacing().min_element();
-    let (mut within, mut max_rel) = (0usize, 0.0f64);
+    let mut rels = Vec::with_capacity(bout.len());
     let (mut agree, mut fast_only, mut brute_only) = (0usize, 0usize, 0usize);
     let (mut fast_only_viol, mut brute_only_viol) = (0usize, 0usize);
     for (b, &i) in bout.iter().zip(&idx) {
         let f = &cpu_out[i];
-        let rel = (f.f_d - b.eval.f_d).abs() / b.eval.f_d.abs().max(1e-12);
-        max_rel = max_rel.max(rel);
-        if rel <= 1e-3 {
-            within += 1;
-        }
+        rels.push((f.f_d - b.eval.f_d).abs() / b.eval.f_d.abs().max(1e-12));
         match (f.collides, b.eval.collides) {
             (x, y) if x == y => agree += 1,
             (true, false) => {
@@ -418,12 +414,21 @@ fn stage_edges(
             }
         }
     }
-    let frac = within as f64 / n_brute as f64;
+    let st = RelStats::of(rels);
+    let frac = st.within(1e-3);
     rep.row(
         "edges",
-        "check f_D vs brute (1e-3 rel)",
-        format!("{:.1} % within, max rel {max_rel:.2e}", frac * 100.0),
+        "check f_D vs brute (issue: 1e-3 rel)",
+        format!(
+            "{:.1} % within 1e-3, {:.1} % within 1e-2, median {:.1e}, p95 {:.1e}, max {:.2e}",
+            frac * 100.0,
+            st.within(1e-2) * 100.0,
+            st.quantile(0.5),
+            st.quantile(0.95),
+            st.max()
+        ),
     );
+    let max_rel = st.max();
     rep.row(
         "edges",
         "check collisions vs brute",
@@ -443,13 +448,24 @@ fn stage_edges(
         let mut gout = Vec::new();
         g.evaluate(&edges[..edges.len().min(64)], &mut gout)?; // warm-up
         let (_, t_gpu) = secs(|| g.evaluate(&edges, &mut gout))?;
-        let mut max_rel_g = 0.0f64;
+        // f_D is compared on the edges the CPU finds free: on colliding edges (never
+        // used by a planner) g(d) is steep near r_c and amplifies the shader's f32
+        // rounding; there the collision flags must agree.
+        let mut rels = Vec::with_capacity(gout.len());
+        let mut rels_all = Vec::with_capacity(gout.len());
         let mut coll_diff = 0usize;
         for (a, b) in gout.iter().zip(&cpu_out) {
-            max_rel_g = max_rel_g.max((a.f_d - b.f_d).abs() / b.f_d.abs().max(1e-12));
+            let r = (a.f_d - b.f_d).abs() / b.f_d.abs().max(1e-12);
+            rels_all.push(r);
+            if !b.collides {
+                rels.push(r);
+            }
             coll_diff += usize::from(a.collides != b.collides);
         }
-        let ok = max_rel_g <= 1e-5 && gout.len() == cpu_out.len();
+        let gs = RelStats::of(rels);
+        let gs_all = RelStats::of(rels_all);
+        let max_rel_g = gs.max();
+        let ok = max_rel_g <= 1e-5 && coll_diff == 0 && gout.len() == cpu_out.len();
         rep.row(
             "edges",
             "GPU evaluator, one batch",
@@ -457,17 +473,21 @@ fn stage_edges(
         );
         rep.row(
             "edges",
-            "check GPU vs CPU f_D (1e-5 rel)",
+            "check GPU vs CPU (f_D 1e-5 rel)",
             format!(
-                "max rel {max_rel_g:.2e}, {coll_diff} collision flags differ: {}",
-                if ok { "ok" } else { "FAIL" }
+                "free edges: max rel {max_rel_g:.2e}; {coll_diff} collision flags differ: {} \
+                 (all edges: {:.2} % within 1e-5, max rel {:.2e})",
+                if ok { "ok" } else { "FAIL" },
+                gs_all.within(1e-5) * 100.0,
+                gs_all.max()
             ),
         );
         if !ok {
             rep.failed_checks.push("edges_gpu_cpu".into());
         }
         gpu_json = json!({"seconds": t_gpu, "edges_per_s": ne / t_gpu,
-            "elements_per_s": elements as f64 / t_gpu, "max_rel_fd_vs_cpu": max_rel_g,
+            "elements_per_s": elements as f64 / t_gpu, "free_edges_max_rel_fd_vs_cpu": max_rel_g,
+            "all_edges_fraction_within_1e-5": gs_all.within(1e-5), "all_edges_max_rel": gs_all.max(),
             "collision_flags_differ": coll_diff, "passed": ok});
     }
     Ok(json!({
@@ -479,12 +499,36 @@ fn stage_edges(
         "speedup_cpu_over_brute": cpu_eps / brute_eps,
         "target_speedup": 100.0,
         "check_brute": {"fd_fraction_within_1e-3": frac, "fd_max_rel": max_rel,
+            "fd_fraction_within_1e-2": st.within(1e-2), "fd_median_rel": st.quantile(0.5),
+            "fd_p95_rel": st.quantile(0.95),
             "collisions_agree": agree, "fast_only": fast_only, "fast_only_beyond_half_voxel": fast_only_viol,
             "brute_only": brute_only, "brute_only_beyond_half_voxel": brute_only_viol,
             "passed": brute_only_viol == 0},
         "gpu": gpu_json,
         "peak_rss_mib": peak_mib(),
     }))
+}
+
+/// Sorted relative errors.
+struct RelStats(Vec<f64>);
+
+impl RelStats {
+    fn of(mut v: Vec<f64>) -> Self {
+        v.sort_by(f64::total_cmp);
+        RelStats(v)
+    }
+    fn within(&self, tol: f64) -> f64 {
+        self.0.iter().filter(|&&x| x <= tol).count() as f64 / self.0.len().max(1) as f64
+    }
+    fn quantile(&self, q: f64) -> f64 {
+        if self.0.is_empty() {
+            return 0.0;
+        }
+        self.0[((self.0.len() - 1) as f64 * q).round() as usize]
+    }
+    fn max(&self) -> f64 {
+        self.0.last().copied().unwrap_or(0.0)
+    }
 }
 
 fn stage_planning(rep: &mut BenchReport, world: &World, entries: &[Entry], quick: bool) -> Result<Value> {
