@@ -393,11 +393,16 @@ fn stage_edges(
     // Agreement with brute force.
     let half_voxel = 0.5 * prep.vol.grid.spacing().min_element();
     let mut rels = Vec::with_capacity(bout.len());
+    let mut rels_free = Vec::with_capacity(bout.len());
     let (mut agree, mut fast_only, mut brute_only) = (0usize, 0usize, 0usize);
     let (mut fast_only_viol, mut brute_only_viol) = (0usize, 0usize);
     for (b, &i) in bout.iter().zip(&idx) {
         let f = &cpu_out[i];
-        rels.push((f.f_d - b.eval.f_d).abs() / b.eval.f_d.abs().max(1e-12));
+        let r = (f.f_d - b.eval.f_d).abs() / b.eval.f_d.abs().max(1e-12);
+        rels.push(r);
+        if !f.collides && !b.eval.collides {
+            rels_free.push(r);
+        }
         match (f.collides, b.eval.collides) {
             (x, y) if x == y => agree += 1,
             (true, false) => {
@@ -415,6 +420,7 @@ fn stage_edges(
         }
     }
     let st = RelStats::of(rels);
+    let st_free = RelStats::of(rels_free);
     let frac = st.within(1e-3);
     rep.row(
         "edges",
@@ -426,6 +432,17 @@ fn stage_edges(
             st.quantile(0.5),
             st.quantile(0.95),
             st.max()
+        ),
+    );
+    rep.row(
+        "edges",
+        "  same, on the edges both find free",
+        format!(
+            "{} edges: {:.1} % within 1e-3, median {:.1e}, max {:.2e} (trilinear field vs exact distance)",
+            st_free.0.len(),
+            st_free.within(1e-3) * 100.0,
+            st_free.quantile(0.5),
+            st_free.max()
         ),
     );
     let max_rel = st.max();
@@ -501,6 +518,8 @@ fn stage_edges(
         "check_brute": {"fd_fraction_within_1e-3": frac, "fd_max_rel": max_rel,
             "fd_fraction_within_1e-2": st.within(1e-2), "fd_median_rel": st.quantile(0.5),
             "fd_p95_rel": st.quantile(0.95),
+            "free_edges": st_free.0.len(), "free_fd_fraction_within_1e-3": st_free.within(1e-3),
+            "free_fd_median_rel": st_free.quantile(0.5), "free_fd_max_rel": st_free.max(),
             "collisions_agree": agree, "fast_only": fast_only, "fast_only_beyond_half_voxel": fast_only_viol,
             "brute_only": brute_only, "brute_only_beyond_half_voxel": brute_only_viol,
             "passed": brute_only_viol == 0},
