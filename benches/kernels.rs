@@ -40,7 +40,11 @@ fn trilinear(c: &mut Criterion) {
     // A linear field is reproduced exactly by trilinear interpolation.
     let data: Vec<f32> = (0..len)
         .map(|i| {
-            let (x, y, z) = (i % dims[0], (i / dims[0]) % dims[1], i / (dims[0] * dims[1]));
+            let (x, y, z) = (
+                i % dims[0],
+                (i / dims[0]) % dims[1],
+                i / (dims[0] * dims[1]),
+            );
             (x + 2 * y + 3 * z) as f32
         })
         .collect();
@@ -62,7 +66,11 @@ fn trilinear(c: &mut Criterion) {
     let mut g = c.benchmark_group("kernels");
     g.throughput(Throughput::Elements(pts.len() as u64));
     g.bench_function("trilinear", |b| {
-        b.iter(|| pts.iter().map(|p| field::trilinear(&dims, &data, black_box(*p))).sum::<f32>())
+        b.iter(|| {
+            pts.iter()
+                .map(|p| field::trilinear(&dims, &data, black_box(*p)))
+                .sum::<f32>()
+        })
     });
     g.finish();
 }
@@ -75,15 +83,32 @@ fn nearest_reachable(c: &mut Criterion) {
     let mut rng = rand_pcg::Pcg64::seed_from_u64(2);
     let c0 = world.goal_centroid;
     let pos: Vec<DVec3> = (0..1000)
-        .map(|_| c0 + DVec3::new(rng.random_range(-40.0..40.0), rng.random_range(-40.0..40.0), rng.random_range(0.0..60.0)))
+        .map(|_| {
+            c0 + DVec3::new(
+                rng.random_range(-40.0..40.0),
+                rng.random_range(-40.0..40.0),
+                rng.random_range(0.0..60.0),
+            )
+        })
         .collect();
     let head: Vec<DVec3> = (0..1000)
         .map(|_| {
-            DVec3::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3), -1.0).normalize()
+            DVec3::new(
+                rng.random_range(-0.3..0.3),
+                rng.random_range(-0.3..0.3),
+                -1.0,
+            )
+            .normalize()
         })
         .collect();
     let queries: Vec<DVec3> = (0..64)
-        .map(|_| c0 + DVec3::new(rng.random_range(-30.0..30.0), rng.random_range(-30.0..30.0), rng.random_range(-10.0..30.0)))
+        .map(|_| {
+            c0 + DVec3::new(
+                rng.random_range(-30.0..30.0),
+                rng.random_range(-30.0..30.0),
+                rng.random_range(-10.0..30.0),
+            )
+        })
         .collect();
     // Check against a plain minimum of eq. (5) over the reachable vertices.
     let k2 = world.needle.kappa_max.powi(2);
@@ -97,12 +122,16 @@ fn nearest_reachable(c: &mut Criterion) {
                 continue;
             }
             let omc = 1.0 - along / d2.sqrt();
-            let rho = world.planner.w_d * d2 / world.diagonal.powi(2) + world.planner.w_theta * omc * omc;
+            let rho =
+                world.planner.w_d * d2 / world.diagonal.powi(2) + world.planner.w_theta * omc * omc;
             if rho < best.0 {
                 best = (rho, Some(v));
             }
         }
-        assert_eq!(rrt_star::nearest_reachable_scan(&world, &pos, &head, q), best.1);
+        assert_eq!(
+            rrt_star::nearest_reachable_scan(&world, &pos, &head, q),
+            best.1
+        );
     }
     let mut g = c.benchmark_group("kernels");
     g.throughput(Throughput::Elements(queries.len() as u64));
@@ -110,7 +139,9 @@ fn nearest_reachable(c: &mut Criterion) {
         b.iter(|| {
             queries
                 .iter()
-                .filter_map(|&q| rrt_star::nearest_reachable_scan(&world, &pos, &head, black_box(q)))
+                .filter_map(|&q| {
+                    rrt_star::nearest_reachable_scan(&world, &pos, &head, black_box(q))
+                })
                 .sum::<usize>()
         })
     });
@@ -121,7 +152,13 @@ fn edt_row(c: &mut Criterion) {
     let n = 256;
     let mut rng = rand_pcg::Pcg64::seed_from_u64(4);
     let row: Vec<f32> = (0..n)
-        .map(|_| if rng.random::<f64>() < 0.05 { rng.random_range(0.0..50.0) } else { 1.0e30 })
+        .map(|_| {
+            if rng.random::<f64>() < 0.05 {
+                rng.random_range(0.0..50.0)
+            } else {
+                1.0e30
+            }
+        })
         .collect();
     let (mut v, mut z, mut fv) = (Vec::new(), Vec::new(), Vec::new());
     let mut out = row.clone();
@@ -133,7 +170,10 @@ fn edt_row(c: &mut Criterion) {
             .filter(|(_, &f)| f < 1.0e30)
             .map(|(p, &f)| (q as f32 - p as f32).powi(2) + f)
             .fold(f32::INFINITY, f32::min);
-        assert!((o - want).abs() <= 1e-3 * (1.0 + want), "{q}: {o} vs {want}");
+        assert!(
+            (o - want).abs() <= 1e-3 * (1.0 + want),
+            "{q}: {o} vs {want}"
+        );
     }
     let mut g = c.benchmark_group("kernels");
     g.throughput(Throughput::Elements(n as u64));

@@ -57,13 +57,24 @@ pub struct BenchReport {
 
 impl BenchReport {
     fn row(&mut self, stage: &str, what: impl Into<String>, value: impl Into<String>) {
-        self.rows.push([stage.to_string(), what.into(), value.into()]);
+        self.rows
+            .push([stage.to_string(), what.into(), value.into()]);
     }
 
     /// The table as text.
     pub fn table(&self) -> String {
-        let w0 = self.rows.iter().map(|r| r[0].chars().count()).max().unwrap_or(0);
-        let w1 = self.rows.iter().map(|r| r[1].chars().count()).max().unwrap_or(0);
+        let w0 = self
+            .rows
+            .iter()
+            .map(|r| r[0].chars().count())
+            .max()
+            .unwrap_or(0);
+        let w1 = self
+            .rows
+            .iter()
+            .map(|r| r[1].chars().count())
+            .max()
+            .unwrap_or(0);
         let mut s = String::new();
         let mut last = "";
         for r in &self.rows {
@@ -216,7 +227,9 @@ pub fn run(scn: &Scenario, gpu: Option<&GpuContext>, opts: &BenchOptions) -> Res
     rep.json.insert("figures".into(), s);
     let s = stage_scaling(&mut rep, scn, &prep, opts)?;
     rep.json.insert("scaling".into(), s);
-    for st in ["prepare", "edt", "edges", "planning", "sweep", "figures", "scaling"] {
+    for st in [
+        "prepare", "edt", "edges", "planning", "sweep", "figures", "scaling",
+    ] {
         let peak = |v: &Value| v.get("peak_rss_mib").and_then(Value::as_f64);
         let v = rep.json.get(st).cloned().unwrap_or(Value::Null);
         let p = peak(&v)
@@ -244,12 +257,20 @@ fn stage_edt(
     let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
     let n = if quick { 96 } else { 256 };
     let rgrid = Grid::axis_aligned([n; 3], DVec3::ONE, DVec3::ZERO);
-    let rmask: Vec<bool> = (0..rgrid.len()).map(|_| rng.random::<f64>() < 1e-3).collect();
+    let rmask: Vec<bool> = (0..rgrid.len())
+        .map(|_| rng.random::<f64>() < 1e-3)
+        .collect();
     let mut cases: Vec<(String, &Grid, Vec<bool>)> = scn
         .labels
         .obstacles
         .iter()
-        .map(|c| (format!("scenario/{}", c.name), &vol.grid, vol.mask_of(&c.labels)))
+        .map(|c| {
+            (
+                format!("scenario/{}", c.name),
+                &vol.grid,
+                vol.mask_of(&c.labels),
+            )
+        })
         .collect();
     cases.push((format!("random {n}³ (0.1 % features)"), &rgrid, rmask));
     let mut out = Vec::new();
@@ -313,14 +334,19 @@ fn stage_edt(
         rep.row(
             "edt",
             "check GPU = CPU",
-            format!("max |Δd| {gpu_max_diff:.2e} mm: {}", if ok { "ok" } else { "FAIL" }),
+            format!(
+                "max |Δd| {gpu_max_diff:.2e} mm: {}",
+                if ok { "ok" } else { "FAIL" }
+            ),
         );
         if !ok {
             rep.failed_checks.push("edt_gpu_cpu".into());
         }
     }
-    Ok(json!({"cases": out, "all_classes_cpu_s": t_all_cpu, "all_classes_gpu_s": t_all_gpu,
-        "gpu_max_abs_diff_mm": gpu.map(|_| gpu_max_diff), "peak_rss_mib": peak_mib()}))
+    Ok(
+        json!({"cases": out, "all_classes_cpu_s": t_all_cpu, "all_classes_gpu_s": t_all_gpu,
+        "gpu_max_abs_diff_mm": gpu.map(|_| gpu_max_diff), "peak_rss_mib": peak_mib()}),
+    )
 }
 
 fn stage_edges(
@@ -340,7 +366,13 @@ fn stage_edges(
     let n_entries = if quick { 4 } else { 36 };
     let tasks: Vec<(DVec3, DVec3, u64)> = subset(&prep.entries, n_entries)
         .iter()
-        .map(|e| (e.pos, e.headings[0], sweep::entry_seed(world.planner.seed, e.id, 0)))
+        .map(|e| {
+            (
+                e.pos,
+                e.headings[0],
+                sweep::entry_seed(world.planner.seed, e.id, 0),
+            )
+        })
         .collect();
     planner::plan_lockstep(world, &rec, &tasks, 32)?;
     let edges = rec
@@ -351,7 +383,12 @@ fn stage_edges(
         return Err(Error::Input("the sweep proposed no edges".into()));
     }
     // CPU, one thread (edge by edge), and CPU batch on all threads.
-    let (cpu_out, t_cpu1) = secs(|| Ok(edges.iter().map(|e| cpu_eval.evaluate_one(e)).collect::<Vec<_>>()))?;
+    let (cpu_out, t_cpu1) = secs(|| {
+        Ok(edges
+            .iter()
+            .map(|e| cpu_eval.evaluate_one(e))
+            .collect::<Vec<_>>())
+    })?;
     let mut tmp = Vec::new();
     let (_, t_cpu_batch) = secs(|| cpu_eval.evaluate(&edges, &mut tmp))?;
     let elements: u64 = cpu_out.iter().map(|e| e.elements as u64).sum();
@@ -364,26 +401,44 @@ fn stage_edges(
     rep.row(
         "edges",
         "CPU evaluator, 1 thread",
-        format!("{}edges/s, {}elements/s", si(ne / t_cpu1), si(elements as f64 / t_cpu1)),
+        format!(
+            "{}edges/s, {}elements/s",
+            si(ne / t_cpu1),
+            si(elements as f64 / t_cpu1)
+        ),
     );
     rep.row(
         "edges",
-        format!("CPU evaluator, batch on {} threads", rayon::current_num_threads()),
+        format!(
+            "CPU evaluator, batch on {} threads",
+            rayon::current_num_threads()
+        ),
         format!("{}edges/s", si(ne / t_cpu_batch)),
     );
     // Brute force on a seeded sample, one thread.
     let brute = BruteEvaluator::new(scn, &prep.vol, &scn.cost)?;
     let n_brute = if quick { 150 } else { 1500 }.min(edges.len());
     let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
-    let idx: Vec<usize> = (0..n_brute).map(|_| rng.random_range(0..edges.len())).collect();
-    let (bout, t_brute) = secs(|| Ok(idx.iter().map(|&i| brute.evaluate_one(&edges[i])).collect::<Vec<_>>()))?;
+    let idx: Vec<usize> = (0..n_brute)
+        .map(|_| rng.random_range(0..edges.len()))
+        .collect();
+    let (bout, t_brute) = secs(|| {
+        Ok(idx
+            .iter()
+            .map(|&i| brute.evaluate_one(&edges[i]))
+            .collect::<Vec<_>>())
+    })?;
     let b_el: u64 = bout.iter().map(|b| b.eval.elements as u64).sum();
     let brute_eps = n_brute as f64 / t_brute;
     let cpu_eps = ne / t_cpu1;
     rep.row(
         "edges",
         format!("brute-force literal eq. (3), 1 thread ({n_brute} edges)"),
-        format!("{}edges/s, {}elements/s", si(brute_eps), si(b_el as f64 / t_brute)),
+        format!(
+            "{}edges/s, {}elements/s",
+            si(brute_eps),
+            si(b_el as f64 / t_brute)
+        ),
     );
     rep.row(
         "edges",
@@ -486,7 +541,11 @@ fn stage_edges(
         rep.row(
             "edges",
             "GPU evaluator, one batch",
-            format!("{}edges/s, {}elements/s", si(ne / t_gpu), si(elements as f64 / t_gpu)),
+            format!(
+                "{}edges/s, {}elements/s",
+                si(ne / t_gpu),
+                si(elements as f64 / t_gpu)
+            ),
         );
         rep.row(
             "edges",
@@ -550,7 +609,12 @@ impl RelStats {
     }
 }
 
-fn stage_planning(rep: &mut BenchReport, world: &World, entries: &[Entry], quick: bool) -> Result<Value> {
+fn stage_planning(
+    rep: &mut BenchReport,
+    world: &World,
+    entries: &[Entry],
+    quick: bool,
+) -> Result<Value> {
     reset_peak();
     let n = if quick { 3 } else { 50 };
     let iters = if quick { 200 } else { 1000 };
@@ -571,7 +635,13 @@ fn stage_planning(rep: &mut BenchReport, world: &World, entries: &[Entry], quick
             eval.evaluate(&qs, &mut tmp)?;
             t_lc += t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let o = planner::plan_one(&w, &eval, e.pos, e.headings[0], sweep::entry_seed(w.planner.seed, e.id, 0))?;
+            let o = planner::plan_one(
+                &w,
+                &eval,
+                e.pos,
+                e.headings[0],
+                sweep::entry_seed(w.planner.seed, e.id, 0),
+            )?;
             t_rrt += t.elapsed().as_secs_f64();
             feasible += usize::from(o.rrt.is_some());
         }
@@ -580,7 +650,11 @@ fn stage_planning(rep: &mut BenchReport, world: &World, entries: &[Entry], quick
     rep.row(
         "planning",
         format!("LinearPath + CurvePath per entry ({} entries)", sel.len()),
-        format!("{} ({:.0}× the paper's 7 ms)", ms(t_lc), PAPER_LINE_CURVE_S / t_lc),
+        format!(
+            "{} ({:.0}× the paper's 7 ms)",
+            ms(t_lc),
+            PAPER_LINE_CURVE_S / t_lc
+        ),
     );
     rep.row(
         "planning",
@@ -592,10 +666,12 @@ fn stage_planning(rep: &mut BenchReport, world: &World, entries: &[Entry], quick
         ),
     );
     rep.row("planning", "note", "the paper's hardware is unknown");
-    Ok(json!({"entries": sel.len(), "iterations": iters, "line_curve_s_per_entry": t_lc,
+    Ok(
+        json!({"entries": sel.len(), "iterations": iters, "line_curve_s_per_entry": t_lc,
         "rrt_s_per_entry": t_rrt, "rrt_feasible": feasible,
         "ratio_vs_paper_line_curve": PAPER_LINE_CURVE_S / t_lc, "ratio_vs_paper_rrt": PAPER_RRT_S / t_rrt,
-        "paper_hardware": "unknown", "peak_rss_mib": peak_mib()}))
+        "paper_hardware": "unknown", "peak_rss_mib": peak_mib()}),
+    )
 }
 
 /// Sweep timing; also returns the best cost per entry (for the figure stage).
@@ -648,10 +724,13 @@ fn stage_sweep(
         };
         let sub = subset(&entries, n);
         let g = GpuEvaluator::new(ctx, &world.fields, &world.cost)?;
-        let (glines, t) = secs(|| sweep::plan_entries(world, &g, &sub, scn.planner.seed, 256, false))?;
+        let (glines, t) =
+            secs(|| sweep::plan_entries(world, &g, &sub, scn.planner.seed, 256, false))?;
         // Same seeds and (to 1e-5) the same numbers: feasibility should match the CPU's.
-        let cpu_of: std::collections::HashMap<usize, bool> =
-            lines.iter().map(|l| (l.row.id, l.row.cost.is_some())).collect();
+        let cpu_of: std::collections::HashMap<usize, bool> = lines
+            .iter()
+            .map(|l| (l.row.id, l.row.cost.is_some()))
+            .collect();
         let same = glines
             .iter()
             .filter(|l| cpu_of.get(&l.row.id) == Some(&l.row.cost.is_some()))
@@ -662,7 +741,11 @@ fn stage_sweep(
                 "GPU evaluator ({}), {} entries{}",
                 ctx.info.name,
                 sub.len(),
-                if sub.len() < entries.len() { " (subset)" } else { "" }
+                if sub.len() < entries.len() {
+                    " (subset)"
+                } else {
+                    ""
+                }
             ),
             format!(
                 "{:.3} s: {:.1} entries/s, {} per entry; feasibility equal to CPU on {same}/{}",
@@ -676,8 +759,12 @@ fn stage_sweep(
             "feasibility_equal_to_cpu": same, "peak_rss_mib": peak_mib()});
     }
     let mut costs = vec![None; prep.entries.len()];
-    let pos_of: std::collections::HashMap<usize, usize> =
-        prep.entries.iter().enumerate().map(|(i, e)| (e.id, i)).collect();
+    let pos_of: std::collections::HashMap<usize, usize> = prep
+        .entries
+        .iter()
+        .enumerate()
+        .map(|(i, e)| (e.id, i))
+        .collect();
     for l in &lines {
         if let Some(&i) = pos_of.get(&l.row.id) {
             costs[i] = l.row.cost;
@@ -740,11 +827,18 @@ fn stage_figures(
     rep.row(
         "figures",
         format!("Fig. 7 panel {}×{} (first / next)", o.width, o.height),
-        format!("{} / {} (renderer init {})", ms(t_first), ms(t_panel), ms(t_init)),
+        format!(
+            "{} / {} (renderer init {})",
+            ms(t_first),
+            ms(t_panel),
+            ms(t_init)
+        ),
     );
-    Ok(json!({"mesh_s": t_mesh, "triangles": cortex.triangle_count(), "renderer_init_s": t_init,
+    Ok(
+        json!({"mesh_s": t_mesh, "triangles": cortex.triangle_count(), "renderer_init_s": t_init,
         "first_panel_s": t_first, "panel_s": t_panel, "width": o.width, "height": o.height,
-        "peak_rss_mib": peak_mib()}))
+        "peak_rss_mib": peak_mib()}),
+    )
 }
 
 /// The scenario on the other grid: phantom at 1/2 mm, or file names `_2mm` → `_1mm`.
@@ -755,7 +849,11 @@ fn at_resolution(scn: &Scenario, mm: u32) -> Result<Scenario> {
         s
     } else {
         let text = scn.to_toml();
-        let (from, to) = if mm == 1 { ("_2mm", "_1mm") } else { ("_1mm", "_2mm") };
+        let (from, to) = if mm == 1 {
+            ("_2mm", "_1mm")
+        } else {
+            ("_1mm", "_2mm")
+        };
         Scenario::from_toml(&text.replace(from, to), &scn.base_dir)?
     };
     s.name = format!("{} ({mm} mm)", scn.name);
@@ -763,10 +861,19 @@ fn at_resolution(scn: &Scenario, mm: u32) -> Result<Scenario> {
     Ok(s)
 }
 
-fn stage_scaling(rep: &mut BenchReport, scn: &Scenario, prep: &sweep::Prepared, opts: &BenchOptions) -> Result<Value> {
+fn stage_scaling(
+    rep: &mut BenchReport,
+    scn: &Scenario,
+    prep: &sweep::Prepared,
+    opts: &BenchOptions,
+) -> Result<Value> {
     let p = pool(opts.sweep_threads)?;
     let n_sub = if opts.quick { 8 } else { 200 };
-    let ns: &[usize] = if opts.quick { &[100, 200] } else { &[250, 500, 1000, 2000] };
+    let ns: &[usize] = if opts.quick {
+        &[100, 200]
+    } else {
+        &[250, 500, 1000, 2000]
+    };
     let sub = subset(&prep.entries, n_sub);
     let mut by_n = Vec::new();
     reset_peak();
@@ -774,10 +881,16 @@ fn stage_scaling(rep: &mut BenchReport, scn: &Scenario, prep: &sweep::Prepared, 
         let mut w = prep.world.clone();
         w.planner.iterations = n;
         let eval = CpuEvaluator::new(&w.fields, &w.cost)?;
-        let (_, t) = p.install(|| secs(|| sweep::plan_entries(&w, &eval, &sub, scn.planner.seed, 32, true)))?;
+        let (_, t) = p.install(|| {
+            secs(|| sweep::plan_entries(&w, &eval, &sub, scn.planner.seed, 32, true))
+        })?;
         rep.row(
             "scaling",
-            format!("N = {n}, {} entries (fixed subset), {} threads", sub.len(), opts.sweep_threads),
+            format!(
+                "N = {n}, {} entries (fixed subset), {} threads",
+                sub.len(),
+                opts.sweep_threads
+            ),
             format!("{:.3} s ({} per entry)", t, ms(t / sub.len() as f64)),
         );
         by_n.push(json!({"iterations": n, "entries": sub.len(), "seconds": t,
@@ -796,7 +909,8 @@ fn stage_scaling(rep: &mut BenchReport, scn: &Scenario, prep: &sweep::Prepared, 
             w.planner.iterations = 100;
         }
         let eval = CpuEvaluator::new(&w.fields, &w.cost)?;
-        let (_, t) = p.install(|| secs(|| sweep::plan_entries(&w, &eval, &sub, s.planner.seed, 32, true)))?;
+        let (_, t) =
+            p.install(|| secs(|| sweep::plan_entries(&w, &eval, &sub, s.planner.seed, 32, true)))?;
         let per = t / sub.len().max(1) as f64;
         rep.row(
             "scaling",
@@ -809,7 +923,10 @@ fn stage_scaling(rep: &mut BenchReport, scn: &Scenario, prep: &sweep::Prepared, 
                 pr.entries.len(),
                 w.planner.iterations
             ),
-            format!("prepare {t_prep:.2} s; sweep {t:.3} s ({} per entry)", ms(per)),
+            format!(
+                "prepare {t_prep:.2} s; sweep {t:.3} s ({} per entry)",
+                ms(per)
+            ),
         );
         by_grid.push(json!({"mm": mm, "dims": pr.vol.grid.dims, "prepare_s": t_prep, "entries_total": pr.entries.len(),
             "entries": sub.len(), "iterations": w.planner.iterations, "seconds": t, "ms_per_entry": per * 1e3,

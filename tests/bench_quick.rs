@@ -29,13 +29,21 @@ fn bench_quick_runs_every_stage_and_passes_its_checks() {
     for stage in [
         "machine", "prepare", "edt", "edges", "planning", "sweep", "figures", "scaling",
     ] {
-        assert!(v.get(stage).is_some_and(|s| !s.is_null()), "stage {stage} missing");
+        assert!(
+            v.get(stage).is_some_and(|s| !s.is_null()),
+            "stage {stage} missing"
+        );
         assert!(stdout.contains(stage), "table lacks {stage}");
     }
     assert_eq!(v["checks_passed"], true, "{}", v["failed_checks"]);
     assert_eq!(v["edges"]["check_brute"]["passed"], true);
     assert!(v["edges"]["edges"].as_u64().unwrap_or(0) > 0);
-    assert!(v["edges"]["brute_1thread"]["edges_per_s"].as_f64().unwrap_or(0.0) > 0.0);
+    assert!(
+        v["edges"]["brute_1thread"]["edges_per_s"]
+            .as_f64()
+            .unwrap_or(0.0)
+            > 0.0
+    );
     assert!(v["sweep"]["cpu"]["entries_per_s"].as_f64().unwrap_or(0.0) > 0.0);
     assert_eq!(v["scaling"]["iterations"].as_array().map(Vec::len), Some(2));
     assert_eq!(v["scaling"]["grids"].as_array().map(Vec::len), Some(2));
@@ -56,7 +64,11 @@ fn brute_distance_equals_exact_distance_within_epsilon() {
     let eps = scn.cost.epsilon_d;
     let mut rng = rand_pcg::Pcg64::seed_from_u64(17);
     let lo = vol.grid.world([0, 0, 0]);
-    let hi = vol.grid.world([vol.grid.dims[0] - 1, vol.grid.dims[1] - 1, vol.grid.dims[2] - 1]);
+    let hi = vol.grid.world([
+        vol.grid.dims[0] - 1,
+        vol.grid.dims[1] - 1,
+        vol.grid.dims[2] - 1,
+    ]);
     let mut near = 0;
     for (c, class) in scn.labels.obstacles.iter().enumerate() {
         let pts = common::centres(&vol.mask_of(&class.labels), &vol.grid);
@@ -65,7 +77,10 @@ fn brute_distance_equals_exact_distance_within_epsilon() {
             let p = lo + (hi - lo) * t;
             let want = common::exact_dist(p, &pts).min(eps);
             let got = brute.distance(c, p);
-            assert!((got - want).abs() < 1e-9, "class {c} at {p}: {got} vs {want}");
+            assert!(
+                (got - want).abs() < 1e-9,
+                "class {c} at {p}: {got} vs {want}"
+            );
             near += usize::from(want < eps);
         }
     }
