@@ -718,7 +718,7 @@ fn stage_sweep(
         let n = if opts.quick {
             6
         } else if ctx.is_software() {
-            128
+            32
         } else {
             entries.len()
         };

@@ -96,7 +96,7 @@ impl BruteEvaluator {
         for a in 0..3 {
             let l = (v[a] - self.reach[a]).ceil().max(0.0);
             let u = (v[a] + self.reach[a]).floor().min((d[a] - 1) as f64);
-            if !(l <= u) {
+            if l.is_nan() || u.is_nan() || l > u {
                 return self.eps;
             }
             lo[a] = l as usize;
