@@ -33,6 +33,8 @@ pub enum Command {
     Plan(PlanArgs),
     /// Render Fig. 5–8 from a sweep's results (running the sweep if it is missing).
     Figures(FiguresArgs),
+    /// Measure every speed figure (EDT, edges, planning, sweep, figures, scaling).
+    Bench(BenchArgs),
 }
 
 /// `needleplan figures`.
@@ -75,6 +77,19 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
         return Err(format!("size {w}x{h}: each side must be 64..8192 pixels"));
     }
     Ok((w, h))
+}
+
+/// `needleplan bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioOpt,
+    /// Small sizes (under 30 s): every stage and check runs, timings mean little.
+    #[arg(long)]
+    pub quick: bool,
+    /// Where to write the JSON report.
+    #[arg(long, value_name = "FILE", default_value = "output/bench.json")]
+    pub json: PathBuf,
 }
 
 /// `needleplan fields`.

@@ -8,8 +8,8 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 
 use cli::{
-    Cli, Command, FieldsArgs, FiguresArgs, MergeArgs, PhantomArgs, PlanArgs, ScenarioArgs,
-    ScenarioOpt, SweepArgs,
+    BenchArgs, Cli, Command, FieldsArgs, FiguresArgs, MergeArgs, PhantomArgs, PlanArgs,
+    ScenarioArgs, ScenarioOpt, SweepArgs,
 };
 use needleplan::volume::{nifti_io, phantom};
 use needleplan::Scenario;
@@ -44,6 +44,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Fields(a) => cmd_fields(a),
         Command::Plan(a) => cmd_plan(a),
         Command::Figures(a) => cmd_figures(a),
+        Command::Bench(a) => cmd_bench(a),
     }
 }
 
@@ -63,7 +64,10 @@ fn start_output(
     scn: &Scenario,
     backend: needleplan::gpu::Backend,
     device: &str,
-) -> Result<(needleplan::sweep::manifest::DirLock, needleplan::sweep::Manifest)> {
+) -> Result<(
+    needleplan::sweep::manifest::DirLock,
+    needleplan::sweep::Manifest,
+)> {
     std::fs::create_dir_all(dir)
         .map_err(|e| needleplan::Error::Io {
             path: dir.to_path_buf(),
@@ -446,10 +450,42 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     if let Some(best) = out.best_path() {
         let mj = a.out.join("path.mrk.json");
         let doc = export::slicer_markups(best, best.method.name());
-        needleplan::sweep::results::write_atomic(&mj, serde_json::to_string_pretty(&doc)?.as_bytes())?;
+        needleplan::sweep::results::write_atomic(
+            &mj,
+            serde_json::to_string_pretty(&doc)?.as_bytes(),
+        )?;
         eprintln!("wrote {} and {}", pj.display(), mj.display());
     } else {
         eprintln!("wrote {} (no feasible path, no markups)", pj.display());
     }
     finish_output(&a.out, manifest, t_run)
+}
+
+fn cmd_bench(a: BenchArgs) -> Result<()> {
+    let scn = load_scenario(&a.scenario)?;
+    scn.validate()?;
+    let gpu = match needleplan::gpu::GpuContext::new(false) {
+        Ok(c) => Some(c),
+        Err(e) => {
+            eprintln!("no GPU adapter ({e}): GPU stages are skipped");
+            None
+        }
+    };
+    let opts = needleplan::bench::BenchOptions {
+        quick: a.quick,
+        ..Default::default()
+    };
+    let rep = needleplan::bench::run(&scn, gpu.as_ref(), &opts)
+        .with_context(|| format!("benchmark of scenario {:?}", scn.name))?;
+    print!("{}", rep.table());
+    if let Some(dir) = a.json.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let text = serde_json::to_string_pretty(&serde_json::Value::Object(rep.json))?;
+    needleplan::sweep::results::write_atomic(&a.json, text.as_bytes())?;
+    eprintln!("wrote {}", a.json.display());
+    if !rep.failed_checks.is_empty() {
+        bail!("agreement checks failed: {}", rep.failed_checks.join(", "));
+    }
+    Ok(())
 }

@@ -321,15 +321,13 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
     // any for `gpu`) when the fields fit its storage binding; otherwise to the CPU.
     let gpu_eval = match gpu.as_ref() {
         // `auto` hands over a context only for a real GPU (D8); `gpu` always does.
-        Some(ctx) => {
-            match GpuEvaluator::new(ctx, &prep.world.fields, &scn.cost) {
-                Ok(e) => Some(e),
-                Err(e) => {
-                    eprintln!("warning: {e}; evaluating edges on the CPU");
-                    None
-                }
+        Some(ctx) => match GpuEvaluator::new(ctx, &prep.world.fields, &scn.cost) {
+            Ok(e) => Some(e),
+            Err(e) => {
+                eprintln!("warning: {e}; evaluating edges on the CPU");
+                None
             }
-        }
+        },
         None => None,
     };
     let (eval, parallel, group): (&(dyn EdgeEvaluator + Sync), bool, usize) = match &gpu_eval {
@@ -556,7 +554,12 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary> {
         lines.extend(l);
     }
     let scn = Scenario::from_toml(&m0.scenario, Path::new(&m0.scenario_dir))?;
-    let classes: Vec<String> = scn.labels.obstacles.iter().map(|o| o.name.clone()).collect();
+    let classes: Vec<String> = scn
+        .labels
+        .obstacles
+        .iter()
+        .map(|o| o.name.clone())
+        .collect();
     let summary = results::write_final(out, lines, &classes)?;
     let vol = scn.load_volume()?;
     write_maps_from(out, &vol, &results::read_results(out)?)?;
