@@ -1,0 +1,225 @@
+//! GPU edge evaluator against its CPU twin (issue 5, D9): random batches on a
+//! phantom-like grid and real batches recorded from the planner on the phantom.
+//!
+//! Tolerances: f_D and cost within 1e-5 relative (1e-6 absolute near 0), min_dist
+//! within 1e-4 mm, element counts equal, collision flags equal except where the CPU's
+//! safe clearance lies within 1e-3 mm of r_c (counted; must stay rare). Colliding edges
+//! whose cost sits near the pole of g get 1e-4 relative (counted; see `compare`).
+
+mod common;
+
+use std::sync::Mutex;
+
+use common::*;
+use glam::DVec3;
+use needleplan::cost::{CpuEvaluator, EdgeEval, EdgeEvaluator, EdgeQuery, GpuEvaluator};
+use needleplan::field::naive::exact_edt_mm;
+use needleplan::field::DistanceFields;
+use needleplan::geometry::Arc;
+use needleplan::scenario::CostParams;
+use needleplan::Scenario;
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+
+/// Half-width of the band around r_c where a flag may differ (mm).
+const FLAG_BAND_MM: f64 = 1e-3;
+
+fn rand_unit(rng: &mut Pcg64Mcg) -> DVec3 {
+    loop {
+        let v = DVec3::new(
+            rng.random::<f64>() * 2.0 - 1.0,
+            rng.random::<f64>() * 2.0 - 1.0,
+            rng.random::<f64>() * 2.0 - 1.0,
+        );
+        if v.length() > 0.1 && v.length() < 1.0 {
+            return v.normalize();
+        }
+    }
+}
+
+/// A random edge: start in (and a little beyond) the grid box, straight or curved,
+/// 0.5–90 mm long (so some leave the grid and some cross obstacles), random s0, L_min.
+fn rand_query(rng: &mut Pcg64Mcg) -> EdgeQuery {
+    loop {
+        let a = DVec3::new(
+            rng.random::<f64>() * 120.0 - 60.0,
+            rng.random::<f64>() * 140.0 - 70.0,
+            rng.random::<f64>() * 130.0 - 65.0,
+        );
+        let len = 0.5 + rng.random::<f64>() * 89.5;
+        let h = rand_unit(rng);
+        let arc = if rng.random::<f64>() < 0.3 {
+            Some(Arc::line(a, a + len * h))
+        } else {
+            let bend = rng.random::<f64>() * 0.8;
+            Arc::curve(a, h, a + len * (h + bend * rand_unit(rng)).normalize())
+        };
+        let Some(arc) = arc else { continue };
+        if arc.kappa > 0.1 {
+            continue;
+        }
+        return EdgeQuery {
+            arc,
+            s0: rng.random::<f64>() * 120.0,
+            l_min: 10.0 + rng.random::<f64>() * 110.0,
+        };
+    }
+}
+
+fn close(g: f64, c: f64) -> bool {
+    (g - c).abs() <= 1e-5 * c.abs() || (g - c).abs() <= 1e-6
+}
+
+/// Counts of one comparison.
+#[derive(Debug, Default)]
+struct Tally {
+    edges: usize,
+    colliding: usize,
+    flag_flips_in_band: usize,
+    /// Colliding edges that needed the looser cost tolerance.
+    loose_colliding: usize,
+}
+
+/// Compares GPU and CPU on `batch`; panics on a disagreement outside tolerance.
+fn compare(
+    fields: &DistanceFields,
+    cost: &CostParams,
+    gpu: &GpuEvaluator,
+    batch: &[EdgeQuery],
+    tally: &mut Tally,
+) {
+    let cpu = CpuEvaluator::new(fields, cost).expect("cpu evaluator");
+    let band = |dr: f64| CpuEvaluator::new(fields, &CostParams { r_c: cost.r_c + dr, ..cost.clone() }).expect("cpu");
+    let (lo, hi) = (band(-FLAG_BAND_MM), band(FLAG_BAND_MM));
+    let mut c: Vec<EdgeEval> = Vec::new();
+    let mut g: Vec<EdgeEval> = Vec::new();
+    let mut c_lo = Vec::new();
+    let mut c_hi = Vec::new();
+    cpu.evaluate(batch, &mut c).expect("cpu eval");
+    gpu.evaluate(batch, &mut g).expect("gpu eval");
+    lo.evaluate(batch, &mut c_lo).expect("cpu eval");
+    hi.evaluate(batch, &mut c_hi).expect("cpu eval");
+    assert_eq!(c.len(), batch.len());
+    assert_eq!(g.len(), batch.len());
+    let n_o = fields.classes();
+    for (i, q) in batch.iter().enumerate() {
+        let (c, g) = (&c[i], &g[i]);
+        assert_eq!(g.elements, c.elements, "edge {i} {q:?}: elements");
+        if !(close(g.f_d, c.f_d) && close(g.cost, c.cost)) {
+            // An element of a colliding edge can sit where g(d) = (ε−r_c)/(d−r_c) is
+            // near its pole, which multiplies f32 rounding of d by up to 1e3; the
+            // planner discards such edges, so their cost gets 1e-4 relative.
+            let loose = |g: f64, c: f64| (g - c).abs() <= 1e-4 * c.abs();
+            assert!(
+                c.collides && loose(g.f_d, c.f_d) && loose(g.cost, c.cost),
+                "edge {i} {q:?}: f_D gpu {} cpu {}, cost gpu {} cpu {}, collides {}",
+                g.f_d,
+                c.f_d,
+                g.cost,
+                c.cost,
+                c.collides
+            );
+            tally.loose_colliding += 1;
+        }
+        for k in 0..n_o {
+            let (gd, cd) = (g.min_dist[k] as f64, c.min_dist[k] as f64);
+            assert!((gd - cd).abs() <= 1e-4, "edge {i} {q:?}: min_dist[{k}] gpu {gd} cpu {cd}");
+        }
+        tally.edges += 1;
+        tally.colliding += usize::from(c.collides);
+        if g.collides != c.collides {
+            let in_band = c_lo[i].collides != c_hi[i].collides;
+            assert!(in_band, "edge {i} {q:?}: collision gpu {} cpu {} outside the band", g.collides, c.collides);
+            tally.flag_flips_in_band += 1;
+        }
+    }
+}
+
+/// Fields of the synthetic phantom by the exact EDT; `extra` adds the target as a
+/// third obstacle class.
+fn synthetic_fields(extra: bool) -> (DistanceFields, CostParams) {
+    let scn = synthetic_scenario();
+    let s = synthetic_volume();
+    let mut masks: Vec<Vec<bool>> = scn.labels.obstacles.iter().map(|o| s.vol.mask_of(&o.labels)).collect();
+    let mut names: Vec<String> = scn.labels.obstacles.iter().map(|o| o.name.clone()).collect();
+    if extra {
+        masks.push(s.vol.mask_of(&[4]));
+        names.push("target".into());
+    }
+    let fields = DistanceFields {
+        grid: s.vol.grid.clone(),
+        names,
+        fields: masks.iter().map(|m| exact_edt_mm(m, &s.vol.grid)).collect(),
+    };
+    (fields, scn.cost.clone())
+}
+
+#[test]
+fn gpu_matches_cpu_on_random_batches() {
+    let Some(ctx) = needleplan::gpu::test_context() else { return };
+    let mut tally = Tally::default();
+    for (extra, seeds) in [(false, 0..6u64), (true, 6..12u64)] {
+        let (fields, mut cost) = synthetic_fields(extra);
+        for seed in seeds {
+            let mut rng = Pcg64Mcg::seed_from_u64(seed);
+            // Vary the cost parameters a little so r_c and ε_d are not one fixed pair.
+            cost.r_c = 1.0 + rng.random::<f64>();
+            cost.epsilon_d = cost.r_c + 2.0 + rng.random::<f64>() * 8.0;
+            let gpu = GpuEvaluator::new(&ctx, &fields, &cost).expect("gpu evaluator");
+            let n = 200 + (seed as usize % 3) * 300;
+            let batch: Vec<EdgeQuery> = (0..n).map(|_| rand_query(&mut rng)).collect();
+            compare(&fields, &cost, &gpu, &batch, &mut tally);
+        }
+    }
+    eprintln!("random batches: {tally:?}");
+    assert!(tally.colliding > tally.edges / 50, "too few colliding edges to test flags: {tally:?}");
+    assert!(tally.colliding < tally.edges, "every edge collides: {tally:?}");
+    assert!(tally.flag_flips_in_band * 1000 <= tally.edges, "flag flips not rare: {tally:?}");
+    assert!(tally.loose_colliding * 100 <= tally.colliding, "loose tolerance not rare: {tally:?}");
+}
+
+/// Passes batches to the CPU evaluator and keeps a copy of each.
+struct Recorder<'a> {
+    inner: CpuEvaluator<'a>,
+    batches: Mutex<Vec<Vec<EdgeQuery>>>,
+}
+
+impl EdgeEvaluator for Recorder<'_> {
+    fn evaluate(&self, edges: &[EdgeQuery], out: &mut Vec<EdgeEval>) -> needleplan::Result<()> {
+        self.batches.lock().expect("recorder lock").push(edges.to_vec());
+        self.inner.evaluate(edges, out)
+    }
+}
+
+#[test]
+fn gpu_matches_cpu_on_batches_recorded_from_the_phantom_planner() {
+    let Some(ctx) = needleplan::gpu::test_context() else { return };
+    let mut scn = Scenario::default();
+    scn.planner.iterations = 150;
+    let prep = needleplan::sweep::prepare(&scn, None).expect("prepare phantom");
+    let world = &prep.world;
+    let rec = Recorder {
+        inner: CpuEvaluator::new(&world.fields, &scn.cost).expect("cpu"),
+        batches: Mutex::new(Vec::new()),
+    };
+    let step = (prep.entries.len() / 24).max(1);
+    let tasks: Vec<(DVec3, DVec3, u64)> = prep
+        .entries
+        .iter()
+        .step_by(step)
+        .map(|e| (e.pos, e.headings[0], needleplan::sweep::entry_seed(7, e.id, 0)))
+        .collect();
+    needleplan::planner::plan_lockstep(world, &rec, &tasks, 8).expect("plan");
+    let batches = rec.batches.into_inner().expect("recorder lock");
+    assert!(batches.len() > 100, "expected many rounds, got {}", batches.len());
+    let gpu = GpuEvaluator::new(&ctx, &world.fields, &scn.cost).expect("gpu evaluator");
+    let mut tally = Tally::default();
+    // Rounds are concatenated into larger batches (the evaluators are per-edge).
+    let joined: Vec<EdgeQuery> = batches.iter().flatten().copied().collect();
+    for b in joined.chunks(4096) {
+        compare(&world.fields, &scn.cost, &gpu, b, &mut tally);
+    }
+    eprintln!("recorded batches: {tally:?}");
+    assert!(tally.colliding > 0 && tally.colliding < tally.edges, "{tally:?}");
+    assert!(tally.flag_flips_in_band * 1000 <= tally.edges, "flag flips not rare: {tally:?}");
+}
