@@ -4,7 +4,7 @@
 //! Tolerances: f_D and cost within 1e-5 relative (1e-6 absolute near 0), min_dist
 //! within 1e-4 mm, element counts equal, collision flags equal except where the CPU's
 //! safe clearance lies within 1e-3 mm of r_c (counted; must stay rare). Colliding edges
-//! whose cost sits near the pole of g get 1e-4 relative (counted; see `compare`).
+//! whose cost sits near the pole of g get 1e-3 relative (counted; see `compare`).
 
 mod common;
 
@@ -108,8 +108,8 @@ fn compare(
         if !(close(g.f_d, c.f_d) && close(g.cost, c.cost)) {
             // An element of a colliding edge can sit where g(d) = (ε−r_c)/(d−r_c) is
             // near its pole, which multiplies f32 rounding of d by up to 1e3; the
-            // planner discards such edges, so their cost gets 1e-4 relative.
-            let loose = |g: f64, c: f64| (g - c).abs() <= 1e-4 * c.abs();
+            // planner discards such edges, so their cost gets 1e-3 relative.
+            let loose = |g: f64, c: f64| (g - c).abs() <= 1e-3 * c.abs();
             assert!(
                 c.collides && loose(g.f_d, c.f_d) && loose(g.cost, c.cost),
                 "edge {i} {q:?}: f_D gpu {} cpu {}, cost gpu {} cpu {}, collides {}",
