@@ -315,7 +315,23 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
     let done: std::collections::BTreeSet<usize> = done_lines.iter().map(|l| l.row.id).collect();
     let todo: Vec<Entry> = mine.iter().filter(|e| !done.contains(&e.id)).cloned().collect();
     let resumed = mine.len() - todo.len();
-    let eval = CpuEvaluator::new(&prep.world.fields, &scn.cost)?;
+    let cpu_eval = CpuEvaluator::new(&prep.world.fields, &scn.cost)?;
+    // The edge evaluator follows the compute backend (D8/D9); a GPU that cannot hold
+    // the fields falls back to the CPU twin with a warning.
+    let gpu_eval = match gpu.as_ref() {
+        Some(ctx) => match crate::cost::GpuEvaluator::new(ctx, &prep.world.fields, &scn.cost) {
+            Ok(g) => Some(g),
+            Err(e) => {
+                eprintln!("warning: {e}; evaluating edges on the CPU");
+                None
+            }
+        },
+        None => None,
+    };
+    let eval: &(dyn EdgeEvaluator + Sync) = match gpu_eval.as_ref() {
+        Some(g) => g,
+        None => &cpu_eval,
+    };
     let bar = if opts.progress {
         indicatif::ProgressBar::new(mine.len() as u64)
     } else {
@@ -340,7 +356,7 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
             Some(s) => &c[..c.len().min(s - planned_now)],
             None => c,
         };
-        let lines = plan_entries(&prep.world, &eval, c, scn.planner.seed, opts.group, true)?;
+        let lines = plan_entries(&prep.world, eval, c, scn.planner.seed, opts.group, true)?;
         edges += lines.iter().map(|l| l.row.edges_evaluated).sum::<u64>();
         journal.append(&lines)?;
         planned_now += lines.len();

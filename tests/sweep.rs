@@ -1,0 +1,359 @@
+//! The exhaustive sweep (issue 5) on a thinned phantom: results independent of
+//! threads, group size, backend (within tolerance), sharding + merge and kill + resume;
+//! every reported path meets the planner invariants against brute-force distances; the
+//! NIfTI maps read back with the input's grid and the entries' values.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use glam::DVec3;
+use needleplan::gpu::Backend;
+use needleplan::sweep::{self, results, SweepOptions};
+use needleplan::volume::nifti_io;
+use needleplan::Scenario;
+
+/// The phantom STN scenario, thinned for speed (every 8th entry, N = 150).
+fn scenario() -> Scenario {
+    let mut scn = Scenario::default();
+    scn.planner.iterations = 150;
+    scn.entry.stride = 8;
+    scn
+}
+
+fn opts(out: &Path) -> SweepOptions {
+    SweepOptions {
+        out: out.to_path_buf(),
+        backend: Backend::Cpu,
+        progress: false,
+        group: 16,
+        chunk: 16,
+        ..SweepOptions::default()
+    }
+}
+
+fn run_in_pool(threads: usize, scn: &Scenario, o: &SweepOptions) -> sweep::SweepReport {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("pool")
+        .install(|| sweep::run_sweep(scn, o))
+        .expect("sweep")
+}
+
+fn read(dir: &Path, name: &str) -> Vec<u8> {
+    std::fs::read(dir.join(name)).unwrap_or_else(|e| panic!("{}: {e}", dir.join(name).display()))
+}
+
+fn assert_same_results(a: &Path, b: &Path) {
+    for f in ["results.csv", "results.json", "paths.json"] {
+        assert!(read(a, f) == read(b, f), "{f} differs between {} and {}", a.display(), b.display());
+    }
+}
+
+/// The reference run (2 threads, group 16), shared by the tests.
+fn baseline() -> &'static Path {
+    static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let d = tempfile::tempdir().expect("tempdir");
+        let r = run_in_pool(2, &scenario(), &opts(d.path()));
+        let s = r.summary.expect("complete run");
+        assert!(s.entries > 100, "too few entries: {}", s.entries);
+        d
+    })
+    .path()
+}
+
+fn tmp() -> tempfile::TempDir {
+    tempfile::tempdir().expect("tempdir")
+}
+
+#[test]
+fn one_and_two_threads_give_identical_results() {
+    let d = tmp();
+    run_in_pool(1, &scenario(), &opts(d.path()));
+    assert_same_results(baseline(), d.path());
+}
+
+#[test]
+fn group_size_does_not_change_results() {
+    for group in [1, 5, 64] {
+        let d = tmp();
+        let mut o = opts(d.path());
+        o.group = group;
+        o.chunk = 23;
+        run_in_pool(2, &scenario(), &o);
+        assert_same_results(baseline(), d.path());
+    }
+}
+
+#[test]
+fn shards_merged_equal_a_single_run() {
+    let root = tmp();
+    let dirs: Vec<PathBuf> = (0..3).map(|k| root.path().join(format!("shard{k}"))).collect();
+    // Shards in a scrambled order, as a job array may finish them.
+    for k in [2, 0, 1] {
+        let mut o = opts(&dirs[k]);
+        o.shard = Some((k, 3));
+        run_in_pool(2, &scenario(), &o);
+    }
+    let merged = root.path().join("merged");
+    let order = vec![dirs[1].clone(), dirs[2].clone(), dirs[0].clone()];
+    let s = sweep::merge(&order, &merged).expect("merge");
+    assert_same_results(baseline(), &merged);
+    let single = results::read_results(baseline()).expect("baseline results");
+    assert_eq!(s.entries, single.entries.len());
+}
+
+#[test]
+fn merge_refuses_missing_duplicate_and_foreign_shards() {
+    let root = tmp();
+    let shard = |k: usize, seed: u64, name: &str| {
+        let dir = root.path().join(name);
+        let mut scn = scenario();
+        scn.planner.seed = seed;
+        let mut o = opts(&dir);
+        o.shard = Some((k, 4));
+        run_in_pool(2, &scn, &o);
+        dir
+    };
+    let s0 = shard(0, 1, "s0");
+    let s1 = shard(1, 1, "s1");
+    let s3 = shard(3, 1, "s3");
+    let other = shard(2, 99, "other2");
+    let out = root.path().join("out");
+    let err = |dirs: &[PathBuf]| sweep::merge(dirs, &out).expect_err("merge must refuse").to_string();
+
+    let e = err(&[s0.clone(), s3.clone()]);
+    assert!(e.contains("missing shards 1, 2 of 4"), "{e}");
+    let e = err(&[s0.clone(), s1.clone(), s1.clone(), s3.clone()]);
+    assert!(e.contains("duplicate shards 1"), "{e}");
+    let e = err(&[s0.clone(), s1.clone(), other.clone(), s3.clone()]);
+    assert!(e.contains("another scenario") && e.contains("other2"), "{e}");
+    assert!(!out.join("results.csv").exists(), "a refused merge wrote results");
+}
+
+#[test]
+fn a_killed_run_resumed_equals_an_uninterrupted_run() {
+    let d = tmp();
+    let mut o = opts(d.path());
+    // Not a multiple of the chunk, so the kill lands inside a chunk.
+    o.stop_after = Some(37);
+    let r = run_in_pool(2, &scenario(), &o);
+    assert!(r.summary.is_none(), "a stopped run must not write final results");
+    assert_eq!(r.planned_now, 37);
+    assert!(!d.path().join("results.csv").exists());
+    let (lines, _) = results::read_journal(&d.path().join("journal.jsonl")).expect("journal");
+    assert_eq!(lines.len(), 37);
+    let mut o = opts(d.path());
+    o.resume = true;
+    let r = run_in_pool(2, &scenario(), &o);
+    assert_eq!(r.resumed, 37);
+    assert_eq!(r.planned_now + r.resumed, r.entries_in_run);
+    assert_same_results(baseline(), d.path());
+}
+
+#[test]
+fn gpu_and_cpu_sweeps_agree_within_tolerance() {
+    let Some(_ctx) = needleplan::gpu::test_context() else { return };
+    let d = tmp();
+    let mut o = opts(d.path());
+    o.backend = Backend::Gpu;
+    let r = run_in_pool(2, &scenario(), &o);
+    assert!(!r.compute_device.starts_with("CPU"), "{}", r.compute_device);
+    let a = results::read_results(baseline()).expect("cpu results").entries;
+    let b = results::read_results(d.path()).expect("gpu results").entries;
+    assert_eq!(a.len(), b.len());
+    let rel = |x: f64, y: f64| (x - y).abs() <= 1e-4 * x.abs().max(y.abs());
+    let (mut flips, mut compared, mut other_method) = (0usize, 0usize, 0usize);
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.id, y.id);
+        assert_eq!(x.position, y.position);
+        let pairs = [
+            (x.line_cost, y.line_cost),
+            (x.curve_cost, y.curve_cost),
+            (x.rrt_cost, y.rrt_cost),
+            (x.cost, y.cost),
+        ];
+        let mut flipped = false;
+        for (k, (cx, cy)) in pairs.iter().enumerate() {
+            match (cx, cy) {
+                (Some(cx), Some(cy)) => {
+                    // An RRT* tree that saw one flipped edge decision grows differently
+                    // from there; only entries without a flip must match in cost.
+                    if k < 2 || !flipped {
+                        compared += 1;
+                        assert!(rel(*cx, *cy), "entry {}: cost {k} cpu {cx} gpu {cy}", x.id);
+                    }
+                }
+                (None, None) => {}
+                _ => flipped = true,
+            }
+        }
+        flips += usize::from(flipped);
+        other_method += usize::from(x.method != y.method);
+    }
+    eprintln!("gpu vs cpu sweep: {} entries, {compared} costs compared, {flips} feasibility flips, {other_method} other methods", a.len());
+    assert!(compared > a.len(), "too few feasible entries compared");
+    assert!(flips * 50 <= a.len(), "feasibility flips not rare: {flips} of {}", a.len());
+}
+
+/// Obstacle voxel centres bucketed in cubes of `cell` mm, for exact "any centre
+/// within r" queries.
+struct Buckets {
+    cell: f64,
+    map: HashMap<[i64; 3], Vec<DVec3>>,
+}
+
+impl Buckets {
+    fn new(pts: Vec<DVec3>, cell: f64) -> Buckets {
+        let mut map: HashMap<[i64; 3], Vec<DVec3>> = HashMap::new();
+        for p in pts {
+            map.entry(Self::key(p, cell)).or_default().push(p);
+        }
+        Buckets { cell, map }
+    }
+    fn key(p: DVec3, cell: f64) -> [i64; 3] {
+        let k = (p / cell).floor();
+        [k.x as i64, k.y as i64, k.z as i64]
+    }
+    /// Exact distance to the nearest centre when it is below `cell`, else ≥ `cell`.
+    fn near_dist(&self, p: DVec3) -> f64 {
+        let k = Self::key(p, self.cell);
+        let mut best = f64::INFINITY;
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    if let Some(v) = self.map.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
+                        for q in v {
+                            best = best.min((*q - p).length());
+                        }
+                    }
+                }
+            }
+        }
+        best
+    }
+}
+
+#[test]
+fn every_reported_path_meets_the_planner_invariants() {
+    let scn = scenario();
+    let prep = sweep::prepare(&scn, None).expect("prepare");
+    let grid = &prep.vol.grid;
+    let r_c = scn.cost.r_c;
+    let buckets: Vec<Buckets> = scn
+        .labels
+        .obstacles
+        .iter()
+        .map(|o| {
+            let m = prep.vol.mask_of(&o.labels);
+            let pts = (0..grid.len()).filter(|&i| m[i]).map(|i| grid.world(grid.ijk(i))).collect();
+            Buckets::new(pts, r_c + 1.0)
+        })
+        .collect();
+    let res = results::read_results(baseline()).expect("results");
+    let text = std::fs::read_to_string(baseline().join("paths.json")).expect("paths.json");
+    #[derive(serde::Deserialize)]
+    struct Item {
+        id: usize,
+        path: results::PathRecord,
+    }
+    let paths: Vec<Item> = serde_json::from_str(&text).expect("paths.json parses");
+    let rows: HashMap<usize, &results::EntryRow> = res.entries.iter().map(|r| (r.id, r)).collect();
+    assert_eq!(paths.len(), res.entries.iter().filter(|r| r.feasible()).count());
+    let mut methods = HashMap::new();
+    for it in &paths {
+        let row = rows[&it.id];
+        let p = &it.path;
+        *methods.entry(p.method.clone()).or_insert(0) += 1;
+        assert_eq!(Some(&p.method), row.method.as_ref());
+        assert!(!p.arcs.is_empty());
+        // Records hold start, heading, κ and length; the end point (next start, or the
+        // polyline's last point) fixes the bending plane.
+        let end_of = |i: usize| match p.arcs.get(i + 1) {
+            Some(n) => DVec3::from_array(n.start),
+            None => DVec3::from_array(*p.polyline.last().expect("polyline")),
+        };
+        let arcs: Vec<needleplan::geometry::Arc> = (0..p.arcs.len())
+            .map(|i| arc_from_record(&p.arcs[i], end_of(i)))
+            .collect();
+        let start = DVec3::from_array(row.position);
+        assert!((arcs[0].start - start).length() < 1e-9, "entry {}: path starts off the entry", it.id);
+        let mut len = 0.0;
+        for (i, a) in arcs.iter().enumerate() {
+            assert!(a.kappa <= scn.needle.kappa_max * (1.0 + 1e-9), "entry {} arc {i}: κ {}", it.id, a.kappa);
+            len += a.length;
+            if i + 1 < arcs.len() {
+                let b = &arcs[i + 1];
+                let end = a.point_at(a.length);
+                assert!((end - b.start).length() < 1e-6, "entry {} joint {i}: gap", it.id);
+                let t = a.tangent_at(a.length);
+                let ang = t.dot(b.head).clamp(-1.0, 1.0).acos();
+                assert!(ang < 1e-6, "entry {} joint {i}: G1 angle {ang}", it.id);
+            }
+            // Exact clearance at 0.1 mm steps along the arc.
+            let n = (a.length / 0.1).ceil().max(1.0) as usize;
+            for k in 0..=n {
+                let q = a.point_at(a.length * k as f64 / n as f64);
+                for (c, b) in buckets.iter().enumerate() {
+                    let d = b.near_dist(q);
+                    assert!(d > r_c, "entry {} arc {i}: {d} mm from class {c} (r_c {r_c})", it.id);
+                }
+            }
+        }
+        assert!((len - p.length_mm).abs() < 1e-6 * len.max(1.0));
+        let last = arcs.last().expect("arcs");
+        let end = last.point_at(last.length);
+        assert!(prep.world.in_goal(end), "entry {}: path ends outside the goal", it.id);
+    }
+    eprintln!("checked {} paths: {methods:?}", paths.len());
+    assert!(methods.len() >= 2, "expected several methods among {methods:?}");
+}
+
+/// An arc from its record and its end point; checks κ and length against the record.
+fn arc_from_record(a: &results::ArcRecord, end: DVec3) -> needleplan::geometry::Arc {
+    let start = DVec3::from_array(a.start);
+    let head = DVec3::from_array(a.heading);
+    let arc = needleplan::geometry::Arc::curve(start, head, end).expect("end ahead of the start");
+    assert!((arc.kappa - a.curvature).abs() < 1e-6, "κ {} vs record {}", arc.kappa, a.curvature);
+    assert!((arc.length - a.length).abs() < 1e-6, "length {} vs record {}", arc.length, a.length);
+    arc
+}
+
+#[test]
+fn entry_maps_read_back_with_the_input_grid_and_entry_values() {
+    let dir = baseline();
+    let prep = sweep::prepare(&scenario(), None).expect("prepare");
+    let grid = &prep.vol.grid;
+    let res = results::read_results(dir).expect("results");
+    let cost = nifti_io::read_float(&dir.join("map_cost.nii.gz")).expect("map_cost");
+    let status = nifti_io::read_labels(&dir.join("map_feasible.nii.gz")).expect("map_feasible");
+    for m in [&cost.grid, &status.grid] {
+        assert_eq!(m.dims, grid.dims);
+        let diff = (m.world_from_voxel - grid.world_from_voxel).to_cols_array();
+        assert!(diff.iter().all(|x| x.abs() < 1e-4), "affine differs: {m:?} vs {grid:?}");
+    }
+    let mut entry_voxels = std::collections::HashSet::new();
+    for r in &res.entries {
+        let v = grid.nearest_voxel(DVec3::from_array(r.position)).expect("entry inside the grid");
+        let i = grid.index(v[0], v[1], v[2]);
+        entry_voxels.insert(i);
+        let want = r.cost.map(|c| c as f32).unwrap_or(-1.0);
+        assert_eq!(cost.data[i], want, "entry {} cost", r.id);
+        let s = if r.line_feasible { 3 } else if r.feasible() { 2 } else { 1 };
+        assert_eq!(status.data[i], s, "entry {} status", r.id);
+    }
+    for (i, (&c, &s)) in cost.data.iter().zip(&status.data).enumerate() {
+        if !entry_voxels.contains(&i) {
+            assert!(c == 0.0 && s == 0, "voxel {i} off the entries holds {c}/{s}");
+        }
+    }
+    for name in &res.obstacle_classes {
+        let m = nifti_io::read_float(&dir.join(format!("map_min_dist_{name}.nii.gz"))).expect("min dist map");
+        for r in res.entries.iter().filter(|r| r.feasible()) {
+            let v = grid.nearest_voxel(DVec3::from_array(r.position)).expect("inside");
+            assert!(m.data[grid.index(v[0], v[1], v[2])] > scenario().cost.r_c as f32);
+        }
+    }
+}
