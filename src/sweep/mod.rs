@@ -24,6 +24,9 @@ pub use entries::{Entry, FilterReport};
 pub use manifest::Manifest;
 pub use results::{EntryRow, JournalLine, PathRecord, Summary};
 
+/// Smallest lockstep group when edges are evaluated on the GPU.
+const GPU_MIN_GROUP: usize = 512;
+
 /// Everything a sweep needs before planning: volume, fields, world and entries.
 pub struct Prepared {
     pub vol: LabelVolume,
@@ -349,14 +352,21 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
     let mut planned_now = 0usize;
     let mut edges = 0u64;
     let mut all_lines = done_lines;
-    let chunk = opts.chunk.max(1);
+    // One GPU dispatch and readback per lockstep round costs far more than a CPU batch,
+    // so GPU rounds gather more entries (results do not depend on either size).
+    let (group, chunk) = if gpu_eval.is_some() {
+        let g = opts.group.max(GPU_MIN_GROUP);
+        (g, opts.chunk.max(2 * g))
+    } else {
+        (opts.group, opts.chunk.max(1))
+    };
     for c in todo.chunks(chunk) {
         let c = match opts.stop_after {
             Some(s) if planned_now >= s => break,
             Some(s) => &c[..c.len().min(s - planned_now)],
             None => c,
         };
-        let lines = plan_entries(&prep.world, eval, c, scn.planner.seed, opts.group, true)?;
+        let lines = plan_entries(&prep.world, eval, c, scn.planner.seed, group, true)?;
         edges += lines.iter().map(|l| l.row.edges_evaluated).sum::<u64>();
         journal.append(&lines)?;
         planned_now += lines.len();
