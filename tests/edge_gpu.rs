@@ -89,7 +89,16 @@ fn compare(
     tally: &mut Tally,
 ) {
     let cpu = CpuEvaluator::new(fields, cost).expect("cpu evaluator");
-    let band = |dr: f64| CpuEvaluator::new(fields, &CostParams { r_c: cost.r_c + dr, ..cost.clone() }).expect("cpu");
+    let band = |dr: f64| {
+        CpuEvaluator::new(
+            fields,
+            &CostParams {
+                r_c: cost.r_c + dr,
+                ..cost.clone()
+            },
+        )
+        .expect("cpu")
+    };
     let (lo, hi) = (band(-FLAG_BAND_MM), band(FLAG_BAND_MM));
     let mut c: Vec<EdgeEval> = Vec::new();
     let mut g: Vec<EdgeEval> = Vec::new();
@@ -123,13 +132,20 @@ fn compare(
         }
         for k in 0..n_o {
             let (gd, cd) = (g.min_dist[k] as f64, c.min_dist[k] as f64);
-            assert!((gd - cd).abs() <= 1e-4, "edge {i} {q:?}: min_dist[{k}] gpu {gd} cpu {cd}");
+            assert!(
+                (gd - cd).abs() <= 1e-4,
+                "edge {i} {q:?}: min_dist[{k}] gpu {gd} cpu {cd}"
+            );
         }
         tally.edges += 1;
         tally.colliding += usize::from(c.collides);
         if g.collides != c.collides {
             let in_band = c_lo[i].collides != c_hi[i].collides;
-            assert!(in_band, "edge {i} {q:?}: collision gpu {} cpu {} outside the band", g.collides, c.collides);
+            assert!(
+                in_band,
+                "edge {i} {q:?}: collision gpu {} cpu {} outside the band",
+                g.collides, c.collides
+            );
             tally.flag_flips_in_band += 1;
         }
     }
@@ -140,8 +156,18 @@ fn compare(
 fn synthetic_fields(extra: bool) -> (DistanceFields, CostParams) {
     let scn = synthetic_scenario();
     let s = synthetic_volume();
-    let mut masks: Vec<Vec<bool>> = scn.labels.obstacles.iter().map(|o| s.vol.mask_of(&o.labels)).collect();
-    let mut names: Vec<String> = scn.labels.obstacles.iter().map(|o| o.name.clone()).collect();
+    let mut masks: Vec<Vec<bool>> = scn
+        .labels
+        .obstacles
+        .iter()
+        .map(|o| s.vol.mask_of(&o.labels))
+        .collect();
+    let mut names: Vec<String> = scn
+        .labels
+        .obstacles
+        .iter()
+        .map(|o| o.name.clone())
+        .collect();
     if extra {
         masks.push(s.vol.mask_of(&[4]));
         names.push("target".into());
@@ -156,7 +182,9 @@ fn synthetic_fields(extra: bool) -> (DistanceFields, CostParams) {
 
 #[test]
 fn gpu_matches_cpu_on_random_batches() {
-    let Some(ctx) = needleplan::gpu::test_context() else { return };
+    let Some(ctx) = needleplan::gpu::test_context() else {
+        return;
+    };
     let mut tally = Tally::default();
     for (extra, seeds) in [(false, 0..6u64), (true, 6..12u64)] {
         let (fields, mut cost) = synthetic_fields(extra);
@@ -172,10 +200,22 @@ fn gpu_matches_cpu_on_random_batches() {
         }
     }
     eprintln!("random batches: {tally:?}");
-    assert!(tally.colliding > tally.edges / 50, "too few colliding edges to test flags: {tally:?}");
-    assert!(tally.colliding < tally.edges, "every edge collides: {tally:?}");
-    assert!(tally.flag_flips_in_band * 1000 <= tally.edges, "flag flips not rare: {tally:?}");
-    assert!(tally.loose_colliding * 100 <= tally.colliding, "loose tolerance not rare: {tally:?}");
+    assert!(
+        tally.colliding > tally.edges / 50,
+        "too few colliding edges to test flags: {tally:?}"
+    );
+    assert!(
+        tally.colliding < tally.edges,
+        "every edge collides: {tally:?}"
+    );
+    assert!(
+        tally.flag_flips_in_band * 1000 <= tally.edges,
+        "flag flips not rare: {tally:?}"
+    );
+    assert!(
+        tally.loose_colliding * 100 <= tally.colliding,
+        "loose tolerance not rare: {tally:?}"
+    );
 }
 
 /// Passes batches to the CPU evaluator and keeps a copy of each.
@@ -186,14 +226,19 @@ struct Recorder<'a> {
 
 impl EdgeEvaluator for Recorder<'_> {
     fn evaluate(&self, edges: &[EdgeQuery], out: &mut Vec<EdgeEval>) -> needleplan::Result<()> {
-        self.batches.lock().expect("recorder lock").push(edges.to_vec());
+        self.batches
+            .lock()
+            .expect("recorder lock")
+            .push(edges.to_vec());
         self.inner.evaluate(edges, out)
     }
 }
 
 #[test]
 fn gpu_matches_cpu_on_batches_recorded_from_the_phantom_planner() {
-    let Some(ctx) = needleplan::gpu::test_context() else { return };
+    let Some(ctx) = needleplan::gpu::test_context() else {
+        return;
+    };
     let mut scn = Scenario::default();
     scn.planner.iterations = 150;
     let prep = needleplan::sweep::prepare(&scn, None).expect("prepare phantom");
@@ -207,11 +252,21 @@ fn gpu_matches_cpu_on_batches_recorded_from_the_phantom_planner() {
         .entries
         .iter()
         .step_by(step)
-        .map(|e| (e.pos, e.headings[0], needleplan::sweep::entry_seed(7, e.id, 0)))
+        .map(|e| {
+            (
+                e.pos,
+                e.headings[0],
+                needleplan::sweep::entry_seed(7, e.id, 0),
+            )
+        })
         .collect();
     needleplan::planner::plan_lockstep(world, &rec, &tasks, 8).expect("plan");
     let batches = rec.batches.into_inner().expect("recorder lock");
-    assert!(batches.len() > 100, "expected many rounds, got {}", batches.len());
+    assert!(
+        batches.len() > 100,
+        "expected many rounds, got {}",
+        batches.len()
+    );
     let gpu = GpuEvaluator::new(&ctx, &world.fields, &scn.cost).expect("gpu evaluator");
     let mut tally = Tally::default();
     // Rounds are concatenated into larger batches (the evaluators are per-edge).
@@ -220,6 +275,12 @@ fn gpu_matches_cpu_on_batches_recorded_from_the_phantom_planner() {
         compare(&world.fields, &scn.cost, &gpu, b, &mut tally);
     }
     eprintln!("recorded batches: {tally:?}");
-    assert!(tally.colliding > 0 && tally.colliding < tally.edges, "{tally:?}");
-    assert!(tally.flag_flips_in_band * 1000 <= tally.edges, "flag flips not rare: {tally:?}");
+    assert!(
+        tally.colliding > 0 && tally.colliding < tally.edges,
+        "{tally:?}"
+    );
+    assert!(
+        tally.flag_flips_in_band * 1000 <= tally.edges,
+        "flag flips not rare: {tally:?}"
+    );
 }

@@ -47,7 +47,12 @@ fn read(dir: &Path, name: &str) -> Vec<u8> {
 
 fn assert_same_results(a: &Path, b: &Path) {
     for f in ["results.csv", "results.json", "paths.json"] {
-        assert!(read(a, f) == read(b, f), "{f} differs between {} and {}", a.display(), b.display());
+        assert!(
+            read(a, f) == read(b, f),
+            "{f} differs between {} and {}",
+            a.display(),
+            b.display()
+        );
     }
 }
 
@@ -90,7 +95,9 @@ fn group_size_does_not_change_results() {
 #[test]
 fn shards_merged_equal_a_single_run() {
     let root = tmp();
-    let dirs: Vec<PathBuf> = (0..3).map(|k| root.path().join(format!("shard{k}"))).collect();
+    let dirs: Vec<PathBuf> = (0..3)
+        .map(|k| root.path().join(format!("shard{k}")))
+        .collect();
     // Shards in a scrambled order, as a job array may finish them.
     for k in [2, 0, 1] {
         let mut o = opts(&dirs[k]);
@@ -122,15 +129,25 @@ fn merge_refuses_missing_duplicate_and_foreign_shards() {
     let s3 = shard(3, 1, "s3");
     let other = shard(2, 99, "other2");
     let out = root.path().join("out");
-    let err = |dirs: &[PathBuf]| sweep::merge(dirs, &out).expect_err("merge must refuse").to_string();
+    let err = |dirs: &[PathBuf]| {
+        sweep::merge(dirs, &out)
+            .expect_err("merge must refuse")
+            .to_string()
+    };
 
     let e = err(&[s0.clone(), s3.clone()]);
     assert!(e.contains("missing shards 1, 2 of 4"), "{e}");
     let e = err(&[s0.clone(), s1.clone(), s1.clone(), s3.clone()]);
     assert!(e.contains("duplicate shards 1"), "{e}");
     let e = err(&[s0.clone(), s1.clone(), other.clone(), s3.clone()]);
-    assert!(e.contains("another scenario") && e.contains("other2"), "{e}");
-    assert!(!out.join("results.csv").exists(), "a refused merge wrote results");
+    assert!(
+        e.contains("another scenario") && e.contains("other2"),
+        "{e}"
+    );
+    assert!(
+        !out.join("results.csv").exists(),
+        "a refused merge wrote results"
+    );
 }
 
 #[test]
@@ -140,7 +157,10 @@ fn a_killed_run_resumed_equals_an_uninterrupted_run() {
     // Not a multiple of the chunk, so the kill lands inside a chunk.
     o.stop_after = Some(37);
     let r = run_in_pool(2, &scenario(), &o);
-    assert!(r.summary.is_none(), "a stopped run must not write final results");
+    assert!(
+        r.summary.is_none(),
+        "a stopped run must not write final results"
+    );
     assert_eq!(r.planned_now, 37);
     assert!(!d.path().join("results.csv").exists());
     let (lines, _) = results::read_journal(&d.path().join("journal.jsonl")).expect("journal");
@@ -155,14 +175,20 @@ fn a_killed_run_resumed_equals_an_uninterrupted_run() {
 
 #[test]
 fn gpu_and_cpu_sweeps_agree_within_tolerance() {
-    let Some(_ctx) = needleplan::gpu::test_context() else { return };
+    let Some(_ctx) = needleplan::gpu::test_context() else {
+        return;
+    };
     let d = tmp();
     let mut o = opts(d.path());
     o.backend = Backend::Gpu;
     let r = run_in_pool(2, &scenario(), &o);
     assert!(!r.compute_device.starts_with("CPU"), "{}", r.compute_device);
-    let a = results::read_results(baseline()).expect("cpu results").entries;
-    let b = results::read_results(d.path()).expect("gpu results").entries;
+    let a = results::read_results(baseline())
+        .expect("cpu results")
+        .entries;
+    let b = results::read_results(d.path())
+        .expect("gpu results")
+        .entries;
     assert_eq!(a.len(), b.len());
     let rel = |x: f64, y: f64| (x - y).abs() <= 1e-4 * x.abs().max(y.abs());
     let (mut flips, mut compared, mut other_method) = (0usize, 0usize, 0usize);
@@ -195,7 +221,11 @@ fn gpu_and_cpu_sweeps_agree_within_tolerance() {
     }
     eprintln!("gpu vs cpu sweep: {} entries, {compared} costs compared, {flips} feasibility flips, {other_method} other methods", a.len());
     assert!(compared > a.len(), "too few feasible entries compared");
-    assert!(flips * 50 <= a.len(), "feasibility flips not rare: {flips} of {}", a.len());
+    assert!(
+        flips * 50 <= a.len(),
+        "feasibility flips not rare: {flips} of {}",
+        a.len()
+    );
 }
 
 /// Obstacle voxel centres bucketed in cubes of `cell` mm, for exact "any centre
@@ -248,7 +278,10 @@ fn every_reported_path_meets_the_planner_invariants() {
         .iter()
         .map(|o| {
             let m = prep.vol.mask_of(&o.labels);
-            let pts = (0..grid.len()).filter(|&i| m[i]).map(|i| grid.world(grid.ijk(i))).collect();
+            let pts = (0..grid.len())
+                .filter(|&i| m[i])
+                .map(|i| grid.world(grid.ijk(i)))
+                .collect();
             Buckets::new(pts, r_c + 1.0)
         })
         .collect();
@@ -261,7 +294,10 @@ fn every_reported_path_meets_the_planner_invariants() {
     }
     let paths: Vec<Item> = serde_json::from_str(&text).expect("paths.json parses");
     let rows: HashMap<usize, &results::EntryRow> = res.entries.iter().map(|r| (r.id, r)).collect();
-    assert_eq!(paths.len(), res.entries.iter().filter(|r| r.feasible()).count());
+    assert_eq!(
+        paths.len(),
+        res.entries.iter().filter(|r| r.feasible()).count()
+    );
     let mut methods = HashMap::new();
     for it in &paths {
         let row = rows[&it.id];
@@ -279,15 +315,28 @@ fn every_reported_path_meets_the_planner_invariants() {
             .map(|i| arc_from_record(&p.arcs[i], end_of(i)))
             .collect();
         let start = DVec3::from_array(row.position);
-        assert!((arcs[0].start - start).length() < 1e-9, "entry {}: path starts off the entry", it.id);
+        assert!(
+            (arcs[0].start - start).length() < 1e-9,
+            "entry {}: path starts off the entry",
+            it.id
+        );
         let mut len = 0.0;
         for (i, a) in arcs.iter().enumerate() {
-            assert!(a.kappa <= scn.needle.kappa_max * (1.0 + 1e-9), "entry {} arc {i}: κ {}", it.id, a.kappa);
+            assert!(
+                a.kappa <= scn.needle.kappa_max * (1.0 + 1e-9),
+                "entry {} arc {i}: κ {}",
+                it.id,
+                a.kappa
+            );
             len += a.length;
             if i + 1 < arcs.len() {
                 let b = &arcs[i + 1];
                 let end = a.point_at(a.length);
-                assert!((end - b.start).length() < 1e-6, "entry {} joint {i}: gap", it.id);
+                assert!(
+                    (end - b.start).length() < 1e-6,
+                    "entry {} joint {i}: gap",
+                    it.id
+                );
                 let t = a.tangent_at(a.length);
                 let ang = t.dot(b.head).clamp(-1.0, 1.0).acos();
                 assert!(ang < 1e-6, "entry {} joint {i}: G1 angle {ang}", it.id);
@@ -298,17 +347,28 @@ fn every_reported_path_meets_the_planner_invariants() {
                 let q = a.point_at(a.length * k as f64 / n as f64);
                 for (c, b) in buckets.iter().enumerate() {
                     let d = b.near_dist(q);
-                    assert!(d > r_c, "entry {} arc {i}: {d} mm from class {c} (r_c {r_c})", it.id);
+                    assert!(
+                        d > r_c,
+                        "entry {} arc {i}: {d} mm from class {c} (r_c {r_c})",
+                        it.id
+                    );
                 }
             }
         }
         assert!((len - p.length_mm).abs() < 1e-6 * len.max(1.0));
         let last = arcs.last().expect("arcs");
         let end = last.point_at(last.length);
-        assert!(prep.world.in_goal(end), "entry {}: path ends outside the goal", it.id);
+        assert!(
+            prep.world.in_goal(end),
+            "entry {}: path ends outside the goal",
+            it.id
+        );
     }
     eprintln!("checked {} paths: {methods:?}", paths.len());
-    assert!(methods.len() >= 2, "expected several methods among {methods:?}");
+    assert!(
+        methods.len() >= 2,
+        "expected several methods among {methods:?}"
+    );
 }
 
 /// An arc from its record and its end point; checks κ and length against the record.
@@ -316,8 +376,18 @@ fn arc_from_record(a: &results::ArcRecord, end: DVec3) -> needleplan::geometry::
     let start = DVec3::from_array(a.start);
     let head = DVec3::from_array(a.heading);
     let arc = needleplan::geometry::Arc::curve(start, head, end).expect("end ahead of the start");
-    assert!((arc.kappa - a.curvature).abs() < 1e-6, "κ {} vs record {}", arc.kappa, a.curvature);
-    assert!((arc.length - a.length).abs() < 1e-6, "length {} vs record {}", arc.length, a.length);
+    assert!(
+        (arc.kappa - a.curvature).abs() < 1e-6,
+        "κ {} vs record {}",
+        arc.kappa,
+        a.curvature
+    );
+    assert!(
+        (arc.length - a.length).abs() < 1e-6,
+        "length {} vs record {}",
+        arc.length,
+        a.length
+    );
     arc
 }
 
@@ -332,27 +402,44 @@ fn entry_maps_read_back_with_the_input_grid_and_entry_values() {
     for m in [&cost.grid, &status.grid] {
         assert_eq!(m.dims, grid.dims);
         let diff = (m.world_from_voxel - grid.world_from_voxel).to_cols_array();
-        assert!(diff.iter().all(|x| x.abs() < 1e-4), "affine differs: {m:?} vs {grid:?}");
+        assert!(
+            diff.iter().all(|x| x.abs() < 1e-4),
+            "affine differs: {m:?} vs {grid:?}"
+        );
     }
     let mut entry_voxels = std::collections::HashSet::new();
     for r in &res.entries {
-        let v = grid.nearest_voxel(DVec3::from_array(r.position)).expect("entry inside the grid");
+        let v = grid
+            .nearest_voxel(DVec3::from_array(r.position))
+            .expect("entry inside the grid");
         let i = grid.index(v[0], v[1], v[2]);
         entry_voxels.insert(i);
         let want = r.cost.map(|c| c as f32).unwrap_or(-1.0);
         assert_eq!(cost.data[i], want, "entry {} cost", r.id);
-        let s = if r.line_feasible { 3 } else if r.feasible() { 2 } else { 1 };
+        let s = if r.line_feasible {
+            3
+        } else if r.feasible() {
+            2
+        } else {
+            1
+        };
         assert_eq!(status.data[i], s, "entry {} status", r.id);
     }
     for (i, (&c, &s)) in cost.data.iter().zip(&status.data).enumerate() {
         if !entry_voxels.contains(&i) {
-            assert!(c == 0.0 && s == 0, "voxel {i} off the entries holds {c}/{s}");
+            assert!(
+                c == 0.0 && s == 0,
+                "voxel {i} off the entries holds {c}/{s}"
+            );
         }
     }
     for name in &res.obstacle_classes {
-        let m = nifti_io::read_float(&dir.join(format!("map_min_dist_{name}.nii.gz"))).expect("min dist map");
+        let m = nifti_io::read_float(&dir.join(format!("map_min_dist_{name}.nii.gz")))
+            .expect("min dist map");
         for r in res.entries.iter().filter(|r| r.feasible()) {
-            let v = grid.nearest_voxel(DVec3::from_array(r.position)).expect("inside");
+            let v = grid
+                .nearest_voxel(DVec3::from_array(r.position))
+                .expect("inside");
             assert!(m.data[grid.index(v[0], v[1], v[2])] > scenario().cost.r_c as f32);
         }
     }
