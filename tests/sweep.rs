@@ -299,6 +299,7 @@ fn every_reported_path_meets_the_planner_invariants() {
         res.entries.iter().filter(|r| r.feasible()).count()
     );
     let mut methods = HashMap::new();
+    let mut joints = 0usize;
     for it in &paths {
         let row = rows[&it.id];
         let p = &it.path;
@@ -330,6 +331,7 @@ fn every_reported_path_meets_the_planner_invariants() {
             );
             len += a.length;
             if i + 1 < arcs.len() {
+                joints += 1;
                 let b = &arcs[i + 1];
                 let end = a.point_at(a.length);
                 assert!(
@@ -364,7 +366,8 @@ fn every_reported_path_meets_the_planner_invariants() {
             it.id
         );
     }
-    eprintln!("checked {} paths: {methods:?}", paths.len());
+    eprintln!("checked {} paths, {joints} joints: {methods:?}", paths.len());
+    assert!(joints > 0, "no multi-arc path, so G1 was not checked");
     assert!(
         methods.len() >= 2,
         "expected several methods among {methods:?}"
