@@ -330,9 +330,9 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
         },
         None => None,
     };
-    let (eval, parallel, group): (&(dyn EdgeEvaluator + Sync), bool, usize) = match &gpu_eval {
-        Some(g) => (g, false, opts.group.max(GPU_GROUP)),
-        None => (&cpu_eval, true, opts.group),
+    let eval: &(dyn EdgeEvaluator + Sync) = match &gpu_eval {
+        Some(g) => g,
+        None => &cpu_eval,
     };
     let bar = if opts.progress {
         indicatif::ProgressBar::new(mine.len() as u64)
@@ -351,14 +351,21 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
     let mut planned_now = 0usize;
     let mut edges = 0u64;
     let mut all_lines = done_lines;
-    let chunk = opts.chunk.max(1);
+    // One GPU dispatch and readback per lockstep round costs far more than a CPU batch,
+    // so GPU rounds gather more entries (results do not depend on either size).
+    let (group, chunk) = if gpu_eval.is_some() {
+        let g = opts.group.max(GPU_GROUP);
+        (g, opts.chunk.max(2 * g))
+    } else {
+        (opts.group, opts.chunk.max(1))
+    };
     for c in todo.chunks(chunk) {
         let c = match opts.stop_after {
             Some(s) if planned_now >= s => break,
             Some(s) => &c[..c.len().min(s - planned_now)],
             None => c,
         };
-        let lines = plan_entries(&prep.world, eval, c, scn.planner.seed, group, parallel)?;
+        let lines = plan_entries(&prep.world, eval, c, scn.planner.seed, group, true)?;
         if let Some(ctx) = gpu.as_ref() {
             // A device lost or faulted mid-run is an error, never silently bad results;
             // the journal keeps what was done, so `--resume` continues.
