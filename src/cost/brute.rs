@@ -12,7 +12,7 @@
 
 use glam::{DMat4, DVec3};
 
-use super::cpu::cells;
+use super::cpu::{cells, elements};
 use super::{EdgeEval, EdgeEvaluator, EdgeQuery, MAX_CLASSES};
 use crate::error::{Error, Result};
 use crate::field::FAR;
@@ -129,14 +129,8 @@ impl BruteEvaluator {
         let mut sum_wg = 0.0;
         let l = q.arc.length;
         let (k0, k1) = cells(q.s0, l, h);
-        for k in k0..k1 {
-            let lo = (k as f64 * h).max(q.s0);
-            let hi = ((k + 1) as f64 * h).min(q.s0 + l);
-            let w = hi - lo;
-            if w <= 0.0 {
-                continue;
-            }
-            let p = q.arc.point_at((k as f64 + 0.5) * h - q.s0);
+        for (s_local, w) in elements(q, h) {
+            let p = q.arc.point_at(s_local);
             let mut gsum = 0.0;
             for (c, md) in min_dist.iter_mut().enumerate().take(n_o) {
                 let d = self.distance(c, p);

@@ -95,14 +95,7 @@ impl<'a> CpuEvaluator<'a> {
         let mut sum_wg = 0.0f64;
         let l = q.arc.length;
         let (k0, k1) = cells(q.s0, l, h);
-        for k in k0..k1 {
-            let lo = (k as f64 * h).max(q.s0);
-            let hi = ((k + 1) as f64 * h).min(q.s0 + l);
-            let w = hi - lo;
-            if w <= 0.0 {
-                continue;
-            }
-            let s_local = (k as f64 + 0.5) * h - q.s0;
+        for (s_local, w) in elements(q, h) {
             let p = q.arc.point_at(s_local);
             let s = self.sample(p);
             let mut gsum = 0.0;
@@ -192,6 +185,24 @@ pub fn cells(s0: f64, l: f64, h: f64) -> (i64, i64) {
     let k0 = (s0 / h).floor() as i64;
     let k1 = ((s0 + l) / h).ceil() as i64;
     (k0, k1.max(k0 + 1))
+}
+
+/// Weight of global arc-length cell `k` inside the edge: the length of
+/// `[k·h, (k+1)·h) ∩ [s0, s0 + L)` (D5).
+#[inline]
+pub fn cell_weight(q: &EdgeQuery, h: f64, k: i64) -> f64 {
+    ((k + 1) as f64 * h).min(q.s0 + q.arc.length) - (k as f64 * h).max(q.s0)
+}
+
+/// The elements of an edge as `(local arc length of the element, weight)`: one per
+/// global cell it touches, at the cell midpoint, cells of zero weight skipped. Every
+/// evaluator (CPU, GPU packing, brute force) visits exactly these.
+pub fn elements(q: &EdgeQuery, h: f64) -> impl Iterator<Item = (f64, f64)> + '_ {
+    let (k0, k1) = cells(q.s0, q.arc.length, h);
+    (k0..k1).filter_map(move |k| {
+        let w = cell_weight(q, h, k);
+        (w > 0.0).then_some(((k as f64 + 0.5) * h - q.s0, w))
+    })
 }
 
 struct Sample {

@@ -10,7 +10,7 @@ use std::sync::Mutex;
 use bytemuck::{Pod, Zeroable};
 use wgpu::util::DeviceExt;
 
-use super::cpu::{cells, element_spacing};
+use super::cpu::{cell_weight, cells, element_spacing};
 use super::{EdgeEval, EdgeEvaluator, EdgeQuery, MAX_CLASSES};
 use crate::error::{Error, Result};
 use crate::field::{DistanceFields, FAR};
@@ -285,8 +285,7 @@ impl<'a> GpuEvaluator<'a> {
         let h = self.h;
         let (k0, k1) = cells(q.s0, q.arc.length, h);
         let n = (k1 - k0).max(0) as u32;
-        let w_of =
-            |k: i64| ((k + 1) as f64 * h).min(q.s0 + q.arc.length) - (k as f64 * h).max(q.s0);
+        let w_of = |k: i64| cell_weight(q, h, k);
         let s_first = (k0 as f64 + 0.5) * h - q.s0;
         let a = &q.arc;
         GpuEdge {
