@@ -386,6 +386,17 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
         t.elapsed().as_secs_f64()
     );
     let entry = DVec3::from_array(a.entry);
+    // Say why nothing can be found when the entry itself is too close to an obstacle.
+    let v = world.fields.grid.voxel_from_world().transform_point3(entry);
+    for (c, name) in world.fields.names.iter().enumerate() {
+        let d = world.fields.sample_voxel(c, v.to_array()) as f64;
+        if d <= world.cost.r_c {
+            eprintln!(
+                "warning: the entry is {d:.2} mm from {name}, within r_c = {} mm: no path can start there",
+                world.cost.r_c
+            );
+        }
+    }
     let heading = match a.heading {
         Some(h) => DVec3::from_array(h)
             .try_normalize()
