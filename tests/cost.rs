@@ -13,19 +13,6 @@ use needleplan::volume::Grid;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
-fn rand_unit(rng: &mut Pcg64Mcg) -> DVec3 {
-    loop {
-        let v = DVec3::new(
-            rng.random::<f64>() * 2.0 - 1.0,
-            rng.random::<f64>() * 2.0 - 1.0,
-            rng.random::<f64>() * 2.0 - 1.0,
-        );
-        if v.length() > 0.1 && v.length() < 1.0 {
-            return v.normalize();
-        }
-    }
-}
-
 /// A random arc inside the synthetic brain.
 fn rand_arc(rng: &mut Pcg64Mcg, len: f64) -> Arc {
     loop {

@@ -24,19 +24,6 @@ use rand_pcg::Pcg64Mcg;
 /// Half-width of the band around r_c where a flag may differ (mm).
 const FLAG_BAND_MM: f64 = 1e-3;
 
-fn rand_unit(rng: &mut Pcg64Mcg) -> DVec3 {
-    loop {
-        let v = DVec3::new(
-            rng.random::<f64>() * 2.0 - 1.0,
-            rng.random::<f64>() * 2.0 - 1.0,
-            rng.random::<f64>() * 2.0 - 1.0,
-        );
-        if v.length() > 0.1 && v.length() < 1.0 {
-            return v.normalize();
-        }
-    }
-}
-
 /// A random edge: start in (and a little beyond) the grid box, straight or curved,
 /// 0.5–90 mm long (so some leave the grid and some cross obstacles), random s0, L_min.
 fn rand_query(rng: &mut Pcg64Mcg) -> EdgeQuery {

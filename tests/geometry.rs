@@ -5,18 +5,8 @@ use needleplan::geometry::Arc;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
-fn rand_unit(rng: &mut Pcg64Mcg) -> DVec3 {
-    loop {
-        let v = DVec3::new(
-            rng.random::<f64>() * 2.0 - 1.0,
-            rng.random::<f64>() * 2.0 - 1.0,
-            rng.random::<f64>() * 2.0 - 1.0,
-        );
-        if v.length() > 0.1 && v.length() < 1.0 {
-            return v.normalize();
-        }
-    }
-}
+mod common;
+use common::rand_unit;
 
 fn rand_point(rng: &mut Pcg64Mcg, scale: f64) -> DVec3 {
     rand_unit(rng) * rng.random::<f64>() * scale

@@ -9,6 +9,22 @@ use needleplan::field::{DistanceFields, FAR};
 use needleplan::planner::World;
 use needleplan::volume::{Grid, LabelVolume, Volume};
 use needleplan::Scenario;
+use rand::RngExt;
+use rand_pcg::Pcg64Mcg;
+
+/// A uniformly random unit vector (rejection sampling in the unit ball).
+pub fn rand_unit(rng: &mut Pcg64Mcg) -> DVec3 {
+    loop {
+        let v = DVec3::new(
+            rng.random::<f64>() * 2.0 - 1.0,
+            rng.random::<f64>() * 2.0 - 1.0,
+            rng.random::<f64>() * 2.0 - 1.0,
+        );
+        if v.length() > 0.1 && v.length() < 1.0 {
+            return v.normalize();
+        }
+    }
+}
 
 /// World positions of the voxel centres where `mask` holds.
 pub fn centres(mask: &[bool], grid: &Grid) -> Vec<DVec3> {
