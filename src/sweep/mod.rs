@@ -334,6 +334,15 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
         Some(g) => g,
         None => &cpu_eval,
     };
+    if let (Some(ctx), None) = (gpu.as_ref(), gpu_eval.as_ref()) {
+        // The fields ran on the GPU but the edges fall back to the CPU: say so.
+        manifest.compute_device = format!(
+            "{} (distance fields); CPU, {} threads (edge evaluation)",
+            ctx.describe(),
+            rayon::current_num_threads()
+        );
+        manifest.write(&opts.out)?;
+    }
     let bar = if opts.progress {
         indicatif::ProgressBar::new(mine.len() as u64)
     } else {
