@@ -390,12 +390,13 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
     let planning_seconds = tp.elapsed().as_secs_f64();
     let complete = all_lines.len() == mine.len();
     let summary = if complete {
-        Some(results::write_final(&opts.out, all_lines, &prep.classes)?)
+        let (summary, res) = results::write_final(&opts.out, all_lines, &prep.classes)?;
+        write_maps_from(&opts.out, &prep.vol, &res)?;
+        Some(summary)
     } else {
         None
     };
     if complete {
-        write_maps(&opts.out, &prep)?;
         manifest.finished_utc = Some(manifest::now_utc());
         manifest.wall_seconds = Some(t0.elapsed().as_secs_f64());
         manifest.write(&opts.out)?;
@@ -414,14 +415,9 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
     })
 }
 
-/// Writes per-entry metrics as NIfTI maps on the volume grid (value at each entry
-/// voxel, 0 elsewhere; infeasible entries −1), for overlay in 3D Slicer.
-fn write_maps(dir: &Path, prep: &Prepared) -> Result<()> {
-    let res = results::read_results(dir)?;
-    write_maps_from(dir, &prep.vol, &res)
-}
-
-/// Writes the entry maps of `res` on `vol`'s grid into `dir`.
+/// Writes the per-entry metrics of `res` as NIfTI maps on `vol`'s grid into `dir`
+/// (value at each entry voxel, 0 elsewhere; infeasible entries −1), for overlay in
+/// 3D Slicer.
 pub fn write_maps_from(dir: &Path, vol: &LabelVolume, res: &results::ResultsFile) -> Result<()> {
     let grid = &vol.grid;
     let mut cost = crate::volume::Volume::filled(grid.clone(), 0.0f32);
@@ -576,9 +572,9 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary> {
         .iter()
         .map(|o| o.name.clone())
         .collect();
-    let summary = results::write_final(out, lines, &classes)?;
+    let (summary, res) = results::write_final(out, lines, &classes)?;
     let vol = scn.load_volume()?;
-    write_maps_from(out, &vol, &results::read_results(out)?)?;
+    write_maps_from(out, &vol, &res)?;
     let mut m = m0.clone();
     m.shard = None;
     m.subcommand = Some("merge".into());

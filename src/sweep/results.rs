@@ -321,20 +321,22 @@ impl std::fmt::Display for Summary {
 }
 
 /// Writes `results.csv`, `results.json`, `paths.json` and `summary.json` into `dir`
-/// from journal lines (sorted by id here).
-pub fn write_final(dir: &Path, mut lines: Vec<JournalLine>, classes: &[String]) -> Result<Summary> {
+/// from journal lines (sorted by id here); returns the summary and the results as
+/// written.
+pub fn write_final(
+    dir: &Path,
+    mut lines: Vec<JournalLine>,
+    classes: &[String],
+) -> Result<(Summary, ResultsFile)> {
     lines.sort_by_key(|l| l.row.id);
     let rows: Vec<EntryRow> = lines.iter().map(|l| l.row.clone()).collect();
     let summary = Summary::of(&rows, classes);
     write_atomic(&dir.join("results.csv"), to_csv(&rows, classes).as_bytes())?;
-    write_atomic(
-        &dir.join("results.json"),
-        pretty(&ResultsFile {
-            obstacle_classes: classes.to_vec(),
-            entries: rows,
-        })
-        .as_bytes(),
-    )?;
+    let results = ResultsFile {
+        obstacle_classes: classes.to_vec(),
+        entries: rows,
+    };
+    write_atomic(&dir.join("results.json"), pretty(&results).as_bytes())?;
     let paths: Vec<(usize, &PathRecord)> = lines
         .iter()
         .filter_map(|l| l.path.as_ref().map(|p| (l.row.id, p)))
@@ -345,7 +347,7 @@ pub fn write_final(dir: &Path, mut lines: Vec<JournalLine>, classes: &[String]) 
         .collect();
     write_atomic(&dir.join("paths.json"), pretty(&paths).as_bytes())?;
     write_atomic(&dir.join("summary.json"), pretty(&summary).as_bytes())?;
-    Ok(summary)
+    Ok((summary, results))
 }
 
 /// The `results.json` document.
