@@ -1,0 +1,109 @@
+//! Sweep stage: the exhaustive entry search on the CPU and the GPU.
+
+#[allow(unused_imports)]
+use super::*;
+
+/// Sweep timing; also returns the best cost per entry (for the figure stage).
+pub(super) fn stage_sweep(
+    rep: &mut BenchReport,
+    scn: &Scenario,
+    prep: &sweep::Prepared,
+    gpu: Option<&GpuContext>,
+    opts: &BenchOptions,
+) -> Result<(Value, Vec<Option<f64>>)> {
+    reset_peak();
+    let world = &prep.world;
+    let entries: Vec<Entry> = if opts.quick {
+        subset(&prep.entries, 24)
+    } else {
+        prep.entries.clone()
+    };
+    let eval = CpuEvaluator::new(&world.fields, &world.cost)?;
+    let p = pool(opts.sweep_threads)?;
+    let (lines, t_cpu) = p.install(|| {
+        secs(|| sweep::plan_entries(world, &eval, &entries, scn.planner.seed, 32, true))
+    })?;
+    let per = t_cpu / entries.len() as f64;
+    let feasible = lines.iter().filter(|l| l.row.cost.is_some()).count();
+    rep.row(
+        "sweep",
+        format!(
+            "CPU, {} threads, {} entries, N = {}",
+            opts.sweep_threads,
+            entries.len(),
+            world.planner.iterations
+        ),
+        format!(
+            "{:.3} s: {:.1} entries/s, {} per entry (target < 10 ms on the real 2 mm STN); {feasible} feasible",
+            t_cpu,
+            1.0 / per,
+            ms(per)
+        ),
+    );
+    let peak_cpu = peak_mib();
+    let mut gpu_json = Value::Null;
+    if let Some(ctx) = gpu {
+        reset_peak();
+        let n = if opts.quick {
+            6
+        } else if ctx.is_software() {
+            32
+        } else {
+            entries.len()
+        };
+        let sub = subset(&entries, n);
+        let g = GpuEvaluator::new(ctx, &world.fields, &world.cost)?;
+        let (glines, t) =
+            secs(|| sweep::plan_entries(world, &g, &sub, scn.planner.seed, 256, false))?;
+        // Same seeds and (to 1e-5) the same numbers: feasibility should match the CPU's.
+        let cpu_of: std::collections::HashMap<usize, bool> = lines
+            .iter()
+            .map(|l| (l.row.id, l.row.cost.is_some()))
+            .collect();
+        let same = glines
+            .iter()
+            .filter(|l| cpu_of.get(&l.row.id) == Some(&l.row.cost.is_some()))
+            .count();
+        rep.row(
+            "sweep",
+            format!(
+                "GPU evaluator ({}), {} entries{}",
+                ctx.info.name,
+                sub.len(),
+                if sub.len() < entries.len() {
+                    " (subset)"
+                } else {
+                    ""
+                }
+            ),
+            format!(
+                "{:.3} s: {:.1} entries/s, {} per entry; feasibility equal to CPU on {same}/{}",
+                t,
+                sub.len() as f64 / t,
+                ms(t / sub.len() as f64),
+                sub.len()
+            ),
+        );
+        gpu_json = json!({"entries": sub.len(), "seconds": t, "entries_per_s": sub.len() as f64 / t,
+            "feasibility_equal_to_cpu": same, "peak_rss_mib": peak_mib()});
+    }
+    let mut costs = vec![None; prep.entries.len()];
+    let pos_of: std::collections::HashMap<usize, usize> = prep
+        .entries
+        .iter()
+        .enumerate()
+        .map(|(i, e)| (e.id, i))
+        .collect();
+    for l in &lines {
+        if let Some(&i) = pos_of.get(&l.row.id) {
+            costs[i] = l.row.cost;
+        }
+    }
+    let json = json!({
+        "cpu": {"threads": opts.sweep_threads, "entries": entries.len(), "iterations": world.planner.iterations,
+            "seconds": t_cpu, "entries_per_s": 1.0 / per, "ms_per_entry": per * 1e3, "feasible": feasible,
+            "peak_rss_mib": peak_cpu},
+        "gpu": gpu_json,
+    });
+    Ok((json, costs))
+}
