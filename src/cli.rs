@@ -43,9 +43,10 @@ pub struct FiguresArgs {
     /// Scenario (default: the one in --from's manifest, else the built-in default).
     #[command(flatten)]
     pub scenario: ScenarioOpt,
-    /// Folder holding a sweep's results (a sweep is run into it when none is there).
-    #[arg(long, default_value = "output")]
-    pub from: PathBuf,
+    /// Folder holding a sweep's results (a sweep is run into it when none is there;
+    /// default: output/<scenario name>).
+    #[arg(long)]
+    pub from: Option<PathBuf>,
     /// Folder for the PNGs (default: --from).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -87,9 +88,9 @@ pub struct BenchArgs {
     /// Small sizes (under 30 s): every stage and check runs, timings mean little.
     #[arg(long)]
     pub quick: bool,
-    /// Where to write the JSON report.
-    #[arg(long, value_name = "FILE", default_value = "output/bench.json")]
-    pub json: PathBuf,
+    /// Where to write the JSON report (default: output/<scenario name>/bench.json).
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
 }
 
 /// `needleplan fields`.
@@ -100,9 +101,10 @@ pub struct FieldsArgs {
     /// Where bulk compute runs (D8).
     #[arg(long, value_enum, default_value_t = needleplan::gpu::Backend::Auto)]
     pub backend: needleplan::gpu::Backend,
-    /// Output folder for dist_<class>.nii.gz and sulcal_depth.nii.gz (created if needed).
+    /// Output folder for dist_<class>.nii.gz and sulcal_depth.nii.gz (created if needed;
+    /// default: output/<scenario name>/fields).
     #[arg(long, value_name = "DIR")]
-    pub out: PathBuf,
+    pub out: Option<PathBuf>,
     /// Radius (mm) of the ball that closes the brain's outer hull for the sulcal depth.
     #[arg(long, default_value_t = 10.0, value_name = "MM")]
     pub closing_radius_mm: f64,
@@ -125,9 +127,9 @@ pub struct PlanArgs {
     /// Seed of the RRT* sampler (default: the scenario's).
     #[arg(long, value_name = "K")]
     pub seed: Option<u64>,
-    /// Output folder for path.json and path.mrk.json.
-    #[arg(long, value_name = "DIR", default_value = "output/plan")]
-    pub out: PathBuf,
+    /// Output folder for path.json and path.mrk.json (default: output/<scenario name>/plan).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
 }
 
 /// Parses `X,Y,Z` into three finite numbers.
@@ -160,9 +162,9 @@ pub struct SweepArgs {
     /// Global seed (overrides the scenario).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Output directory.
-    #[arg(long, default_value = "output")]
-    pub out: PathBuf,
+    /// Output directory (default: output/<scenario name>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
     /// Continue an interrupted run in --out without redoing finished entries.
     #[arg(long)]
     pub resume: bool,
@@ -186,9 +188,9 @@ pub struct SweepArgs {
 /// `needleplan merge`.
 #[derive(Debug, Args)]
 pub struct MergeArgs {
-    /// Output directory of the merged results.
+    /// Output directory of the merged results (default: output/<scenario name>).
     #[arg(long)]
-    pub out: PathBuf,
+    pub out: Option<PathBuf>,
     /// The shard output directories.
     #[arg(required = true)]
     pub shards: Vec<PathBuf>,

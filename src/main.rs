@@ -56,6 +56,22 @@ fn load_scenario(opt: &ScenarioOpt) -> Result<Scenario> {
     }
 }
 
+/// `--out` if given, else `output/<scenario name>/` joined with `sub` (may be empty).
+fn out_or_default(
+    out: Option<std::path::PathBuf>,
+    scn: &Scenario,
+    sub: &str,
+) -> Result<std::path::PathBuf> {
+    match out {
+        Some(o) => Ok(o),
+        None => Ok(default_output_dir(scn)?.join(sub)),
+    }
+}
+
+fn default_output_dir(scn: &Scenario) -> Result<std::path::PathBuf> {
+    Ok(needleplan::sweep::manifest::default_output_dir(scn)?)
+}
+
 /// Creates the output folder `dir`, locks it against a second run writing into it at
 /// once and starts its manifest (written now, finished by [`finish_output`]).
 fn start_output(
@@ -155,8 +171,12 @@ fn cmd_sweep(a: SweepArgs) -> Result<()> {
         scn.planner.seed = s;
     }
     scn.validate()?;
+    let out = match a.out {
+        Some(o) => o,
+        None => default_output_dir(&scn)?,
+    };
     let opts = needleplan::sweep::SweepOptions {
-        out: a.out.clone(),
+        out: out.clone(),
         resume: a.resume,
         shard: a.shard,
         backend: a.backend,
@@ -193,9 +213,9 @@ fn cmd_sweep(a: SweepArgs) -> Result<()> {
         Some(s) => {
             println!("{s}");
             if !a.no_figures {
-                figures_after_sweep(&scn, &a.out)?;
+                figures_after_sweep(&scn, &out)?;
             }
-            eprintln!("results in {}", a.out.display());
+            eprintln!("results in {}", out.display());
         }
         None => eprintln!(
             "stopped after {} of {} entries; continue with --resume",
@@ -207,14 +227,18 @@ fn cmd_sweep(a: SweepArgs) -> Result<()> {
 }
 
 fn cmd_merge(a: MergeArgs) -> Result<()> {
-    let s = needleplan::sweep::merge(&a.shards, &a.out)?;
+    use needleplan::sweep::manifest::scenario_of_run;
+    let out = match a.out {
+        Some(o) => o,
+        None => default_output_dir(&scenario_of_run(&a.shards[0])?)?,
+    };
+    let s = needleplan::sweep::merge(&a.shards, &out)?;
     println!("{s}");
     if !a.no_figures {
-        let m = needleplan::sweep::Manifest::read(&a.out)?;
-        let scn = Scenario::from_toml(&m.scenario, std::path::Path::new(&m.scenario_dir))?;
-        figures_after_sweep(&scn, &a.out)?;
+        let scn = scenario_of_run(&out)?;
+        figures_after_sweep(&scn, &out)?;
     }
-    eprintln!("merged {} shards into {}", a.shards.len(), a.out.display());
+    eprintln!("merged {} shards into {}", a.shards.len(), out.display());
     Ok(())
 }
 
@@ -247,44 +271,56 @@ fn report_written(w: &[needleplan::figures::Written]) {
 
 fn cmd_figures(a: FiguresArgs) -> Result<()> {
     use needleplan::figures;
-    let out = a.out.clone().unwrap_or_else(|| a.from.clone());
-    let scn = match (
-        &a.scenario.scenario,
-        needleplan::sweep::Manifest::read(&a.from),
-    ) {
-        (Some(p), _) => Scenario::load(p)?,
-        (None, Ok(m)) => Scenario::from_toml(&m.scenario, std::path::Path::new(&m.scenario_dir))?,
-        (None, Err(_)) => Scenario::default(),
+    use needleplan::sweep::manifest::{check_provenance, scenario_of_run};
+    let given = match &a.scenario.scenario {
+        Some(p) => Some(Scenario::load(p)?),
+        None => None,
     };
+    let from = match (&a.from, &given) {
+        (Some(f), _) => f.clone(),
+        (None, Some(s)) => default_output_dir(s)?,
+        (None, None) => default_output_dir(&Scenario::default())?,
+    };
+    let has_results = from.join("results.json").exists();
+    // The scenario to draw: the one given, checked against the sweep's manifest; else
+    // the sweep's own; else (no sweep yet) the built-in default.
+    let scn = match (given, has_results) {
+        (Some(s), true) => check_provenance(&from, &s)?,
+        (Some(s), false) => s,
+        (None, true) => scenario_of_run(&from)?,
+        (None, false) => Scenario::default(),
+    };
+    let from = &from;
+    let out = a.out.clone().unwrap_or_else(|| from.clone());
     let painter = figures::Painter::new()?;
-    if !a.from.join("results.json").exists() {
+    if !has_results {
         eprintln!(
             "no sweep results in {}: running the sweep first",
-            a.from.display()
+            from.display()
         );
         let opts = needleplan::sweep::SweepOptions {
-            out: a.from.clone(),
+            out: from.clone(),
             command_line: std::env::args().collect(),
             ..Default::default()
         };
         needleplan::sweep::run_sweep(&scn, &opts)?;
     }
-    let res = needleplan::sweep::results::read_results(&a.from)?;
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let prep = needleplan::sweep::prepare(&scn, None)?;
-    let cortex = figures::cortex_mesh(&scn, &prep.vol)?;
-    let mut written = figures::sweep_figures(&painter, &scn, &cortex, &res, &out, a.size)?;
+    let res = needleplan::sweep::results::read_results(from)?;
+    if a.trials == 0 {
+        bail!("--trials must be at least 1");
+    }
     let row = match a.entry {
         Some(id) => res
             .entries
             .iter()
             .find(|r| r.id == id)
-            .with_context(|| format!("--entry {id}: no such entry in {}", a.from.display()))?,
+            .with_context(|| format!("--entry {id}: no such entry in {}", from.display()))?,
         None => figures::showcase_entry(&res).context("the sweep has no entries")?,
     };
-    if a.trials == 0 {
-        bail!("--trials must be at least 1");
-    }
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let prep = needleplan::sweep::prepare(&scn, None)?;
+    let cortex = figures::cortex_mesh(&scn, &prep.vol)?;
+    let mut written = figures::sweep_figures(&painter, &scn, &cortex, &res, &out, a.size)?;
     written.extend(figures::planning_figures(
         &painter, &scn, &prep, row, &out, a.size, a.trials,
     )?);
@@ -303,6 +339,7 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
         );
     }
     let scn = load_scenario(&a.scenario)?;
+    let out = out_or_default(a.out, &scn, "fields")?;
     let vol = scn.load_volume().context("loading the label volume")?;
     let gpu = needleplan::gpu::select_compute(a.backend)?;
     let device = match &gpu {
@@ -311,7 +348,7 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
     };
     log::info!("distance fields on {device}");
     let t_run = std::time::Instant::now();
-    let (_lock, manifest) = start_output(&a.out, "fields", &scn, a.backend, &device)?;
+    let (_lock, manifest) = start_output(&out, "fields", &scn, a.backend, &device)?;
     let t0 = std::time::Instant::now();
     let fields = field::compute_fields(&scn, &vol, gpu.as_ref())?;
     log::info!(
@@ -320,7 +357,7 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
         t0.elapsed().as_secs_f64()
     );
     for (name, data) in fields.names.iter().zip(fields.fields) {
-        let path = a.out.join(format!("dist_{name}.nii.gz"));
+        let path = out.join(format!("dist_{name}.nii.gz"));
         let fv = FloatVolume {
             grid: vol.grid.clone(),
             data,
@@ -338,14 +375,14 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
     let depth = field::sulcal_depth(&brain, &vol.grid, a.closing_radius_mm, gpu.as_ref())?;
     log::info!("sulcal depth in {:.3} s", t0.elapsed().as_secs_f64());
-    let path = a.out.join("sulcal_depth.nii.gz");
+    let path = out.join("sulcal_depth.nii.gz");
     let fv = FloatVolume {
         grid: vol.grid.clone(),
         data: depth,
     };
     nifti_io::write_float(&path, &fv, "sulcal depth (mm)")?;
     eprintln!("wrote {}", path.display());
-    finish_output(&a.out, manifest, t_run)
+    finish_output(&out, manifest, t_run)
 }
 
 fn cmd_plan(a: PlanArgs) -> Result<()> {
@@ -362,6 +399,7 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
         scn.planner.seed = k;
     }
     scn.validate()?;
+    let out_dir = out_or_default(a.out, &scn, "plan")?;
     let vol = scn.load_volume()?;
     if vol.grid.nearest_voxel(DVec3::from_array(a.entry)).is_none() {
         bail!(
@@ -372,7 +410,7 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     }
     let t_run = Instant::now();
     let (_lock, manifest) = start_output(
-        &a.out,
+        &out_dir,
         "plan",
         &scn,
         needleplan::gpu::Backend::Cpu,
@@ -455,11 +493,11 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
         Some(m) => println!("best: {}", m.name()),
         None => println!("best: none (no feasible path)"),
     }
-    let pj = a.out.join("path.json");
+    let pj = out_dir.join("path.json");
     let doc = export::outcome_json(entry, heading, &out, &world.fields);
     needleplan::sweep::results::write_atomic(&pj, serde_json::to_string_pretty(&doc)?.as_bytes())?;
     if let Some(best) = out.best_path() {
-        let mj = a.out.join("path.mrk.json");
+        let mj = out_dir.join("path.mrk.json");
         let doc = export::slicer_markups(best, best.method.name());
         needleplan::sweep::results::write_atomic(
             &mj,
@@ -469,12 +507,16 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     } else {
         eprintln!("wrote {} (no feasible path, no markups)", pj.display());
     }
-    finish_output(&a.out, manifest, t_run)
+    finish_output(&out_dir, manifest, t_run)
 }
 
 fn cmd_bench(a: BenchArgs) -> Result<()> {
     let scn = load_scenario(&a.scenario)?;
     scn.validate()?;
+    let json = match a.json {
+        Some(j) => j,
+        None => default_output_dir(&scn)?.join("bench.json"),
+    };
     let gpu = match needleplan::gpu::GpuContext::new(false) {
         Ok(c) => Some(c),
         Err(e) => {
@@ -489,12 +531,12 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
     let rep = needleplan::bench::run(&scn, gpu.as_ref(), &opts)
         .with_context(|| format!("benchmark of scenario {:?}", scn.name))?;
     print!("{}", rep.table());
-    if let Some(dir) = a.json.parent().filter(|d| !d.as_os_str().is_empty()) {
+    if let Some(dir) = json.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let text = serde_json::to_string_pretty(&serde_json::Value::Object(rep.json))?;
-    needleplan::sweep::results::write_atomic(&a.json, text.as_bytes())?;
-    eprintln!("wrote {}", a.json.display());
+    needleplan::sweep::results::write_atomic(&json, text.as_bytes())?;
+    eprintln!("wrote {}", json.display());
     if !rep.failed_checks.is_empty() {
         bail!("agreement checks failed: {}", rep.failed_checks.join(", "));
     }

@@ -104,6 +104,73 @@ pub fn fingerprint(scn: &Scenario, inputs: &[InputFile]) -> String {
     hex(&h.finalize())[..16].to_string()
 }
 
+/// The folder a command writes to when no `--out` is given: `output/<scenario name>/`
+/// (relative to the working folder), so that runs of different scenarios never share one.
+/// Fails when the scenario's name cannot be one folder name.
+pub fn default_output_dir(scn: &Scenario) -> Result<PathBuf> {
+    let n = scn.name.as_str();
+    let ok = !n.is_empty()
+        && n != "."
+        && n != ".."
+        && n.chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.' | '+'));
+    if !ok {
+        return Err(Error::Input(format!(
+            "scenario name {n:?} cannot name the default output folder (use letters, digits, '-', '_', '.', '+'); pass --out"
+        )));
+    }
+    Ok(Path::new("output").join(n))
+}
+
+/// The scenario a sweep in `dir` was run with, read back from its `manifest.json`
+/// (with the seed and iteration count it ran with, and paths resolving as they did).
+pub fn scenario_of_run(dir: &Path) -> Result<Scenario> {
+    let m = Manifest::read(dir)?;
+    Scenario::from_toml(&m.scenario, Path::new(&m.scenario_dir))
+        .map_err(|e| Error::Input(format!("{}: the manifest's scenario: {e}", dir.display())))
+}
+
+/// Provenance check for every command that reads a sweep's results: the sweep in
+/// `dir` must have been made from `scn` (same fingerprint: version, resolved scenario,
+/// input checksums). On a mismatch it fails with one line naming both scenarios.
+///
+/// `--seed` and `--iterations` given to `sweep` are part of the fingerprint; when they
+/// are the only difference, the returned scenario is `scn` with the sweep's seed and
+/// iteration count (so that re-planned figures match the results). Otherwise it is `scn`.
+pub fn check_provenance(dir: &Path, scn: &Scenario) -> Result<Scenario> {
+    let m = Manifest::read(dir)?;
+    let inputs = scenario_inputs(scn)?;
+    if fingerprint(scn, &inputs) == m.fingerprint {
+        return Ok(scn.clone());
+    }
+    let mut adjusted = scn.clone();
+    adjusted.planner.seed = m.seed;
+    adjusted.planner.iterations = m.iterations;
+    if fingerprint(&adjusted, &inputs) == m.fingerprint {
+        return Ok(adjusted);
+    }
+    let why = if m.needleplan_version != env!("CARGO_PKG_VERSION") {
+        format!(
+            "it was made by needleplan {}, this is {}",
+            m.needleplan_version,
+            env!("CARGO_PKG_VERSION")
+        )
+    } else if m.scenario_name == scn.name {
+        "same name, different settings or input files".to_string()
+    } else {
+        "different scenarios".to_string()
+    };
+    Err(Error::Input(format!(
+        "{} holds a sweep of scenario {:?} (fingerprint {}), not of the given scenario {:?} (fingerprint {}): {why}; run the sweep for {:?}, or leave out -s to use the sweep's own scenario",
+        dir.display(),
+        m.scenario_name,
+        m.fingerprint,
+        scn.name,
+        fingerprint(scn, &inputs),
+        scn.name
+    )))
+}
+
 /// Current UTC time as `YYYY-MM-DDTHH:MM:SSZ`.
 pub fn now_utc() -> String {
     let secs = std::time::SystemTime::now()
