@@ -39,6 +39,20 @@ pub struct Prepared {
     pub classes: Vec<String>,
     /// Seconds spent on the distance fields (EDT).
     pub fields_seconds: f64,
+    /// The scenario this was prepared for.
+    pub scenario: Scenario,
+}
+
+impl Prepared {
+    /// True when this was prepared for `scn`: every key equal but the name.
+    pub fn matches(&self, scn: &Scenario) -> bool {
+        let mut a = self.scenario.clone();
+        a.name.clone_from(&scn.name);
+        a == *scn
+            && self.world.needle == scn.needle
+            && self.world.cost == scn.cost
+            && self.world.planner == scn.planner
+    }
 }
 
 /// Loads the volume, computes the fields, builds the world and finds the entries.
@@ -65,6 +79,7 @@ pub fn prepare(scn: &Scenario, gpu: Option<&GpuContext>) -> Result<Prepared> {
         filters,
         classes,
         fields_seconds,
+        scenario: scn.clone(),
     })
 }
 
@@ -255,19 +270,45 @@ pub fn plan_entries(
 
 /// Runs a sweep into `opts.out`.
 pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
+    check_shard(opts.shard)?;
+    let gpu = crate::gpu::select_compute(opts.backend)?;
+    run_sweep_prepared(scn, opts, gpu.as_ref(), None)
+}
+
+fn check_shard(shard: Option<(usize, usize)>) -> Result<()> {
+    match shard {
+        Some((k, n)) if n == 0 || k >= n => Err(Error::Param {
+            name: "--shard",
+            msg: format!("{k}/{n}: need 0 ≤ K < N"),
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// Runs a sweep into `opts.out` on compute `gpu` (as [`crate::gpu::select_compute`]
+/// chose it for `opts.backend`), with the volume, fields, world and entries of `prep`
+/// when given (prepared for exactly `scn`: see [`Prepared::matches`]), else prepared
+/// here. The files written are the same either way; a caller that plans many
+/// scenarios on one volume (a study, several targets) prepares once and reuses.
+pub fn run_sweep_prepared(
+    scn: &Scenario,
+    opts: &SweepOptions,
+    gpu: Option<&GpuContext>,
+    prep: Option<&Prepared>,
+) -> Result<SweepReport> {
     let t0 = Instant::now();
     let started = manifest::now_utc();
-    std::fs::create_dir_all(&opts.out).map_err(|e| Error::io(&opts.out, e))?;
-    let _lock = manifest::DirLock::acquire(&opts.out)?;
-    if let Some((k, n)) = opts.shard {
-        if n == 0 || k >= n {
-            return Err(Error::Param {
-                name: "--shard",
-                msg: format!("{k}/{n}: need 0 ≤ K < N"),
-            });
+    check_shard(opts.shard)?;
+    if let Some(p) = prep {
+        if !p.matches(scn) {
+            return Err(Error::Input(format!(
+                "internal: the prepared world is not that of scenario {:?}",
+                scn.name
+            )));
         }
     }
-    let gpu = crate::gpu::select_compute(opts.backend)?;
+    std::fs::create_dir_all(&opts.out).map_err(|e| Error::io(&opts.out, e))?;
+    let _lock = manifest::DirLock::acquire(&opts.out)?;
     let compute_device = gpu
         .as_ref()
         .map(|g| g.describe())
@@ -293,7 +334,14 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
             }
         }
     }
-    let prep = prepare(scn, gpu.as_ref())?;
+    let owned;
+    let prep = match prep {
+        Some(p) => p,
+        None => {
+            owned = prepare(scn, gpu)?;
+            &owned
+        }
+    };
     let total = prep.entries.len();
     let mine: Vec<Entry> = match opts.shard {
         Some((k, n)) => prep
@@ -319,7 +367,7 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
     let cpu_eval = CpuEvaluator::new(&prep.world.fields, &scn.cost)?;
     // Edge batches go to the GPU that `select_compute` chose (a real one for `auto`,
     // any for `gpu`) when the fields fit its storage binding; otherwise to the CPU.
-    let gpu_eval = match gpu.as_ref() {
+    let gpu_eval = match gpu {
         // `auto` hands over a context only for a real GPU (D8); `gpu` always does.
         Some(ctx) => match GpuEvaluator::new(ctx, &prep.world.fields, &scn.cost) {
             Ok(e) => Some(e),
@@ -334,7 +382,7 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
         Some(g) => g,
         None => &cpu_eval,
     };
-    if let (Some(ctx), None) = (gpu.as_ref(), gpu_eval.as_ref()) {
+    if let (Some(ctx), None) = (gpu, gpu_eval.as_ref()) {
         // The fields ran on the GPU but the edges fall back to the CPU: say so.
         manifest.compute_device = format!(
             "{} (distance fields); CPU, {} threads (edge evaluation)",
@@ -375,7 +423,7 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
             None => c,
         };
         let lines = plan_entries(&prep.world, eval, c, scn.planner.seed, group, true)?;
-        if let Some(ctx) = gpu.as_ref() {
+        if let Some(ctx) = gpu {
             // A device lost or faulted mid-run is an error, never silently bad results;
             // the journal keeps what was done, so `--resume` continues.
             ctx.check_errors()?;
