@@ -52,15 +52,104 @@ pub struct ObstacleClass {
 }
 
 /// The role of each label value.
+///
+/// `preset` names a set of roles ([`LABEL_PRESETS`]); each of `outside`, `obstacles`
+/// and `no_entry` given beside it replaces the preset's list. Without a preset the
+/// roles start from `"mni-dbs"` (the labels of `mni-dbs/README.md` and the phantom).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(try_from = "LabelsToml")]
 pub struct Labels {
+    /// The preset the roles started from, when one was named.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub preset: Option<String>,
     /// Labels outside the brain (outside the search space).
     pub outside: Vec<u32>,
     /// Obstacle classes, in order; each gets its own distance field and f_D term.
     pub obstacles: Vec<ObstacleClass>,
     /// Labels that are inside the brain but may not be entry points (e.g. sulcal CSF).
     pub no_entry: Vec<u32>,
+}
+
+/// `[labels]` as written in a scenario file: a preset and the lists that override it.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LabelsToml {
+    preset: Option<String>,
+    outside: Option<Vec<u32>>,
+    obstacles: Option<Vec<ObstacleClass>>,
+    no_entry: Option<Vec<u32>>,
+}
+
+/// The label presets `labels.preset` accepts, with what each maps.
+pub const LABEL_PRESETS: [(&str, &str); 2] = [
+    (
+        "mni-dbs",
+        "the mni-dbs atlas and the phantom: outside 0, vessels 3, ventricles 2, no entry 6 (CSF)",
+    ),
+    (
+        "freesurfer-aseg",
+        "FreeSurfer aseg: outside 0, ventricles 4 5 14 15 43 44 72, no entry 24 (CSF)",
+    ),
+];
+
+impl Labels {
+    /// The roles of a named preset ([`LABEL_PRESETS`]), or `None` for an unknown name.
+    pub fn preset(name: &str) -> Option<Labels> {
+        let class = |name: &str, labels: &[u32]| ObstacleClass {
+            name: name.into(),
+            labels: labels.to_vec(),
+        };
+        let (outside, obstacles, no_entry) = match name {
+            "mni-dbs" => (
+                vec![0],
+                vec![class("vessels", &[3]), class("ventricles", &[2])],
+                vec![6],
+            ),
+            // FreeSurfer's aseg (FreeSurferColorLUT): 4/43 left/right lateral
+            // ventricle, 5/44 inferior lateral ventricle, 14 third, 15 fourth, 72 fifth
+            // ventricle; 24 CSF. aseg has no usable vessel segmentation: add vessels
+            // as a class of your own (a label here or a mask file).
+            "freesurfer-aseg" => (
+                vec![0],
+                vec![class("ventricles", &[4, 5, 14, 15, 43, 44, 72])],
+                vec![24],
+            ),
+            _ => return None,
+        };
+        Some(Labels {
+            preset: Some(name.into()),
+            outside,
+            obstacles,
+            no_entry,
+        })
+    }
+}
+
+impl TryFrom<LabelsToml> for Labels {
+    type Error = String;
+
+    fn try_from(t: LabelsToml) -> std::result::Result<Self, String> {
+        let mut l = match &t.preset {
+            Some(name) => Labels::preset(name).ok_or_else(|| {
+                let known: Vec<&str> = LABEL_PRESETS.iter().map(|p| p.0).collect();
+                format!(
+                    "labels.preset: unknown preset {name:?} (known: {})",
+                    known.join(", ")
+                )
+            })?,
+            None => Labels::default(),
+        };
+        if let Some(v) = t.outside {
+            l.outside = v;
+        }
+        if let Some(v) = t.obstacles {
+            l.obstacles = v;
+        }
+        if let Some(v) = t.no_entry {
+            l.no_entry = v;
+        }
+        Ok(l)
+    }
 }
 
 /// Which side of the midline (x = 0, world mm).
@@ -239,20 +328,11 @@ impl Default for VolumeSpec {
 }
 
 impl Default for Labels {
+    /// The `"mni-dbs"` roles, with no preset named (what a file without `[labels]` means).
     fn default() -> Self {
         Labels {
-            outside: vec![0],
-            obstacles: vec![
-                ObstacleClass {
-                    name: "vessels".into(),
-                    labels: vec![3],
-                },
-                ObstacleClass {
-                    name: "ventricles".into(),
-                    labels: vec![2],
-                },
-            ],
-            no_entry: vec![6],
+            preset: None,
+            ..Labels::preset("mni-dbs").expect("the mni-dbs preset exists")
         }
     }
 }
@@ -593,6 +673,68 @@ mod tests {
         let m = e.to_string();
         assert!(m.contains("foo"), "{m}");
         assert!(!m.contains('\n'), "{m}");
+    }
+
+    #[test]
+    fn presets_map_their_labels_and_every_list_is_overridable() {
+        let fs = Scenario::from_toml(
+            "[labels]\npreset = \"freesurfer-aseg\"\n[target]\nlabel = 10\n",
+            Path::new("."),
+        )
+        .unwrap();
+        assert_eq!(fs.labels.outside, vec![0]);
+        assert_eq!(fs.labels.no_entry, vec![24]);
+        assert_eq!(fs.labels.obstacles.len(), 1);
+        assert_eq!(fs.labels.obstacles[0].name, "ventricles");
+        assert_eq!(
+            fs.labels.obstacles[0].labels,
+            vec![4, 5, 14, 15, 43, 44, 72]
+        );
+        // A resolved scenario prints every list and the preset, and reads back equal.
+        let back = Scenario::from_toml(&fs.to_toml(), Path::new(".")).unwrap();
+        assert_eq!(back, fs);
+        // "mni-dbs" is today's default roles.
+        let mni = Scenario::from_toml("[labels]\npreset = \"mni-dbs\"\n", Path::new(".")).unwrap();
+        assert_eq!(
+            Labels {
+                preset: None,
+                ..mni.labels.clone()
+            },
+            Labels::default()
+        );
+        // Each list beside a preset replaces the preset's.
+        let o = Scenario::from_toml(
+            "[labels]\npreset = \"freesurfer-aseg\"\noutside = [0, 7]\nno_entry = []\n\
+             obstacles = [{ name = \"vessels\", labels = [30, 62] }, \
+             { name = \"ventricles\", labels = [4, 43] }]\n[target]\nlabel = 10\n",
+            Path::new("."),
+        )
+        .unwrap();
+        assert_eq!(o.labels.outside, vec![0, 7]);
+        assert!(o.labels.no_entry.is_empty());
+        assert_eq!(o.labels.obstacles[0].labels, vec![30, 62]);
+        assert_eq!(o.labels.obstacles[1].labels, vec![4, 43]);
+        // With the default target label 4 (a ventricle in aseg) the file is refused.
+        let m = Scenario::from_toml("[labels]\npreset = \"freesurfer-aseg\"\n", Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(m.contains("target label 4 is an obstacle"), "{m}");
+    }
+
+    #[test]
+    fn an_unknown_preset_is_one_line_naming_it() {
+        let m = Scenario::from_toml("[labels]\npreset = \"aseg\"\n", Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            m.contains("\"aseg\"") && m.contains("freesurfer-aseg"),
+            "{m}"
+        );
+        assert!(!m.contains('\n'), "{m}");
+        let m = Scenario::from_toml("[labels]\nobstacle = []\n", Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(m.contains("obstacle"), "{m}");
     }
 
     #[test]
