@@ -35,6 +35,19 @@ pub enum Command {
     Figures(FiguresArgs),
     /// Measure every speed figure (EDT, edges, planning, sweep, figures, scaling).
     Bench(BenchArgs),
+    /// Rebuild a sweep's report.html, cortex map meshes and best-path markups.
+    Report(ReportArgs),
+}
+
+/// `needleplan report`.
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// Scenario (default: the one in --from's manifest).
+    #[command(flatten)]
+    pub scenario: ScenarioOpt,
+    /// Folder holding a finished sweep (or merge).
+    #[arg(long, default_value = "output")]
+    pub from: PathBuf,
 }
 
 /// `needleplan figures`.

@@ -14,6 +14,7 @@ pub mod geometry;
 pub mod gpu;
 pub mod planner;
 pub mod render;
+pub mod report;
 pub mod scenario;
 pub mod sweep;
 pub mod volume;

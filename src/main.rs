@@ -9,7 +9,7 @@ use clap::Parser;
 
 use cli::{
     BenchArgs, Cli, Command, FieldsArgs, FiguresArgs, MergeArgs, PhantomArgs, PlanArgs,
-    ScenarioArgs, ScenarioOpt, SweepArgs,
+    ReportArgs, ScenarioArgs, ScenarioOpt, SweepArgs,
 };
 use needleplan::volume::{nifti_io, phantom};
 use needleplan::Scenario;
@@ -45,6 +45,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Plan(a) => cmd_plan(a),
         Command::Figures(a) => cmd_figures(a),
         Command::Bench(a) => cmd_bench(a),
+        Command::Report(a) => cmd_report(a),
     }
 }
 
@@ -192,9 +193,7 @@ fn cmd_sweep(a: SweepArgs) -> Result<()> {
     match &rep.summary {
         Some(s) => {
             println!("{s}");
-            if !a.no_figures {
-                figures_after_sweep(&scn, &a.out)?;
-            }
+            after_sweep(&scn, &a.out, !a.no_figures)?;
             eprintln!("results in {}", a.out.display());
         }
         None => eprintln!(
@@ -209,31 +208,72 @@ fn cmd_sweep(a: SweepArgs) -> Result<()> {
 fn cmd_merge(a: MergeArgs) -> Result<()> {
     let s = needleplan::sweep::merge(&a.shards, &a.out)?;
     println!("{s}");
-    if !a.no_figures {
-        let m = needleplan::sweep::Manifest::read(&a.out)?;
-        let scn = Scenario::from_toml(&m.scenario, std::path::Path::new(&m.scenario_dir))?;
-        figures_after_sweep(&scn, &a.out)?;
-    }
+    let m = needleplan::sweep::Manifest::read(&a.out)?;
+    let scn = Scenario::from_toml(&m.scenario, std::path::Path::new(&m.scenario_dir))?;
+    after_sweep(&scn, &a.out, !a.no_figures)?;
     eprintln!("merged {} shards into {}", a.shards.len(), a.out.display());
     Ok(())
 }
 
-/// Renders Fig. 7 and 8 from a finished sweep in `dir`; a missing GPU adapter only
-/// skips them with a warning (the results are already written).
-fn figures_after_sweep(scn: &Scenario, dir: &std::path::Path) -> Result<()> {
-    let painter = match needleplan::figures::Painter::new() {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("warning: Fig. 7 and 8 skipped: {e}");
-            return Ok(());
-        }
-    };
+/// After a finished sweep (or merge) in `dir`: Fig. 7 and 8 (with `figures`; a missing
+/// GPU adapter only skips them with a warning), then the cortex map meshes, the
+/// best-path markups and `report.html`.
+fn after_sweep(scn: &Scenario, dir: &std::path::Path, figures: bool) -> Result<()> {
     let res = needleplan::sweep::results::read_results(dir)?;
     let vol = scn.load_volume()?;
     let cortex = needleplan::figures::cortex_mesh(scn, &vol)?;
-    let w = needleplan::figures::sweep_figures(&painter, scn, &cortex, &res, dir, (1600, 1200))?;
-    report_written(&w);
+    if figures {
+        match needleplan::figures::Painter::new() {
+            Ok(painter) => {
+                let w = needleplan::figures::sweep_figures(
+                    &painter,
+                    scn,
+                    &cortex,
+                    &res,
+                    dir,
+                    (1600, 1200),
+                )?;
+                report_written(&w);
+            }
+            Err(e) => eprintln!("warning: Fig. 7 and 8 skipped: {e}"),
+        }
+    }
+    write_report_files(scn, dir, &cortex, &res)
+}
+
+/// Writes the 3-D exports and `report.html` of the sweep in `dir`.
+fn write_report_files(
+    scn: &Scenario,
+    dir: &std::path::Path,
+    cortex: &needleplan::render::Mesh,
+    res: &needleplan::sweep::results::ResultsFile,
+) -> Result<()> {
+    use needleplan::report;
+    let t = std::time::Instant::now();
+    let paths = report::read_paths(dir)?;
+    let files = report::write_exports(dir, &scn.name, cortex, res, &paths)?;
+    let page = report::write_report(dir)?;
+    for f in files.iter().chain(std::iter::once(&page)) {
+        eprintln!("wrote {}", f.display());
+    }
+    log::info!("report and exports in {:.2} s", t.elapsed().as_secs_f64());
     Ok(())
+}
+
+fn cmd_report(a: ReportArgs) -> Result<()> {
+    let scn = match (&a.scenario.scenario, needleplan::sweep::Manifest::read(&a.from)) {
+        (Some(p), _) => Scenario::load(p)?,
+        (None, Ok(m)) => Scenario::from_toml(&m.scenario, std::path::Path::new(&m.scenario_dir))?,
+        (None, Err(e)) => bail!(
+            "{} holds no sweep manifest ({e}); pass the sweep's folder with --from",
+            a.from.display()
+        ),
+    };
+    let res = needleplan::sweep::results::read_results(&a.from)
+        .with_context(|| format!("{} holds no finished sweep", a.from.display()))?;
+    let vol = scn.load_volume()?;
+    let cortex = needleplan::figures::cortex_mesh(&scn, &vol)?;
+    write_report_files(&scn, &a.from, &cortex, &res)
 }
 
 fn report_written(w: &[needleplan::figures::Written]) {

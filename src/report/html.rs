@@ -1,0 +1,383 @@
+//! The self-contained `report.html` of a sweep, as a pure function of its data: the
+//! summary, the resolved scenario and the figures are rendered here; the entry table
+//! is built in the page, in one pass, from the rows embedded as JSON (so rows of any
+//! shape, new fields included, show up without changes here).
+
+use std::fmt::Write as _;
+
+use serde_json::{json, Value};
+
+use crate::sweep::entries::FilterReport;
+use crate::sweep::results::{PathRecord, ResultsFile, Summary};
+use crate::sweep::Manifest;
+
+const CSS: &str = include_str!("../../assets/report/report.css");
+const JS: &str = include_str!("../../assets/report/report.js");
+
+/// An embedded figure.
+#[derive(Clone, Debug)]
+pub struct Figure {
+    /// The PNG's file name in the sweep folder.
+    pub file: String,
+    pub caption: String,
+    pub png: Vec<u8>,
+}
+
+/// Where and on what a run (or each shard of it) ran.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RunInfo {
+    /// Host name, CPU model and logical cores.
+    pub machine: String,
+    pub filters: Option<FilterReport>,
+    pub wall_seconds: Option<f64>,
+    /// For a merged run: one line per shard (`shard k/n: machine, wall time`).
+    #[serde(default)]
+    pub shards: Vec<String>,
+}
+
+/// Everything the report shows.
+#[derive(Clone, Debug)]
+pub struct ReportInput<'a> {
+    pub results: &'a ResultsFile,
+    /// The chosen path of each feasible entry, by id.
+    pub paths: &'a [(usize, PathRecord)],
+    pub manifest: Option<&'a Manifest>,
+    pub run: Option<&'a RunInfo>,
+    pub figures: &'a [Figure],
+    /// Other files of the folder worth naming (3-D exports, maps), with what they hold.
+    pub files: &'a [(String, String)],
+    /// When the report was generated (UTC).
+    pub generated_utc: String,
+}
+
+/// Escapes text for HTML element content and attribute values.
+pub fn esc(s: &str) -> String {
+    let mut o = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => o.push_str("&amp;"),
+            '<' => o.push_str("&lt;"),
+            '>' => o.push_str("&gt;"),
+            '"' => o.push_str("&quot;"),
+            '\'' => o.push_str("&#39;"),
+            _ => o.push(c),
+        }
+    }
+    o
+}
+
+/// JSON text safe inside a `<script>` element: every `<` escaped as `\u003c`.
+pub fn script_json(v: &Value) -> String {
+    serde_json::to_string(v)
+        .expect("report data serialises")
+        .replace('<', "\\u003c")
+}
+
+/// Standard base64 (RFC 4648, with padding).
+pub fn base64(data: &[u8]) -> String {
+    const A: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut o = String::with_capacity(data.len().div_ceil(3) * 4);
+    for c in data.chunks(3) {
+        let b = [c[0], *c.get(1).unwrap_or(&0), *c.get(2).unwrap_or(&0)];
+        let n = (b[0] as u32) << 16 | (b[1] as u32) << 8 | b[2] as u32;
+        for k in 0..4 {
+            if k <= c.len() {
+                o.push(A[(n >> (18 - 6 * k) & 63) as usize] as char);
+            } else {
+                o.push('=');
+            }
+        }
+    }
+    o
+}
+
+fn pct(n: usize, of: usize) -> String {
+    if of == 0 {
+        "–".into()
+    } else {
+        format!("{:.1} %", 100.0 * n as f64 / of as f64)
+    }
+}
+
+fn num(v: Option<f64>, digits: usize) -> String {
+    v.map_or_else(|| "–".into(), |x| format!("{x:.digits$}"))
+}
+
+/// The data the page's script reads: rows as written, compact paths (method, cost,
+/// length and each arc's curvature and length), classes and settings.
+pub fn page_data(inp: &ReportInput) -> Value {
+    let paths: serde_json::Map<String, Value> = inp
+        .paths
+        .iter()
+        .map(|(id, p)| {
+            (
+                id.to_string(),
+                json!({
+                    "method": p.method,
+                    "cost": p.cost,
+                    "length_mm": p.length_mm,
+                    "arcs": p.arcs.iter().map(|a| json!([a.curvature, a.length])).collect::<Vec<_>>(),
+                    "end": p.polyline.last(),
+                }),
+            )
+        })
+        .collect();
+    let m = inp.manifest;
+    json!({
+        "classes": inp.results.obstacle_classes,
+        "rows": inp.results.entries,
+        "paths": paths,
+        "iterations": m.map(|m| m.iterations),
+        "scenario_arg": m.and_then(|m| scenario_arg(&m.command_line)),
+        "files": inp.files.iter().map(|(f, _)| f).collect::<Vec<_>>(),
+    })
+}
+
+/// The `-s FILE` a run was given, if any.
+fn scenario_arg(cmd: &[String]) -> Option<String> {
+    let mut it = cmd.iter();
+    while let Some(a) = it.next() {
+        if a == "-s" || a == "--scenario" {
+            return it.next().cloned();
+        }
+        if let Some(v) = a.strip_prefix("--scenario=") {
+            return Some(v.to_string());
+        }
+    }
+    None
+}
+
+fn summary_html(inp: &ReportInput, s: &Summary, o: &mut String) {
+    let n = s.entries;
+    let row = |o: &mut String, k: &str, v: &str| {
+        let _ = writeln!(o, "<tr><th>{}</th><td>{}</td></tr>", esc(k), v);
+    };
+    o.push_str("<section id=\"summary\"><h2>Summary</h2><div class=\"cards\">");
+    for (label, k) in [
+        ("entries", n),
+        ("feasible, straight", s.feasible_straight),
+        ("feasible, single arc", s.feasible_curve),
+        ("feasible, RRT*", s.feasible_rrt),
+        ("feasible, any path", s.feasible_any),
+    ] {
+        let sub = if label == "entries" {
+            "planned".to_string()
+        } else {
+            pct(k, n)
+        };
+        let _ = write!(
+            o,
+            "<div class=\"card\"><div class=\"big\">{k}</div><div>{}</div><div class=\"sub\">{}</div></div>",
+            esc(label),
+            esc(&sub)
+        );
+    }
+    o.push_str("</div><table class=\"kv\">");
+    if let Some(f) = inp.run.and_then(|r| r.filters.as_ref()) {
+        let mut t = format!("{} surface voxels", f.surface_voxels);
+        for (name, k) in &f.removed {
+            let _ = write!(t, "; −{k} {name}");
+        }
+        let _ = write!(t, " → {} entry candidates", f.kept);
+        row(o, "entry filters", &esc(&t));
+    } else {
+        row(o, "entry filters", "not recorded for this run");
+    }
+    let chosen: Vec<String> = s.chosen.iter().map(|(m, k)| format!("{m} {k}")).collect();
+    row(o, "chosen method", &esc(&chosen.join(", ")));
+    row(
+        o,
+        "best / median cost",
+        &format!("{} / {}", num(s.best_cost, 4), num(s.median_cost, 4)),
+    );
+    for (name, d) in &s.min_clearance_mm {
+        row(
+            o,
+            &format!("min clearance, {name}"),
+            &format!("{} mm", num(*d, 3)),
+        );
+    }
+    let run = inp.run;
+    match (inp.manifest, run) {
+        (Some(m), _) => {
+            let wall = m
+                .wall_seconds
+                .or(run.and_then(|r| r.wall_seconds))
+                .map_or("–".to_string(), |w| format!("{w:.2} s"));
+            row(o, "wall time", &esc(&wall));
+            row(o, "compute", &esc(&m.compute_device));
+            row(o, "version", &esc(&format!("needleplan {}", m.needleplan_version)));
+            row(
+                o,
+                "seed, iterations",
+                &esc(&format!("{}, N = {}", m.seed, m.iterations)),
+            );
+            row(o, "fingerprint", &format!("<code>{}</code>", esc(&m.fingerprint)));
+            row(
+                o,
+                "started / finished",
+                &esc(&format!(
+                    "{} / {}",
+                    m.started_utc,
+                    m.finished_utc.as_deref().unwrap_or("–")
+                )),
+            );
+            row(
+                o,
+                "command",
+                &format!("<code>{}</code>", esc(&m.command_line.join(" "))),
+            );
+        }
+        (None, _) => row(o, "manifest", "no manifest.json in the folder"),
+    }
+    if let Some(r) = run {
+        row(o, "machine", &esc(&r.machine));
+        for sh in &r.shards {
+            row(o, "shard", &esc(sh));
+        }
+    }
+    let _ = write!(o, "</table></section>");
+}
+
+/// The whole page.
+pub fn render(inp: &ReportInput) -> String {
+    let res = inp.results;
+    let s = Summary::of(&res.entries, &res.obstacle_classes);
+    let name = inp
+        .manifest
+        .map(|m| m.scenario_name.clone())
+        .unwrap_or_else(|| "sweep".into());
+    let mut o = String::with_capacity(
+        (1 << 16) + inp.figures.iter().map(|f| f.png.len() * 4 / 3).sum::<usize>(),
+    );
+    let _ = write!(
+        o,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
+<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\
+<meta name=\"generator\" content=\"needleplan {}\">\
+<title>needleplan report — {}</title>\
+<script>window.__npErrors=[];window.addEventListener('error',function(e){{window.__npErrors.push(String(e.message||e));}});</script>\
+<style>{CSS}</style></head><body>",
+        env!("CARGO_PKG_VERSION"),
+        esc(&name)
+    );
+    let _ = write!(
+        o,
+        "<header><h1>needleplan sweep: {}</h1><p class=\"sub\">report generated {} by needleplan {}; every number is read from this folder's results</p>\
+<nav><a href=\"#summary\">Summary</a> <a href=\"#entries\">Entries</a> <a href=\"#figures\">Figures</a> <a href=\"#files\">Files</a> <a href=\"#scenario\">Scenario</a></nav></header><main>",
+        esc(&name),
+        esc(&inp.generated_utc),
+        env!("CARGO_PKG_VERSION")
+    );
+    summary_html(inp, &s, &mut o);
+    // The entry table: header here, rows from the data.
+    o.push_str("<section id=\"entries\"><h2>Entries</h2><div class=\"controls\">\
+<label>show <select id=\"np-filter\"><option value=\"all\">all entries</option><option value=\"feasible\">feasible</option>\
+<option value=\"infeasible\">infeasible</option><option value=\"curved-only\">curved only (straight blocked)</option></select></label> \
+<span id=\"np-count\"></span> <span class=\"hint\">click a column to sort, a row for its detail</span></div>\
+<div class=\"split\"><div class=\"tablewrap\"><table id=\"np-table\"><thead><tr>");
+    let mut cols: Vec<(String, String)> = vec![
+        ("id".into(), "id".into()),
+        ("method".into(), "method".into()),
+        ("cost".into(), "cost".into()),
+        ("clearance".into(), "min clearance (mm)".into()),
+    ];
+    for (c, n) in res.obstacle_classes.iter().enumerate() {
+        cols.push((format!("d{c}"), format!("{n} (mm)")));
+    }
+    cols.extend([
+        ("length".into(), "length (mm)".into()),
+        ("first".into(), "RRT* first solution (iteration)".into()),
+        ("depth".into(), "sulcal depth (mm)".into()),
+        ("lar".into(), "feasible: line / arc / RRT*".into()),
+    ]);
+    for (k, label) in &cols {
+        let _ = write!(
+            o,
+            "<th data-key=\"{}\" title=\"sort by {}\">{}</th>",
+            esc(k),
+            esc(label),
+            esc(label)
+        );
+    }
+    let _ = write!(
+        o,
+        "</tr></thead><tbody id=\"np-rows\"></tbody></table></div>\
+<aside id=\"np-detail\"><p class=\"hint\">Select an entry to see its paths, why it failed, and the files to load in 3D Slicer.</p></aside></div></section>"
+    );
+    o.push_str("<section id=\"figures\"><h2>Figures</h2>");
+    if inp.figures.is_empty() {
+        o.push_str("<p>No figures in this folder (the sweep ran with <code>--no-figures</code> or without a GPU adapter; <code>needleplan figures</code> renders them).</p>");
+    }
+    for f in inp.figures {
+        let _ = write!(
+            o,
+            "<figure><img alt=\"{}\" src=\"data:image/png;base64,{}\"><figcaption><b>{}</b> {}</figcaption></figure>",
+            esc(&f.file),
+            base64(&f.png),
+            esc(&f.file),
+            esc(&f.caption)
+        );
+    }
+    o.push_str("</section>");
+    o.push_str("<section id=\"files\"><h2>Files for 3D Slicer and other tools</h2><table class=\"kv\">");
+    for (f, what) in inp.files {
+        let _ = write!(
+            o,
+            "<tr><th><code>{}</code></th><td>{}</td></tr>",
+            esc(f),
+            esc(what)
+        );
+    }
+    o.push_str("</table></section>");
+    let toml = inp.manifest.map_or("(no manifest.json)", |m| m.scenario.as_str());
+    let _ = write!(
+        o,
+        "<section id=\"scenario\"><h2>Scenario, as resolved (every default filled in)</h2><pre>{}</pre></section>",
+        esc(toml)
+    );
+    let _ = write!(
+        o,
+        "</main><pre id=\"np-selfcheck\" hidden></pre><pre id=\"np-errors\" hidden></pre>\
+<script type=\"application/json\" id=\"np-data\">{}</script><script>{JS}</script></body></html>\n",
+        script_json(&page_data(inp))
+    );
+    o
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn base64_matches_rfc4648_vectors() {
+        for (i, o) in [
+            ("", ""),
+            ("f", "Zg=="),
+            ("fo", "Zm8="),
+            ("foo", "Zm9v"),
+            ("foob", "Zm9vYg=="),
+            ("fooba", "Zm9vYmE="),
+            ("foobar", "Zm9vYmFy"),
+        ] {
+            assert_eq!(base64(i.as_bytes()), o, "{i:?}");
+        }
+    }
+
+    #[test]
+    fn escaping() {
+        assert_eq!(esc("<a href=\"x\">&'"), "&lt;a href=&quot;x&quot;&gt;&amp;&#39;");
+        let v = json!({"s": "</script><!--"});
+        let t = script_json(&v);
+        assert!(!t.contains('<'));
+        assert_eq!(serde_json::from_str::<Value>(&t).unwrap(), v);
+    }
+
+    #[test]
+    fn scenario_argument_is_found() {
+        let c = |v: &[&str]| scenario_arg(&v.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+        assert_eq!(c(&["np", "sweep", "-s", "a.toml"]), Some("a.toml".into()));
+        assert_eq!(c(&["np", "sweep", "--scenario=b.toml"]), Some("b.toml".into()));
+        assert_eq!(c(&["np", "sweep"]), None);
+    }
+}

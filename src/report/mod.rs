@@ -1,0 +1,239 @@
+//! What a person opens after a sweep, and what other tools open: the self-contained
+//! `report.html` ([`html`]), the cortex map as a 3-D mesh with per-vertex values
+//! ([`mesh_export`]) and every best path in one 3D Slicer markups file ([`markups`]).
+//!
+//! The generators are pure (data in, bytes out); this module reads a sweep folder,
+//! calls them and writes their files atomically.
+
+pub mod html;
+pub mod markups;
+pub mod mesh_export;
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+use crate::render::Mesh;
+use crate::sweep::results::{self, write_atomic, PathRecord, ResultsFile};
+use crate::sweep::Manifest;
+
+pub use html::{Figure, ReportInput, RunInfo};
+
+/// The report's file name.
+pub const REPORT: &str = "report.html";
+/// The cortex map as legacy VTK PolyData.
+pub const MESH_VTK: &str = "cortex_map.vtk";
+/// The cortex map as binary PLY.
+pub const MESH_PLY: &str = "cortex_map.ply";
+/// Every best path as 3D Slicer curves.
+pub const MARKUPS: &str = "best_paths.mrk.json";
+/// Machine, entry filters and wall time of the run that wrote a folder.
+pub const RUN_INFO: &str = "run_info.json";
+
+/// Host name, CPU model and logical cores of this machine.
+pub fn machine() -> String {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .or_else(|_| std::fs::read_to_string("/etc/hostname"))
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|_| "unknown host".into());
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    format!(
+        "{host}: {cpu}, {cores} logical cores, {}",
+        std::env::consts::OS
+    )
+}
+
+/// Writes `run_info.json`.
+pub fn write_run_info(dir: &Path, info: &RunInfo) -> Result<()> {
+    write_atomic(&dir.join(RUN_INFO), results::pretty(info).as_bytes())
+}
+
+/// Reads `run_info.json`, if there is one.
+pub fn read_run_info(dir: &Path) -> Result<Option<RunInfo>> {
+    let p = dir.join(RUN_INFO);
+    if !p.exists() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| Error::Input(format!("{}: {e}", p.display())))
+}
+
+/// The run info of a merge: the first shard's filters (all shards share the entries),
+/// and one line per shard.
+pub fn merged_run_info(shards: &[(PathBuf, Manifest)]) -> Result<RunInfo> {
+    let mut out = RunInfo {
+        machine: machine(),
+        ..RunInfo::default()
+    };
+    for (d, m) in shards {
+        let info = read_run_info(d)?;
+        let k = m.shard.map_or("?".to_string(), |[k, n]| format!("{k}/{n}"));
+        let wall = m
+            .wall_seconds
+            .map_or("–".to_string(), |w| format!("{w:.2} s"));
+        let mach = info
+            .as_ref()
+            .map_or("machine not recorded", |i| i.machine.as_str());
+        out.shards
+            .push(format!("shard {k}: {wall} on {mach}, {}", m.compute_device));
+        if out.filters.is_none() {
+            out.filters = info.and_then(|i| i.filters);
+        }
+    }
+    Ok(out)
+}
+
+/// Reads `paths.json`: the chosen path of each feasible entry.
+pub fn read_paths(dir: &Path) -> Result<Vec<(usize, PathRecord)>> {
+    #[derive(serde::Deserialize)]
+    struct Item {
+        id: usize,
+        path: PathRecord,
+    }
+    let p = dir.join("paths.json");
+    let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+    let items: Vec<Item> =
+        serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", p.display())))?;
+    Ok(items.into_iter().map(|i| (i.id, i.path)).collect())
+}
+
+/// Writes the cortex map (`cortex_map.vtk`, `cortex_map.ply`) and `best_paths.mrk.json`
+/// into `dir`; returns the files written.
+pub fn write_exports(
+    dir: &Path,
+    title: &str,
+    cortex: &Mesh,
+    res: &ResultsFile,
+    paths: &[(usize, PathRecord)],
+) -> Result<Vec<PathBuf>> {
+    let map = mesh_export::cortex_map(cortex, res)?;
+    let title = format!("needleplan cortex map {title}");
+    let vtk = dir.join(MESH_VTK);
+    write_atomic(&vtk, &mesh_export::to_vtk(&map, &title))?;
+    let ply = dir.join(MESH_PLY);
+    write_atomic(&ply, &mesh_export::to_ply(&map, &title))?;
+    let by_id: HashMap<usize, &PathRecord> = paths.iter().map(|(i, p)| (*i, p)).collect();
+    let doc = markups::best_paths_markups(&res.entries, &by_id, &res.obstacle_classes);
+    let mrk = dir.join(MARKUPS);
+    let mut text = serde_json::to_string(&doc).map_err(|e| Error::Input(e.to_string()))?;
+    text.push('\n');
+    write_atomic(&mrk, text.as_bytes())?;
+    Ok(vec![vtk, ply, mrk])
+}
+
+/// The figures a report embeds, in order, with captions.
+fn figure_list(classes: &[String]) -> Vec<(&'static str, String)> {
+    vec![
+        (
+            "fig7.png",
+            format!(
+                "Fig. 7. Entry-point maps on the cortex, seen from the left and from above: \
+                 (a) sulcal depth of the feasible entries; then the minimum distance of each \
+                 entry's best path to {}; last, the total cost of the best path. Grey: no \
+                 feasible path. The single panels are fig7a.png, fig7b.png, …",
+                classes.join(", ")
+            ),
+        ),
+        (
+            "fig8.png",
+            "Fig. 8. Entries feasible with any (curved) path beside those feasible with a \
+             straight path, with counts and percentages."
+                .into(),
+        ),
+        (
+            "fig5.png",
+            "Fig. 5. Obstacles, target and the straight, single-arc and RRT* paths of one \
+             entry in 3-D, with frontal and lateral projections."
+                .into(),
+        ),
+        (
+            "fig6.png",
+            "Fig. 6. RRT* from the same entry over seeded trials: mean best cost (± 1 sd) and \
+             success rate against iterations."
+                .into(),
+        ),
+    ]
+}
+
+/// The folder's files worth naming in the report, with what they hold.
+fn file_list(dir: &Path, classes: &[String]) -> Vec<(String, String)> {
+    let mut v: Vec<(String, String)> = vec![
+        (
+            MARKUPS.into(),
+            "3D Slicer markups: every best path as a curve named \"entry <id>\" (RAS mm), cost and clearance in its description".into(),
+        ),
+        (
+            MESH_VTK.into(),
+            "cortex surface (VTK PolyData, RAS mm) with per-vertex entry_id, status, cost, min_dist_<class>_mm, sulcal_depth_mm of the nearest entry within 4 mm (NaN where none): 3D Slicer, ParaView".into(),
+        ),
+        (
+            MESH_PLY.into(),
+            "the same cortex map as binary PLY (MeshLab, ParaView)".into(),
+        ),
+        (
+            "map_feasible.nii.gz".into(),
+            "label map on the input grid: 3 straight path feasible, 2 only curved, 1 none, 0 no entry".into(),
+        ),
+        (
+            "map_cost.nii.gz".into(),
+            "best-path cost at each entry voxel (−1 infeasible)".into(),
+        ),
+    ];
+    for c in classes {
+        v.push((
+            format!("map_min_dist_{c}.nii.gz"),
+            format!("minimum distance of the best path to {c} (mm, −1 infeasible)"),
+        ));
+    }
+    v.extend([
+        ("results.csv".to_string(), "one row per entry".to_string()),
+        ("paths.json".into(), "arcs and ≤ 1 mm polylines of the best paths".into()),
+        ("manifest.json".into(), "version, resolved scenario, input checksums, seed, backend, command line".into()),
+    ]);
+    v.into_iter().filter(|(f, _)| dir.join(f).exists()).collect()
+}
+
+/// Reads a finished sweep folder and writes its `report.html`; returns its path.
+pub fn write_report(dir: &Path) -> Result<PathBuf> {
+    let res = results::read_results(dir)?;
+    let paths = read_paths(dir)?;
+    let manifest = Manifest::read(dir).ok();
+    let run = read_run_info(dir)?;
+    let mut figures = Vec::new();
+    for (file, caption) in figure_list(&res.obstacle_classes) {
+        let p = dir.join(file);
+        if p.exists() {
+            let png = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
+            figures.push(Figure {
+                file: file.to_string(),
+                caption,
+                png,
+            });
+        }
+    }
+    let files = file_list(dir, &res.obstacle_classes);
+    let inp = ReportInput {
+        results: &res,
+        paths: &paths,
+        manifest: manifest.as_ref(),
+        run: run.as_ref(),
+        figures: &figures,
+        files: &files,
+        generated_utc: crate::sweep::manifest::now_utc(),
+    };
+    let page = html::render(&inp);
+    let out = dir.join(REPORT);
+    write_atomic(&out, page.as_bytes())?;
+    Ok(out)
+}
