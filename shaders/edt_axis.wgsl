@@ -15,7 +15,8 @@ struct Params {
     lines: u32,
     // invocations per row of the 2-D dispatch grid
     row_width: u32,
-    pad0: u32,
+    // 1: carry the features in `feat`; 0: distances only (`feat`, `sfe` unused)
+    ft: u32,
 }
 
 // Keep in sync with `EMPTY` in src/field/cpu.rs: "no feature on this line".
@@ -28,6 +29,9 @@ const EMPTY: f32 = 1.0e30;
 @group(0) @binding(2) var<storage, read_write> sv: array<u32>;
 @group(0) @binding(3) var<storage, read_write> sf: array<f32>;
 @group(0) @binding(4) var<storage, read_write> sz: array<f32>;
+// features (linear voxel indices of the nearest sites) of `data`, and of the roots
+@group(0) @binding(5) var<storage, read_write> feat: array<u32>;
+@group(0) @binding(6) var<storage, read_write> sfe: array<u32>;
 
 // Where the parabolas rooted at p < r (heights fp, fr) of w (q - x)^2 + f cross.
 fn intersect(w: f32, p: u32, fp: f32, r: u32, fr: f32) -> f32 {
@@ -77,6 +81,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             sv[s0] = q;
             sf[s0] = fq;
             sz[s0] = -EMPTY;
+            if P.ft != 0u {
+                sfe[s0] = feat[base + q * stride];
+            }
             continue;
         }
         var s = intersect(w, sv[s0 + k], sf[s0 + k], q, fq);
@@ -89,6 +96,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         sv[s0 + k] = q;
         sf[s0 + k] = fq;
         sz[s0 + k] = s;
+        if P.ft != 0u {
+            sfe[s0 + k] = feat[base + q * stride];
+        }
     }
     if !any {
         // The line holds EMPTY everywhere already.
@@ -105,5 +115,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
         let d = qf - f32(sv[s0 + j]);
         data[base + q * stride] = w * d * d + sf[s0 + j];
+        if P.ft != 0u {
+            feat[base + q * stride] = sfe[s0 + j];
+        }
     }
 }

@@ -189,6 +189,41 @@ pub struct CostParams {
     pub r_c: f64,
     /// Element spacing along an edge, in units of the smallest voxel spacing.
     pub element_spacing_vox: f64,
+    /// How clearance is decided (D2): `"exact"` (the default: collisions, reported
+    /// distances and f_D from the exact distance to obstacle voxel centres) or
+    /// `"bound"` (the trilinear lower bound only, the fast approximate baseline).
+    pub clearance: Clearance,
+}
+
+/// The clearance model of [`CostParams::clearance`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Clearance {
+    /// Exact decisions and numbers for the obstacle-voxel-centre model (D2).
+    #[default]
+    Exact,
+    /// The conservative trilinear bound alone: safe, but rejects some feasible paths,
+    /// and reports interpolated distances (a baseline, not exact).
+    Bound,
+}
+
+impl Clearance {
+    /// The scenario / CLI spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Clearance::Exact => "exact",
+            Clearance::Bound => "bound",
+        }
+    }
+
+    /// Parses `exact` or `bound`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "exact" => Some(Clearance::Exact),
+            "bound" => Some(Clearance::Bound),
+            _ => None,
+        }
+    }
 }
 
 /// RRT* parameters (Alg. 1, eq. 5, D6).
@@ -299,6 +334,7 @@ impl Default for CostParams {
             epsilon_d: 20.0,
             r_c: 2.0,
             element_spacing_vox: 0.5,
+            clearance: Clearance::Exact,
         }
     }
 }

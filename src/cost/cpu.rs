@@ -1,6 +1,24 @@
-//! CPU edge evaluator: the reference numbers for D5 (cost) and D2 (safe collision).
+//! CPU edge evaluator: the reference numbers for D5 (cost) and D2 (clearance).
 //!
-//! Per element (keep the GPU twin in step with this list):
+//! Two clearance models (`cost.clearance`):
+//!
+//! * `exact` (default): an edge collides exactly when some point of the continuous arc
+//!   is within r_c of an obstacle voxel centre. Per element, the trilinear bound below
+//!   is a pre-filter: where it proves clearance of the element's cell nothing more is
+//!   done; elsewhere the exact minimum over the edge's part of that cell is found
+//!   ([`ExactDistance::piece_min`]) and compared with r_c. f_D uses, at each element
+//!   point, the feature-transform candidate distance ([`ExactDistance::candidate`]:
+//!   the distance to a real obstacle voxel centre, exact for nearly every point; its
+//!   measured error is in `needleplan bench`). `min_dist` holds the smallest candidate
+//!   distance at the element points; the planner replaces it by the exact minimum over
+//!   the continuous path for every path it reports ([`CpuEvaluator::path_min_dist`]).
+//!   A colliding edge has no cost: `cost = f_d = ∞` (evaluation stops at the first
+//!   colliding element).
+//! * `bound`: the trilinear bound alone decides (conservative: it never accepts a
+//!   colliding edge but rejects some clear ones), and f_D and `min_dist` use the
+//!   interpolated distance. Kept as the fast baseline.
+//!
+//! Per element, the bound (keep the GPU twin in step with this list):
 //! 1. `p` = point of the edge's arc at local arc length `(k+½)h − s0`;
 //!    `v` = voxel coordinates of `p`; `v_c` = `v` clamped to the voxel-centre box,
 //!    `c` = ‖world(v − v_c)‖ (mm, 0 inside the box).
@@ -25,8 +43,10 @@ use rayon::prelude::*;
 
 use super::{EdgeEval, EdgeEvaluator, EdgeQuery, MAX_CLASSES};
 use crate::error::{Error, Result};
+use crate::field::exact::ExactDistance;
 use crate::field::{DistanceFields, FAR};
-use crate::scenario::CostParams;
+use crate::geometry::Arc;
+use crate::scenario::{Clearance, CostParams};
 use glam::{DMat3, DMat4, DVec3};
 
 /// Batches at least this large are spread over rayon's threads.
@@ -48,6 +68,8 @@ pub struct CpuEvaluator<'a> {
     a2: f64,
     eps: f64,
     r_c: f64,
+    /// Exact queries (`cost.clearance = "exact"`); `None` for the bound-only model.
+    exact: Option<ExactDistance<'a>>,
 }
 
 impl<'a> CpuEvaluator<'a> {
@@ -67,7 +89,18 @@ impl<'a> CpuEvaluator<'a> {
             ));
         }
         let sp = fields.grid.spacing();
+        let exact = match cost.clearance {
+            Clearance::Bound => None,
+            Clearance::Exact => Some(ExactDistance::new(fields).ok_or_else(|| {
+                Error::Input(
+                    "exact clearance needs the distance fields' feature transform \
+                     (build them with compute_fields or DistanceFields::from_masks)"
+                        .into(),
+                )
+            })?),
+        };
         Ok(CpuEvaluator {
+            exact,
             fields,
             voxel_from_world: fields.grid.voxel_from_world(),
             world_from_voxel3: DMat3::from_mat4(fields.grid.world_from_voxel),
@@ -86,8 +119,135 @@ impl<'a> CpuEvaluator<'a> {
         self.h
     }
 
+    /// The clearance model in use.
+    pub fn clearance(&self) -> Clearance {
+        if self.exact.is_some() {
+            Clearance::Exact
+        } else {
+            Clearance::Bound
+        }
+    }
+
     /// Evaluates one edge (the per-edge body of [`EdgeEvaluator::evaluate`]).
     pub fn evaluate_one(&self, q: &EdgeQuery) -> EdgeEval {
+        match &self.exact {
+            Some(x) => self.evaluate_exact(x, q),
+            None => self.evaluate_bound(q),
+        }
+    }
+
+    /// g(d) of eq. (3), capped at [`G_MAX`].
+    #[inline]
+    fn g(&self, d: f64) -> f64 {
+        let den = d.min(self.eps) - self.r_c;
+        if den > 0.0 {
+            ((self.eps - self.r_c) / den).min(G_MAX)
+        } else {
+            G_MAX
+        }
+    }
+
+    /// The exact model (module docs).
+    fn evaluate_exact(&self, x: &ExactDistance, q: &EdgeQuery) -> EdgeEval {
+        let n_o = self.fields.classes();
+        let h = self.h;
+        let mut min_dist = [FAR; MAX_CLASSES];
+        let mut sum_wg = 0.0f64;
+        let l = q.arc.length;
+        let (k0, k1) = cells(q.s0, l, h);
+        let elements = (k1 - k0) as u32;
+        for (s_local, w) in elements_of(q, h) {
+            let p = q.arc.point_at(s_local);
+            let s = self.sample(p);
+            let v = x.voxel(p);
+            let mut gsum = 0.0;
+            for c in 0..n_o {
+                let (_, lb) = s.class(self.fields, c, &self.spacing2, self.dims);
+                if lb - s.clamp_mm - 0.5 * h <= self.r_c {
+                    // Not proven clear: the exact minimum over the edge's part of the cell.
+                    let a = (s_local - 0.5 * h).max(0.0);
+                    let b = (s_local + 0.5 * h).min(l);
+                    if x.piece_min(c, &q.arc, a, b, self.r_c) <= self.r_c {
+                        return EdgeEval {
+                            cost: f64::INFINITY,
+                            f_d: f64::INFINITY,
+                            min_dist: [FAR; MAX_CLASSES],
+                            collides: true,
+                            elements,
+                        };
+                    }
+                }
+                let d = x.candidate(c, v);
+                min_dist[c] = min_dist[c].min(d as f32);
+                gsum += self.g(d);
+            }
+            sum_wg += w * gsum / n_o as f64;
+        }
+        let f_d = sum_wg / q.l_min;
+        EdgeEval {
+            cost: self.a1 * l / q.l_min + self.a2 * f_d,
+            f_d,
+            min_dist,
+            collides: false,
+            elements,
+        }
+    }
+
+    /// The exact minimum distance (mm) per obstacle class over the continuous path
+    /// `arcs` (exact up to float rounding; [`FAR`] for a class without voxels). Pieces
+    /// of at most h are visited in order of a lower bound (trilinear bound − half the
+    /// piece) and skipped once that bound reaches the best exact piece minimum so far.
+    /// Errors when the evaluator uses the bound-only model.
+    pub fn path_min_dist(&self, arcs: &[Arc]) -> Result<Vec<f64>> {
+        let Some(x) = &self.exact else {
+            return Err(Error::Input(
+                "path_min_dist needs cost.clearance = \"exact\"".into(),
+            ));
+        };
+        let n_o = self.fields.classes();
+        let h = self.h;
+        let mut out = vec![FAR as f64; n_o];
+        // (lower bound, arc, a, b) per piece; lower bounds per class.
+        let mut pieces: Vec<(f64, usize, f64, f64)> = Vec::new();
+        for (c, o) in out.iter_mut().enumerate() {
+            pieces.clear();
+            let mut best = f64::INFINITY;
+            for (ai, arc) in arcs.iter().enumerate() {
+                let n = (arc.length / h).ceil().max(1.0) as usize;
+                let step = arc.length / n as f64;
+                for i in 0..n {
+                    let a = i as f64 * step;
+                    let b = if i + 1 == n { arc.length } else { a + step };
+                    let m = 0.5 * (a + b);
+                    let p = arc.point_at(m);
+                    let s = self.sample(p);
+                    let (_, lb) = s.class(self.fields, c, &self.spacing2, self.dims);
+                    best = best.min(x.candidate(c, x.voxel(p)));
+                    pieces.push((lb - s.clamp_mm - 0.5 * (b - a), ai, a, b));
+                }
+            }
+            pieces.sort_by(|p, q| p.0.total_cmp(&q.0));
+            if best >= FAR as f64 {
+                continue;
+            }
+            let mut exact_best = f64::INFINITY;
+            for &(lb, ai, a, b) in &pieces {
+                if lb >= best.min(exact_best) {
+                    break;
+                }
+                let m = x.piece_min(c, &arcs[ai], a, b, best.min(exact_best));
+                exact_best = exact_best.min(m);
+            }
+            // Pieces skipped have no point nearer than `best`; `best` is the distance
+            // to a real voxel centre from a point of the path, so the minimum is the
+            // smaller of it and the exact piece minima.
+            *o = exact_best.min(best);
+        }
+        Ok(out)
+    }
+
+    /// The bound-only model (module docs).
+    fn evaluate_bound(&self, q: &EdgeQuery) -> EdgeEval {
         let n_o = self.fields.classes();
         let h = self.h;
         let mut min_dist = [FAR; MAX_CLASSES];
@@ -95,7 +255,7 @@ impl<'a> CpuEvaluator<'a> {
         let mut sum_wg = 0.0f64;
         let l = q.arc.length;
         let (k0, k1) = cells(q.s0, l, h);
-        for (s_local, w) in elements(q, h) {
+        for (s_local, w) in elements_of(q, h) {
             let p = q.arc.point_at(s_local);
             let s = self.sample(p);
             let mut gsum = 0.0;
@@ -198,6 +358,11 @@ pub fn cell_weight(q: &EdgeQuery, h: f64, k: i64) -> f64 {
 /// global cell it touches, at the cell midpoint, cells of zero weight skipped. Every
 /// evaluator (CPU, GPU packing, brute force) visits exactly these.
 pub fn elements(q: &EdgeQuery, h: f64) -> impl Iterator<Item = (f64, f64)> + '_ {
+    elements_of(q, h)
+}
+
+#[inline]
+fn elements_of(q: &EdgeQuery, h: f64) -> impl Iterator<Item = (f64, f64)> + '_ {
     let (k0, k1) = cells(q.s0, q.arc.length, h);
     (k0..k1).filter_map(move |k| {
         let w = cell_weight(q, h, k);

@@ -31,6 +31,8 @@ struct Scratch {
     v: Vec<u32>,
     z: Vec<f32>,
     fv: Vec<f32>,
+    /// Features (sites' linear voxel indices) of the envelope's parabolas.
+    fe: Vec<u32>,
 }
 
 impl Scratch {
@@ -39,13 +41,28 @@ impl Scratch {
             self.v.resize(n, 0);
             self.z.resize(n, 0.0);
             self.fv.resize(n, 0.0);
+            self.fe.resize(n, 0);
         }
     }
 
     /// Transforms `line` in place (see [`envelope_1d`]).
     #[inline]
     fn run(&mut self, w: f32, line: &mut [f32]) {
-        envelope_1d(w, line, &mut self.v, &mut self.z, &mut self.fv);
+        envelope_1d::<false>(w, line, &mut [], &mut self.v, &mut self.z, &mut self.fv, &mut []);
+    }
+
+    /// Transforms `line` and carries its features `feat` along (see [`envelope_1d`]).
+    #[inline]
+    fn run_ft(&mut self, w: f32, line: &mut [f32], feat: &mut [u32]) {
+        envelope_1d::<true>(
+            w,
+            line,
+            feat,
+            &mut self.v,
+            &mut self.z,
+            &mut self.fv,
+            &mut self.fe,
+        );
     }
 }
 
@@ -62,8 +79,23 @@ fn intersect(w: f32, p: u32, fp: f32, r: u32, fr: f32) -> f32 {
 /// `f[p] < EMPTY`; a line without sites stays `EMPTY`. `v`, `z` and `fv` hold at least
 /// `f.len()` values: the roots and heights of the envelope's parabolas and `z[k]`, where
 /// parabola k starts to win. Mirrors `main` in `shaders/edt_axis.wgsl`.
+///
+/// With `FT`, `feat[q]` holds the feature (nearest site's linear voxel index) of sample
+/// q and is carried along: the output feature of q is the input feature of the root of
+/// the parabola that wins at q (`fe` holds the roots' features). Ties go to the lower
+/// root, by the same comparisons as the distance, so the result is deterministic and
+/// the same on the GPU.
 #[inline]
-fn envelope_1d(w: f32, f: &mut [f32], v: &mut [u32], z: &mut [f32], fv: &mut [f32]) {
+#[allow(clippy::too_many_arguments)]
+fn envelope_1d<const FT: bool>(
+    w: f32,
+    f: &mut [f32],
+    feat: &mut [u32],
+    v: &mut [u32],
+    z: &mut [f32],
+    fv: &mut [f32],
+    fe: &mut [u32],
+) {
     let n = f.len();
     let (v, z, fv) = (&mut v[..n], &mut z[..n], &mut fv[..n]);
     // Build the lower envelope of the parabolas of the finite sites.
@@ -79,6 +111,9 @@ fn envelope_1d(w: f32, f: &mut [f32], v: &mut [u32], z: &mut [f32], fv: &mut [f3
             v[0] = qq;
             fv[0] = fq;
             z[0] = -EMPTY;
+            if FT {
+                fe[0] = feat[q];
+            }
             continue;
         }
         let mut s = intersect(w, v[k], fv[k], qq, fq);
@@ -91,6 +126,9 @@ fn envelope_1d(w: f32, f: &mut [f32], v: &mut [u32], z: &mut [f32], fv: &mut [f3
         v[k] = qq;
         fv[k] = fq;
         z[k] = s;
+        if FT {
+            fe[k] = feat[q];
+        }
     }
     if !any {
         return;
@@ -105,6 +143,9 @@ fn envelope_1d(w: f32, f: &mut [f32], v: &mut [u32], z: &mut [f32], fv: &mut [f3
         }
         let d = qf - v[k] as f32;
         *o = w * d * d + fv[k];
+        if FT {
+            feat[q] = fe[k];
+        }
     }
 }
 
@@ -118,7 +159,7 @@ pub fn envelope_row(w: f32, f: &mut [f32], v: &mut Vec<u32>, z: &mut Vec<f32>, f
         z.resize(n, 0.0);
         fv.resize(n, 0.0);
     }
-    envelope_1d(w, f, v, z, fv);
+    envelope_1d::<false>(w, f, &mut [], v, z, fv, &mut []);
 }
 
 /// The first pass on a row of the binary mask: squared distance `w d²` to the nearest
@@ -320,6 +361,183 @@ fn z_pass(data: &mut [f32], dims: [usize; 3], w: f32, how: Finish) {
             for (k, row) in rows.iter_mut().enumerate() {
                 for (i, x) in row.iter_mut().enumerate() {
                     *x = finish(block[i * st + k], how);
+                }
+            }
+        },
+    );
+}
+
+/// "No feature": the class has no voxel at all (keep in sync with `NO_FEATURE` in
+/// `shaders/edt_axis.wgsl`).
+pub const NO_FEATURE: u32 = u32::MAX;
+
+/// [`binary_row`] that also writes each sample's feature: `base + p` for the nearest
+/// site p of the row (the left one on ties, as the envelope), [`NO_FEATURE`] for none.
+#[inline]
+fn binary_row_ft(w: f32, mask: &[bool], out: &mut [f32], feat: &mut [u32], base: u32) {
+    binary_row(w, mask, out);
+    let n = mask.len();
+    let mut last: Option<usize> = None;
+    for q in 0..n {
+        if mask[q] {
+            last = Some(q);
+        }
+        feat[q] = last.map_or(NO_FEATURE, |p| base + p as u32);
+    }
+    let mut next: Option<usize> = None;
+    for q in (0..n).rev() {
+        if mask[q] {
+            next = Some(q);
+        }
+        if let Some(p) = next {
+            // The backward sweep wins only when strictly nearer (as in `binary_row`).
+            if last_is_farther(q, p, feat[q], base) {
+                feat[q] = base + p as u32;
+            }
+        }
+    }
+}
+
+/// True when the forward feature `f` of sample q is farther than the site p ≥ q (or none).
+#[inline(always)]
+fn last_is_farther(q: usize, p: usize, f: u32, base: u32) -> bool {
+    if f == NO_FEATURE {
+        return true;
+    }
+    let back = q - (f - base) as usize;
+    p - q < back
+}
+
+/// Exact EDT with feature transform (D2): per voxel the distance (mm) to the nearest
+/// voxel centre where `mask` is true ([`FAR`] where there is none) and that voxel
+/// centre's linear index ([`NO_FEATURE`] where there is none). The distances are those
+/// of [`edt`] bit for bit; the features are carried through the same three passes.
+pub fn edt_ft(mask: &[bool], grid: &Grid) -> Result<(Vec<f32>, Vec<u32>)> {
+    let sp = grid.spacing();
+    let dims = grid.dims;
+    let spacing = [sp.x, sp.y, sp.z];
+    check(mask.len(), dims, spacing)?;
+    if mask.len() > NO_FEATURE as usize {
+        return Err(Error::Input(format!(
+            "EDT: grid {dims:?} has too many voxels for u32 features"
+        )));
+    }
+    let [nx, ny, nz] = dims;
+    let w = weights(spacing);
+    let mut data = vec![0f32; mask.len()];
+    let mut feat = vec![NO_FEATURE; mask.len()];
+    let how = Finish::Sqrt;
+    let last_xy = if nz == 1 { how } else { Finish::SquaredRaw };
+    data.par_chunks_mut(nx * ny)
+        .zip(feat.par_chunks_mut(nx * ny))
+        .zip(mask.par_chunks(nx * ny))
+        .enumerate()
+        .for_each_init(
+            || {
+                (
+                    Scratch::default(),
+                    Vec::<f32>::new(),
+                    Vec::<u32>::new(),
+                    Vec::<bool>::new(),
+                )
+            },
+            |(s, block, fblock, live), (k, ((slice, fslice), mslice))| {
+                s.ensure(ny);
+                for (j, ((row, frow), mrow)) in slice
+                    .chunks_mut(nx)
+                    .zip(fslice.chunks_mut(nx))
+                    .zip(mslice.chunks(nx))
+                    .enumerate()
+                {
+                    binary_row_ft(w[0], mrow, row, frow, (nx * (j + ny * k)) as u32);
+                }
+                if ny > 1 {
+                    let st = block_stride(ny);
+                    block.resize(nx * st, 0.0);
+                    fblock.resize(nx * st, 0);
+                    live.clear();
+                    live.resize(nx, false);
+                    for (j, (row, frow)) in slice.chunks(nx).zip(fslice.chunks(nx)).enumerate() {
+                        for (i, (&x, &f)) in row.iter().zip(frow).enumerate() {
+                            block[i * st + j] = x;
+                            fblock[i * st + j] = f;
+                            live[i] |= x < EMPTY;
+                        }
+                    }
+                    for ((line, fline), &l) in block
+                        .chunks_mut(st)
+                        .zip(fblock.chunks_mut(st))
+                        .zip(live.iter())
+                    {
+                        if l {
+                            s.run_ft(w[1], &mut line[..ny], &mut fline[..ny]);
+                        }
+                    }
+                    for (j, (row, frow)) in slice
+                        .chunks_mut(nx)
+                        .zip(fslice.chunks_mut(nx))
+                        .enumerate()
+                    {
+                        for (i, (x, f)) in row.iter_mut().zip(frow.iter_mut()).enumerate() {
+                            *x = finish(block[i * st + j], last_xy);
+                            *f = fblock[i * st + j];
+                        }
+                    }
+                } else if last_xy != Finish::SquaredRaw {
+                    slice.iter_mut().for_each(|x| *x = finish(*x, last_xy));
+                }
+            },
+        );
+    if nz > 1 {
+        z_pass_ft(&mut data, &mut feat, dims, w[2], how);
+    }
+    Ok((data, feat))
+}
+
+/// [`z_pass`] carrying the features.
+fn z_pass_ft(data: &mut [f32], feat: &mut [u32], dims: [usize; 3], w: f32, how: Finish) {
+    let [nx, ny, nz] = dims;
+    let mut groups: Vec<Vec<(&mut [f32], &mut [u32])>> =
+        (0..ny).map(|_| Vec::with_capacity(nz)).collect();
+    for (r, row) in data.chunks_mut(nx).zip(feat.chunks_mut(nx)).enumerate() {
+        groups[r % ny].push(row);
+    }
+    groups.into_par_iter().for_each_init(
+        || {
+            (
+                Scratch::default(),
+                Vec::<f32>::new(),
+                Vec::<u32>::new(),
+                Vec::<bool>::new(),
+            )
+        },
+        |(s, block, fblock, live), mut rows| {
+            s.ensure(nz);
+            let st = block_stride(nz);
+            block.resize(nx * st, 0.0);
+            fblock.resize(nx * st, 0);
+            live.clear();
+            live.resize(nx, false);
+            for (k, (row, frow)) in rows.iter().enumerate() {
+                for (i, (&x, &f)) in row.iter().zip(frow.iter()).enumerate() {
+                    block[i * st + k] = x;
+                    fblock[i * st + k] = f;
+                    live[i] |= x < EMPTY;
+                }
+            }
+            for ((line, fline), &l) in block
+                .chunks_mut(st)
+                .zip(fblock.chunks_mut(st))
+                .zip(live.iter())
+            {
+                if l {
+                    s.run_ft(w, &mut line[..nz], &mut fline[..nz]);
+                }
+            }
+            for (k, (row, frow)) in rows.iter_mut().enumerate() {
+                for (i, (x, f)) in row.iter_mut().zip(frow.iter_mut()).enumerate() {
+                    *x = finish(block[i * st + k], how);
+                    *f = fblock[i * st + k];
                 }
             }
         },

@@ -27,7 +27,8 @@ struct EdtParams {
     w: f32,
     lines: u32,
     row_width: u32,
-    pad0: u32,
+    /// 1: carry the feature transform.
+    ft: u32,
 }
 const _: () = assert!(std::mem::size_of::<EdtParams>() == 32);
 
@@ -47,6 +48,9 @@ struct BoxBuffers {
     sv: wgpu::Buffer,
     sf: wgpu::Buffer,
     sz: wgpu::Buffer,
+    /// Features and the roots' features (4 bytes when features are not carried).
+    feat: wgpu::Buffer,
+    sfe: wgpu::Buffer,
 }
 
 fn storage_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
@@ -80,7 +84,7 @@ impl EdtPipeline {
             },
             count: None,
         }];
-        entries.extend((1..=4).map(storage_entry));
+        entries.extend((1..=6).map(storage_entry));
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("edt_axis"),
             entries: &entries,
@@ -145,6 +149,28 @@ impl EdtPipeline {
         Ok(d)
     }
 
+    /// Distance (mm) and feature transform, as [`cpu::edt_ft`].
+    pub fn run_ft(
+        &self,
+        ctx: &GpuContext,
+        mask: &[bool],
+        grid: &Grid,
+    ) -> Result<(Vec<f32>, Vec<u32>)> {
+        if mask.len() >= cpu::NO_FEATURE as usize {
+            return Err(Error::Gpu(format!(
+                "EDT: grid {:?} has too many voxels for u32 features",
+                grid.dims
+            )));
+        }
+        let sp = grid.spacing();
+        let mut feat: Vec<u32> = (0..mask.len())
+            .map(|i| if mask[i] { i as u32 } else { cpu::NO_FEATURE })
+            .collect();
+        let mut d = self.run_inner(ctx, mask, grid.dims, [sp.x, sp.y, sp.z], Some(&mut feat))?;
+        cpu::sqrt_in_place(&mut d);
+        Ok((d, feat))
+    }
+
     /// Squared EDT with `EMPTY` for "no feature".
     pub(crate) fn run_raw(
         &self,
@@ -152,6 +178,18 @@ impl EdtPipeline {
         mask: &[bool],
         dims: [usize; 3],
         spacing: [f64; 3],
+    ) -> Result<Vec<f32>> {
+        self.run_inner(ctx, mask, dims, spacing, None)
+    }
+
+    /// The passes; `feat` (initialised to each site's own index) is carried along when given.
+    fn run_inner(
+        &self,
+        ctx: &GpuContext,
+        mask: &[bool],
+        dims: [usize; 3],
+        spacing: [f64; 3],
+        mut feat: Option<&mut Vec<u32>>,
     ) -> Result<Vec<f32>> {
         cpu::check(mask.len(), dims, spacing)?;
         let w = cpu::weights(spacing);
@@ -175,16 +213,19 @@ impl EdtPipeline {
             )));
         }
         let mut data: Vec<f32> = mask.iter().map(|&m| if m { 0.0 } else { EMPTY }).collect();
+        let ft = feat.is_some();
         if mask.len() <= voxels_fit {
-            let bufs = self.buffers(ctx, mask.len());
-            return self.run_box(ctx, &bufs, [nx, ny, nz], &[0, 1, 2], w, &data);
+            let bufs = self.buffers(ctx, mask.len(), ft);
+            let f = feat.as_deref_mut().map(|f| &mut f[..]);
+            return self.run_box(ctx, &bufs, [nx, ny, nz], &[0, 1, 2], w, &data, f);
         }
         // x and y passes on slabs of whole z-slices.
         let kz = voxels_fit / (nx * ny);
-        let bufs = self.buffers(ctx, nx * ny * kz.min(nz));
+        let bufs = self.buffers(ctx, nx * ny * kz.min(nz), ft);
         for k0 in (0..nz).step_by(kz) {
             let k1 = (k0 + kz).min(nz);
             let range = nx * ny * k0..nx * ny * k1;
+            let f = feat.as_deref_mut().map(|f| &mut f[range.clone()]);
             let out = self.run_box(
                 ctx,
                 &bufs,
@@ -192,6 +233,7 @@ impl EdtPipeline {
                 &[0, 1],
                 w,
                 &data[range.clone()],
+                f,
             )?;
             data[range].copy_from_slice(&out);
         }
@@ -201,28 +243,37 @@ impl EdtPipeline {
         }
         // z pass on slabs of whole y-rows: box (nx, j1 - j0, nz), gathered row by row.
         let jy = voxels_fit / (nx * nz);
-        let bufs = self.buffers(ctx, nx * nz * jy.min(ny));
+        let bufs = self.buffers(ctx, nx * nz * jy.min(ny), ft);
         let mut block = Vec::with_capacity(nx * nz * jy.min(ny));
+        let mut fblock: Vec<u32> = Vec::new();
         for j0 in (0..ny).step_by(jy) {
             let j1 = (j0 + jy).min(ny);
             block.clear();
+            fblock.clear();
             for k in 0..nz {
                 let start = nx * (j0 + ny * k);
                 block.extend_from_slice(&data[start..start + nx * (j1 - j0)]);
+                if let Some(f) = feat.as_deref() {
+                    fblock.extend_from_slice(&f[start..start + nx * (j1 - j0)]);
+                }
             }
-            let out = self.run_box(ctx, &bufs, [nx, j1 - j0, nz], &[2], w, &block)?;
+            let fb = ft.then_some(&mut fblock[..]);
+            let out = self.run_box(ctx, &bufs, [nx, j1 - j0, nz], &[2], w, &block, fb)?;
             for k in 0..nz {
                 let start = nx * (j0 + ny * k);
                 let len = nx * (j1 - j0);
                 data[start..start + len].copy_from_slice(&out[len * k..len * (k + 1)]);
+                if let Some(f) = feat.as_deref_mut() {
+                    f[start..start + len].copy_from_slice(&fblock[len * k..len * (k + 1)]);
+                }
             }
         }
         Ok(data)
     }
 
-    fn buffers(&self, ctx: &GpuContext, voxels: usize) -> BoxBuffers {
+    fn buffers(&self, ctx: &GpuContext, voxels: usize, ft: bool) -> BoxBuffers {
         let size = (voxels.max(1) * 4) as u64;
-        let make = |label: &str, extra: wgpu::BufferUsages| {
+        let make_sized = |label: &str, extra: wgpu::BufferUsages, size: u64| {
             ctx.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
                 size,
@@ -230,6 +281,8 @@ impl EdtPipeline {
                 mapped_at_creation: false,
             })
         };
+        let make = |label: &str, extra: wgpu::BufferUsages| make_sized(label, extra, size);
+        let fsize = if ft { size } else { 4 };
         BoxBuffers {
             data: make(
                 "edt data",
@@ -238,10 +291,18 @@ impl EdtPipeline {
             sv: make("edt roots", wgpu::BufferUsages::empty()),
             sf: make("edt heights", wgpu::BufferUsages::empty()),
             sz: make("edt starts", wgpu::BufferUsages::empty()),
+            feat: make_sized(
+                "edt features",
+                wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
+                fsize,
+            ),
+            sfe: make_sized("edt root features", wgpu::BufferUsages::empty(), fsize),
         }
     }
 
-    /// Uploads `host` (a box of `dims` voxels), runs the passes along `axes`, reads back.
+    /// Uploads `host` (a box of `dims` voxels), runs the passes along `axes`, reads back;
+    /// `feat` (the box's features) is carried along and overwritten when given.
+    #[allow(clippy::too_many_arguments)]
     fn run_box(
         &self,
         ctx: &GpuContext,
@@ -250,9 +311,13 @@ impl EdtPipeline {
         axes: &[usize],
         w: [f32; 3],
         host: &[f32],
+        feat: Option<&mut [u32]>,
     ) -> Result<Vec<f32>> {
         ctx.queue
             .write_buffer(&bufs.data, 0, bytemuck::cast_slice(host));
+        if let Some(f) = feat.as_deref() {
+            ctx.queue.write_buffer(&bufs.feat, 0, bytemuck::cast_slice(f));
+        }
         let mut enc = ctx
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("edt") });
@@ -270,7 +335,7 @@ impl EdtPipeline {
                 w: w[axis],
                 lines,
                 row_width: gx * WORKGROUP,
-                pad0: 0,
+                ft: u32::from(feat.is_some()),
             };
             let ubuf = ctx
                 .device
@@ -303,6 +368,14 @@ impl EdtPipeline {
                         binding: 4,
                         resource: bufs.sz.as_entire_binding(),
                     },
+                    wgpu::BindGroupEntry {
+                        binding: 5,
+                        resource: bufs.feat.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 6,
+                        resource: bufs.sfe.as_entire_binding(),
+                    },
                 ],
             });
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
@@ -315,6 +388,10 @@ impl EdtPipeline {
         }
         ctx.queue.submit([enc.finish()]);
         let bytes = ctx.read_buffer(&bufs.data, (host.len() * 4) as u64)?;
+        if let Some(f) = feat {
+            let fb = ctx.read_buffer(&bufs.feat, (f.len() * 4) as u64)?;
+            f.copy_from_slice(&bytemuck::pod_collect_to_vec::<u8, u32>(&fb));
+        }
         Ok(bytemuck::pod_collect_to_vec(&bytes))
     }
 }

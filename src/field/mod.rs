@@ -3,6 +3,7 @@
 
 pub mod cpu;
 pub mod derived;
+pub mod exact;
 pub mod gpu;
 
 use crate::error::{Error, Result};
@@ -25,12 +26,33 @@ pub struct DistanceFields {
     pub names: Vec<String>,
     /// Distances in mm at voxel centres, one vector per class (layout of [`Grid::index`]).
     pub fields: Vec<Vec<f32>>,
+    /// Feature transform: per class and voxel, the linear index of a nearest obstacle
+    /// voxel centre ([`cpu::NO_FEATURE`] when the class has none). Empty when the fields
+    /// were built without it (exact clearance then refuses them).
+    pub features: Vec<Vec<u32>>,
 }
 
 impl DistanceFields {
     /// Number of obstacle classes N_o.
     pub fn classes(&self) -> usize {
         self.fields.len()
+    }
+
+    /// Fields and feature transforms of one mask per class, on the CPU.
+    pub fn from_masks(grid: &Grid, names: &[&str], masks: &[Vec<bool>]) -> Result<Self> {
+        let mut fields = Vec::with_capacity(masks.len());
+        let mut features = Vec::with_capacity(masks.len());
+        for m in masks {
+            let (d, f) = cpu::edt_ft(m, grid)?;
+            fields.push(d);
+            features.push(f);
+        }
+        Ok(DistanceFields {
+            grid: grid.clone(),
+            names: names.iter().map(|s| s.to_string()).collect(),
+            fields,
+            features,
+        })
     }
 
     /// Trilinear distance of class `c` at continuous voxel coordinates `v`.
@@ -98,9 +120,10 @@ pub fn edt(mask: &[bool], grid: &Grid, gpu: Option<&GpuContext>) -> Result<Vec<f
     }
 }
 
-/// One distance field per obstacle class of `scn` (`scn.labels.obstacles`, in order):
-/// the distance (mm) from each voxel centre of `vol` to the nearest voxel centre with one
-/// of the class's labels. GPU when `gpu` is given, else CPU.
+/// One distance field and feature transform per obstacle class of `scn`
+/// (`scn.labels.obstacles`, in order): the distance (mm) from each voxel centre of `vol`
+/// to the nearest voxel centre with one of the class's labels, and that voxel centre.
+/// GPU when `gpu` is given, else CPU (the same numbers).
 pub fn compute_fields(
     scn: &Scenario,
     vol: &LabelVolume,
@@ -118,11 +141,12 @@ pub fn compute_fields(
     let pipeline = gpu.map(EdtPipeline::new).transpose()?;
     let mut names = Vec::with_capacity(scn.labels.obstacles.len());
     let mut fields = Vec::with_capacity(scn.labels.obstacles.len());
+    let mut features = Vec::with_capacity(scn.labels.obstacles.len());
     for class in &scn.labels.obstacles {
         let mask = vol.mask_of(&class.labels);
-        let d = match (gpu, &pipeline) {
-            (Some(ctx), Some(p)) => p.run(ctx, &mask, &vol.grid)?,
-            _ => cpu::edt(&mask, &vol.grid)?,
+        let (d, f) = match (gpu, &pipeline) {
+            (Some(ctx), Some(p)) => p.run_ft(ctx, &mask, &vol.grid)?,
+            _ => cpu::edt_ft(&mask, &vol.grid)?,
         };
         log::debug!(
             "distance field {:?} (labels {:?}) done",
@@ -131,10 +155,12 @@ pub fn compute_fields(
         );
         names.push(class.name.clone());
         fields.push(d);
+        features.push(f);
     }
     Ok(DistanceFields {
         grid: vol.grid.clone(),
         names,
         fields,
+        features,
     })
 }

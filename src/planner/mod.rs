@@ -55,7 +55,10 @@ pub struct PathResult {
     pub cost: f64,
     /// Total arc length (mm).
     pub length: f64,
-    /// Smallest interpolated distance (mm) along the path, per obstacle class.
+    /// Smallest distance (mm) along the path, per obstacle class: with
+    /// `cost.clearance = "exact"` the exact minimum over the continuous path to the
+    /// class's obstacle voxel centres; with `"bound"` the smallest interpolated distance
+    /// at the element points (approximate).
     pub min_dist: Vec<f64>,
 }
 
@@ -314,6 +317,14 @@ pub fn plan_lockstep(
     group: usize,
 ) -> Result<Vec<PlanOutcome>> {
     let group = group.max(1);
+    // Reported clearances are exact (D2): re-measured over each returned path.
+    let exact = match world.cost.clearance {
+        crate::scenario::Clearance::Exact => Some(crate::cost::CpuEvaluator::new(
+            &world.fields,
+            &world.cost,
+        )?),
+        crate::scenario::Clearance::Bound => None,
+    };
     let mut outcomes = Vec::with_capacity(entries.len());
     let mut queries: Vec<EdgeQuery> = Vec::new();
     let mut results: Vec<EdgeEval> = Vec::new();
@@ -353,7 +364,15 @@ pub fn plan_lockstep(
                 planners[i].accept(world, &results[a..b]);
             }
         }
-        outcomes.extend(planners.into_iter().map(|p| p.finish(world)));
+        for p in planners {
+            let mut o = p.finish(world);
+            if let Some(ev) = &exact {
+                for path in [&mut o.line, &mut o.curve, &mut o.rrt].into_iter().flatten() {
+                    path.min_dist = ev.path_min_dist(&path.arcs)?;
+                }
+            }
+            outcomes.push(o);
+        }
     }
     Ok(outcomes)
 }

@@ -1,0 +1,287 @@
+//! Exact distance from any point to the nearest obstacle voxel centre of a class (D2),
+//! from the feature transform: a cheap candidate value, and a certified exact value.
+//!
+//! * [`ExactDistance::candidate`]: the smallest distance from x to the features of the
+//!   voxels around x (a block of `2·CANDIDATE_HALF` voxels per axis). Each feature is a
+//!   real obstacle voxel centre, so the value is an *upper bound* on the exact distance,
+//!   and equal to it for nearly every point (measured in `needleplan bench`).
+//! * [`ExactDistance::exact`]: certified. Every obstacle voxel centre within the
+//!   candidate's distance of x is a voxel centre inside that ball; the query visits the
+//!   grid rows crossing the ball and, along each row, skips ahead with the distance
+//!   field: at voxel v no obstacle voxel centre lies within D(v) of v, so none lies
+//!   within D(v) / ‖column i‖ steps along the row. What it finds is the exact minimum.
+//!
+//! Distances are Euclidean in world mm between x and the world positions of voxel
+//! centres (through the grid's affine, any orientation).
+
+use glam::{DMat3, DMat4, DVec3};
+
+use crate::geometry::Arc;
+
+use super::cpu::NO_FEATURE;
+use super::{DistanceFields, FAR};
+
+/// Half-width (voxels) of the candidate block: 1 → the 8 voxels around x, 2 → 4×4×4.
+pub const CANDIDATE_HALF: i64 = 1;
+
+/// Exact point queries on one set of fields (cheap to build; borrows the fields).
+#[derive(Clone, Debug)]
+pub struct ExactDistance<'a> {
+    fields: &'a DistanceFields,
+    dims: [i64; 3],
+    voxel_from_world: DMat4,
+    m3: DMat3,
+    /// Column lengths (mm per voxel step) of the affine.
+    col: [f64; 3],
+    /// Voxel steps per mm along each axis (norms of the rows of the inverse).
+    reach: [f64; 3],
+    inv_nx: f64,
+    inv_nxy: f64,
+}
+
+impl<'a> ExactDistance<'a> {
+    /// Queries on `fields`; `None` when the fields carry no feature transform.
+    pub fn new(fields: &'a DistanceFields) -> Option<Self> {
+        if fields.features.len() != fields.fields.len()
+            || fields.features.iter().any(|f| f.len() != fields.grid.len())
+        {
+            return None;
+        }
+        let g = &fields.grid;
+        let vfw = g.voxel_from_world();
+        let rows = DMat3::from_mat4(vfw).transpose();
+        let sp = g.spacing();
+        let d = g.dims;
+        Some(ExactDistance {
+            fields,
+            dims: [d[0] as i64, d[1] as i64, d[2] as i64],
+            voxel_from_world: vfw,
+            m3: DMat3::from_mat4(g.world_from_voxel),
+            col: [sp.x, sp.y, sp.z],
+            reach: [
+                rows.x_axis.length(),
+                rows.y_axis.length(),
+                rows.z_axis.length(),
+            ],
+            inv_nx: 1.0 / d[0] as f64,
+            inv_nxy: 1.0 / (d[0] * d[1]) as f64,
+        })
+    }
+
+    /// Continuous voxel coordinates of a world point.
+    #[inline]
+    pub fn voxel(&self, p: DVec3) -> DVec3 {
+        self.voxel_from_world.transform_point3(p)
+    }
+
+    /// Voxel (i, j, k) of a linear index (exact: `(f + ½)/n` is at least ½/n from an
+    /// integer and f64 carries far more digits than a u32 index needs).
+    #[inline]
+    fn ijk(&self, f: u32) -> DVec3 {
+        let fl = f as f64;
+        let k = ((fl + 0.5) * self.inv_nxy).floor();
+        let r = fl - k * (self.dims[0] * self.dims[1]) as f64;
+        let j = ((r + 0.5) * self.inv_nx).floor();
+        let i = r - j * self.dims[0] as f64;
+        DVec3::new(i, j, k)
+    }
+
+    /// Squared world distance (mm²) from voxel point `v` to the centre of voxel `f`.
+    #[inline]
+    pub fn dist2_to(&self, v: DVec3, f: u32) -> f64 {
+        (self.m3 * (self.ijk(f) - v)).length_squared()
+    }
+
+    /// Candidate distance (mm) of class `c` at voxel point `v` (an upper bound on the
+    /// exact distance, see the module docs); [`FAR`] when the class has no voxel.
+    #[inline]
+    pub fn candidate(&self, c: usize, v: DVec3) -> f64 {
+        let feat = &self.fields.features[c];
+        let d = self.dims;
+        let nx = d[0];
+        let nxy = d[0] * d[1];
+        let va = v.to_array();
+        let mut lo = [0i64; 3];
+        let mut hi = [0i64; 3];
+        for a in 0..3 {
+            let x = if va[a].is_finite() {
+                va[a].clamp(0.0, (d[a] - 1) as f64)
+            } else {
+                0.0
+            };
+            let f = x.floor() as i64;
+            lo[a] = (f + 1 - CANDIDATE_HALF).max(0);
+            hi[a] = (f + CANDIDATE_HALF).min(d[a] - 1);
+        }
+        let mut best = f64::INFINITY;
+        let mut last = NO_FEATURE;
+        for k in lo[2]..=hi[2] {
+            for j in lo[1]..=hi[1] {
+                let row = (nx * j + nxy * k) as usize;
+                for i in lo[0]..=hi[0] {
+                    let f = feat[row + i as usize];
+                    if f != last && f != NO_FEATURE {
+                        last = f;
+                        best = best.min(self.dist2_to(v, f));
+                    }
+                }
+            }
+        }
+        if best.is_finite() {
+            best.sqrt()
+        } else {
+            FAR as f64
+        }
+    }
+
+    /// Calls `visit(ijk, d²)` for every obstacle voxel centre of class `c` within
+    /// `r(d²_best)` mm of voxel point `v`, where `r` is re-read after each call (so a
+    /// visitor can shrink the ball as it learns more; it must never grow). Rows of the
+    /// grid are visited by their chord through the ball, skipping ahead along each row
+    /// with the distance field (module docs).
+    fn scan(&self, c: usize, v: DVec3, mut r: f64, mut visit: impl FnMut(DVec3, f64) -> f64) {
+        let field = &self.fields.fields[c];
+        let d = self.dims;
+        let nx = d[0];
+        let nxy = d[0] * d[1];
+        // A little slack so that a voxel centre at exactly `r` is not lost to rounding
+        // of the box and chords; distances themselves are compared exactly by `visit`.
+        let slack = |r: f64| r * (1.0 + 1e-9) + 1e-9;
+        let va = v.to_array();
+        let mut lo = [0i64; 3];
+        let mut hi = [0i64; 3];
+        let rs = slack(r);
+        for a in 0..3 {
+            let l = (va[a] - self.reach[a] * rs).ceil().max(0.0);
+            let u = (va[a] + self.reach[a] * rs).floor().min((d[a] - 1) as f64);
+            if !(l <= u) {
+                return;
+            }
+            lo[a] = l as i64;
+            hi[a] = u as i64;
+        }
+        let cx = self.m3.x_axis;
+        let qa = cx.length_squared();
+        let step_mm = self.col[0];
+        // Rows nearest to v first, so that a shrinking ball prunes the rest early.
+        let (jc, kc) = (
+            va[1].round().clamp(lo[1] as f64, hi[1] as f64) as i64,
+            va[2].round().clamp(lo[2] as f64, hi[2] as f64) as i64,
+        );
+        // c, c+1, c−1, c+2, c−2, … restricted to [lo, hi].
+        let order = |c: i64, lo: i64, hi: i64| {
+            (0..=2 * (hi - lo))
+                .map(move |t| if t % 2 == 1 { c + (t + 1) / 2 } else { c - t / 2 })
+                .filter(move |x| (lo..=hi).contains(x))
+        };
+        for k in order(kc, lo[2], hi[2]) {
+            for j in order(jc, lo[1], hi[1]) {
+                let rs = slack(r);
+                let off = self.m3 * DVec3::new(-va[0], j as f64 - va[1], k as f64 - va[2]);
+                // Row voxels i with ‖i·cx + off‖² ≤ rs².
+                let qb = 2.0 * cx.dot(off);
+                let qc = off.length_squared() - rs * rs;
+                let disc = qb * qb - 4.0 * qa * qc;
+                if disc < 0.0 {
+                    continue;
+                }
+                let sq = disc.sqrt();
+                let i0 = ((-qb - sq) / (2.0 * qa)).ceil().max(lo[0] as f64) as i64;
+                let i1 = ((-qb + sq) / (2.0 * qa)).floor().min(hi[0] as f64) as i64;
+                let row = (nx * j + nxy * k) as usize;
+                let mut i = i0;
+                while i <= i1 {
+                    let dv = field[row + i as usize];
+                    if dv == 0.0 {
+                        let d2 = (cx * i as f64 + off).length_squared();
+                        r = visit(DVec3::new(i as f64, j as f64, k as f64), d2);
+                        i += 1;
+                    } else {
+                        // No obstacle voxel centre within D(v) of this voxel centre.
+                        let skip = ((dv as f64) * (1.0 - 1e-6) / step_mm).floor() as i64;
+                        i += skip.max(1);
+                    }
+                }
+            }
+        }
+    }
+
+    /// The exact distance (mm) of class `c` at voxel point `v` when it is at most `cap`;
+    /// otherwise `ub` (then the exact distance is above `cap`). `ub` is an upper bound on
+    /// the exact distance that is itself the distance to an obstacle voxel centre (e.g.
+    /// [`Self::candidate`]).
+    pub fn exact(&self, c: usize, v: DVec3, ub: f64, cap: f64) -> f64 {
+        if ub >= FAR as f64 {
+            return ub;
+        }
+        let mut best2 = f64::INFINITY;
+        self.scan(c, v, ub.min(cap), |_, d2| {
+            best2 = best2.min(d2);
+            best2.sqrt()
+        });
+        // Every voxel centre within min(ub, cap) was visited: the smallest is exact.
+        // None: the exact distance exceeds cap, or (cap ≥ ub, up to rounding) is ub.
+        best2.sqrt().min(ub)
+    }
+
+    /// The exact minimum over the arc-length interval `[a, b]` of `arc` of the distance
+    /// (mm) to the obstacle voxel centres of class `c`, when it is at most `cap`;
+    /// otherwise a value above `cap`. Exact up to float rounding: every voxel centre
+    /// that could be nearest to some point of the piece is visited, and its distance to
+    /// the piece is found in closed form ([`site_piece_dist2`]).
+    pub fn piece_min(&self, c: usize, arc: &Arc, a: f64, b: f64, cap: f64) -> f64 {
+        let m = 0.5 * (a + b);
+        let rho = 0.5 * (b - a);
+        let pm = arc.point_at(m);
+        let v = self.voxel(pm);
+        let ub = self.candidate(c, v);
+        if ub >= FAR as f64 {
+            return ub;
+        }
+        // Every point of the piece is within ρ of p(m) (arc length ≥ distance). The
+        // minimum μ over the piece, when μ ≤ cap, is at most ub (the candidate's voxel
+        // centre is ub from p(m)), and its voxel centre lies within μ + ρ of p(m); `best`
+        // never drops below μ, so a ball of best + ρ keeps it.
+        let mut best = ub.min(cap);
+        let mut best2 = f64::INFINITY;
+        let wfv = self.fields.grid.world_from_voxel;
+        self.scan(c, v, best + rho, |site, d2_mid| {
+            if d2_mid.sqrt() - rho <= best {
+                let d2 = site_piece_dist2(arc, a, b, wfv.transform_point3(site));
+                if d2 < best2 {
+                    best2 = d2;
+                    best = best.min(d2.sqrt());
+                }
+            }
+            best + rho
+        });
+        best2.sqrt()
+    }
+
+    /// Exact distance of class `c` at world point `p` (no cap).
+    pub fn distance(&self, c: usize, p: DVec3) -> f64 {
+        let v = self.voxel(p);
+        let ub = self.candidate(c, v);
+        self.exact(c, v, ub, f64::INFINITY)
+    }
+}
+
+/// Squared distance (mm²) from `q` to the nearest point of `arc` on arc lengths
+/// `[a, b]` (0 ≤ a ≤ b, with a turn below π over `[0, b]` as every needleplan arc has):
+/// the smaller of the two ends and the one interior stationary point of the distance
+/// on the circle, `s* = atan2(κ w·h, 1 − κ w·n) / κ` with w = q − start (the projection
+/// `w·h` on a straight arc), clamped into `[a, b]`; each candidate is measured directly.
+pub fn site_piece_dist2(arc: &Arc, a: f64, b: f64, q: DVec3) -> f64 {
+    let w = q - arc.start;
+    let wh = w.dot(arc.head);
+    let k = arc.kappa;
+    let s_star = if k == 0.0 {
+        wh
+    } else {
+        let wn = w.dot(arc.normal);
+        (k * wh).atan2(1.0 - k * wn) / k
+    };
+    let d2 = |s: f64| arc.point_at(s).distance_squared(q);
+    let s_c = s_star.clamp(a, b);
+    d2(a).min(d2(b)).min(d2(s_c))
+}
