@@ -2,6 +2,12 @@
 // minimum interpolated distance per obstacle class and the safe collision flag, with
 // the same per-element steps as the CPU twin in src/cost/cpu.rs (f32 here).
 // Keep the structs in sync with src/cost/gpu.rs (GpuEdge, GpuParams, GpuEval).
+//
+// Exact clearance (P.exact = 1, see src/cost/gpu.rs): the bound is only a pre-filter. An
+// element it does not prove clear by more than P.margin marks the edge uncertain
+// (collides = 2) and the host finishes that edge on the CPU; otherwise f_D and min_dist
+// use the feature-transform candidate distance (the features of the 2×2×2 voxels
+// around the element point, as ExactDistance::candidate).
 
 struct Edge {
     start: vec4<f32>,    // xyz start (mm), w = kappa (1/mm)
@@ -24,6 +30,10 @@ struct Params {
     g_max: f32,
     n_edges: u32,
     far: f32,
+    exact: u32,     // 1: exact clearance (features), 0: bound only
+    margin: f32,    // mm the bound must clear r_c by on the GPU in exact mode
+    n_vox: u32,     // voxels per class in `features`
+    pad: u32,
 }
 
 struct Eval {
@@ -41,6 +51,49 @@ struct Eval {
 @group(0) @binding(4) var<storage, read> field1: array<f32>;
 @group(0) @binding(5) var<storage, read> field2: array<f32>;
 @group(0) @binding(6) var<storage, read> field3: array<f32>;
+// feature transform of every class, class c at offset c * n_vox (4 bytes when unused)
+@group(0) @binding(7) var<storage, read> features: array<u32>;
+
+const NO_FEATURE: u32 = 0xffffffffu;
+
+// Candidate distance (mm) of class c at voxel point v: the nearest of the features of
+// the voxels floor(vc)..floor(vc)+1 per axis (clamped to the grid), vc = v clamped.
+fn candidate(c: u32, v: vec3<f32>) -> f32 {
+    var lo = vec3<u32>(0u);
+    var hi = vec3<u32>(0u);
+    for (var a = 0u; a < 3u; a = a + 1u) {
+        let na = P.dims[a];
+        let x = clamp(v[a], 0.0, f32(na - 1u));
+        let f = u32(floor(x));
+        lo[a] = f;
+        hi[a] = min(f + 1u, na - 1u);
+    }
+    let nx = P.dims.x;
+    let nxy = P.dims.x * P.dims.y;
+    var best = 3.0e38;
+    var last = NO_FEATURE;
+    let m = mat3x3<f32>(P.world_from_voxel[0].xyz, P.world_from_voxel[1].xyz, P.world_from_voxel[2].xyz);
+    for (var k = lo.z; k <= hi.z; k = k + 1u) {
+        for (var j = lo.y; j <= hi.y; j = j + 1u) {
+            for (var i = lo.x; i <= hi.x; i = i + 1u) {
+                let f = features[c * P.n_vox + i + nx * j + nxy * k];
+                if (f != last && f != NO_FEATURE) {
+                    last = f;
+                    let fk = f / nxy;
+                    let r = f - fk * nxy;
+                    let fj = r / nx;
+                    let fi = r - fj * nx;
+                    let d = m * (vec3<f32>(f32(fi), f32(fj), f32(fk)) - v);
+                    best = min(best, dot(d, d));
+                }
+            }
+        }
+    }
+    if (best > 1.0e38) {
+        return P.far;
+    }
+    return sqrt(best);
+}
 
 fn sinc(x: f32) -> f32 {
     if (abs(x) < 1e-3) {
@@ -119,6 +172,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let var_t = P.spacing2.x * t.x * (1.0 - t.x) + P.spacing2.y * t.y * (1.0 - t.y)
             + P.spacing2.z * t.z * (1.0 - t.z);
         var gsum = 0.0;
+        var uncertain = false;
         for (var c = 0u; c < n_o; c = c + 1u) {
             var d = 0.0;
             var q = 0.0;
@@ -133,7 +187,18 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
                 q = q + wt * val * val;
             }
             let lb = sqrt(max(q - var_t, 0.0)) - clamp_mm - 0.5 * P.h;
-            if (lb <= P.r_c) {
+            if (P.exact != 0u) {
+                if (lb <= P.r_c + P.margin) {
+                    uncertain = true;
+                    break;
+                }
+                // g = 1 where the bound proves d ≥ ε_d (as the CPU twin).
+                if (lb + 0.5 * P.h >= P.eps) {
+                    d = P.eps;
+                } else {
+                    d = min(candidate(c, v), P.eps);
+                }
+            } else if (lb <= P.r_c) {
                 collides = 1u;
             }
             min_dist[c] = min(min_dist[c], d);
@@ -143,6 +208,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
                 g = min((P.eps - P.r_c) / den, P.g_max);
             }
             gsum = gsum + g;
+        }
+        if (uncertain) {
+            collides = 2u;
+            break;
         }
         sum_wg = sum_wg + w * gsum / f32(n_o);
     }

@@ -87,6 +87,10 @@ pub struct BenchArgs {
     /// Small sizes (under 30 s): every stage and check runs, timings mean little.
     #[arg(long)]
     pub quick: bool,
+    /// Clearance model of the planning and scaling stages (the sweep stage always runs
+    /// both models, the edge stage checks both).
+    #[arg(long, value_name = "exact|bound", value_parser = parse_clearance)]
+    pub clearance: Option<needleplan::scenario::Clearance>,
     /// Where to write the JSON report.
     #[arg(long, value_name = "FILE", default_value = "output/bench.json")]
     pub json: PathBuf,
@@ -119,6 +123,10 @@ pub struct PlanArgs {
     /// Initial heading (any length); default: toward the target.
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true)]
     pub heading: Option<[f64; 3]>,
+    /// Clearance model (overrides the scenario's `cost.clearance`): `exact` (D2) or
+    /// `bound` (the trilinear bound alone, the fast approximate baseline).
+    #[arg(long, value_name = "exact|bound", value_parser = parse_clearance)]
+    pub clearance: Option<needleplan::scenario::Clearance>,
     /// RRT* iterations N (default: the scenario's).
     #[arg(long, value_name = "N")]
     pub iterations: Option<usize>,
@@ -154,6 +162,10 @@ pub struct SweepArgs {
     /// Compute backend for distance fields and edge evaluation (D8).
     #[arg(long, value_enum, default_value_t = needleplan::gpu::Backend::Auto)]
     pub backend: needleplan::gpu::Backend,
+    /// Clearance model (overrides the scenario's `cost.clearance`): `exact` (D2) or
+    /// `bound` (the trilinear bound alone, the fast approximate baseline).
+    #[arg(long, value_name = "exact|bound", value_parser = parse_clearance)]
+    pub clearance: Option<needleplan::scenario::Clearance>,
     /// RRT* iterations N (overrides the scenario).
     #[arg(long)]
     pub iterations: Option<usize>,
@@ -195,6 +207,12 @@ pub struct MergeArgs {
     /// Do not render Fig. 7 and 8.
     #[arg(long)]
     pub no_figures: bool,
+}
+
+/// Parses `exact` or `bound`.
+fn parse_clearance(s: &str) -> Result<needleplan::scenario::Clearance, String> {
+    needleplan::scenario::Clearance::parse(s)
+        .ok_or_else(|| format!("{s:?} is not a clearance model (exact or bound)"))
 }
 
 /// Parses `K/N`.

@@ -148,6 +148,9 @@ fn set_threads(threads: Option<usize>) -> Result<()> {
 fn cmd_sweep(a: SweepArgs) -> Result<()> {
     set_threads(a.threads)?;
     let mut scn = load_scenario(&a.scenario)?;
+    if let Some(c) = a.clearance {
+        scn.cost.clearance = c;
+    }
     if let Some(n) = a.iterations {
         scn.planner.iterations = n;
     }
@@ -355,6 +358,9 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     use std::time::Instant;
 
     let mut scn = load_scenario(&a.scenario)?;
+    if let Some(c) = a.clearance {
+        scn.cost.clearance = c;
+    }
     if let Some(n) = a.iterations {
         scn.planner.iterations = n;
     }
@@ -473,7 +479,10 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
 }
 
 fn cmd_bench(a: BenchArgs) -> Result<()> {
-    let scn = load_scenario(&a.scenario)?;
+    let mut scn = load_scenario(&a.scenario)?;
+    if let Some(c) = a.clearance {
+        scn.cost.clearance = c;
+    }
     scn.validate()?;
     let gpu = match needleplan::gpu::GpuContext::new(false) {
         Ok(c) => Some(c),

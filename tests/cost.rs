@@ -91,6 +91,11 @@ fn splitting_an_edge_leaves_the_path_cost_unchanged() {
             .unwrap();
         let whole = out[0];
         eval.evaluate(&pieces, &mut out).unwrap();
+        // Exact clearance: the pieces cover the same points as the whole edge.
+        assert_eq!(out.iter().any(|e| e.collides), whole.collides);
+        if whole.collides {
+            continue;
+        }
         let sum: f64 = out.iter().map(|e| e.cost).sum();
         let sum_fd: f64 = out.iter().map(|e| e.f_d).sum();
         assert!(
@@ -114,14 +119,8 @@ fn a_straight_path_far_from_obstacles_costs_a1_plus_a2() {
     let grid = Grid::axis_aligned([40, 40, 40], DVec3::splat(2.0), DVec3::ZERO);
     let mut mask = vec![false; grid.len()];
     mask[grid.index(0, 0, 0)] = true;
-    let fields = DistanceFields {
-        grid: grid.clone(),
-        names: vec!["a".into(), "b".into()],
-        fields: vec![
-            brute_edt(&mask, &grid),
-            vec![needleplan::field::FAR; grid.len()],
-        ],
-    };
+    let fields =
+        DistanceFields::from_masks(&grid, &["a", "b"], &[mask, vec![false; grid.len()]]).unwrap();
     for (a1, a2) in [(0.1, 0.9), (0.5, 0.5), (1.0, 0.0), (0.3, 0.2)] {
         let cost = CostParams {
             a1,
@@ -149,11 +148,7 @@ fn f_d_rises_as_the_path_nears_an_obstacle() {
     // An obstacle slab at z = 0; straight edges parallel to it at decreasing heights.
     let grid = Grid::axis_aligned([30, 30, 30], DVec3::splat(1.0), DVec3::ZERO);
     let mask: Vec<bool> = (0..grid.len()).map(|i| grid.ijk(i)[2] == 0).collect();
-    let fields = DistanceFields {
-        grid: grid.clone(),
-        names: vec!["slab".into()],
-        fields: vec![brute_edt(&mask, &grid)],
-    };
+    let fields = DistanceFields::from_masks(&grid, &["slab"], &[mask]).unwrap();
     let eval = CpuEvaluator::new(&fields, &CostParams::default()).unwrap();
     let mut prev = 0.0;
     let mut out = Vec::new();
@@ -168,7 +163,9 @@ fn f_d_rises_as_the_path_nears_an_obstacle() {
         eval.evaluate(&[q], &mut out).unwrap();
         let e = out[0];
         assert!(e.f_d > prev, "f_D {} at z = {z} not above {prev}", e.f_d);
-        assert!((e.min_dist[0] as f64 - z).abs() < 1e-4);
+        // The exact minimum over the path is the height above the slab's centres.
+        let md = eval.path_min_dist(&[q.arc]).unwrap();
+        assert!((md[0] - z).abs() < 1e-9, "{} vs {z}", md[0]);
         prev = e.f_d;
     }
 }
@@ -232,6 +229,7 @@ fn too_many_obstacle_classes_is_a_clear_error() {
         grid: grid.clone(),
         names: (0..5).map(|i| format!("c{i}")).collect(),
         fields: vec![vec![1.0; grid.len()]; 5],
+        features: Vec::new(),
     };
     let e = CpuEvaluator::new(&fields, &CostParams::default()).unwrap_err();
     assert!(e.to_string().contains("obstacle classes"), "{e}");

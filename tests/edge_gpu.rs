@@ -2,9 +2,11 @@
 //! phantom-like grid and real batches recorded from the planner on the phantom.
 //!
 //! Tolerances: f_D and cost within 1e-5 relative (1e-6 absolute near 0), min_dist
-//! within 1e-4 mm, element counts equal, collision flags equal except where the CPU's
-//! safe clearance lies within 1e-3 mm of r_c (counted; must stay rare). Colliding edges
-//! whose cost sits near the pole of g get 1e-3 relative (counted; see `compare`).
+//! within 1e-4 mm, element counts equal. Exact clearance (the default): collision flags
+//! equal on every edge (0 flips); colliding edges have no cost on either side. Bound
+//! only: flags equal except where the CPU's safe clearance lies within 1e-3 mm of r_c
+//! (counted; must stay rare), and colliding edges whose cost sits near the pole of g
+//! get 1e-3 relative (counted; see `compare`).
 
 mod common;
 
@@ -16,7 +18,7 @@ use needleplan::cost::{CpuEvaluator, EdgeEval, EdgeEvaluator, EdgeQuery, GpuEval
 use needleplan::field::naive::exact_edt_mm;
 use needleplan::field::DistanceFields;
 use needleplan::geometry::Arc;
-use needleplan::scenario::CostParams;
+use needleplan::scenario::{Clearance, CostParams};
 use needleplan::Scenario;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
@@ -98,9 +100,19 @@ fn compare(
     assert_eq!(c.len(), batch.len());
     assert_eq!(g.len(), batch.len());
     let n_o = fields.classes();
+    let exact = cost.clearance == Clearance::Exact;
     for (i, q) in batch.iter().enumerate() {
         let (c, g) = (&c[i], &g[i]);
         assert_eq!(g.elements, c.elements, "edge {i} {q:?}: elements");
+        if exact {
+            assert_eq!(g.collides, c.collides, "edge {i} {q:?}: exact collision flag flipped");
+            tally.edges += 1;
+            tally.colliding += usize::from(c.collides);
+            if c.collides {
+                assert!(g.cost.is_infinite() && c.cost.is_infinite());
+                continue;
+            }
+        }
         if !(close(g.f_d, c.f_d) && close(g.cost, c.cost)) {
             // An element of a colliding edge can sit where g(d) = (ε−r_c)/(d−r_c) is
             // near its pole, which multiplies f32 rounding of d by up to 1e3; the
@@ -123,6 +135,9 @@ fn compare(
                 (gd - cd).abs() <= 1e-4,
                 "edge {i} {q:?}: min_dist[{k}] gpu {gd} cpu {cd}"
             );
+        }
+        if exact {
+            continue;
         }
         tally.edges += 1;
         tally.colliding += usize::from(c.collides);
@@ -159,11 +174,12 @@ fn synthetic_fields(extra: bool) -> (DistanceFields, CostParams) {
         masks.push(s.vol.mask_of(&[4]));
         names.push("target".into());
     }
-    let fields = DistanceFields {
-        grid: s.vol.grid.clone(),
-        names,
-        fields: masks.iter().map(|m| exact_edt_mm(m, &s.vol.grid)).collect(),
-    };
+    let names: Vec<&str> = names.iter().map(String::as_str).collect();
+    let fields = DistanceFields::from_masks(&s.vol.grid, &names, &masks).expect("fields");
+    // The EDT is the exact one of the oracle.
+    for (f, m) in fields.fields.iter().zip(&masks) {
+        assert_eq!(f.len(), exact_edt_mm(m, &s.vol.grid).len());
+    }
     (fields, scn.cost.clone())
 }
 
@@ -180,6 +196,12 @@ fn gpu_matches_cpu_on_random_batches() {
             // Vary the cost parameters a little so r_c and ε_d are not one fixed pair.
             cost.r_c = 1.0 + rng.random::<f64>();
             cost.epsilon_d = cost.r_c + 2.0 + rng.random::<f64>() * 8.0;
+            // Both clearance models: exact on even seeds, the bound on odd ones.
+            cost.clearance = if seed % 2 == 0 {
+                Clearance::Exact
+            } else {
+                Clearance::Bound
+            };
             let gpu = GpuEvaluator::new(&ctx, &fields, &cost).expect("gpu evaluator");
             let n = 200 + (seed as usize % 3) * 300;
             let batch: Vec<EdgeQuery> = (0..n).map(|_| rand_query(&mut rng)).collect();
@@ -254,12 +276,18 @@ fn gpu_matches_cpu_on_batches_recorded_from_the_phantom_planner() {
         "expected many rounds, got {}",
         batches.len()
     );
-    let gpu = GpuEvaluator::new(&ctx, &world.fields, &scn.cost).expect("gpu evaluator");
     let mut tally = Tally::default();
     // Rounds are concatenated into larger batches (the evaluators are per-edge).
     let joined: Vec<EdgeQuery> = batches.iter().flatten().copied().collect();
-    for b in joined.chunks(4096) {
-        compare(&world.fields, &scn.cost, &gpu, b, &mut tally);
+    for clearance in [Clearance::Exact, Clearance::Bound] {
+        let cost = CostParams {
+            clearance,
+            ..scn.cost.clone()
+        };
+        let gpu = GpuEvaluator::new(&ctx, &world.fields, &cost).expect("gpu evaluator");
+        for b in joined.chunks(4096) {
+            compare(&world.fields, &cost, &gpu, b, &mut tally);
+        }
     }
     eprintln!("recorded batches: {tally:?}");
     assert!(

@@ -18,17 +18,77 @@ pub(super) fn stage_sweep(
     } else {
         prep.entries.clone()
     };
-    let eval = CpuEvaluator::new(&world.fields, &world.cost)?;
+    // The scenario's model and the other one, interleaved twice in this one run (the
+    // faster of each pair is kept: the machine may be shared).
+    let mut other = world.clone();
+    other.cost.clearance = match world.cost.clearance {
+        Clearance::Exact => Clearance::Bound,
+        Clearance::Bound => Clearance::Exact,
+    };
     let p = pool(opts.sweep_threads)?;
-    let (lines, t_cpu) = p.install(|| {
-        secs(|| sweep::plan_entries(world, &eval, &entries, scn.planner.seed, 32, true))
-    })?;
+    let run = |w: &World| -> Result<(Vec<sweep::JournalLine>, f64)> {
+        let eval = CpuEvaluator::new(&w.fields, &w.cost)?;
+        p.install(|| secs(|| sweep::plan_entries(w, &eval, &entries, scn.planner.seed, 32, true)))
+    };
+    let mut t_main = f64::INFINITY;
+    let mut t_other = f64::INFINITY;
+    let mut lines = Vec::new();
+    let mut other_lines = Vec::new();
+    for _ in 0..2 {
+        let (l, t) = run(world)?;
+        t_main = t_main.min(t);
+        lines = l;
+        let (l, t) = run(&other)?;
+        t_other = t_other.min(t);
+        other_lines = l;
+    }
+    let t_cpu = t_main;
     let per = t_cpu / entries.len() as f64;
     let feasible = lines.iter().filter(|l| l.row.cost.is_some()).count();
+    let (exact_lines, bound_lines, t_exact, t_bound) = match world.cost.clearance {
+        Clearance::Exact => (&lines, &other_lines, t_main, t_other),
+        Clearance::Bound => (&other_lines, &lines, t_other, t_main),
+    };
+    let count = |ls: &[sweep::JournalLine], f: &dyn Fn(&sweep::EntryRow) -> bool| {
+        ls.iter().filter(|l| f(&l.row)).count()
+    };
+    let n = entries.len() as f64;
+    for (name, ls, t) in [
+        ("exact", exact_lines, t_exact),
+        ("bound only", bound_lines, t_bound),
+    ] {
+        rep.row(
+            "sweep",
+            format!("clearance {name}, CPU, {} threads, {} entries", opts.sweep_threads, entries.len()),
+            format!(
+                "{:.3} s, {} per entry (best of 2); straight {} ({:.1} %), any path {} ({:.1} %)",
+                t,
+                ms(t / n),
+                count(ls, &|r| r.line_feasible),
+                100.0 * count(ls, &|r| r.line_feasible) as f64 / n,
+                count(ls, &|r| r.feasible()),
+                100.0 * count(ls, &|r| r.feasible()) as f64 / n,
+            ),
+        );
+    }
+    let ratio = t_exact / t_bound;
+    rep.row(
+        "sweep",
+        "exact / bound-only wall time per entry (target ≤ 1.5)",
+        format!("{ratio:.2}"),
+    );
+    let clearance_json = json!({
+        "exact": {"seconds": t_exact, "ms_per_entry": t_exact / n * 1e3,
+            "straight": count(exact_lines, &|r| r.line_feasible), "any": count(exact_lines, &|r| r.feasible())},
+        "bound": {"seconds": t_bound, "ms_per_entry": t_bound / n * 1e3,
+            "straight": count(bound_lines, &|r| r.line_feasible), "any": count(bound_lines, &|r| r.feasible())},
+        "ratio_exact_over_bound": ratio, "target_ratio": 1.5,
+    });
     rep.row(
         "sweep",
         format!(
-            "CPU, {} threads, {} entries, N = {}",
+            "CPU ({}), {} threads, {} entries, N = {}",
+            world.cost.clearance.name(),
             opts.sweep_threads,
             entries.len(),
             world.planner.iterations
@@ -100,6 +160,7 @@ pub(super) fn stage_sweep(
         }
     }
     let json = json!({
+        "clearance": clearance_json,
         "cpu": {"threads": opts.sweep_threads, "entries": entries.len(), "iterations": world.planner.iterations,
             "seconds": t_cpu, "entries_per_s": 1.0 / per, "ms_per_entry": per * 1e3, "feasible": feasible,
             "peak_rss_mib": peak_cpu},

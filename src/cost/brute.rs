@@ -89,21 +89,30 @@ impl BruteEvaluator {
     /// Exact distance (mm) from `p` to the nearest voxel centre of class `c`, or ε_d
     /// when none lies within ε_d.
     pub fn distance(&self, c: usize, p: DVec3) -> f64 {
+        self.distance_within(c, p, self.eps)
+    }
+
+    /// Exact distance (mm) from `p` to the nearest voxel centre of class `c` when it is
+    /// at most `reach` mm, else `reach`: every voxel of the mask in a box holding the
+    /// ball of `reach` is visited.
+    pub fn distance_within(&self, c: usize, p: DVec3, reach: f64) -> f64 {
         let v = self.voxel_from_world.transform_point3(p).to_array();
         let d = self.grid.dims;
         let mut lo = [0usize; 3];
         let mut hi = [0usize; 3];
+        let scale = reach / self.eps;
         for a in 0..3 {
-            let l = (v[a] - self.reach[a]).ceil().max(0.0);
-            let u = (v[a] + self.reach[a]).floor().min((d[a] - 1) as f64);
+            let r = self.reach[a] * scale;
+            let l = (v[a] - r).ceil().max(0.0);
+            let u = (v[a] + r).floor().min((d[a] - 1) as f64);
             if l.is_nan() || u.is_nan() || l > u {
-                return self.eps;
+                return reach;
             }
             lo[a] = l as usize;
             hi[a] = u as usize;
         }
         let mask = &self.masks[c];
-        let eps2 = self.eps * self.eps;
+        let eps2 = reach * reach;
         let mut best = eps2;
         for k in lo[2]..=hi[2] {
             for j in lo[1]..=hi[1] {
@@ -117,6 +126,26 @@ impl BruteEvaluator {
             }
         }
         best.sqrt()
+    }
+
+    /// The smallest distance (mm) to class `c` over samples every `step` mm (and the
+    /// ends) of the path `arcs`, exact at each sample when at most `reach`, else
+    /// `reach`: the independent check of the exact continuous clearance.
+    pub fn sampled_min(&self, c: usize, arcs: &[crate::geometry::Arc], step: f64, reach: f64) -> f64 {
+        let mut best = reach;
+        for a in arcs {
+            let n = (a.length / step).ceil().max(1.0) as usize;
+            for i in 0..=n {
+                let p = a.point_at(a.length * i as f64 / n as f64);
+                best = best.min(self.distance_within(c, p, best));
+            }
+        }
+        best
+    }
+
+    /// Number of obstacle classes.
+    pub fn classes(&self) -> usize {
+        self.masks.len()
     }
 
     /// Evaluates one edge literally.

@@ -9,9 +9,11 @@
 //!   ([`ExactDistance::piece_min`]) and compared with r_c. f_D uses, at each element
 //!   point, the feature-transform candidate distance ([`ExactDistance::candidate`]:
 //!   the distance to a real obstacle voxel centre, exact for nearly every point; its
-//!   measured error is in `needleplan bench`). `min_dist` holds the smallest candidate
-//!   distance at the element points; the planner replaces it by the exact minimum over
-//!   the continuous path for every path it reports ([`CpuEvaluator::path_min_dist`]).
+//!   measured error is in `needleplan bench`); where the bound proves d ≥ ε_d, g = 1
+//!   and no candidate is needed. `min_dist` holds the smallest candidate distance at
+//!   the element points, capped at ε_d; the planner replaces it by the exact minimum
+//!   over the continuous path for every path it reports
+//!   ([`CpuEvaluator::path_min_dist`]).
 //!   A colliding edge has no cost: `cost = f_d = ∞` (evaluation stops at the first
 //!   colliding element).
 //! * `bound`: the trilinear bound alone decides (conservative: it never accepts a
@@ -177,8 +179,13 @@ impl<'a> CpuEvaluator<'a> {
                         };
                     }
                 }
-                let d = x.candidate(c, v);
-                min_dist[c] = min_dist[c].min(d as f32);
+                // g = 1 wherever the bound proves d ≥ ε_d; the candidate is needed only nearer.
+                let d = if lb - s.clamp_mm >= self.eps {
+                    self.eps
+                } else {
+                    x.candidate(c, v)
+                };
+                min_dist[c] = min_dist[c].min(d.min(self.eps) as f32);
                 gsum += self.g(d);
             }
             sum_wg += w * gsum / n_o as f64;
@@ -305,8 +312,8 @@ impl<'a> CpuEvaluator<'a> {
                 i0[a] = 0;
                 t[a] = 0.0;
             } else {
-                let f = x.floor();
-                let mut i = f as usize;
+                let mut i = x as usize; // x ≥ 0: truncation is floor
+                let f = i as f64;
                 let mut fr = x - f;
                 if i + 1 >= n {
                     i = n - 2;

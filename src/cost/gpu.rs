@@ -4,13 +4,23 @@
 //! The host does the f64 parts that decide *which* elements an edge has (the global
 //! arc-length cells, D5) so both evaluators visit the same elements; the kernel does the
 //! per-element sampling. Agreement with the CPU twin is tested to 1e-5 relative on f_D.
+//!
+//! Exact clearance (`cost.clearance = "exact"`, D2): the GPU runs the trilinear bound as
+//! a pre-filter with a safety margin [`GPU_MARGIN_MM`] above r_c and, where it proves
+//! every element clear, f_D and `min_dist` from the feature-transform candidates. An
+//! edge with any element it does not prove clear comes back as uncertain and the host
+//! evaluates it with the CPU twin ([`CpuEvaluator`]: exact minimum near the margin).
+//! The margin exceeds the f32 error of the bound (well under 1e-3 mm for coordinates
+//! and distances of brain volumes), so every edge the GPU clears the CPU pre-filter
+//! clears too, and every other edge *is* decided by the CPU: the decisions are the
+//! CPU's, flip for flip (tested on random and recorded batches).
 
 use std::sync::Mutex;
 
 use bytemuck::{Pod, Zeroable};
 use wgpu::util::DeviceExt;
 
-use super::cpu::{cell_weight, cells, element_spacing};
+use super::cpu::{cell_weight, cells, element_spacing, CpuEvaluator};
 use super::{EdgeEval, EdgeEvaluator, EdgeQuery, MAX_CLASSES};
 use crate::error::{Error, Result};
 use crate::field::{DistanceFields, FAR};
@@ -19,6 +29,10 @@ use crate::scenario::CostParams;
 
 /// Largest g(d), as in the CPU twin.
 const G_MAX: f32 = 1.0e3;
+
+/// In exact mode the GPU's bound must clear r_c by this much (mm) for the GPU to decide
+/// an element; otherwise the CPU decides the edge.
+pub const GPU_MARGIN_MM: f32 = 1.0e-3;
 
 // Keep in sync with shaders/edge_cost.wgsl (struct Edge).
 #[repr(C)]
@@ -48,8 +62,12 @@ struct GpuParams {
     g_max: f32,
     n_edges: u32,
     far: f32,
+    exact: u32,
+    margin: f32,
+    n_vox: u32,
+    pad: u32,
 }
-const _: () = assert!(std::mem::size_of::<GpuParams>() == 192);
+const _: () = assert!(std::mem::size_of::<GpuParams>() == 208);
 
 // Keep in sync with shaders/edge_cost.wgsl (struct Eval).
 #[repr(C)]
@@ -80,8 +98,11 @@ pub struct GpuEvaluator<'a> {
     params: GpuParams,
     uniform: wgpu::Buffer,
     fields: Vec<wgpu::Buffer>,
+    features: wgpu::Buffer,
     h: f64,
     state: Mutex<Option<Buffers>>,
+    /// The CPU twin: finishes the edges the GPU leaves uncertain (exact mode).
+    cpu: Option<CpuEvaluator<'a>>,
 }
 
 impl std::fmt::Debug for GpuEvaluator<'_> {
@@ -97,7 +118,11 @@ fn mat(m: glam::DMat4) -> [[f32; 4]; 4] {
 impl<'a> GpuEvaluator<'a> {
     /// Uploads the fields and builds the pipeline. Errors when a field does not fit one
     /// storage binding of the device (the caller then evaluates on the CPU).
-    pub fn new(ctx: &'a GpuContext, fields: &DistanceFields, cost: &CostParams) -> Result<Self> {
+    pub fn new(
+        ctx: &'a GpuContext,
+        fields: &'a DistanceFields,
+        cost: &CostParams,
+    ) -> Result<Self> {
         let n_o = fields.classes();
         if n_o == 0 || n_o > MAX_CLASSES {
             return Err(Error::Input(format!(
@@ -108,6 +133,23 @@ impl<'a> GpuEvaluator<'a> {
         if bytes > ctx.max_storage_binding() {
             return Err(Error::Gpu(format!(
                 "a distance field of {bytes} bytes exceeds the device's storage binding limit of {} bytes",
+                ctx.max_storage_binding()
+            )));
+        }
+        let exact = cost.clearance == crate::scenario::Clearance::Exact;
+        let cpu = if exact {
+            Some(CpuEvaluator::new(fields, cost)?)
+        } else {
+            None
+        };
+        let fbytes = if exact {
+            (fields.grid.len() * 4 * n_o) as u64
+        } else {
+            4
+        };
+        if fbytes > ctx.max_storage_binding() || fields.grid.len() * n_o >= u32::MAX as usize {
+            return Err(Error::Gpu(format!(
+                "the feature transforms ({fbytes} bytes) exceed the device's storage binding limit of {} bytes",
                 ctx.max_storage_binding()
             )));
         }
@@ -140,7 +182,7 @@ impl<'a> GpuEvaluator<'a> {
             storage(1, true),
             storage(2, false),
         ];
-        for b in 3..7 {
+        for b in 3..8 {
             entries.push(storage(b, true));
         }
         let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -172,6 +214,23 @@ impl<'a> GpuEvaluator<'a> {
                 })
             })
             .collect();
+        let features = if exact {
+            let mut all: Vec<u32> = Vec::with_capacity(fields.grid.len() * n_o);
+            for f in &fields.features {
+                all.extend_from_slice(f);
+            }
+            dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("features"),
+                contents: bytemuck::cast_slice(&all),
+                usage: wgpu::BufferUsages::STORAGE,
+            })
+        } else {
+            dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("features (unused)"),
+                contents: bytemuck::cast_slice(&[0u32]),
+                usage: wgpu::BufferUsages::STORAGE,
+            })
+        };
         let sp = fields.grid.spacing();
         let h = element_spacing(fields, cost);
         let d = fields.grid.dims;
@@ -193,6 +252,10 @@ impl<'a> GpuEvaluator<'a> {
             g_max: G_MAX,
             n_edges: 0,
             far: FAR,
+            exact: u32::from(exact),
+            margin: GPU_MARGIN_MM,
+            n_vox: fields.grid.len() as u32,
+            pad: 0,
         };
         let uniform = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("edge_cost params"),
@@ -208,8 +271,10 @@ impl<'a> GpuEvaluator<'a> {
             params,
             uniform,
             fields: fbufs,
+            features,
             h,
             state: Mutex::new(None),
+            cpu,
         })
     }
 
@@ -267,6 +332,10 @@ impl<'a> GpuEvaluator<'a> {
                 wgpu::BindGroupEntry {
                     binding: 6,
                     resource: f(3),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 7,
+                    resource: self.features.as_entire_binding(),
                 },
             ],
         });
@@ -377,6 +446,19 @@ impl EdgeEvaluator for GpuEvaluator<'_> {
                 collides: g.collides != 0,
                 elements: g.elements,
             }));
+            if let Some(cpu) = &self.cpu {
+                // Uncertain edges (collides = 2): the CPU twin decides.
+                let todo: Vec<usize> = (0..evals.len()).filter(|&i| evals[i].collides == 2).collect();
+                let done: Vec<EdgeEval> = if todo.len() >= 64 {
+                    use rayon::prelude::*;
+                    todo.par_iter().map(|&i| cpu.evaluate_one(&edges[i])).collect()
+                } else {
+                    todo.iter().map(|&i| cpu.evaluate_one(&edges[i])).collect()
+                };
+                for (&i, e) in todo.iter().zip(done) {
+                    out[i] = e;
+                }
+            }
         }
         b.readback.unmap();
         Ok(())

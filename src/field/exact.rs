@@ -37,6 +37,9 @@ pub struct ExactDistance<'a> {
     reach: [f64; 3],
     inv_nx: f64,
     inv_nxy: f64,
+    /// The affine's linear part when it is diagonal (axis-aligned or flipped grids):
+    /// then ‖M Δ‖² = Σ (m_aa Δ_a)², a fast path giving the same distances.
+    diag: Option<DVec3>,
 }
 
 impl<'a> ExactDistance<'a> {
@@ -65,6 +68,13 @@ impl<'a> ExactDistance<'a> {
             ],
             inv_nx: 1.0 / d[0] as f64,
             inv_nxy: 1.0 / (d[0] * d[1]) as f64,
+            diag: {
+                let m = DMat3::from_mat4(g.world_from_voxel);
+                let off = [m.x_axis.y, m.x_axis.z, m.y_axis.x, m.y_axis.z, m.z_axis.x, m.z_axis.y];
+                off.iter()
+                    .all(|&x| x == 0.0)
+                    .then_some(DVec3::new(m.x_axis.x, m.y_axis.y, m.z_axis.z))
+            },
         })
     }
 
@@ -79,9 +89,10 @@ impl<'a> ExactDistance<'a> {
     #[inline]
     fn ijk(&self, f: u32) -> DVec3 {
         let fl = f as f64;
-        let k = ((fl + 0.5) * self.inv_nxy).floor();
+        // Truncation is floor here: the values are positive.
+        let k = ((fl + 0.5) * self.inv_nxy) as u64 as f64;
         let r = fl - k * (self.dims[0] * self.dims[1]) as f64;
-        let j = ((r + 0.5) * self.inv_nx).floor();
+        let j = ((r + 0.5) * self.inv_nx) as u64 as f64;
         let i = r - j * self.dims[0] as f64;
         DVec3::new(i, j, k)
     }
@@ -89,7 +100,16 @@ impl<'a> ExactDistance<'a> {
     /// Squared world distance (mm²) from voxel point `v` to the centre of voxel `f`.
     #[inline]
     pub fn dist2_to(&self, v: DVec3, f: u32) -> f64 {
-        (self.m3 * (self.ijk(f) - v)).length_squared()
+        self.len2(self.ijk(f) - v)
+    }
+
+    /// ‖M Δ‖² for a voxel-coordinate difference Δ.
+    #[inline(always)]
+    fn len2(&self, dv: DVec3) -> f64 {
+        match self.diag {
+            Some(s) => (s * dv).length_squared(),
+            None => (self.m3 * dv).length_squared(),
+        }
     }
 
     /// Candidate distance (mm) of class `c` at voxel point `v` (an upper bound on the
@@ -109,7 +129,7 @@ impl<'a> ExactDistance<'a> {
             } else {
                 0.0
             };
-            let f = x.floor() as i64;
+            let f = x as i64; // x ≥ 0: truncation is floor
             lo[a] = (f + 1 - CANDIDATE_HALF).max(0);
             hi[a] = (f + CANDIDATE_HALF).min(d[a] - 1);
         }

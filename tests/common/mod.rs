@@ -53,12 +53,33 @@ pub fn brute_edt(mask: &[bool], grid: &Grid) -> Vec<f32> {
         .collect()
 }
 
-/// Distance fields of `masks` (one per class) by brute force.
+/// Brute-force feature transform: at every voxel centre, the linear index of a nearest
+/// obstacle centre (the lowest index among equals), `u32::MAX` when there is none.
+pub fn brute_features(mask: &[bool], grid: &Grid) -> Vec<u32> {
+    let idx: Vec<usize> = (0..grid.len()).filter(|&i| mask[i]).collect();
+    let pts: Vec<DVec3> = idx.iter().map(|&i| grid.world(grid.ijk(i))).collect();
+    (0..grid.len())
+        .map(|i| {
+            let p = grid.world(grid.ijk(i));
+            let mut best = (f64::INFINITY, u32::MAX);
+            for (&j, q) in idx.iter().zip(&pts) {
+                let d = (*q - p).length_squared();
+                if d < best.0 {
+                    best = (d, j as u32);
+                }
+            }
+            best.1
+        })
+        .collect()
+}
+
+/// Distance fields and feature transforms of `masks` (one per class) by brute force.
 pub fn brute_fields(masks: &[Vec<bool>], names: &[&str], grid: &Grid) -> DistanceFields {
     DistanceFields {
         grid: grid.clone(),
         names: names.iter().map(|s| s.to_string()).collect(),
         fields: masks.iter().map(|m| brute_edt(m, grid)).collect(),
+        features: masks.iter().map(|m| brute_features(m, grid)).collect(),
     }
 }
 
