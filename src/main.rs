@@ -165,6 +165,9 @@ fn set_threads(threads: Option<usize>) -> Result<()> {
 fn cmd_sweep(a: SweepArgs) -> Result<()> {
     set_threads(a.threads)?;
     let mut scn = load_scenario(&a.scenario)?;
+    if let Some(c) = a.clearance {
+        scn.cost.clearance = c;
+    }
     if let Some(n) = a.iterations {
         scn.planner.iterations = n;
     }
@@ -432,6 +435,9 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     use std::time::Instant;
 
     let mut scn = load_scenario(&a.scenario)?;
+    if let Some(c) = a.clearance {
+        scn.cost.clearance = c;
+    }
     if let Some(n) = a.iterations {
         scn.planner.iterations = n;
     }
@@ -551,7 +557,10 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
 }
 
 fn cmd_bench(a: BenchArgs) -> Result<()> {
-    let scn = load_scenario(&a.scenario)?;
+    let mut scn = load_scenario(&a.scenario)?;
+    if let Some(c) = a.clearance {
+        scn.cost.clearance = c;
+    }
     scn.validate()?;
     let json = match a.json {
         Some(j) => j,
