@@ -16,7 +16,7 @@ use crate::render::figures::{
     self, Band, ConvergenceSeries, CortexFigureOptions, EntryMap, FeasibilityComparison, Fig5Data,
     Fig5Obstacle, Fig5Path,
 };
-use crate::render::{mesh, save_png, Mesh, Renderer};
+use crate::render::{save_png, Mesh, Renderer};
 use crate::scenario::Scenario;
 use crate::sweep::results::{EntryRow, ResultsFile};
 use crate::sweep::{self, Prepared};
@@ -64,9 +64,7 @@ pub fn cortex_mesh(scn: &Scenario, vol: &LabelVolume) -> Result<Mesh> {
     } else {
         1
     };
-    let mut m = mesh::surface_nets(&brain, &vol.grid, stride)?;
-    mesh::smooth_taubin(&mut m, 10);
-    Ok(m)
+    crate::render::smooth::smooth_surface(&brain, &vol.grid, stride, 10)
 }
 
 fn save(

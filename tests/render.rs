@@ -18,7 +18,8 @@ fn golden_dir() -> PathBuf {
 /// Compares `img` with `tests/golden/<name>.png`: the mean absolute channel difference
 /// must stay below 1.5 (of 255) and the 99th percentile of per-pixel maximum channel
 /// difference below 48. `NEEDLEPLAN_UPDATE_GOLDEN=1` rewrites the reference. On
-/// failure writes `output/<name>-actual.png` and `output/<name>-diff.png`.
+/// failure writes `<name>-actual.png` and `<name>-diff.png` into
+/// `$TMPDIR/needleplan-test-failures/` (tests never write into the project's `output/`).
 fn check_golden(name: &str, img: &RgbaImage) {
     let path = golden_dir().join(format!("{name}.png"));
     if std::env::var("NEEDLEPLAN_UPDATE_GOLDEN").is_ok_and(|v| v == "1") {
@@ -35,13 +36,14 @@ fn check_golden(name: &str, img: &RgbaImage) {
             )
         })
         .to_rgba8();
-    let fail_dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("output");
+    let fail_dir = std::env::temp_dir().join("needleplan-test-failures");
     let write_failure = |diff: &RgbaImage| {
         std::fs::create_dir_all(&fail_dir).unwrap();
         img.save(fail_dir.join(format!("{name}-actual.png")))
             .unwrap();
         diff.save(fail_dir.join(format!("{name}-diff.png")))
             .unwrap();
+        eprintln!("{name}: actual and diff images in {}", fail_dir.display());
     };
     if reference.dimensions() != img.dimensions() {
         write_failure(img);
@@ -360,11 +362,10 @@ fn fig7_panel_size_content_and_grey_entries() {
         range: None,
     };
     let (img, views) = figures::entry_map_panel_views(&ctx, &r, &data, &small_opts()).unwrap();
-    figures::save_png(
-        &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("output/test-fig7-panel.png"),
-        &img,
-    )
-    .unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let png = tmp.path().join("test-fig7-panel.png");
+    figures::save_png(&png, &img).unwrap();
+    assert_eq!(image::open(&png).unwrap().to_rgba8(), img);
     assert_eq!(img.dimensions(), (640, 480));
     assert!(luma_variance(&img) > 200.0, "panel looks blank");
     let superior = &views[1];
@@ -500,11 +501,8 @@ fn fig5_draws_obstacles_paths_and_projections() {
         height: 400,
     };
     let img = figures::fig5(&ctx, &r, &data).unwrap();
-    figures::save_png(
-        &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("output/test-fig5.png"),
-        &img,
-    )
-    .unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    figures::save_png(&tmp.path().join("test-fig5.png"), &img).unwrap();
     assert_eq!(img.dimensions(), (900, 400));
     assert!(luma_variance(&img) > 200.0);
     // The orange path shows up in the 3D view and in both projections.

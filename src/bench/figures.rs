@@ -10,7 +10,7 @@ pub(super) fn stage_figures(
     gpu: Option<&GpuContext>,
     costs: &[Option<f64>],
 ) -> Result<Value> {
-    use crate::render::{figures, mesh, renderer::Renderer};
+    use crate::render::{figures, renderer::Renderer};
     reset_peak();
     let Some(ctx) = gpu else {
         rep.row("figures", "Fig. 7 panel", "skipped: no GPU adapter");
@@ -22,11 +22,8 @@ pub(super) fn stage_figures(
         .iter()
         .map(|l| !scn.labels.outside.contains(l))
         .collect();
-    let (cortex, t_mesh) = secs(|| {
-        let mut m = mesh::surface_nets(&brain, &prep.vol.grid, 1)?;
-        mesh::smooth_taubin(&mut m, 10);
-        Ok(m)
-    })?;
+    let (cortex, t_mesh) =
+        secs(|| crate::render::smooth::smooth_surface(&brain, &prep.vol.grid, 1, 10))?;
     let (renderer, t_init) = secs(|| Renderer::new(ctx))?;
     let pos: Vec<DVec3> = prep.entries.iter().map(|e| e.pos).collect();
     let data = figures::EntryMap {

@@ -812,12 +812,10 @@ pub fn fig5(ctx: &GpuContext, renderer: &Renderer, data: &Fig5Data) -> Result<Rg
     );
 
     let mut scene = Scene::default();
-    let mut brain = mesh::surface_nets(data.brain, grid, 1)?;
-    mesh::smooth_taubin(&mut brain, 6);
+    let brain = super::smooth::smooth_surface(data.brain, grid, 1, 6)?;
     scene.add(brain.with_color(rgba_f32([180, 180, 190], 1.0)), 0.12);
     for ob in &data.obstacles {
-        let mut m = mesh::surface_nets(ob.mask, grid, 1)?;
-        mesh::smooth_taubin(&mut m, 2);
+        let m = super::smooth::smooth_surface(ob.mask, grid, 1, 2)?;
         scene.add(
             m.with_color(rgba_f32(ob.color, 1.0)),
             ob.opacity.clamp(0.05, 1.0),
@@ -846,72 +844,36 @@ pub fn fig5(ctx: &GpuContext, renderer: &Renderer, data: &Fig5Data) -> Result<Rg
         .bounds()
         .ok_or_else(|| Error::Input("fig5: nothing to draw".into()))?;
 
-    let top = (title_px * 1.5 + fpx * 1.5) as u32;
-    let bottom = (fpx * 2.4) as u32;
-    let ph = h.saturating_sub(top + bottom).max(10);
-    let w3 = (w as f32 * 0.38) as u32;
-    let wp = (w - w3) / 2;
     let view = View::Orbit {
         azimuth_deg: -50.0,
         elevation_deg: 25.0,
     };
-    render_views(
-        ctx,
-        renderer,
-        &mut img,
-        &scene,
-        bounds,
-        &[(view, [0, top, w3, ph])],
-    )?;
-    let sub_y = title_px * 1.5;
-    draw_text(
-        &mut img,
-        "3D view (front left, above)",
-        (w3 / 2) as f32,
-        sub_y,
-        fpx,
-        [70, 70, 70],
-        Align::Center,
-    );
-    let frontal = [w3 + 4, top, wp - 8, ph];
-    projection_panel(
-        &mut img,
-        data,
-        -DVec3::X,
-        DVec3::Z,
-        frontal,
-        ["R", "L", "S", "I"],
-        fpx,
-    );
-    draw_text(
-        &mut img,
-        "Frontal projection",
-        (w3 + wp / 2) as f32,
-        sub_y,
-        fpx,
-        [70, 70, 70],
-        Align::Center,
-    );
-    let lateral = [w3 + wp + 4, top, wp - 8, ph];
-    projection_panel(
-        &mut img,
-        data,
-        -DVec3::Y,
-        DVec3::Z,
-        lateral,
-        ["A", "P", "S", "I"],
-        fpx,
-    );
-    draw_text(
-        &mut img,
-        "Lateral projection (from the left)",
-        (w3 + wp + wp / 2) as f32,
-        sub_y,
-        fpx,
-        [70, 70, 70],
-        Align::Center,
-    );
-
+    // Aspect (width / height) of each panel's content: the framed scene box as the
+    // camera sees it, and the two projections' bin grids.
+    let aspect3 = {
+        let cam = Camera::framing(view, Projection::Orthographic, bounds.0, bounds.1, 1.0, 0.0);
+        let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+        for c in 0..8 {
+            let p = Vec3::new(
+                if c & 1 == 0 { bounds.0.x } else { bounds.1.x },
+                if c & 2 == 0 { bounds.0.y } else { bounds.1.y },
+                if c & 4 == 0 { bounds.0.z } else { bounds.1.z },
+            );
+            if let Some(q) = cam.project(p, 1000, 1000) {
+                lo = lo.min(q);
+                hi = hi.max(q);
+            }
+        }
+        ((hi.x - lo.x) / (hi.y - lo.y).max(1.0)).clamp(0.2, 5.0)
+    };
+    let frontal_axes = (-DVec3::X, DVec3::Z);
+    let lateral_axes = (-DVec3::Y, DVec3::Z);
+    let aspect_of = |(u, v): (DVec3, DVec3)| {
+        let d = Projector::new(grid, u, v).dims;
+        d[0] as f32 / d[1].max(1) as f32
+    };
+    let aspects = [aspect3, aspect_of(frontal_axes), aspect_of(lateral_axes)];
+    let top = (title_px * 1.5) as u32;
     // Legend across the bottom: paths, obstacles, target.
     let mut items: Vec<(String, [u8; 3])> = data
         .paths
@@ -924,7 +886,7 @@ pub fn fig5(ctx: &GpuContext, renderer: &Renderer, data: &Fig5Data) -> Result<Rg
         .iter()
         .map(|it| legend_width(std::slice::from_ref(it), fpx) + fpx * 1.5)
         .collect();
-    // Greedy rows no wider than the figure, each centred; extra rows grow upwards.
+    // Greedy rows no wider than the figure, each centred; as many rows as needed.
     let max_w = w as f32 - 2.0 * fpx;
     let mut rows: Vec<Vec<usize>> = vec![Vec::new()];
     let mut row_w = 0.0;
@@ -937,7 +899,47 @@ pub fn fig5(ctx: &GpuContext, renderer: &Renderer, data: &Fig5Data) -> Result<Rg
         row_w += wd;
     }
     let line_h = (fpx * 1.5) as i64;
-    let y0 = (h - bottom) as i64 + (fpx * 0.4) as i64 - (rows.len() as i64 - 1) * line_h;
+    let bottom = (fpx * 0.9) as u32 + rows.len() as u32 * line_h as u32;
+    let area = [0, top, w, h.saturating_sub(top + bottom).max(30)];
+    let sub_h = (fpx * 1.5) as u32;
+    let rects = fig5_layout(area, aspects, sub_h, (fpx * 0.5) as u32);
+    let [r3, rf, rl] = rects;
+    render_views(ctx, renderer, &mut img, &scene, bounds, &[(view, r3)])?;
+    projection_panel(
+        &mut img,
+        data,
+        frontal_axes.0,
+        frontal_axes.1,
+        rf,
+        ["R", "L", "S", "I"],
+        fpx,
+    );
+    projection_panel(
+        &mut img,
+        data,
+        lateral_axes.0,
+        lateral_axes.1,
+        rl,
+        ["A", "P", "S", "I"],
+        fpx,
+    );
+    for (r, label) in rects.iter().zip([
+        "3D view (front left, above)",
+        "Frontal projection",
+        "Lateral projection (from the left)",
+    ]) {
+        draw_text(
+            &mut img,
+            label,
+            (r[0] + r[2] / 2) as f32,
+            r[1] as f32 - sub_h as f32 + fpx * 0.15,
+            fpx,
+            [70, 70, 70],
+            Align::Center,
+        );
+    }
+
+    let y0 = (h - bottom) as i64 + (fpx * 0.4) as i64;
     for (r, row) in rows.iter().enumerate() {
         let total: f32 = row.iter().map(|&i| widths[i]).sum();
         let mut x = ((w as f32 - total) / 2.0).max(0.0);
@@ -953,6 +955,68 @@ pub fn fig5(ctx: &GpuContext, renderer: &Renderer, data: &Fig5Data) -> Result<Rg
         }
     }
     Ok(img)
+}
+
+/// Places Fig. 5's three panels (3D view, frontal and lateral projection, with content
+/// aspects `aspects`, width / height) in `area` = [x, y, w, h]: as a row, the 3D view
+/// above the two projections, or the 3D view left of them stacked, with the split
+/// that covers the most of the canvas with content (the 3D view counting 1.5×). Each
+/// rectangle leaves `sub_h` pixels above it for its subtitle and `gap` between panels.
+fn fig5_layout(area: [u32; 4], aspects: [f32; 3], sub_h: u32, gap: u32) -> [[u32; 4]; 3] {
+    let [x0, y0, w, h] = area.map(|v| v as f32);
+    let (s, g) = (sub_h as f32, gap as f32);
+    // Content area of aspect `a` fitted into a panel whose rectangle is w × h (subtitle
+    // included).
+    let fit = |rw: f32, rh: f32, a: f32| {
+        let rh = (rh - s).max(1.0);
+        let cw = rw.min(rh * a);
+        cw * (cw / a)
+    };
+    let mut best = (f32::NEG_INFINITY, [[0.0f32; 4]; 3]);
+    let mut consider = |r: [[f32; 4]; 3]| {
+        let score = 1.5 * fit(r[0][2], r[0][3], aspects[0])
+            + fit(r[1][2], r[1][3], aspects[1])
+            + fit(r[2][2], r[2][3], aspects[2]);
+        if score > best.0 {
+            best = (score, r);
+        }
+    };
+    for step in 0..=16 {
+        let f = 0.25 + 0.03 * step as f32;
+        // Row: 3D | frontal | lateral.
+        let w3 = w * f;
+        let wp = (w - w3 - 2.0 * g) / 2.0;
+        consider([
+            [x0, y0, w3, h],
+            [x0 + w3 + g, y0, wp, h],
+            [x0 + w3 + wp + 2.0 * g, y0, wp, h],
+        ]);
+        // 3D above, the projections side by side below.
+        let h3 = h * f;
+        let hp = h - h3 - g;
+        let wp = (w - g) / 2.0;
+        consider([
+            [x0, y0, w, h3],
+            [x0, y0 + h3 + g, wp, hp],
+            [x0 + wp + g, y0 + h3 + g, wp, hp],
+        ]);
+        // 3D left, the projections stacked on the right.
+        let wr = w - w3 - g;
+        let hp = (h - g) / 2.0;
+        consider([
+            [x0, y0, w3, h],
+            [x0 + w3 + g, y0, wr, hp],
+            [x0 + w3 + g, y0 + hp + g, wr, hp],
+        ]);
+    }
+    best.1.map(|[x, y, rw, rh]| {
+        [
+            x.max(0.0) as u32,
+            (y + s) as u32,
+            rw.max(1.0) as u32,
+            (rh - s).max(1.0) as u32,
+        ]
+    })
 }
 
 /// How the spread band of Fig. 6 is computed.

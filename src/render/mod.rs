@@ -2,8 +2,8 @@
 //! a wgpu mesh renderer, colour maps, text and annotation, and the figure painters.
 //!
 //! Typical use (see `examples/figures.rs` for a complete run on the MNI brain):
-//! build the cortex once with [`mesh::surface_nets`] + [`mesh::smooth_taubin`] on the
-//! brain mask, create one [`Renderer`] per [`crate::gpu::GpuContext`], then call the
+//! build the cortex once with [`smooth::smooth_surface`] (surface nets, Taubin
+//! smoothing and normals from a smoothed signed distance) on the brain mask, create one [`Renderer`] per [`crate::gpu::GpuContext`], then call the
 //! painters in [`figures`] with plain per-entry data and write with [`save_png`].
 
 pub mod annotate;
@@ -11,6 +11,7 @@ pub mod colormap;
 pub mod figures;
 pub mod mesh;
 pub mod renderer;
+pub mod smooth;
 pub mod text;
 
 pub use figures::save_png;
