@@ -100,6 +100,14 @@ wait_jobs "$array" "$merge"
 t1=$(date +%s.%N)
 merged_ok "$out1/needleplan-merge-$merge.log" || { cat "$out1"/*.log >&2; exit 1; }
 
+# Provenance: figures of another scenario refuse the merged folder, naming both.
+if "$bin" figures -s "$root/scenarios/mni-fornix-2mm.toml" --from "$out1/merged" --out "$work/figs" 2>"$work/prov.err"; then
+  echo "slurm: figures accepted a sweep of another scenario" >&2
+  exit 1
+fi
+grep -q "mni-stn-left-2mm" "$work/prov.err" && grep -q "mni-fornix-2mm" "$work/prov.err"
+echo "slurm: figures of another scenario said: $(grep -m1 '^error' "$work/prov.err")"
+
 # 2. The same scenario and seed on one machine.
 "$bin" sweep --scenario "$scenario" --out "$work/single" --no-figures $sweep_args >/dev/null
 t2=$(date +%s.%N)

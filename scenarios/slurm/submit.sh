@@ -1,7 +1,9 @@
 #!/bin/bash
 # Submits an N-shard needleplan sweep as a Slurm job array plus a dependent merge job.
 #   scenarios/slurm/submit.sh SCENARIO.toml OUTDIR N [extra sweep options...]
-# Prints the two job ids. Results land in OUTDIR/merged.
+# Prints the two job ids. Results land in OUTDIR/merged. Name OUTDIR after the scenario
+# (like the local default output/<scenario name>/); `needleplan figures -s SCENARIO.toml
+# --from OUTDIR/merged` then draws every figure, and refuses a folder of another scenario.
 set -euo pipefail
 if [ $# -lt 3 ]; then
   echo "usage: $0 SCENARIO.toml OUTDIR N [sweep options...]" >&2

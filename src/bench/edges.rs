@@ -94,10 +94,24 @@ pub(super) fn stage_edges(
             si(b_el as f64 / t_brute)
         ),
     );
+    // The same work for both: the CPU evaluator, one thread, on exactly the brute
+    // force's sample (repeated until 50 ms have passed, for a readable time).
+    let (reps, t_same) = secs(|| {
+        let t = Instant::now();
+        let mut reps = 0usize;
+        while reps == 0 || t.elapsed().as_secs_f64() < 0.05 {
+            for &i in &idx {
+                std::hint::black_box(cpu_eval.evaluate_one(&edges[i]));
+            }
+            reps += 1;
+        }
+        Ok(reps)
+    })?;
+    let cpu_same_eps = (reps * idx.len()) as f64 / t_same;
     rep.row(
         "edges",
-        "speed-up CPU / brute force (target ≥ 100×)",
-        format!("{:.0}×", cpu_eps / brute_eps),
+        format!("speed-up CPU / brute force, same {n_brute} edges, 1 thread each (target ≥ 100×)"),
+        format!("{:.0}×", cpu_same_eps / brute_eps),
     );
     // Agreement with brute force.
     let half_voxel = 0.5 * prep.vol.grid.spacing().min_element();
@@ -226,7 +240,8 @@ pub(super) fn stage_edges(
         "cpu_batch": {"threads": rayon::current_num_threads(), "seconds": t_cpu_batch, "edges_per_s": ne / t_cpu_batch},
         "brute_1thread": {"edges": n_brute, "seconds": t_brute, "edges_per_s": brute_eps,
             "elements_per_s": b_el as f64 / t_brute},
-        "speedup_cpu_over_brute": cpu_eps / brute_eps,
+        "speedup_cpu_over_brute": cpu_same_eps / brute_eps,
+        "speedup_edges": n_brute,
         "target_speedup": 100.0,
         "check_brute": {"fd_fraction_within_1e-3": frac, "fd_max_rel": max_rel,
             "fd_fraction_within_1e-2": st.within(1e-2), "fd_median_rel": st.quantile(0.5),

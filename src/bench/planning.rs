@@ -3,6 +3,9 @@
 #[allow(unused_imports)]
 use super::*;
 
+/// The paper's RRT* timing (1.4 s per entry) is for N = 1000 iterations.
+const PAPER_RRT_ITERATIONS: usize = 1000;
+
 pub(super) fn stage_planning(
     rep: &mut BenchReport,
     world: &World,
@@ -11,7 +14,7 @@ pub(super) fn stage_planning(
 ) -> Result<Value> {
     reset_peak();
     let n = if quick { 3 } else { 50 };
-    let iters = if quick { 200 } else { 1000 };
+    let iters = if quick { 200 } else { PAPER_RRT_ITERATIONS };
     let sel = subset(entries, n);
     let mut w = world.clone();
     w.planner.iterations = iters;
@@ -53,17 +56,25 @@ pub(super) fn stage_planning(
     rep.row(
         "planning",
         format!("Alg. 1 with RRT* N = {iters}, 1 thread, per entry"),
-        format!(
-            "{} ({:.0}× the paper's 1.4 s; target > 100×); {feasible} feasible",
-            ms(t_rrt),
-            PAPER_RRT_S / t_rrt
-        ),
+        if iters == PAPER_RRT_ITERATIONS {
+            format!(
+                "{} ({:.0}× the paper's 1.4 s at the same N; target > 100×); {feasible} feasible",
+                ms(t_rrt),
+                PAPER_RRT_S / t_rrt
+            )
+        } else {
+            format!(
+                "{}; {feasible} feasible (no ratio: the paper's 1.4 s is for N = {PAPER_RRT_ITERATIONS})",
+                ms(t_rrt)
+            )
+        },
     );
     rep.row("planning", "note", "the paper's hardware is unknown");
     Ok(
         json!({"entries": sel.len(), "iterations": iters, "line_curve_s_per_entry": t_lc,
         "rrt_s_per_entry": t_rrt, "rrt_feasible": feasible,
-        "ratio_vs_paper_line_curve": PAPER_LINE_CURVE_S / t_lc, "ratio_vs_paper_rrt": PAPER_RRT_S / t_rrt,
+        "ratio_vs_paper_line_curve": PAPER_LINE_CURVE_S / t_lc,
+        "ratio_vs_paper_rrt": (iters == PAPER_RRT_ITERATIONS).then(|| PAPER_RRT_S / t_rrt),
         "paper_hardware": "unknown", "peak_rss_mib": peak_mib()}),
     )
 }
