@@ -252,7 +252,7 @@ fn write_report_files(
     let t = std::time::Instant::now();
     let paths = report::read_paths(dir)?;
     let files = report::write_exports(dir, &scn.name, cortex, res, &paths)?;
-    let page = report::write_report(dir)?;
+    let page = report::write_report(dir, Some(cortex))?;
     for f in files.iter().chain(std::iter::once(&page)) {
         eprintln!("wrote {}", f.display());
     }

@@ -1,9 +1,9 @@
 //! The sweep's report and 3-D exports opened by real readers (issue 15): `report.html`
 //! in headless Chromium (its in-page self-check, console errors, a screenshot), the
-//! cortex map meshes in meshio, the best-path markups against Slicer's markups schema
+//! cortex map meshes in VTK's reader and meshio, the best-path markups against Slicer's markups schema
 //! fields and the coordinate system they state.
 //!
-//! Tools: Debian's `chromium` and `python3-meshio` (`.ci/run` installs them). When one
+//! Tools: Debian's `chromium`, `python3-vtk9` and `python3-meshio` (`.ci/run` installs them). When one
 //! is missing the test prints why and skips, unless `NEEDLEPLAN_REQUIRE_TOOLS=1`,
 //! `NEEDLEPLAN_REQUIRE_GPU=1` or `CI=true` is set: then it fails.
 //! `NEEDLEPLAN_REPORT_DIR=<sweep folder>` also checks that folder's report and prints its
@@ -43,11 +43,12 @@ fn chromium() -> Option<PathBuf> {
     None
 }
 
-/// A Python that imports meshio (Debian's first: python3-meshio installs there).
-fn python_with_meshio() -> Option<PathBuf> {
+/// A Python that imports `module` (Debian's first: python3-meshio and python3-vtk9
+/// install there).
+fn python_with(module: &str) -> Option<PathBuf> {
     for p in ["/usr/bin/python3", "python3"] {
         let ok = Command::new(p)
-            .args(["-c", "import meshio"])
+            .args(["-c", &format!("import {module}")])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .status()
@@ -96,6 +97,8 @@ fn headless(browser: &Path, profile: &Path) -> Command {
         "--disable-component-update",
         "--disable-sync",
         "--hide-scrollbars",
+        // Software WebGL (SwiftShader) for the 3-D view; the page is our own file.
+        "--enable-unsafe-swiftshader",
         "--enable-logging=stderr",
         "--v=0",
     ])
@@ -169,6 +172,13 @@ fn assert_page_ok(pc: &PageCheck, n: usize, feasible: usize) {
     assert_eq!(r["feasible_shown"], feasible as u64, "{r}");
     assert_eq!(r["infeasible_shown"], (n - feasible) as u64, "{r}");
     assert_eq!(r["detail_ok"], true, "{r}");
+    // The 3-D view draws something where WebGL exists, and says why not where it doesn't.
+    let v = r["view3d"].as_str().unwrap_or("");
+    if v == "drawn" {
+        assert!(r["view3d_nonblank"].as_f64().unwrap() > 0.02, "3-D view blank: {r}");
+    } else {
+        assert!(v.starts_with("unavailable: "), "3-D view: {r}");
+    }
 }
 
 /// Screenshot of the page; asserts it is not blank (many colours, much non-background).
@@ -329,22 +339,30 @@ fn markups_parse_as_slicer_markups_in_ras() {
 }
 
 #[test]
-fn meshes_read_by_meshio_match_results_csv() {
-    let Some(py) = python_with_meshio() else {
-        return missing("python3 with meshio (Debian: python3-meshio)");
-    };
+fn meshes_read_by_vtk_and_meshio_match_results_csv() {
     let (fx, out) = swept();
     let res = needleplan::sweep::results::read_results(out).unwrap();
     let scn = needleplan::Scenario::load(&fx.p("quick.toml")).unwrap();
     let vol = scn.load_volume().unwrap();
     let cortex = needleplan::figures::cortex_mesh(&scn, &vol).unwrap();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/report/check_mesh.py");
-    for mesh in ["cortex_map.vtk", "cortex_map.ply"] {
+    for (mesh, module, package) in [
+        ("cortex_map.vtk", "vtkmodules.vtkIOLegacy", "python3-vtk9"),
+        ("cortex_map.ply", "meshio", "python3-meshio"),
+    ] {
+        let Some(py) = python_with(module) else {
+            missing(&format!("python3 with {module} (Debian: {package})"));
+            continue;
+        };
         let mut c = Command::new(&py);
         c.arg(&script).arg(out.join(mesh)).arg(out.join("results.csv"));
         let (stdout, err) = run_limited(c, Duration::from_secs(120));
         let r: Value = serde_json::from_str(stdout.trim())
             .unwrap_or_else(|e| panic!("{mesh}: {e}; python said:\n{err}"));
+        if mesh.ends_with(".vtk") {
+            // The coordinate system, as 3D Slicer reads it from the header.
+            assert!(r["header"].as_str().unwrap().contains("SPACE=RAS"), "{r}");
+        }
         assert_eq!(r["points"], cortex.positions.len() as u64, "{mesh}: {r}");
         assert_eq!(r["triangles"], cortex.triangle_count() as u64, "{mesh}: {r}");
         let mut names = vec![
@@ -389,11 +407,13 @@ fn report_works_in_headless_chromium() {
     let pc = self_check(&browser, &report);
     assert_page_ok(&pc, res.entries.len(), feasible);
     eprintln!(
-        "phantom report: {} entries, {} bytes, ready after {} ms in the page, chromium {:.2} s",
+        "phantom report: {} entries, {} bytes, ready after {} ms from navigation start, chromium {:.2} s, 3-D view {} {}",
         res.entries.len(),
         std::fs::metadata(&report).unwrap().len(),
         pc.result["timing_ms"]["ready"],
-        pc.wall_s
+        pc.wall_s,
+        pc.result["view3d"],
+        pc.result["view3d_nonblank"]
     );
     let shots = tempfile::tempdir().unwrap();
     let first_feasible = res.entries.iter().find(|r| r.feasible()).unwrap().id;
@@ -412,14 +432,18 @@ fn report_works_in_headless_chromium() {
         let pc = self_check(&browser, &report);
         assert_page_ok(&pc, res.entries.len(), feasible);
         eprintln!(
-            "{}: {} entries, {} bytes, parse {} ms, table {} ms, ready after {} ms in the page; chromium run {:.2} s",
+            "{}: {} entries, {} bytes, script starts {} ms, parse {} ms, table {} ms, table ready after {} ms from navigation start, 3-D view built in {} ms more; chromium run {:.2} s; 3-D view {} {}",
             report.display(),
             res.entries.len(),
             std::fs::metadata(&report).unwrap().len(),
+            pc.result["timing_ms"]["script_start"],
             pc.result["timing_ms"]["parse"],
             pc.result["timing_ms"]["build"],
             pc.result["timing_ms"]["ready"],
-            pc.wall_s
+            pc.result["timing_ms"]["view3d"],
+            pc.wall_s,
+            pc.result["view3d"],
+            pc.result["view3d_nonblank"]
         );
         if let Some(shot) = std::env::var_os("NEEDLEPLAN_REPORT_SHOT") {
             let hash = std::env::var("NEEDLEPLAN_REPORT_HASH").unwrap_or_default();
@@ -493,6 +517,7 @@ fn ten_thousand_entries_in_headless_chromium() {
         figures: &[],
         files: &[],
         generated_utc: "test".into(),
+        cortex: None,
     });
     let dir = tempfile::tempdir().unwrap();
     let report = dir.path().join("report.html");
@@ -500,8 +525,9 @@ fn ten_thousand_entries_in_headless_chromium() {
     let pc = self_check(&browser, &report);
     assert_page_ok(&pc, n, feasible);
     eprintln!(
-        "10⁴ synthetic entries: {} bytes, parse {} ms, table {} ms, ready after {} ms in the page; chromium run {:.2} s",
+        "10⁴ synthetic entries: {} bytes, script starts {} ms, parse {} ms, table {} ms, ready after {} ms from navigation start; chromium run {:.2} s",
         page.len(),
+        pc.result["timing_ms"]["script_start"],
         pc.result["timing_ms"]["parse"],
         pc.result["timing_ms"]["build"],
         pc.result["timing_ms"]["ready"],

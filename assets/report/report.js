@@ -136,9 +136,15 @@
     return esc(v);
   }
   // Every field of the row, nested objects flattened, known ones labelled.
+  var ORDER = Object.keys(LABELS);
   function fields(obj, prefix) {
     var s = '';
-    Object.keys(obj).forEach(function (k) {
+    // Known fields in a reading order, then any others as they come.
+    var ks = Object.keys(obj).sort(function (a, b) {
+      var x = ORDER.indexOf(a), y = ORDER.indexOf(b);
+      return (x < 0 ? 1e9 : x) - (y < 0 ? 1e9 : y);
+    });
+    ks.forEach(function (k) {
       var v = obj[k];
       if (v !== null && typeof v === 'object' && !Array.isArray(v)) {
         s += fields(v, (prefix ? prefix + ' / ' : '') + (LABELS[k] || k));
@@ -194,6 +200,188 @@
     if (selected !== null) trs[selected].classList.remove('sel');
     trs[i].classList.add('sel');
     selected = i;
+    view.selected = i;
+    if (view.redraw) view.redraw();
+  }
+
+  // ---- 3-D view of the cortex map (regl, shipped inside the page) ----
+  var view = { status: 'no view', selected: null, draw: null };
+  function b64(str, T) {
+    var bin = atob(str), u8 = new Uint8Array(bin.length);
+    for (var i = 0; i < bin.length; i++) u8[i] = bin.charCodeAt(i);
+    return new T(u8.buffer);
+  }
+  var STOPS = [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]];
+  function ramp(t) {
+    t = Math.min(1, Math.max(0, t)) * 4;
+    var i = Math.min(3, Math.floor(t)), f = t - i;
+    return [0, 1, 2].map(function (k) { return (STOPS[i][k] + f * (STOPS[i + 1][k] - STOPS[i][k])) / 255; });
+  }
+  var GREY = [0.6, 0.6, 0.6];
+  function metricColours(m) {
+    var col = new Float32Array(3 * n), legend;
+    if (m === 'status') {
+      var S = { 3: [0.13, 0.62, 0.36], 2: [0.22, 0.45, 0.9], 1: GREY };
+      for (var i = 0; i < n; i++) {
+        var r = rows[i], c = S[r.line_feasible ? 3 : (r.method ? 2 : 1)];
+        col.set(c, 3 * i);
+      }
+      legend = '<span style="color:#219e5c">●</span> straight path feasible <span style="color:#3973e6">●</span> only curved <span style="color:#999">●</span> no path';
+    } else {
+      var f = { cost: function (r) { return r.cost; }, clearance: minClear, depth: function (r) { return r.sulcal_depth_mm; } }[m];
+      var lo = Infinity, hi = -Infinity, v = new Array(n);
+      for (var j = 0; j < n; j++) {
+        v[j] = f(rows[j]);
+        if (v[j] !== null && v[j] !== undefined && isFinite(v[j])) { lo = Math.min(lo, v[j]); hi = Math.max(hi, v[j]); }
+      }
+      for (var k = 0; k < n; k++) {
+        var ok = v[k] !== null && v[k] !== undefined && isFinite(v[k]);
+        col.set(ok ? ramp(hi > lo ? (v[k] - lo) / (hi - lo) : 0.5) : GREY, 3 * k);
+      }
+      legend = (isFinite(lo) ? fmt(lo, 3) + ' <span class="ramp"></span> ' + fmt(hi, 3) : 'no values') + ' (grey: none)';
+    }
+    return { col: col, legend: legend };
+  }
+  function mul(a, b) {
+    var o = new Float32Array(16);
+    for (var c = 0; c < 4; c++) for (var r = 0; r < 4; r++) {
+      var s = 0;
+      for (var k = 0; k < 4; k++) s += a[k * 4 + r] * b[c * 4 + k];
+      o[c * 4 + r] = s;
+    }
+    return o;
+  }
+  function buildView() {
+    var box = document.getElementById('np-3d');
+    var sel = document.getElementById('np-3d-metric');
+    var legendEl = document.getElementById('np-3d-legend');
+    if (!box || !window.createREGL) { view.status = 'no view'; return; }
+    var pos = [];
+    for (var i = 0; i < n; i++) pos.push(rows[i].position);
+    var meshPos = D.mesh ? b64(D.mesh.pos, Float32Array) : null;
+    var meshIdx = D.mesh ? b64(D.mesh.idx, Uint16Array) : null;
+    // Frame: the cortex if there is one, else the entries.
+    var lo = [Infinity, Infinity, Infinity], hi = [-Infinity, -Infinity, -Infinity];
+    function grow(x, y, z) { var p = [x, y, z]; for (var a = 0; a < 3; a++) { lo[a] = Math.min(lo[a], p[a]); hi[a] = Math.max(hi[a], p[a]); } }
+    if (meshPos) for (var q = 0; q < meshPos.length; q += 3) grow(meshPos[q], meshPos[q + 1], meshPos[q + 2]);
+    else pos.forEach(function (p) { grow(p[0], p[1], p[2]); });
+    if (!isFinite(lo[0])) { view.status = 'nothing to show'; return; }
+    var ctr = [0, 1, 2].map(function (a) { return 0.5 * (lo[a] + hi[a]); });
+    var rad = 0.5 * Math.sqrt([0, 1, 2].reduce(function (s, a) { return s + Math.pow(hi[a] - lo[a], 2); }, 0)) || 1;
+    var normals = null;
+    if (meshPos) {
+      normals = new Float32Array(meshPos.length);
+      for (var t = 0; t < meshIdx.length; t += 3) {
+        var ia = 3 * meshIdx[t], ib = 3 * meshIdx[t + 1], ic = 3 * meshIdx[t + 2];
+        var ux = meshPos[ib] - meshPos[ia], uy = meshPos[ib + 1] - meshPos[ia + 1], uz = meshPos[ib + 2] - meshPos[ia + 2];
+        var vx = meshPos[ic] - meshPos[ia], vy = meshPos[ic + 1] - meshPos[ia + 1], vz = meshPos[ic + 2] - meshPos[ia + 2];
+        var nx = uy * vz - uz * vy, ny = uz * vx - ux * vz, nz = ux * vy - uy * vx;
+        [ia, ib, ic].forEach(function (o) { normals[o] += nx; normals[o + 1] += ny; normals[o + 2] += nz; });
+      }
+    }
+    var canvas = document.createElement('canvas');
+    var W = Math.max(320, box.clientWidth || 900), H = 520, dpr = window.devicePixelRatio || 1;
+    canvas.width = Math.round(W * dpr); canvas.height = Math.round(H * dpr);
+    canvas.style.width = W + 'px'; canvas.style.height = H + 'px';
+    box.appendChild(canvas);
+    createREGL({
+      canvas: canvas,
+      attributes: { antialias: true, preserveDrawingBuffer: true },
+      onDone: function (err, regl) {
+        if (err) {
+          view.status = 'unavailable: ' + err;
+          box.removeChild(canvas);
+          box.innerHTML = '<p class="hint">The 3-D view needs WebGL, which this browser does not offer here (' + esc(err) + '). The figures below show the same map.</p>';
+          return;
+        }
+        var cam = { yaw: 0, pitch: 0, zoom: 1 };
+        var colours = regl.buffer(metricColours(sel.value).col);
+        legendEl.innerHTML = metricColours(sel.value).legend;
+        var points = regl.buffer(new Float32Array([].concat.apply([], pos)));
+        var drawMesh = meshPos ? regl({
+          vert: 'precision mediump float; attribute vec3 position, normal; uniform mat4 proj, view; varying vec3 nrm;' +
+            'void main() { nrm = normal; gl_Position = proj * view * vec4(position, 1.0); }',
+          frag: 'precision mediump float; uniform vec3 light; varying vec3 nrm;' +
+            'void main() { float s = 0.3 + 0.7 * abs(dot(normalize(nrm), light)); gl_FragColor = vec4(vec3(0.86, 0.83, 0.78) * s, 1.0); }',
+          attributes: { position: meshPos, normal: normals },
+          elements: meshIdx,
+          uniforms: { proj: regl.prop('proj'), view: regl.prop('view'), light: regl.prop('light') }
+        }) : null;
+        var drawPoints = regl({
+          vert: 'precision mediump float; attribute vec3 position, color; uniform mat4 proj, view; uniform float size; varying vec3 c;' +
+            'void main() { c = color; gl_PointSize = size; gl_Position = proj * view * vec4(position, 1.0); gl_Position.z -= 0.004 * gl_Position.w; }',
+          frag: 'precision mediump float; uniform vec3 tint; uniform float useTint; varying vec3 c;' +
+            'void main() { vec2 d = gl_PointCoord - 0.5; if (dot(d, d) > 0.25) discard; gl_FragColor = vec4(mix(c, tint, useTint), 1.0); }',
+          attributes: { position: regl.prop('points'), color: regl.prop('colors') },
+          uniforms: { proj: regl.prop('proj'), view: regl.prop('view'), size: regl.prop('size'), tint: regl.prop('tint'), useTint: regl.prop('useTint') },
+          count: regl.prop('count'),
+          offset: regl.prop('offset'),
+          primitive: 'points'
+        });
+        function matrices() {
+          var cy = Math.cos(cam.yaw), sy = Math.sin(cam.yaw), cp = Math.cos(cam.pitch), sp = Math.sin(cam.pitch);
+          // Base: a left lateral view (eye x = −y, eye y = z, eye z = −x), then yaw and pitch.
+          var B = new Float32Array([0, 0, -1, 0, -1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 1]);
+          var Ry = new Float32Array([cy, 0, -sy, 0, 0, 1, 0, 0, sy, 0, cy, 0, 0, 0, 0, 1]);
+          var Rx = new Float32Array([1, 0, 0, 0, 0, cp, sp, 0, 0, -sp, cp, 0, 0, 0, 0, 1]);
+          var R = mul(Rx, mul(Ry, B));
+          var dist = 2.1 * rad * cam.zoom;
+          var T = new Float32Array([1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, -ctr[0], -ctr[1], -ctr[2], 1]);
+          var E = new Float32Array([1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, -dist, 1]);
+          var V = mul(E, mul(R, T));
+          var f = 1 / Math.tan(0.4), near = Math.max(0.1, dist - 2 * rad), far = dist + 2 * rad, asp = W / H;
+          var P = new Float32Array([f / asp, 0, 0, 0, 0, f, 0, 0, 0, 0, (far + near) / (near - far), -1, 0, 0, 2 * far * near / (near - far), 0]);
+          // The light comes from the eye: eye +z in world coordinates.
+          return { proj: P, view: V, light: [R[2], R[6], R[10]] };
+        }
+        var pending = false;
+        function draw() {
+          pending = false;
+          regl.poll();
+          regl.clear({ color: [1, 1, 1, 1], depth: 1 });
+          var m = matrices();
+          if (drawMesh) drawMesh(m);
+          var base = { proj: m.proj, view: m.view, points: points, colors: colours, tint: [1, 1, 1], useTint: 0, offset: 0 };
+          drawPoints(Object.assign({}, base, { size: 5 * dpr, count: n }));
+          if (view.selected !== null) {
+            drawPoints(Object.assign({}, base, { size: 16 * dpr, count: 1, offset: view.selected, useTint: 1, tint: [0.85, 0.1, 0.1] }));
+            drawPoints(Object.assign({}, base, { size: 8 * dpr, count: 1, offset: view.selected }));
+          }
+        }
+        function redraw() { if (!pending) { pending = true; requestAnimationFrame(draw); } }
+        view.draw = draw;
+        view.redraw = redraw;
+        sel.addEventListener('change', function () {
+          var mc = metricColours(sel.value);
+          colours.subdata(mc.col);
+          legendEl.innerHTML = mc.legend;
+          redraw();
+        });
+        var drag = null;
+        canvas.addEventListener('mousedown', function (e) { drag = [e.clientX, e.clientY]; e.preventDefault(); });
+        window.addEventListener('mouseup', function () { drag = null; });
+        window.addEventListener('mousemove', function (e) {
+          if (!drag) return;
+          cam.yaw += (e.clientX - drag[0]) * 0.01;
+          cam.pitch = Math.max(-1.5, Math.min(1.5, cam.pitch + (e.clientY - drag[1]) * 0.01));
+          drag = [e.clientX, e.clientY];
+          redraw();
+        });
+        canvas.addEventListener('wheel', function (e) {
+          cam.zoom = Math.max(0.3, Math.min(3, cam.zoom * Math.exp(e.deltaY * 0.001)));
+          e.preventDefault();
+          redraw();
+        }, { passive: false });
+        draw();
+        view.status = 'drawn';
+        view.read = function () {
+          draw();
+          var px = regl.read(), other = 0;
+          for (var p = 0; p < px.length; p += 4) if (px[p] < 235 || px[p + 1] < 235 || px[p + 2] < 235) other++;
+          return other / (px.length / 4);
+        };
+      }
+    });
   }
   tbody.addEventListener('click', function (e) {
     var tr = e.target.closest('tr');
@@ -203,6 +391,8 @@
   sortBy('id', 1);
   var T3 = performance.now();
   document.documentElement.dataset.readyMs = T3.toFixed(1);
+  try { buildView(); } catch (e) { view.status = 'failed: ' + e; errs.push('3-D view: ' + e); }
+  var T4 = performance.now();
 
   var h = location.hash;
   var byId = {};
@@ -233,7 +423,9 @@
       out.detail_ok = aside.textContent.indexOf('Entry ' + rows[+tbody.rows[0].dataset.i].id) >= 0;
     }
     sortBy('id', 1);
-    out.timing_ms = { parse: +(T1 - T0).toFixed(1), build: +(T2 - T1).toFixed(1), ready: +T3.toFixed(1) };
+    out.view3d = view.status;
+    if (view.read) out.view3d_nonblank = +view.read().toFixed(3);
+    out.timing_ms = { script_start: +T0.toFixed(1), parse: +(T1 - T0).toFixed(1), build: +(T2 - T1).toFixed(1), ready: +T3.toFixed(1), view3d: +(T4 - T3).toFixed(1) };
     out.errors = errs.slice();
     var pre = document.getElementById('np-selfcheck');
     pre.textContent = JSON.stringify(out);

@@ -13,6 +13,16 @@ use crate::sweep::Manifest;
 
 const CSS: &str = include_str!("../../assets/report/report.css");
 const JS: &str = include_str!("../../assets/report/report.js");
+/// regl 2.1.1 from the npm registry (MIT), for the 3-D view; shipped with its licence.
+const REGL: &str = include_str!("../../assets/report/vendor/regl-2.1.1.min.js");
+const REGL_LICENSE: &str = include_str!("../../assets/report/vendor/regl-LICENSE.txt");
+
+/// The cortex for the report's 3-D view (a coarse copy: see `mesh_export::decimate`).
+#[derive(Clone, Debug, Default)]
+pub struct CortexView {
+    pub positions: Vec<[f32; 3]>,
+    pub triangles: Vec<u16>,
+}
 
 /// An embedded figure.
 #[derive(Clone, Debug)]
@@ -48,6 +58,8 @@ pub struct ReportInput<'a> {
     pub files: &'a [(String, String)],
     /// When the report was generated (UTC).
     pub generated_utc: String,
+    /// The cortex for the 3-D view; without it the view shows the entries alone.
+    pub cortex: Option<&'a CortexView>,
 }
 
 /// Escapes text for HTML element content and attribute values.
@@ -123,7 +135,13 @@ pub fn page_data(inp: &ReportInput) -> Value {
         })
         .collect();
     let m = inp.manifest;
+    let mesh = inp.cortex.map(|c| {
+        let pos: Vec<u8> = c.positions.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
+        let idx: Vec<u8> = c.triangles.iter().flat_map(|v| v.to_le_bytes()).collect();
+        json!({"pos": base64(&pos), "idx": base64(&idx)})
+    });
     json!({
+        "mesh": mesh,
         "classes": inp.results.obstacle_classes,
         "rows": inp.results.entries,
         "paths": paths,
@@ -172,7 +190,7 @@ fn summary_html(inp: &ReportInput, s: &Summary, o: &mut String) {
             esc(&sub)
         );
     }
-    o.push_str("</div><table class=\"kv\">");
+    o.push_str("</div><div class=\"two\"><table class=\"kv\">");
     if let Some(f) = inp.run.and_then(|r| r.filters.as_ref()) {
         let mut t = format!("{} surface voxels", f.surface_voxels);
         for (name, k) in &f.removed {
@@ -197,6 +215,7 @@ fn summary_html(inp: &ReportInput, s: &Summary, o: &mut String) {
             &format!("{} mm", num(*d, 3)),
         );
     }
+    o.push_str("</table><table class=\"kv\">");
     let run = inp.run;
     match (inp.manifest, run) {
         (Some(m), _) => {
@@ -204,7 +223,7 @@ fn summary_html(inp: &ReportInput, s: &Summary, o: &mut String) {
                 .wall_seconds
                 .or(run.and_then(|r| r.wall_seconds))
                 .map_or("–".to_string(), |w| format!("{w:.2} s"));
-            row(o, "wall time", &esc(&wall));
+            row(o, "wall time (sweep)", &esc(&wall));
             row(o, "compute", &esc(&m.compute_device));
             row(o, "version", &esc(&format!("needleplan {}", m.needleplan_version)));
             row(
@@ -236,7 +255,7 @@ fn summary_html(inp: &ReportInput, s: &Summary, o: &mut String) {
             row(o, "shard", &esc(sh));
         }
     }
-    let _ = write!(o, "</table></section>");
+    let _ = write!(o, "</table></div></section>");
 }
 
 /// The whole page.
@@ -264,7 +283,7 @@ pub fn render(inp: &ReportInput) -> String {
     let _ = write!(
         o,
         "<header><h1>needleplan sweep: {}</h1><p class=\"sub\">report generated {} by needleplan {}; every number is read from this folder's results</p>\
-<nav><a href=\"#summary\">Summary</a> <a href=\"#entries\">Entries</a> <a href=\"#figures\">Figures</a> <a href=\"#files\">Files</a> <a href=\"#scenario\">Scenario</a></nav></header><main>",
+<nav><a href=\"#summary\">Summary</a> <a href=\"#entries\">Entries</a> <a href=\"#view3d\">3-D map</a> <a href=\"#figures\">Figures</a> <a href=\"#files\">Files</a> <a href=\"#scenario\">Scenario</a></nav></header><main>",
         esc(&name),
         esc(&inp.generated_utc),
         env!("CARGO_PKG_VERSION")
@@ -305,6 +324,10 @@ pub fn render(inp: &ReportInput) -> String {
         "</tr></thead><tbody id=\"np-rows\"></tbody></table></div>\
 <aside id=\"np-detail\"><p class=\"hint\">Select an entry to see its paths, why it failed, and the files to load in 3D Slicer.</p></aside></div></section>"
     );
+    o.push_str("<section id=\"view3d\"><h2>3-D cortex map</h2><div class=\"controls\"><label>colour by <select id=\"np-3d-metric\">\
+<option value=\"status\">feasibility</option><option value=\"cost\">cost</option><option value=\"clearance\">min clearance</option>\
+<option value=\"depth\">sulcal depth</option></select></label> <span id=\"np-3d-legend\"></span> <span class=\"hint\">drag to turn, wheel to zoom; the entry selected in the table is ringed</span></div>\
+<div id=\"np-3d\"></div></section>");
     o.push_str("<section id=\"figures\"><h2>Figures</h2>");
     if inp.figures.is_empty() {
         o.push_str("<p>No figures in this folder (the sweep ran with <code>--no-figures</code> or without a GPU adapter; <code>needleplan figures</code> renders them).</p>");
@@ -338,8 +361,14 @@ pub fn render(inp: &ReportInput) -> String {
     );
     let _ = write!(
         o,
+        "<section id=\"licences\"><h2>Third-party code in this report</h2><p>The 3-D view uses regl 2.1.1 (npm registry), under this licence:</p><pre>{}</pre></section>",
+        esc(REGL_LICENSE)
+    );
+    let _ = write!(
+        o,
         "</main><pre id=\"np-selfcheck\" hidden></pre><pre id=\"np-errors\" hidden></pre>\
-<script type=\"application/json\" id=\"np-data\">{}</script><script>{JS}</script></body></html>\n",
+<script type=\"application/json\" id=\"np-data\">{}</script>\
+<script>/*! regl 2.1.1, MIT licence: see \"Third-party code in this report\" */\n{REGL}</script><script>{JS}</script></body></html>\n",
         script_json(&page_data(inp))
     );
     o
@@ -371,6 +400,73 @@ mod tests {
         let t = script_json(&v);
         assert!(!t.contains('<'));
         assert_eq!(serde_json::from_str::<Value>(&t).unwrap(), v);
+    }
+
+    #[test]
+    fn page_holds_summary_figures_data_and_scenario() {
+        use crate::sweep::results::EntryRow;
+        let row = |id: usize, cost: Option<f64>| EntryRow {
+            id,
+            position: [-30.0, -10.0, 50.0],
+            heading: [0.0, 0.0, -1.0],
+            sulcal_depth_mm: 1.0,
+            line_feasible: false,
+            line_cost: None,
+            curve_feasible: cost.is_some(),
+            curve_cost: cost,
+            rrt_feasible: false,
+            rrt_cost: None,
+            method: cost.map(|_| "curve".into()),
+            cost,
+            length_mm: cost.map(|_| 60.0),
+            min_dist_mm: vec![cost.map(|_| 3.25)],
+            rrt_first_iteration: None,
+            edges_evaluated: 5,
+        };
+        let res = ResultsFile {
+            obstacle_classes: vec!["vessels".into()],
+            entries: vec![row(3, Some(1.5)), row(8, None), row(9, Some(1.25))],
+        };
+        let figs = vec![Figure {
+            file: "fig8.png".into(),
+            caption: "Fig. 8 <caption>".into(),
+            png: b"\x89PNG fake".to_vec(),
+        }];
+        let run = RunInfo {
+            machine: "box".into(),
+            filters: Some(FilterReport {
+                surface_voxels: 100,
+                removed: vec![("other hemisphere".into(), 40)],
+                kept: 60,
+            }),
+            wall_seconds: Some(2.0),
+            shards: vec![],
+        };
+        let page = render(&ReportInput {
+            results: &res,
+            paths: &[],
+            manifest: None,
+            run: Some(&run),
+            figures: &figs,
+            files: &[],
+            generated_utc: "now".into(),
+            cortex: None,
+        });
+        assert!(page.starts_with("<!DOCTYPE html>"));
+        assert!(page.contains(&format!("data:image/png;base64,{}", base64(b"\x89PNG fake"))));
+        assert!(page.contains("Fig. 8 &lt;caption&gt;"));
+        assert!(page.contains("100 surface voxels; −40 other hemisphere → 60 entry candidates"));
+        assert!(page.contains("1.2500 / 1.3750"), "best / median cost");
+        assert!(page.contains("3.250 mm"), "min clearance");
+        assert!(page.contains("<th data-key=\"d0\""), "a column per class");
+        // The rows travel as JSON, every field included.
+        let a = page.find("id=\"np-data\">").unwrap() + "id=\"np-data\">".len();
+        let b = a + page[a..].find("</script>").unwrap();
+        let data: Value = serde_json::from_str(&page[a..b]).unwrap();
+        assert_eq!(data["rows"].as_array().unwrap().len(), 3);
+        assert_eq!(data["rows"][1]["edges_evaluated"], 5);
+        assert!(data["mesh"].is_null());
+        assert!(page.contains("Mikola Lysenko"), "regl's licence ships with it");
     }
 
     #[test]

@@ -150,6 +150,47 @@ pub fn cortex_map(cortex: &Mesh, res: &ResultsFile) -> Result<CortexMap> {
     })
 }
 
+/// A coarse copy of a mesh for the report's 3-D view: vertices clustered on a grid of
+/// `cell_mm` (each cluster at its mean), triangles that collapse dropped. The cell
+/// doubles until fewer than 65 536 vertices remain (16-bit indices in WebGL).
+pub fn decimate(mesh: &Mesh, cell_mm: f32) -> (Vec<[f32; 3]>, Vec<u16>) {
+    let mut cell = cell_mm.max(0.1);
+    loop {
+        let mut index: std::collections::HashMap<[i32; 3], u32> = std::collections::HashMap::new();
+        let mut sums: Vec<(Vec3, u32)> = Vec::new();
+        let remap: Vec<u32> = mesh
+            .positions
+            .iter()
+            .map(|p| {
+                let k = (*p / cell).floor().as_ivec3().to_array();
+                let i = *index.entry(k).or_insert_with(|| {
+                    sums.push((Vec3::ZERO, 0));
+                    (sums.len() - 1) as u32
+                });
+                sums[i as usize].0 += *p;
+                sums[i as usize].1 += 1;
+                i
+            })
+            .collect();
+        if sums.len() >= 65_536 {
+            cell *= 2.0;
+            continue;
+        }
+        let pos = sums
+            .iter()
+            .map(|(s, n)| (*s / *n as f32).to_array())
+            .collect();
+        let mut tris = Vec::new();
+        for t in mesh.indices.chunks_exact(3) {
+            let [a, b, c] = [remap[t[0] as usize], remap[t[1] as usize], remap[t[2] as usize]];
+            if a != b && b != c && a != c {
+                tris.extend([a as u16, b as u16, c as u16]);
+            }
+        }
+        return (pos, tris);
+    }
+}
+
 /// Legacy VTK (version 4.2, binary, big-endian) PolyData: points, triangles and one
 /// `SCALARS` array per vertex array.
 pub fn to_vtk(map: &CortexMap, title: &str) -> Vec<u8> {
@@ -285,6 +326,31 @@ mod tests {
         assert_eq!(get("min_dist_vessels_mm")[0], 12.5);
         assert_eq!(get("sulcal_depth_mm")[1], 8.5);
         assert!(get("sulcal_depth_mm")[3].is_nan());
+    }
+
+    #[test]
+    fn decimation_keeps_a_valid_coarse_mesh() {
+        let mut grid = Vec::new();
+        let mut idx = Vec::new();
+        for y in 0..50 {
+            for x in 0..50 {
+                grid.push(Vec3::new(x as f32 * 0.5, y as f32 * 0.5, 0.0));
+            }
+        }
+        for y in 0..49u32 {
+            for x in 0..49u32 {
+                let i = y * 50 + x;
+                idx.extend([i, i + 1, i + 50, i + 1, i + 51, i + 50]);
+            }
+        }
+        let m = Mesh::new(grid, idx);
+        let (pos, tris) = decimate(&m, 2.0);
+        assert!(pos.len() < 200 && pos.len() > 100, "{}", pos.len());
+        assert!(!tris.is_empty() && tris.len() % 3 == 0);
+        assert!(tris.iter().all(|&i| (i as usize) < pos.len()));
+        for p in &pos {
+            assert!(p[0] >= 0.0 && p[0] <= 24.5 && p[2] == 0.0);
+        }
     }
 
     #[test]

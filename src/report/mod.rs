@@ -17,7 +17,7 @@ use crate::render::Mesh;
 use crate::sweep::results::{self, write_atomic, PathRecord, ResultsFile};
 use crate::sweep::Manifest;
 
-pub use html::{Figure, ReportInput, RunInfo};
+pub use html::{CortexView, Figure, ReportInput, RunInfo};
 
 /// The report's file name.
 pub const REPORT: &str = "report.html";
@@ -204,8 +204,12 @@ fn file_list(dir: &Path, classes: &[String]) -> Vec<(String, String)> {
     v.into_iter().filter(|(f, _)| dir.join(f).exists()).collect()
 }
 
-/// Reads a finished sweep folder and writes its `report.html`; returns its path.
-pub fn write_report(dir: &Path) -> Result<PathBuf> {
+/// Cell size (mm) of the coarse cortex in the report's 3-D view.
+pub const VIEW_CELL_MM: f32 = 3.0;
+
+/// Reads a finished sweep folder and writes its `report.html` (with `cortex` in its 3-D
+/// view, coarsened); returns its path.
+pub fn write_report(dir: &Path, cortex: Option<&Mesh>) -> Result<PathBuf> {
     let res = results::read_results(dir)?;
     let paths = read_paths(dir)?;
     let manifest = Manifest::read(dir).ok();
@@ -223,6 +227,13 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
         }
     }
     let files = file_list(dir, &res.obstacle_classes);
+    let view = cortex.map(|m| {
+        let (positions, triangles) = mesh_export::decimate(m, VIEW_CELL_MM);
+        CortexView {
+            positions,
+            triangles,
+        }
+    });
     let inp = ReportInput {
         results: &res,
         paths: &paths,
@@ -231,6 +242,7 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
         figures: &figures,
         files: &files,
         generated_utc: crate::sweep::manifest::now_utc(),
+        cortex: view.as_ref(),
     };
     let page = html::render(&inp);
     let out = dir.join(REPORT);

@@ -1,6 +1,7 @@
 """Independent check of needleplan's cortex map meshes (tests/report.rs runs it).
 
-Reads a mesh with meshio (not needleplan's code) and results.csv with the csv module;
+Reads a mesh with VTK's own legacy reader (.vtk, Debian python3-vtk9) or meshio (.ply,
+python3-meshio), not with needleplan's code, and results.csv with the csv module;
 prints one JSON object: the vertex and triangle counts, each array's range, and how
 many vertices carry values that differ from their entry's row in results.csv.
 usage: check_mesh.py MESH results.csv
@@ -10,10 +11,36 @@ import json
 import math
 import sys
 
-import meshio
-
 mesh_path, csv_path = sys.argv[1], sys.argv[2]
-m = meshio.read(mesh_path)
+header = None
+if mesh_path.endswith(".vtk"):
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    from vtkmodules.vtkIOLegacy import vtkPolyDataReader
+
+    r = vtkPolyDataReader()
+    r.SetFileName(mesh_path)
+    r.ReadAllScalarsOn()
+    r.Update()
+    if not r.IsFilePolyData():
+        sys.exit("not VTK PolyData")
+    poly = r.GetOutput()
+    header = r.GetHeader()
+    points = vtk_to_numpy(poly.GetPoints().GetData())
+    pdata = poly.GetPointData()
+    point_data = {
+        pdata.GetArrayName(i): vtk_to_numpy(pdata.GetArray(i))
+        for i in range(pdata.GetNumberOfArrays())
+    }
+    tri = 0
+    for i in range(poly.GetNumberOfCells()):
+        tri += int(poly.GetCellType(i) == 5 and poly.GetCell(i).GetNumberOfPoints() == 3)
+else:
+    import meshio
+
+    m = meshio.read(mesh_path)
+    points = m.points
+    point_data = m.point_data
+    tri = sum(len(c.data) for c in m.cells if c.type == "triangle")
 rows = {}
 with open(csv_path, newline="") as f:
     for r in csv.DictReader(f):
@@ -24,10 +51,10 @@ def num(s):
     return float(s) if s != "" else math.nan
 
 
-pd = {k: [float(x) for x in v.ravel()] for k, v in m.point_data.items()}
-tri = sum(len(c.data) for c in m.cells if c.type == "triangle")
+pd = {k: [float(x) for x in v.ravel()] for k, v in point_data.items()}
 out = {
-    "points": int(len(m.points)),
+    "header": header,
+    "points": int(len(points)),
     "triangles": int(tri),
     "arrays": sorted(pd),
     "ranges": {},
@@ -67,7 +94,7 @@ for i, s in zip(ids, pd["status"]):
     bad += int(s != want)
 out["mismatches"]["status"] = bad
 out["position_range"] = [
-    [float(m.points[:, k].min()) for k in range(3)],
-    [float(m.points[:, k].max()) for k in range(3)],
+    [float(points[:, k].min()) for k in range(3)],
+    [float(points[:, k].max()) for k in range(3)],
 ]
 print(json.dumps(out))
