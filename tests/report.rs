@@ -467,7 +467,9 @@ fn ten_thousand_entries_in_headless_chromium() {
         // A deterministic mix: every third infeasible, costs in scrambled order.
         let feasible = id % 3 != 0;
         let cost = feasible.then(|| 1.0 + ((id * 7919) % 1000) as f64 / 1000.0);
-        let pos = [-40.0 + (id % 100) as f64 * 0.5, -60.0 + (id / 100) as f64 * 0.5, 50.0];
+        // On a slanted plane, so the left lateral 3-D view sees an area of points.
+        let (u, v) = ((id % 100) as f64 / 99.0, (id / 100) as f64 / 99.0);
+        let pos = [-60.0 + 20.0 * u, -60.0 + 100.0 * v, 10.0 + 60.0 * u];
         rows.push(EntryRow {
             id,
             position: pos,
@@ -525,12 +527,15 @@ fn ten_thousand_entries_in_headless_chromium() {
     let pc = self_check(&browser, &report);
     assert_page_ok(&pc, n, feasible);
     eprintln!(
-        "10⁴ synthetic entries: {} bytes, script starts {} ms, parse {} ms, table {} ms, ready after {} ms from navigation start; chromium run {:.2} s",
+        "10⁴ synthetic entries: {} bytes, script starts {} ms, parse {} ms, table {} ms, ready after {} ms from navigation start; chromium run {:.2} s; 3-D view {} {} {}",
         page.len(),
         pc.result["timing_ms"]["script_start"],
         pc.result["timing_ms"]["parse"],
         pc.result["timing_ms"]["build"],
         pc.result["timing_ms"]["ready"],
-        pc.wall_s
+        pc.wall_s,
+        pc.result["view3d"],
+        pc.result["view3d_nonblank"],
+        pc.result["view3d_ms"]
     );
 }

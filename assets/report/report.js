@@ -256,6 +256,7 @@
     var sel = document.getElementById('np-3d-metric');
     var legendEl = document.getElementById('np-3d-legend');
     if (!box || !window.createREGL) { view.status = 'no view'; return; }
+    var tSetup = performance.now();
     var pos = [];
     for (var i = 0; i < n; i++) pos.push(rows[i].position);
     var meshPos = D.mesh ? b64(D.mesh.pos, Float32Array) : null;
@@ -279,6 +280,7 @@
         [ia, ib, ic].forEach(function (o) { normals[o] += nx; normals[o + 1] += ny; normals[o + 2] += nz; });
       }
     }
+    var tRegl = performance.now();
     var canvas = document.createElement('canvas');
     var W = Math.max(320, box.clientWidth || 900), H = 520, dpr = window.devicePixelRatio || 1;
     canvas.width = Math.round(W * dpr); canvas.height = Math.round(H * dpr);
@@ -372,7 +374,9 @@
           e.preventDefault();
           redraw();
         }, { passive: false });
+        var tDraw = performance.now();
         draw();
+        view.ms = { setup: +(tRegl - tSetup).toFixed(1), gl: +(tDraw - tRegl).toFixed(1), first_draw: +(performance.now() - tDraw).toFixed(1) };
         view.status = 'drawn';
         view.read = function () {
           draw();
@@ -424,6 +428,7 @@
     }
     sortBy('id', 1);
     out.view3d = view.status;
+    out.view3d_ms = view.ms;
     if (view.read) out.view3d_nonblank = +view.read().toFixed(3);
     out.timing_ms = { script_start: +T0.toFixed(1), parse: +(T1 - T0).toFixed(1), build: +(T2 - T1).toFixed(1), ready: +T3.toFixed(1), view3d: +(T4 - T3).toFixed(1) };
     out.errors = errs.slice();
