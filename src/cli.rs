@@ -42,12 +42,12 @@ pub enum Command {
 /// `needleplan report`.
 #[derive(Debug, Args)]
 pub struct ReportArgs {
-    /// Scenario (default: the one in --from's manifest).
+    /// Scenario (default: the one in --from's manifest); checked against the sweep's.
     #[command(flatten)]
     pub scenario: ScenarioOpt,
-    /// Folder holding a finished sweep (or merge).
-    #[arg(long, default_value = "output")]
-    pub from: PathBuf,
+    /// Folder holding a finished sweep or merge (default: output/<scenario name>/).
+    #[arg(long, value_name = "DIR")]
+    pub from: Option<PathBuf>,
 }
 
 /// `needleplan figures`.

@@ -8,8 +8,8 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 
 use cli::{
-    BenchArgs, Cli, Command, FieldsArgs, FiguresArgs, MergeArgs, PhantomArgs, PlanArgs,
-    ReportArgs, ScenarioArgs, ScenarioOpt, SweepArgs,
+    BenchArgs, Cli, Command, FieldsArgs, FiguresArgs, MergeArgs, PhantomArgs, PlanArgs, ReportArgs,
+    ScenarioArgs, ScenarioOpt, SweepArgs,
 };
 use needleplan::volume::{nifti_io, phantom};
 use needleplan::Scenario;
@@ -285,19 +285,31 @@ fn write_report_files(
 }
 
 fn cmd_report(a: ReportArgs) -> Result<()> {
-    let scn = match (&a.scenario.scenario, needleplan::sweep::Manifest::read(&a.from)) {
-        (Some(p), _) => Scenario::load(p)?,
-        (None, Ok(m)) => Scenario::from_toml(&m.scenario, std::path::Path::new(&m.scenario_dir))?,
-        (None, Err(e)) => bail!(
-            "{} holds no sweep manifest ({e}); pass the sweep's folder with --from",
-            a.from.display()
-        ),
+    use needleplan::sweep::manifest::{check_provenance, scenario_of_run};
+    let given = match &a.scenario.scenario {
+        Some(p) => Some(Scenario::load(p)?),
+        None => None,
     };
-    let res = needleplan::sweep::results::read_results(&a.from)
-        .with_context(|| format!("{} holds no finished sweep", a.from.display()))?;
+    let from = match (&a.from, &given) {
+        (Some(f), _) => f.clone(),
+        (None, Some(s)) => default_output_dir(s)?,
+        (None, None) => default_output_dir(&Scenario::default())?,
+    };
+    if !from.join("results.json").exists() {
+        bail!(
+            "{} holds no finished sweep (no results.json); run `needleplan sweep` first or pass its folder with --from",
+            from.display()
+        );
+    }
+    // The scenario given must be the sweep's; without one, the sweep's own.
+    let scn = match given {
+        Some(s) => check_provenance(&from, &s)?,
+        None => scenario_of_run(&from)?,
+    };
+    let res = needleplan::sweep::results::read_results(&from)?;
     let vol = scn.load_volume()?;
     let cortex = needleplan::figures::cortex_mesh(&scn, &vol)?;
-    write_report_files(&scn, &a.from, &cortex, &res)
+    write_report_files(&scn, &from, &cortex, &res)
 }
 
 fn report_written(w: &[needleplan::figures::Written]) {

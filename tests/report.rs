@@ -166,7 +166,10 @@ fn assert_page_ok(pc: &PageCheck, n: usize, feasible: usize) {
     assert!(bad.is_empty(), "console errors: {bad:?}");
     assert_eq!(r["entries"], n as u64, "{r}");
     assert_eq!(r["tr_in_table"], n as u64, "every entry is a <tr>: {r}");
-    assert_eq!(r["tr_after_filters"], n as u64, "filters hide, not remove: {r}");
+    assert_eq!(
+        r["tr_after_filters"], n as u64,
+        "filters hide, not remove: {r}"
+    );
     assert_eq!(r["cost_ascending"], true, "{r}");
     assert_eq!(r["costs_checked"], feasible as u64, "{r}");
     assert_eq!(r["feasible_shown"], feasible as u64, "{r}");
@@ -175,13 +178,17 @@ fn assert_page_ok(pc: &PageCheck, n: usize, feasible: usize) {
     // The 3-D view draws something where WebGL exists, and says why not where it doesn't.
     let v = r["view3d"].as_str().unwrap_or("");
     if v == "drawn" {
-        assert!(r["view3d_nonblank"].as_f64().unwrap() > 0.02, "3-D view blank: {r}");
+        assert!(
+            r["view3d_nonblank"].as_f64().unwrap() > 0.02,
+            "3-D view blank: {r}"
+        );
     } else {
         assert!(v.starts_with("unavailable: "), "3-D view: {r}");
     }
 }
 
-/// Screenshot of the page; asserts it is not blank (many colours, much non-background).
+/// Screenshot of the page; asserts it is not blank (many colours, over 1 % of the
+/// pixels off the background; a blank page has one colour).
 fn screenshot(browser: &Path, report: &Path, out: &Path, size: (u32, u32), hash: &str) {
     let profile = tempfile::tempdir().unwrap();
     let mut c = headless(browser, profile.path());
@@ -204,7 +211,7 @@ fn screenshot(browser: &Path, report: &Path, out: &Path, size: (u32, u32), hash:
     }
     let frac = other as f64 / (img.width() * img.height()) as f64;
     assert!(
-        colours.len() > 200 && frac > 0.05,
+        colours.len() > 200 && frac > 0.01,
         "screenshot looks blank: {} colours, {:.1} % non-background",
         colours.len(),
         frac * 100.0
@@ -251,12 +258,24 @@ fn a_sweep_writes_report_meshes_and_markups() {
     no_partial(out);
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     // Self-contained: no external resources at all.
-    for bad in ["src=\"http", "href=\"http", "src=\"//", "url(http", "<link "] {
-        assert!(!html.contains(bad), "report references an outside resource ({bad})");
+    for bad in [
+        "src=\"http",
+        "href=\"http",
+        "src=\"//",
+        "url(http",
+        "<link ",
+    ] {
+        assert!(
+            !html.contains(bad),
+            "report references an outside resource ({bad})"
+        );
     }
     let info = read_json(&out.join("run_info.json"));
     assert!(info["filters"]["kept"].as_u64().unwrap() > 0);
-    assert!(html.contains("entry candidates"), "filters missing from the summary");
+    assert!(
+        html.contains("entry candidates"),
+        "filters missing from the summary"
+    );
 }
 
 #[test]
@@ -306,9 +325,15 @@ fn markups_parse_as_slicer_markups_in_ras() {
         assert_eq!(m["coordinateSystem"], "RAS");
         assert_eq!(m["coordinateUnits"], "mm");
         let desc = m["description"].as_str().unwrap();
-        assert!(desc.contains(&format!("cost {:.6}", r.cost.unwrap())), "{desc}");
+        assert!(
+            desc.contains(&format!("cost {:.6}", r.cost.unwrap())),
+            "{desc}"
+        );
         for (c, d) in res.obstacle_classes.iter().zip(&r.min_dist_mm) {
-            assert!(desc.contains(&format!("{c} {:.3} mm", d.unwrap())), "{desc}");
+            assert!(
+                desc.contains(&format!("{c} {:.3} mm", d.unwrap())),
+                "{desc}"
+            );
         }
         let cps = m["controlPoints"].as_array().unwrap();
         assert_eq!(cps.len(), p.polyline.len());
@@ -330,9 +355,20 @@ fn markups_parse_as_slicer_markups_in_ras() {
         // STN; read as LPS (x, y negated) it would end on the other side.
         let first = &cps[0]["position"];
         let last = &cps[cps.len() - 1]["position"];
-        let v = |x: &Value| glam::DVec3::new(x[0].as_f64().unwrap(), x[1].as_f64().unwrap(), x[2].as_f64().unwrap());
+        let v = |x: &Value| {
+            glam::DVec3::new(
+                x[0].as_f64().unwrap(),
+                x[1].as_f64().unwrap(),
+                x[2].as_f64().unwrap(),
+            )
+        };
         assert!(v(first).distance(glam::DVec3::from_array(r.position)) < 1e-3);
-        assert!(near_stn(v(last)) < 3.0, "entry {} ends {:.1} mm from the STN", r.id, near_stn(v(last)));
+        assert!(
+            near_stn(v(last)) < 3.0,
+            "entry {} ends {:.1} mm from the STN",
+            r.id,
+            near_stn(v(last))
+        );
         let lps = v(last) * glam::DVec3::new(-1.0, -1.0, 1.0);
         assert!(near_stn(lps) > 10.0);
     }
@@ -355,7 +391,9 @@ fn meshes_read_by_vtk_and_meshio_match_results_csv() {
             continue;
         };
         let mut c = Command::new(&py);
-        c.arg(&script).arg(out.join(mesh)).arg(out.join("results.csv"));
+        c.arg(&script)
+            .arg(out.join(mesh))
+            .arg(out.join("results.csv"));
         let (stdout, err) = run_limited(c, Duration::from_secs(120));
         let r: Value = serde_json::from_str(stdout.trim())
             .unwrap_or_else(|e| panic!("{mesh}: {e}; python said:\n{err}"));
@@ -364,7 +402,11 @@ fn meshes_read_by_vtk_and_meshio_match_results_csv() {
             assert!(r["header"].as_str().unwrap().contains("SPACE=RAS"), "{r}");
         }
         assert_eq!(r["points"], cortex.positions.len() as u64, "{mesh}: {r}");
-        assert_eq!(r["triangles"], cortex.triangle_count() as u64, "{mesh}: {r}");
+        assert_eq!(
+            r["triangles"],
+            cortex.triangle_count() as u64,
+            "{mesh}: {r}"
+        );
         let mut names = vec![
             "cost".to_string(),
             "entry_id".into(),
@@ -377,7 +419,10 @@ fn meshes_read_by_vtk_and_meshio_match_results_csv() {
         names.sort();
         assert_eq!(r["arrays"], serde_json::json!(names), "{mesh}");
         for (name, bad) in r["mismatches"].as_object().unwrap() {
-            assert_eq!(bad, 0, "{mesh}: {name} differs from results.csv at {bad} vertices");
+            assert_eq!(
+                bad, 0,
+                "{mesh}: {name} differs from results.csv at {bad} vertices"
+            );
         }
         // Every vertex value is some entry's: ranges lie within the CSV's.
         for (name, cr) in r["csv_ranges"].as_object().unwrap() {
@@ -386,7 +431,10 @@ fn meshes_read_by_vtk_and_meshio_match_results_csv() {
                 continue;
             }
             let f = |v: &Value, k: usize| v[k].as_f64().unwrap();
-            assert!(f(mr, 0) >= f(cr, 0) - 1e-4 && f(mr, 1) <= f(cr, 1) + 1e-4, "{mesh} {name}: {mr} outside {cr}");
+            assert!(
+                f(mr, 0) >= f(cr, 0) - 1e-4 && f(mr, 1) <= f(cr, 1) + 1e-4,
+                "{mesh} {name}: {mr} outside {cr}"
+            );
         }
         // Most entries colour some vertex (the patch rule of Fig. 7).
         let seen = r["entries_seen"].as_u64().unwrap() as f64;

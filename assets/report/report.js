@@ -398,11 +398,18 @@
   try { buildView(); } catch (e) { view.status = 'failed: ' + e; errs.push('3-D view: ' + e); }
   var T4 = performance.now();
 
-  var h = location.hash;
+  // URL hash parameters: #sort=KEY[&desc], #entry=ID (opens its detail), #selfcheck.
+  var params = {};
+  location.hash.slice(1).split('&').forEach(function (kv) {
+    if (!kv) return;
+    var p = kv.split('=');
+    params[p[0]] = p.length > 1 ? decodeURIComponent(p[1]) : true;
+  });
   var byId = {};
   for (var q = 0; q < n; q++) byId[rows[q].id] = q;
-  if (h.indexOf('#entry=') === 0 && byId[+h.slice(7)] !== undefined) detail(byId[+h.slice(7)]);
-  if (h === '#selfcheck') {
+  if (params.sort && keys[params.sort]) sortBy(params.sort, params.desc ? -1 : 1);
+  if (params.entry !== undefined && byId[+params.entry] !== undefined) detail(byId[+params.entry]);
+  if (params.selfcheck) {
     var out = { entries: n, tr_in_table: tbody.querySelectorAll('tr').length };
     sortBy('cost', 1);
     var costCol = 2, prev = -Infinity, asc = true, finite = 0, seenDash = false;

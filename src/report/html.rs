@@ -136,7 +136,12 @@ pub fn page_data(inp: &ReportInput) -> Value {
         .collect();
     let m = inp.manifest;
     let mesh = inp.cortex.map(|c| {
-        let pos: Vec<u8> = c.positions.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
+        let pos: Vec<u8> = c
+            .positions
+            .iter()
+            .flatten()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
         let idx: Vec<u8> = c.triangles.iter().flat_map(|v| v.to_le_bytes()).collect();
         json!({"pos": base64(&pos), "idx": base64(&idx)})
     });
@@ -225,13 +230,21 @@ fn summary_html(inp: &ReportInput, s: &Summary, o: &mut String) {
                 .map_or("–".to_string(), |w| format!("{w:.2} s"));
             row(o, "wall time (sweep)", &esc(&wall));
             row(o, "compute", &esc(&m.compute_device));
-            row(o, "version", &esc(&format!("needleplan {}", m.needleplan_version)));
+            row(
+                o,
+                "version",
+                &esc(&format!("needleplan {}", m.needleplan_version)),
+            );
             row(
                 o,
                 "seed, iterations",
                 &esc(&format!("{}, N = {}", m.seed, m.iterations)),
             );
-            row(o, "fingerprint", &format!("<code>{}</code>", esc(&m.fingerprint)));
+            row(
+                o,
+                "fingerprint",
+                &format!("<code>{}</code>", esc(&m.fingerprint)),
+            );
             row(
                 o,
                 "started / finished",
@@ -267,7 +280,12 @@ pub fn render(inp: &ReportInput) -> String {
         .map(|m| m.scenario_name.clone())
         .unwrap_or_else(|| "sweep".into());
     let mut o = String::with_capacity(
-        (1 << 16) + inp.figures.iter().map(|f| f.png.len() * 4 / 3).sum::<usize>(),
+        (1 << 16)
+            + inp
+                .figures
+                .iter()
+                .map(|f| f.png.len() * 4 / 3)
+                .sum::<usize>(),
     );
     let _ = write!(
         o,
@@ -343,7 +361,9 @@ pub fn render(inp: &ReportInput) -> String {
         );
     }
     o.push_str("</section>");
-    o.push_str("<section id=\"files\"><h2>Files for 3D Slicer and other tools</h2><table class=\"kv\">");
+    o.push_str(
+        "<section id=\"files\"><h2>Files for 3D Slicer and other tools</h2><table class=\"kv\">",
+    );
     for (f, what) in inp.files {
         let _ = write!(
             o,
@@ -353,7 +373,9 @@ pub fn render(inp: &ReportInput) -> String {
         );
     }
     o.push_str("</table></section>");
-    let toml = inp.manifest.map_or("(no manifest.json)", |m| m.scenario.as_str());
+    let toml = inp
+        .manifest
+        .map_or("(no manifest.json)", |m| m.scenario.as_str());
     let _ = write!(
         o,
         "<section id=\"scenario\"><h2>Scenario, as resolved (every default filled in)</h2><pre>{}</pre></section>",
@@ -395,7 +417,10 @@ mod tests {
 
     #[test]
     fn escaping() {
-        assert_eq!(esc("<a href=\"x\">&'"), "&lt;a href=&quot;x&quot;&gt;&amp;&#39;");
+        assert_eq!(
+            esc("<a href=\"x\">&'"),
+            "&lt;a href=&quot;x&quot;&gt;&amp;&#39;"
+        );
         let v = json!({"s": "</script><!--"});
         let t = script_json(&v);
         assert!(!t.contains('<'));
@@ -453,7 +478,10 @@ mod tests {
             cortex: None,
         });
         assert!(page.starts_with("<!DOCTYPE html>"));
-        assert!(page.contains(&format!("data:image/png;base64,{}", base64(b"\x89PNG fake"))));
+        assert!(page.contains(&format!(
+            "data:image/png;base64,{}",
+            base64(b"\x89PNG fake")
+        )));
         assert!(page.contains("Fig. 8 &lt;caption&gt;"));
         assert!(page.contains("100 surface voxels; −40 other hemisphere → 60 entry candidates"));
         assert!(page.contains("1.2500 / 1.3750"), "best / median cost");
@@ -466,14 +494,20 @@ mod tests {
         assert_eq!(data["rows"].as_array().unwrap().len(), 3);
         assert_eq!(data["rows"][1]["edges_evaluated"], 5);
         assert!(data["mesh"].is_null());
-        assert!(page.contains("Mikola Lysenko"), "regl's licence ships with it");
+        assert!(
+            page.contains("Mikola Lysenko"),
+            "regl's licence ships with it"
+        );
     }
 
     #[test]
     fn scenario_argument_is_found() {
         let c = |v: &[&str]| scenario_arg(&v.iter().map(|s| s.to_string()).collect::<Vec<_>>());
         assert_eq!(c(&["np", "sweep", "-s", "a.toml"]), Some("a.toml".into()));
-        assert_eq!(c(&["np", "sweep", "--scenario=b.toml"]), Some("b.toml".into()));
+        assert_eq!(
+            c(&["np", "sweep", "--scenario=b.toml"]),
+            Some("b.toml".into())
+        );
         assert_eq!(c(&["np", "sweep"]), None);
     }
 }

@@ -34,7 +34,11 @@ pub struct CortexMap {
 
 /// For each point of `verts`, the index of the nearest of `entries` within `radius`
 /// (ties: the later entry, as Fig. 7), or None.
-pub fn nearest_entries(verts: &[Vec3], entries: &[Vec3], radius: f32) -> Result<Vec<Option<usize>>> {
+pub fn nearest_entries(
+    verts: &[Vec3],
+    entries: &[Vec3],
+    radius: f32,
+) -> Result<Vec<Option<usize>>> {
     if entries.is_empty() {
         return Ok(vec![None; verts.len()]);
     }
@@ -69,8 +73,7 @@ pub fn nearest_entries(verts: &[Vec3], entries: &[Vec3], radius: f32) -> Result<
                 for dy in -1..=1 {
                     for dx in -1..=1 {
                         let n = c + glam::IVec3::new(dx, dy, dz);
-                        if n.min_element() < 0 || n.x >= dims.x || n.y >= dims.y || n.z >= dims.z
-                        {
+                        if n.min_element() < 0 || n.x >= dims.x || n.y >= dims.y || n.z >= dims.z {
                             continue;
                         }
                         for &e in &buckets[key(n)] {
@@ -119,7 +122,10 @@ pub fn cortex_map(cortex: &Mesh, res: &ResultsFile) -> Result<CortexMap> {
     let mut arrays = vec![
         VertexArray {
             name: "entry_id".into(),
-            values: near.iter().map(|n| n.map_or(-1.0, |i| res.entries[i].id as f32)).collect(),
+            values: near
+                .iter()
+                .map(|n| n.map_or(-1.0, |i| res.entries[i].id as f32))
+                .collect(),
         },
         VertexArray {
             name: "status".into(),
@@ -182,7 +188,11 @@ pub fn decimate(mesh: &Mesh, cell_mm: f32) -> (Vec<[f32; 3]>, Vec<u16>) {
             .collect();
         let mut tris = Vec::new();
         for t in mesh.indices.chunks_exact(3) {
-            let [a, b, c] = [remap[t[0] as usize], remap[t[1] as usize], remap[t[2] as usize]];
+            let [a, b, c] = [
+                remap[t[0] as usize],
+                remap[t[1] as usize],
+                remap[t[2] as usize],
+            ];
             if a != b && b != c && a != c {
                 tris.extend([a as u16, b as u16, c as u16]);
             }

@@ -198,10 +198,18 @@ fn file_list(dir: &Path, classes: &[String]) -> Vec<(String, String)> {
     }
     v.extend([
         ("results.csv".to_string(), "one row per entry".to_string()),
-        ("paths.json".into(), "arcs and ≤ 1 mm polylines of the best paths".into()),
-        ("manifest.json".into(), "version, resolved scenario, input checksums, seed, backend, command line".into()),
+        (
+            "paths.json".into(),
+            "arcs and ≤ 1 mm polylines of the best paths".into(),
+        ),
+        (
+            "manifest.json".into(),
+            "version, resolved scenario, input checksums, seed, backend, command line".into(),
+        ),
     ]);
-    v.into_iter().filter(|(f, _)| dir.join(f).exists()).collect()
+    v.into_iter()
+        .filter(|(f, _)| dir.join(f).exists())
+        .collect()
 }
 
 /// Cell size (mm) of the coarse cortex in the report's 3-D view.
