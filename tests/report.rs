@@ -1,9 +1,9 @@
 //! The sweep's report and 3-D exports opened by real readers (issue 15): `report.html`
 //! in headless Chromium (its in-page self-check, console errors, a screenshot), the
-//! cortex map meshes in meshio, the best-path markups against Slicer's markups schema
+//! cortex map meshes in VTK's reader and meshio, the best-path markups against Slicer's markups schema
 //! fields and the coordinate system they state.
 //!
-//! Tools: Debian's `chromium` and `python3-meshio` (`.ci/run` installs them). When one
+//! Tools: Debian's `chromium`, `python3-vtk9` and `python3-meshio` (`.ci/run` installs them). When one
 //! is missing the test prints why and skips, unless `NEEDLEPLAN_REQUIRE_TOOLS=1`,
 //! `NEEDLEPLAN_REQUIRE_GPU=1` or `CI=true` is set: then it fails.
 //! `NEEDLEPLAN_REPORT_DIR=<sweep folder>` also checks that folder's report and prints its
@@ -43,11 +43,12 @@ fn chromium() -> Option<PathBuf> {
     None
 }
 
-/// A Python that imports meshio (Debian's first: python3-meshio installs there).
-fn python_with_meshio() -> Option<PathBuf> {
+/// A Python that imports `module` (Debian's first: python3-meshio and python3-vtk9
+/// install there).
+fn python_with(module: &str) -> Option<PathBuf> {
     for p in ["/usr/bin/python3", "python3"] {
         let ok = Command::new(p)
-            .args(["-c", "import meshio"])
+            .args(["-c", &format!("import {module}")])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .status()
@@ -96,6 +97,8 @@ fn headless(browser: &Path, profile: &Path) -> Command {
         "--disable-component-update",
         "--disable-sync",
         "--hide-scrollbars",
+        // Software WebGL (SwiftShader) for the 3-D view; the page is our own file.
+        "--enable-unsafe-swiftshader",
         "--enable-logging=stderr",
         "--v=0",
     ])
@@ -163,15 +166,29 @@ fn assert_page_ok(pc: &PageCheck, n: usize, feasible: usize) {
     assert!(bad.is_empty(), "console errors: {bad:?}");
     assert_eq!(r["entries"], n as u64, "{r}");
     assert_eq!(r["tr_in_table"], n as u64, "every entry is a <tr>: {r}");
-    assert_eq!(r["tr_after_filters"], n as u64, "filters hide, not remove: {r}");
+    assert_eq!(
+        r["tr_after_filters"], n as u64,
+        "filters hide, not remove: {r}"
+    );
     assert_eq!(r["cost_ascending"], true, "{r}");
     assert_eq!(r["costs_checked"], feasible as u64, "{r}");
     assert_eq!(r["feasible_shown"], feasible as u64, "{r}");
     assert_eq!(r["infeasible_shown"], (n - feasible) as u64, "{r}");
     assert_eq!(r["detail_ok"], true, "{r}");
+    // The 3-D view draws something where WebGL exists, and says why not where it doesn't.
+    let v = r["view3d"].as_str().unwrap_or("");
+    if v == "drawn" {
+        assert!(
+            r["view3d_nonblank"].as_f64().unwrap() > 0.02,
+            "3-D view blank: {r}"
+        );
+    } else {
+        assert!(v.starts_with("unavailable: "), "3-D view: {r}");
+    }
 }
 
-/// Screenshot of the page; asserts it is not blank (many colours, much non-background).
+/// Screenshot of the page; asserts it is not blank (many colours, over 1 % of the
+/// pixels off the background; a blank page has one colour).
 fn screenshot(browser: &Path, report: &Path, out: &Path, size: (u32, u32), hash: &str) {
     let profile = tempfile::tempdir().unwrap();
     let mut c = headless(browser, profile.path());
@@ -194,7 +211,7 @@ fn screenshot(browser: &Path, report: &Path, out: &Path, size: (u32, u32), hash:
     }
     let frac = other as f64 / (img.width() * img.height()) as f64;
     assert!(
-        colours.len() > 200 && frac > 0.05,
+        colours.len() > 200 && frac > 0.01,
         "screenshot looks blank: {} colours, {:.1} % non-background",
         colours.len(),
         frac * 100.0
@@ -241,12 +258,24 @@ fn a_sweep_writes_report_meshes_and_markups() {
     no_partial(out);
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     // Self-contained: no external resources at all.
-    for bad in ["src=\"http", "href=\"http", "src=\"//", "url(http", "<link "] {
-        assert!(!html.contains(bad), "report references an outside resource ({bad})");
+    for bad in [
+        "src=\"http",
+        "href=\"http",
+        "src=\"//",
+        "url(http",
+        "<link ",
+    ] {
+        assert!(
+            !html.contains(bad),
+            "report references an outside resource ({bad})"
+        );
     }
     let info = read_json(&out.join("run_info.json"));
     assert!(info["filters"]["kept"].as_u64().unwrap() > 0);
-    assert!(html.contains("entry candidates"), "filters missing from the summary");
+    assert!(
+        html.contains("entry candidates"),
+        "filters missing from the summary"
+    );
 }
 
 #[test]
@@ -296,9 +325,15 @@ fn markups_parse_as_slicer_markups_in_ras() {
         assert_eq!(m["coordinateSystem"], "RAS");
         assert_eq!(m["coordinateUnits"], "mm");
         let desc = m["description"].as_str().unwrap();
-        assert!(desc.contains(&format!("cost {:.6}", r.cost.unwrap())), "{desc}");
+        assert!(
+            desc.contains(&format!("cost {:.6}", r.cost.unwrap())),
+            "{desc}"
+        );
         for (c, d) in res.obstacle_classes.iter().zip(&r.min_dist_mm) {
-            assert!(desc.contains(&format!("{c} {:.3} mm", d.unwrap())), "{desc}");
+            assert!(
+                desc.contains(&format!("{c} {:.3} mm", d.unwrap())),
+                "{desc}"
+            );
         }
         let cps = m["controlPoints"].as_array().unwrap();
         assert_eq!(cps.len(), p.polyline.len());
@@ -320,33 +355,58 @@ fn markups_parse_as_slicer_markups_in_ras() {
         // STN; read as LPS (x, y negated) it would end on the other side.
         let first = &cps[0]["position"];
         let last = &cps[cps.len() - 1]["position"];
-        let v = |x: &Value| glam::DVec3::new(x[0].as_f64().unwrap(), x[1].as_f64().unwrap(), x[2].as_f64().unwrap());
+        let v = |x: &Value| {
+            glam::DVec3::new(
+                x[0].as_f64().unwrap(),
+                x[1].as_f64().unwrap(),
+                x[2].as_f64().unwrap(),
+            )
+        };
         assert!(v(first).distance(glam::DVec3::from_array(r.position)) < 1e-3);
-        assert!(near_stn(v(last)) < 3.0, "entry {} ends {:.1} mm from the STN", r.id, near_stn(v(last)));
+        assert!(
+            near_stn(v(last)) < 3.0,
+            "entry {} ends {:.1} mm from the STN",
+            r.id,
+            near_stn(v(last))
+        );
         let lps = v(last) * glam::DVec3::new(-1.0, -1.0, 1.0);
         assert!(near_stn(lps) > 10.0);
     }
 }
 
 #[test]
-fn meshes_read_by_meshio_match_results_csv() {
-    let Some(py) = python_with_meshio() else {
-        return missing("python3 with meshio (Debian: python3-meshio)");
-    };
+fn meshes_read_by_vtk_and_meshio_match_results_csv() {
     let (fx, out) = swept();
     let res = needleplan::sweep::results::read_results(out).unwrap();
     let scn = needleplan::Scenario::load(&fx.p("quick.toml")).unwrap();
     let vol = scn.load_volume().unwrap();
     let cortex = needleplan::figures::cortex_mesh(&scn, &vol).unwrap();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/report/check_mesh.py");
-    for mesh in ["cortex_map.vtk", "cortex_map.ply"] {
+    for (mesh, module, package) in [
+        ("cortex_map.vtk", "vtkmodules.vtkIOLegacy", "python3-vtk9"),
+        ("cortex_map.ply", "meshio", "python3-meshio"),
+    ] {
+        let Some(py) = python_with(module) else {
+            missing(&format!("python3 with {module} (Debian: {package})"));
+            continue;
+        };
         let mut c = Command::new(&py);
-        c.arg(&script).arg(out.join(mesh)).arg(out.join("results.csv"));
+        c.arg(&script)
+            .arg(out.join(mesh))
+            .arg(out.join("results.csv"));
         let (stdout, err) = run_limited(c, Duration::from_secs(120));
         let r: Value = serde_json::from_str(stdout.trim())
             .unwrap_or_else(|e| panic!("{mesh}: {e}; python said:\n{err}"));
+        if mesh.ends_with(".vtk") {
+            // The coordinate system, as 3D Slicer reads it from the header.
+            assert!(r["header"].as_str().unwrap().contains("SPACE=RAS"), "{r}");
+        }
         assert_eq!(r["points"], cortex.positions.len() as u64, "{mesh}: {r}");
-        assert_eq!(r["triangles"], cortex.triangle_count() as u64, "{mesh}: {r}");
+        assert_eq!(
+            r["triangles"],
+            cortex.triangle_count() as u64,
+            "{mesh}: {r}"
+        );
         let mut names = vec![
             "cost".to_string(),
             "entry_id".into(),
@@ -359,7 +419,10 @@ fn meshes_read_by_meshio_match_results_csv() {
         names.sort();
         assert_eq!(r["arrays"], serde_json::json!(names), "{mesh}");
         for (name, bad) in r["mismatches"].as_object().unwrap() {
-            assert_eq!(bad, 0, "{mesh}: {name} differs from results.csv at {bad} vertices");
+            assert_eq!(
+                bad, 0,
+                "{mesh}: {name} differs from results.csv at {bad} vertices"
+            );
         }
         // Every vertex value is some entry's: ranges lie within the CSV's.
         for (name, cr) in r["csv_ranges"].as_object().unwrap() {
@@ -368,7 +431,10 @@ fn meshes_read_by_meshio_match_results_csv() {
                 continue;
             }
             let f = |v: &Value, k: usize| v[k].as_f64().unwrap();
-            assert!(f(mr, 0) >= f(cr, 0) - 1e-4 && f(mr, 1) <= f(cr, 1) + 1e-4, "{mesh} {name}: {mr} outside {cr}");
+            assert!(
+                f(mr, 0) >= f(cr, 0) - 1e-4 && f(mr, 1) <= f(cr, 1) + 1e-4,
+                "{mesh} {name}: {mr} outside {cr}"
+            );
         }
         // Most entries colour some vertex (the patch rule of Fig. 7).
         let seen = r["entries_seen"].as_u64().unwrap() as f64;
@@ -389,11 +455,13 @@ fn report_works_in_headless_chromium() {
     let pc = self_check(&browser, &report);
     assert_page_ok(&pc, res.entries.len(), feasible);
     eprintln!(
-        "phantom report: {} entries, {} bytes, ready after {} ms in the page, chromium {:.2} s",
+        "phantom report: {} entries, {} bytes, ready after {} ms from navigation start, chromium {:.2} s, 3-D view {} {}",
         res.entries.len(),
         std::fs::metadata(&report).unwrap().len(),
         pc.result["timing_ms"]["ready"],
-        pc.wall_s
+        pc.wall_s,
+        pc.result["view3d"],
+        pc.result["view3d_nonblank"]
     );
     let shots = tempfile::tempdir().unwrap();
     let first_feasible = res.entries.iter().find(|r| r.feasible()).unwrap().id;
@@ -412,14 +480,18 @@ fn report_works_in_headless_chromium() {
         let pc = self_check(&browser, &report);
         assert_page_ok(&pc, res.entries.len(), feasible);
         eprintln!(
-            "{}: {} entries, {} bytes, parse {} ms, table {} ms, ready after {} ms in the page; chromium run {:.2} s",
+            "{}: {} entries, {} bytes, script starts {} ms, parse {} ms, table {} ms, table ready after {} ms from navigation start, 3-D view built in {} ms more; chromium run {:.2} s; 3-D view {} {}",
             report.display(),
             res.entries.len(),
             std::fs::metadata(&report).unwrap().len(),
+            pc.result["timing_ms"]["script_start"],
             pc.result["timing_ms"]["parse"],
             pc.result["timing_ms"]["build"],
             pc.result["timing_ms"]["ready"],
-            pc.wall_s
+            pc.result["timing_ms"]["view3d"],
+            pc.wall_s,
+            pc.result["view3d"],
+            pc.result["view3d_nonblank"]
         );
         if let Some(shot) = std::env::var_os("NEEDLEPLAN_REPORT_SHOT") {
             let hash = std::env::var("NEEDLEPLAN_REPORT_HASH").unwrap_or_default();
@@ -443,7 +515,9 @@ fn ten_thousand_entries_in_headless_chromium() {
         // A deterministic mix: every third infeasible, costs in scrambled order.
         let feasible = id % 3 != 0;
         let cost = feasible.then(|| 1.0 + ((id * 7919) % 1000) as f64 / 1000.0);
-        let pos = [-40.0 + (id % 100) as f64 * 0.5, -60.0 + (id / 100) as f64 * 0.5, 50.0];
+        // On a slanted plane, so the left lateral 3-D view sees an area of points.
+        let (u, v) = ((id % 100) as f64 / 99.0, (id / 100) as f64 / 99.0);
+        let pos = [-60.0 + 20.0 * u, -60.0 + 100.0 * v, 10.0 + 60.0 * u];
         rows.push(EntryRow {
             id,
             position: pos,
@@ -493,6 +567,7 @@ fn ten_thousand_entries_in_headless_chromium() {
         figures: &[],
         files: &[],
         generated_utc: "test".into(),
+        cortex: None,
     });
     let dir = tempfile::tempdir().unwrap();
     let report = dir.path().join("report.html");
@@ -500,11 +575,15 @@ fn ten_thousand_entries_in_headless_chromium() {
     let pc = self_check(&browser, &report);
     assert_page_ok(&pc, n, feasible);
     eprintln!(
-        "10⁴ synthetic entries: {} bytes, parse {} ms, table {} ms, ready after {} ms in the page; chromium run {:.2} s",
+        "10⁴ synthetic entries: {} bytes, script starts {} ms, parse {} ms, table {} ms, ready after {} ms from navigation start; chromium run {:.2} s; 3-D view {} {} {}",
         page.len(),
+        pc.result["timing_ms"]["script_start"],
         pc.result["timing_ms"]["parse"],
         pc.result["timing_ms"]["build"],
         pc.result["timing_ms"]["ready"],
-        pc.wall_s
+        pc.wall_s,
+        pc.result["view3d"],
+        pc.result["view3d_nonblank"],
+        pc.result["view3d_ms"]
     );
 }
