@@ -35,6 +35,39 @@ pub enum Command {
     Figures(FiguresArgs),
     /// Measure every speed figure (EDT, edges, planning, sweep, figures, scaling).
     Bench(BenchArgs),
+    /// One sweep per value of varied scenario keys (a grid), on fields computed once;
+    /// study.csv and a figure of feasibility against the first key.
+    Study(StudyArgs),
+}
+
+/// `needleplan study`.
+#[derive(Debug, Args)]
+pub struct StudyArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioOpt,
+    /// A numeric scenario key and its values: `KEY=V1,V2,...` or `KEY=START:STOP:COUNT`
+    /// (e.g. `needle.kappa_max=0.005:0.05:10`; `cost.a1` sets a2 = 1 - a1). Several
+    /// make a grid, the first slowest; the figure's x axis is the first.
+    #[arg(long = "vary", value_name = "KEY=VALUES", required = true)]
+    pub vary: Vec<String>,
+    /// Output folder: one sweep per point in DIR/KEY=VALUE/, study.csv, study.png.
+    #[arg(long, default_value = "output/study")]
+    pub out: PathBuf,
+    /// Run only grid points K, K+N, K+2N, ... (0 ≤ K < N), e.g. one Slurm array task.
+    #[arg(long, value_name = "K/N", value_parser = parse_shard)]
+    pub shard: Option<(usize, usize)>,
+    /// Skip finished points and continue unfinished ones.
+    #[arg(long)]
+    pub resume: bool,
+    /// Compute backend for distance fields and edge evaluation (D8).
+    #[arg(long, value_enum, default_value_t = needleplan::gpu::Backend::Auto)]
+    pub backend: needleplan::gpu::Backend,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Entries stepped together in one lockstep group.
+    #[arg(long, default_value_t = 32)]
+    pub group: usize,
 }
 
 /// `needleplan figures`.

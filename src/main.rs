@@ -9,7 +9,7 @@ use clap::Parser;
 
 use cli::{
     BenchArgs, Cli, Command, FieldsArgs, FiguresArgs, MergeArgs, PhantomArgs, PlanArgs,
-    ScenarioArgs, ScenarioOpt, SweepArgs,
+    ScenarioArgs, ScenarioOpt, StudyArgs, SweepArgs,
 };
 use needleplan::volume::{nifti_io, phantom};
 use needleplan::Scenario;
@@ -45,6 +45,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Plan(a) => cmd_plan(a),
         Command::Figures(a) => cmd_figures(a),
         Command::Bench(a) => cmd_bench(a),
+        Command::Study(a) => cmd_study(a),
     }
 }
 
@@ -54,6 +55,17 @@ fn load_scenario(opt: &ScenarioOpt) -> Result<Scenario> {
         Some(p) => Ok(Scenario::load(p)?),
         None => Ok(Scenario::default()),
     }
+}
+
+/// Refuses a scenario with `[[targets]]` in a command that plans to one target.
+fn one_target(scn: &Scenario, command: &str) -> Result<()> {
+    if !scn.targets.is_empty() {
+        bail!(
+            "{command}: scenario {:?} has [[targets]]; use `sweep`, or pass a sweep folder of one target (OUT/<target>/), or a scenario with one [target]",
+            scn.name
+        );
+    }
+    Ok(())
 }
 
 /// Creates the output folder `dir`, locks it against a second run writing into it at
@@ -166,6 +178,9 @@ fn cmd_sweep(a: SweepArgs) -> Result<()> {
         command_line: std::env::args().collect(),
         ..Default::default()
     };
+    if !scn.targets.is_empty() {
+        return sweep_targets(&scn, &opts, a.no_figures);
+    }
     let rep = needleplan::sweep::run_sweep(&scn, &opts)
         .with_context(|| format!("sweep of scenario {:?}", scn.name))?;
     eprintln!("entry filters: {}", rep.filters);
@@ -204,6 +219,162 @@ fn cmd_sweep(a: SweepArgs) -> Result<()> {
         ),
     }
     Ok(())
+}
+
+/// `sweep` of a scenario with `[[targets]]`: one sweep per target into OUT/<name>/
+/// (with Fig. 7 and 8 each), then the bilateral summary.
+fn sweep_targets(
+    scn: &Scenario,
+    opts: &needleplan::sweep::SweepOptions,
+    no_figures: bool,
+) -> Result<()> {
+    use needleplan::study::{targets, Reuse};
+    if opts.shard.is_some() {
+        bail!("--shard: scenario {:?} has [[targets]]; sweep one target at a time to shard it, or shard a study over its points", scn.name);
+    }
+    let gpu = needleplan::gpu::select_compute(opts.backend)?;
+    let mut reuse = Reuse::new(gpu.as_ref());
+    let run = targets::run_targets(scn, opts, gpu.as_ref(), &mut reuse, opts.resume)
+        .with_context(|| format!("sweep of scenario {:?}", scn.name))?;
+    eprintln!("{}", reuse.stats);
+    for (name, dir, rep) in &run.sweeps {
+        let name = name.as_deref().unwrap_or("target");
+        match rep {
+            None => eprintln!("{name}: already finished in {}", dir.display()),
+            Some(r) if r.summary.is_none() => eprintln!(
+                "{name}: stopped after {} of {} entries; continue with --resume",
+                r.resumed + r.planned_now,
+                r.entries_in_run
+            ),
+            Some(r) => eprintln!(
+                "{name}: {} planned in {:.2} s ({})",
+                r.planned_now, r.planning_seconds, r.filters
+            ),
+        }
+        if let Ok(res) = needleplan::sweep::results::read_results(dir) {
+            let s = needleplan::sweep::Summary::of(&res.entries, &res.obstacle_classes);
+            println!("== {name} ==\n{s}");
+        }
+        if !no_figures && rep.as_ref().is_some_and(|r| r.summary.is_some()) {
+            let m = needleplan::sweep::Manifest::read(dir)?;
+            let one = Scenario::from_toml(&m.scenario, std::path::Path::new(&m.scenario_dir))?;
+            figures_after_sweep(&one, dir)?;
+        }
+    }
+    match &run.bilateral {
+        Some(b) => {
+            println!("{b}");
+            eprintln!("wrote {}", opts.out.join("bilateral.json").display());
+        }
+        None if run
+            .sweeps
+            .iter()
+            .all(|s| s.2.as_ref().is_none_or(|r| r.summary.is_some())) =>
+        {
+            eprintln!("no bilateral summary: the targets are not one left and one right")
+        }
+        None => {}
+    }
+    eprintln!("results in {}", opts.out.display());
+    Ok(())
+}
+
+fn cmd_study(a: StudyArgs) -> Result<()> {
+    use needleplan::study;
+    set_threads(a.threads)?;
+    let scn = load_scenario(&a.scenario)?;
+    let varies = a
+        .vary
+        .iter()
+        .map(|v| study::Vary::parse(v, &scn))
+        .collect::<needleplan::Result<Vec<_>>>()?;
+    let opts = study::StudyOptions {
+        out: a.out.clone(),
+        shard: a.shard,
+        resume: a.resume,
+        backend: a.backend,
+        group: a.group,
+        progress: true,
+        command_line: std::env::args().collect(),
+    };
+    let rep = study::run_study(&scn, &varies, &opts)
+        .with_context(|| format!("study of scenario {:?}", scn.name))?;
+    eprintln!("compute: {}; {}", rep.compute_device, rep.reuse);
+    eprintln!(
+        "{} of {} points in this run: {} sweeps planned, {} already finished, {:.2} s",
+        rep.points_mine, rep.points_total, rep.sweeps_run, rep.sweeps_skipped, rep.wall_seconds
+    );
+    for (dir, b) in &rep.bilateral {
+        println!("{}:\n{b}", dir.display());
+    }
+    match &rep.rows {
+        Some(rows) => {
+            print!("{}", study_table(&varies, rows));
+            eprintln!(
+                "wrote {} and {}",
+                a.out.join("study.csv").display(),
+                a.out.join("study.png").display()
+            );
+        }
+        None => eprintln!(
+            "not every point has finished: study.csv and study.png are written by the run that finishes the last one (run again with --resume)"
+        ),
+    }
+    Ok(())
+}
+
+/// The study's rows as a text table (percent of entries feasible).
+fn study_table(varies: &[needleplan::study::Vary], rows: &[needleplan::study::StudyRow]) -> String {
+    let mut s = String::new();
+    let keys: Vec<String> = varies.iter().map(|v| v.key.clone()).collect();
+    s.push_str(&format!(
+        "{}  {:>7} {:>15} {:>15} {:>15} {:>15} {:>8}\n",
+        keys.join("  "),
+        "entries",
+        "straight",
+        "arc",
+        "RRT*",
+        "any",
+        "median c"
+    ));
+    for r in rows {
+        let vals: Vec<String> = r
+            .values
+            .iter()
+            .zip(varies)
+            .zip(&keys)
+            .map(|(((_, x), v), k)| format!("{:>w$}", v.label(*x), w = k.chars().count()))
+            .collect();
+        let m = &r.summary;
+        let f = |n: usize| {
+            format!(
+                "{n} ({:.1} %)",
+                if m.entries == 0 {
+                    0.0
+                } else {
+                    100.0 * n as f64 / m.entries as f64
+                }
+            )
+        };
+        let t = r
+            .target
+            .as_deref()
+            .map(|t| format!(" {t}"))
+            .unwrap_or_default();
+        s.push_str(&format!(
+            "{}  {:>7} {:>15} {:>15} {:>15} {:>15} {:>8}{t}\n",
+            vals.join("  "),
+            m.entries,
+            f(m.feasible_straight),
+            f(m.feasible_curve),
+            f(m.feasible_rrt),
+            f(m.feasible_any),
+            m.median_cost
+                .map(|c| format!("{c:.4}"))
+                .unwrap_or_else(|| "-".into())
+        ));
+    }
+    s
 }
 
 fn cmd_merge(a: MergeArgs) -> Result<()> {
@@ -256,6 +427,7 @@ fn cmd_figures(a: FiguresArgs) -> Result<()> {
         (None, Ok(m)) => Scenario::from_toml(&m.scenario, std::path::Path::new(&m.scenario_dir))?,
         (None, Err(_)) => Scenario::default(),
     };
+    one_target(&scn, "figures")?;
     let painter = figures::Painter::new()?;
     if !a.from.join("results.json").exists() {
         eprintln!(
@@ -362,6 +534,7 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
         scn.planner.seed = k;
     }
     scn.validate()?;
+    one_target(&scn, "plan")?;
     let vol = scn.load_volume()?;
     if vol.grid.nearest_voxel(DVec3::from_array(a.entry)).is_none() {
         bail!(
@@ -475,6 +648,7 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
 fn cmd_bench(a: BenchArgs) -> Result<()> {
     let scn = load_scenario(&a.scenario)?;
     scn.validate()?;
+    one_target(&scn, "bench")?;
     let gpu = match needleplan::gpu::GpuContext::new(false) {
         Ok(c) => Some(c),
         Err(e) => {

@@ -18,6 +18,10 @@ use crate::volume::{nifti_io, phantom, LabelVolume};
 pub struct Scenario {
     /// A short name used in titles and manifests.
     pub name: String,
+    /// With `[[targets]]`: the least distance (mm) between a left and a right trajectory
+    /// at the cortex for the bilateral summary's best pair (default 20 mm).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub targets_min_separation_mm: Option<f64>,
     pub volume: VolumeSpec,
     pub labels: Labels,
     pub target: TargetSpec,
@@ -25,6 +29,10 @@ pub struct Scenario {
     pub needle: Needle,
     pub cost: CostParams,
     pub planner: PlannerParams,
+    /// Several targets planned in one run, each with entries from its own hemisphere
+    /// (see [`Scenario::target_scenarios`]); when given, `[target]` is not used.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub targets: Vec<NamedTarget>,
     /// Folder that relative paths resolve from (the scenario file's folder).
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -103,6 +111,32 @@ pub struct TargetSpec {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub shell: Option<Shell>,
 }
+
+/// One of several targets (`[[targets]]`): a name (its output folder) and the goal.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NamedTarget {
+    /// Folder name of this target's results: letters, digits, `-`, `_`, `.`.
+    pub name: String,
+    pub label: u32,
+    pub side: Side,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shell: Option<Shell>,
+}
+
+impl NamedTarget {
+    /// The goal as a `[target]` section.
+    pub fn spec(&self) -> TargetSpec {
+        TargetSpec {
+            label: self.label,
+            side: self.side,
+            shell: self.shell,
+        }
+    }
+}
+
+/// Default least separation (mm) of a bilateral pair at the cortex.
+pub const DEFAULT_TARGETS_MIN_SEPARATION_MM: f64 = 20.0;
 
 /// Entry hemisphere rule.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -223,6 +257,8 @@ impl Default for Scenario {
             needle: Needle::default(),
             cost: CostParams::default(),
             planner: PlannerParams::default(),
+            targets: Vec::new(),
+            targets_min_separation_mm: None,
             base_dir: PathBuf::from("."),
         }
     }
@@ -409,7 +445,10 @@ impl Scenario {
                 });
             }
         }
-        if let Some(sh) = self.target.shell {
+        self.validate_targets()?;
+        if !self.targets.is_empty() {
+            // `[target]` is not used; each of `[[targets]]` was checked as one.
+        } else if let Some(sh) = self.target.shell {
             finite_in("target.shell.min_mm", sh.min_mm, 0.0, 1e3)?;
             finite_in("target.shell.max_mm", sh.max_mm, 0.0, 1e3)?;
             if sh.max_mm <= sh.min_mm {
@@ -467,19 +506,83 @@ impl Scenario {
                 }
             }
         }
-        if self.labels.outside.contains(&self.target.label) {
+        if self.targets.is_empty() && self.labels.outside.contains(&self.target.label) {
             return Err(Error::Scenario(format!(
                 "target label {} is listed as outside",
                 self.target.label
             )));
         }
-        if self.target.shell.is_none() && self.obstacle_labels().contains(&self.target.label) {
+        if self.targets.is_empty()
+            && self.target.shell.is_none()
+            && self.obstacle_labels().contains(&self.target.label)
+        {
             return Err(Error::Scenario(format!(
                 "target label {} is an obstacle; use target.shell to plan to its neighbourhood",
                 self.target.label
             )));
         }
         Ok(())
+    }
+
+    /// Checks `[[targets]]` and `targets_min_separation_mm`; each target must be a valid
+    /// `[target]` of this scenario.
+    fn validate_targets(&self) -> Result<()> {
+        if let Some(d) = self.targets_min_separation_mm {
+            finite_in("targets_min_separation_mm", d, 0.0, 1e4)?;
+            if self.targets.is_empty() {
+                return Err(Error::Scenario(
+                    "targets_min_separation_mm needs a list of [[targets]]".into(),
+                ));
+            }
+        }
+        let mut names = std::collections::BTreeSet::new();
+        for t in &self.targets {
+            let ok = !t.name.is_empty()
+                && t.name != "."
+                && t.name != ".."
+                && t.name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
+            if !ok {
+                return Err(Error::Scenario(format!(
+                    "targets: name {:?} must be a folder name of letters, digits, '-', '_' and '.'",
+                    t.name
+                )));
+            }
+            if !names.insert(t.name.clone()) {
+                return Err(Error::Scenario(format!(
+                    "targets: name {:?} appears twice",
+                    t.name
+                )));
+            }
+            let mut one = self.clone();
+            one.targets.clear();
+            one.targets_min_separation_mm = None;
+            one.target = t.spec();
+            one.validate()
+                .map_err(|e| Error::Scenario(format!("targets {:?}: {e}", t.name)))?;
+        }
+        Ok(())
+    }
+
+    /// The single-target scenarios of a scenario: for `[[targets]]`, one per target
+    /// (named `<name>/<target>`, its `[target]` that target, every other key shared);
+    /// otherwise the scenario itself, with no target name.
+    pub fn target_scenarios(&self) -> Vec<(Option<String>, Scenario)> {
+        if self.targets.is_empty() {
+            return vec![(None, self.clone())];
+        }
+        self.targets
+            .iter()
+            .map(|t| {
+                let mut one = self.clone();
+                one.targets.clear();
+                one.targets_min_separation_mm = None;
+                one.target = t.spec();
+                one.name = format!("{}/{}", self.name, t.name);
+                (Some(t.name.clone()), one)
+            })
+            .collect()
     }
 
     /// All obstacle labels of all classes.
@@ -540,11 +643,19 @@ impl Scenario {
         } else {
             self.volume.path.clone()
         };
-        if !has(self.target.label) {
+        if self.targets.is_empty() && !has(self.target.label) {
             return Err(Error::Scenario(format!(
                 "target label {} does not occur in {what}",
                 self.target.label
             )));
+        }
+        for t in &self.targets {
+            if !has(t.label) {
+                return Err(Error::Scenario(format!(
+                    "targets {:?}: label {} does not occur in {what}",
+                    t.name, t.label
+                )));
+            }
         }
         for o in &self.labels.obstacles {
             if !o.labels.iter().any(|&l| has(l)) {
