@@ -291,7 +291,8 @@ fn plot_err(e: &dyn std::fmt::Display) -> Error {
     Error::Input(format!("study figure: plotting failed: {e}"))
 }
 
-type Chart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+type Chart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// Draws lines (split at NaN gaps, so a missing value is not bridged) with markers.
 fn draw_lines(chart: &mut Chart<'_, '_>, lines: &[Line]) -> Result<()> {
@@ -325,7 +326,13 @@ fn draw_lines(chart: &mut Chart<'_, '_>, lines: &[Line]) -> Result<()> {
 }
 
 /// The paper's operating point as a dashed vertical line, labelled when `label`.
-fn draw_mark(chart: &mut Chart<'_, '_>, p: &StudyPlot, y_hi: f64, fpx: u32, label: bool) -> Result<()> {
+fn draw_mark(
+    chart: &mut Chart<'_, '_>,
+    p: &StudyPlot,
+    y_hi: f64,
+    fpx: u32,
+    label: bool,
+) -> Result<()> {
     let Some((v, text)) = &p.operating_point else {
         return Ok(());
     };
@@ -457,8 +464,12 @@ pub fn study_figure(p: &StudyPlot) -> Result<RgbaImage> {
                 .map_err(|e| plot_err(&e))?;
                 let label = trim(*r);
                 let tw = crate::render::text::text_size(&label, fpx as f32).0 as i32;
-                root.draw(&Text::new(label, (px - tw / 2, top_y - tick - f * 5 / 4), font))
-                    .map_err(|e| plot_err(&e))?;
+                root.draw(&Text::new(
+                    label,
+                    (px - tw / 2, top_y - tick - f * 5 / 4),
+                    font,
+                ))
+                .map_err(|e| plot_err(&e))?;
             }
             root.draw(&PathElement::new(
                 vec![(x0, top_y), (x1, top_y)],
