@@ -8,7 +8,7 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 
 use cli::{
-    BenchArgs, Cli, Command, FieldsArgs, FiguresArgs, MergeArgs, PhantomArgs, PlanArgs,
+    BenchArgs, Cli, Command, FieldsArgs, FiguresArgs, MergeArgs, PhantomArgs, PlanArgs, ReportArgs,
     ScenarioArgs, ScenarioOpt, StudyArgs, SweepArgs,
 };
 use needleplan::volume::{nifti_io, phantom};
@@ -46,6 +46,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Figures(a) => cmd_figures(a),
         Command::Bench(a) => cmd_bench(a),
         Command::Study(a) => cmd_study(a),
+        Command::Report(a) => cmd_report(a),
     }
 }
 
@@ -66,6 +67,22 @@ fn one_target(scn: &Scenario, command: &str) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// `--out` if given, else `output/<scenario name>/` joined with `sub` (may be empty).
+fn out_or_default(
+    out: Option<std::path::PathBuf>,
+    scn: &Scenario,
+    sub: &str,
+) -> Result<std::path::PathBuf> {
+    match out {
+        Some(o) => Ok(o),
+        None => Ok(default_output_dir(scn)?.join(sub)),
+    }
+}
+
+fn default_output_dir(scn: &Scenario) -> Result<std::path::PathBuf> {
+    Ok(needleplan::sweep::manifest::default_output_dir(scn)?)
 }
 
 /// Creates the output folder `dir`, locks it against a second run writing into it at
@@ -167,8 +184,12 @@ fn cmd_sweep(a: SweepArgs) -> Result<()> {
         scn.planner.seed = s;
     }
     scn.validate()?;
+    let out = match a.out {
+        Some(o) => o,
+        None => default_output_dir(&scn)?,
+    };
     let opts = needleplan::sweep::SweepOptions {
-        out: a.out.clone(),
+        out: out.clone(),
         resume: a.resume,
         shard: a.shard,
         backend: a.backend,
@@ -207,10 +228,8 @@ fn cmd_sweep(a: SweepArgs) -> Result<()> {
     match &rep.summary {
         Some(s) => {
             println!("{s}");
-            if !a.no_figures {
-                figures_after_sweep(&scn, &a.out)?;
-            }
-            eprintln!("results in {}", a.out.display());
+            after_sweep(&scn, &out, !a.no_figures)?;
+            eprintln!("results in {}", out.display());
         }
         None => eprintln!(
             "stopped after {} of {} entries; continue with --resume",
@@ -255,10 +274,9 @@ fn sweep_targets(
             let s = needleplan::sweep::Summary::of(&res.entries, &res.obstacle_classes);
             println!("== {name} ==\n{s}");
         }
-        if !no_figures && rep.as_ref().is_some_and(|r| r.summary.is_some()) {
-            let m = needleplan::sweep::Manifest::read(dir)?;
-            let one = Scenario::from_toml(&m.scenario, std::path::Path::new(&m.scenario_dir))?;
-            figures_after_sweep(&one, dir)?;
+        if rep.as_ref().is_some_and(|r| r.summary.is_some()) {
+            let one = needleplan::sweep::manifest::scenario_of_run(dir)?;
+            after_sweep(&one, dir, !no_figures)?;
         }
     }
     match &run.bilateral {
@@ -288,8 +306,9 @@ fn cmd_study(a: StudyArgs) -> Result<()> {
         .iter()
         .map(|v| study::Vary::parse(v, &scn))
         .collect::<needleplan::Result<Vec<_>>>()?;
+    let out = out_or_default(a.out, &scn, "study")?;
     let opts = study::StudyOptions {
-        out: a.out.clone(),
+        out: out.clone(),
         shard: a.shard,
         resume: a.resume,
         backend: a.backend,
@@ -312,8 +331,8 @@ fn cmd_study(a: StudyArgs) -> Result<()> {
             print!("{}", study_table(&varies, rows));
             eprintln!(
                 "wrote {} and {}",
-                a.out.join("study.csv").display(),
-                a.out.join("study.png").display()
+                out.join("study.csv").display(),
+                out.join("study.png").display()
             );
         }
         None => eprintln!(
@@ -378,33 +397,81 @@ fn study_table(varies: &[needleplan::study::Vary], rows: &[needleplan::study::St
 }
 
 fn cmd_merge(a: MergeArgs) -> Result<()> {
-    let s = needleplan::sweep::merge(&a.shards, &a.out)?;
+    use needleplan::sweep::manifest::scenario_of_run;
+    let out = match a.out {
+        Some(o) => o,
+        None => default_output_dir(&scenario_of_run(&a.shards[0])?)?,
+    };
+    let s = needleplan::sweep::merge(&a.shards, &out)?;
     println!("{s}");
-    if !a.no_figures {
-        let m = needleplan::sweep::Manifest::read(&a.out)?;
-        let scn = Scenario::from_toml(&m.scenario, std::path::Path::new(&m.scenario_dir))?;
-        figures_after_sweep(&scn, &a.out)?;
-    }
-    eprintln!("merged {} shards into {}", a.shards.len(), a.out.display());
+    let scn = scenario_of_run(&out)?;
+    after_sweep(&scn, &out, !a.no_figures)?;
+    eprintln!("merged {} shards into {}", a.shards.len(), out.display());
     Ok(())
 }
 
-/// Renders Fig. 7 and 8 from a finished sweep in `dir`; a missing GPU adapter only
-/// skips them with a warning (the results are already written).
-fn figures_after_sweep(scn: &Scenario, dir: &std::path::Path) -> Result<()> {
-    let painter = match needleplan::figures::Painter::new() {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("warning: Fig. 7 and 8 skipped: {e}");
-            return Ok(());
-        }
-    };
+/// After a finished sweep (or merge) in `dir`: Fig. 7 and 8 (with `figures`; a missing
+/// GPU adapter only skips them with a warning), then the cortex map meshes, the
+/// best-path markups and `report.html`.
+fn after_sweep(scn: &Scenario, dir: &std::path::Path, figures: bool) -> Result<()> {
     let res = needleplan::sweep::results::read_results(dir)?;
     let vol = scn.load_volume()?;
     let cortex = needleplan::figures::cortex_mesh(scn, &vol)?;
-    let w = needleplan::figures::sweep_figures(&painter, scn, &cortex, &res, dir, (1600, 1200))?;
-    report_written(&w);
+    if figures {
+        match needleplan::figures::Painter::new() {
+            Ok(painter) => {
+                let w = needleplan::figures::sweep_figures(
+                    &painter,
+                    scn,
+                    &cortex,
+                    &res,
+                    dir,
+                    (1600, 1200),
+                )?;
+                report_written(&w);
+            }
+            Err(e) => eprintln!("warning: Fig. 7 and 8 skipped: {e}"),
+        }
+    }
+    write_report_files(scn, dir, &cortex, &res)
+}
+
+/// Writes the 3-D exports and `report.html` of the sweep in `dir`.
+fn write_report_files(
+    scn: &Scenario,
+    dir: &std::path::Path,
+    cortex: &needleplan::render::Mesh,
+    res: &needleplan::sweep::results::ResultsFile,
+) -> Result<()> {
+    use needleplan::report;
+    let t = std::time::Instant::now();
+    let paths = report::read_paths(dir)?;
+    let files = report::write_exports(dir, &scn.name, cortex, res, &paths)?;
+    let page = report::write_report(dir)?;
+    for f in files.iter().chain(std::iter::once(&page)) {
+        eprintln!("wrote {}", f.display());
+    }
+    log::info!("report and exports in {:.2} s", t.elapsed().as_secs_f64());
     Ok(())
+}
+
+fn cmd_report(a: ReportArgs) -> Result<()> {
+    let scn = match (
+        &a.scenario.scenario,
+        needleplan::sweep::Manifest::read(&a.from),
+    ) {
+        (Some(p), _) => Scenario::load(p)?,
+        (None, Ok(m)) => Scenario::from_toml(&m.scenario, std::path::Path::new(&m.scenario_dir))?,
+        (None, Err(e)) => bail!(
+            "{} holds no sweep manifest ({e}); pass the sweep's folder with --from",
+            a.from.display()
+        ),
+    };
+    let res = needleplan::sweep::results::read_results(&a.from)
+        .with_context(|| format!("{} holds no finished sweep", a.from.display()))?;
+    let vol = scn.load_volume()?;
+    let cortex = needleplan::figures::cortex_mesh(&scn, &vol)?;
+    write_report_files(&scn, &a.from, &cortex, &res)
 }
 
 fn report_written(w: &[needleplan::figures::Written]) {
@@ -418,45 +485,57 @@ fn report_written(w: &[needleplan::figures::Written]) {
 
 fn cmd_figures(a: FiguresArgs) -> Result<()> {
     use needleplan::figures;
-    let out = a.out.clone().unwrap_or_else(|| a.from.clone());
-    let scn = match (
-        &a.scenario.scenario,
-        needleplan::sweep::Manifest::read(&a.from),
-    ) {
-        (Some(p), _) => Scenario::load(p)?,
-        (None, Ok(m)) => Scenario::from_toml(&m.scenario, std::path::Path::new(&m.scenario_dir))?,
-        (None, Err(_)) => Scenario::default(),
+    use needleplan::sweep::manifest::{check_provenance, scenario_of_run};
+    let given = match &a.scenario.scenario {
+        Some(p) => Some(Scenario::load(p)?),
+        None => None,
     };
+    let from = match (&a.from, &given) {
+        (Some(f), _) => f.clone(),
+        (None, Some(s)) => default_output_dir(s)?,
+        (None, None) => default_output_dir(&Scenario::default())?,
+    };
+    let has_results = from.join("results.json").exists();
+    // The scenario to draw: the one given, checked against the sweep's manifest; else
+    // the sweep's own; else (no sweep yet) the built-in default.
+    let scn = match (given, has_results) {
+        (Some(s), true) => check_provenance(&from, &s)?,
+        (Some(s), false) => s,
+        (None, true) => scenario_of_run(&from)?,
+        (None, false) => Scenario::default(),
+    };
+    let from = &from;
+    let out = a.out.clone().unwrap_or_else(|| from.clone());
     one_target(&scn, "figures")?;
     let painter = figures::Painter::new()?;
-    if !a.from.join("results.json").exists() {
+    if !has_results {
         eprintln!(
             "no sweep results in {}: running the sweep first",
-            a.from.display()
+            from.display()
         );
         let opts = needleplan::sweep::SweepOptions {
-            out: a.from.clone(),
+            out: from.clone(),
             command_line: std::env::args().collect(),
             ..Default::default()
         };
         needleplan::sweep::run_sweep(&scn, &opts)?;
     }
-    let res = needleplan::sweep::results::read_results(&a.from)?;
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let prep = needleplan::sweep::prepare(&scn, None)?;
-    let cortex = figures::cortex_mesh(&scn, &prep.vol)?;
-    let mut written = figures::sweep_figures(&painter, &scn, &cortex, &res, &out, a.size)?;
+    let res = needleplan::sweep::results::read_results(from)?;
+    if a.trials == 0 {
+        bail!("--trials must be at least 1");
+    }
     let row = match a.entry {
         Some(id) => res
             .entries
             .iter()
             .find(|r| r.id == id)
-            .with_context(|| format!("--entry {id}: no such entry in {}", a.from.display()))?,
+            .with_context(|| format!("--entry {id}: no such entry in {}", from.display()))?,
         None => figures::showcase_entry(&res).context("the sweep has no entries")?,
     };
-    if a.trials == 0 {
-        bail!("--trials must be at least 1");
-    }
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let prep = needleplan::sweep::prepare(&scn, None)?;
+    let cortex = figures::cortex_mesh(&scn, &prep.vol)?;
+    let mut written = figures::sweep_figures(&painter, &scn, &cortex, &res, &out, a.size)?;
     written.extend(figures::planning_figures(
         &painter, &scn, &prep, row, &out, a.size, a.trials,
     )?);
@@ -475,6 +554,7 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
         );
     }
     let scn = load_scenario(&a.scenario)?;
+    let out = out_or_default(a.out, &scn, "fields")?;
     let vol = scn.load_volume().context("loading the label volume")?;
     let gpu = needleplan::gpu::select_compute(a.backend)?;
     let device = match &gpu {
@@ -483,7 +563,7 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
     };
     log::info!("distance fields on {device}");
     let t_run = std::time::Instant::now();
-    let (_lock, manifest) = start_output(&a.out, "fields", &scn, a.backend, &device)?;
+    let (_lock, manifest) = start_output(&out, "fields", &scn, a.backend, &device)?;
     let t0 = std::time::Instant::now();
     let fields = field::compute_fields(&scn, &vol, gpu.as_ref())?;
     log::info!(
@@ -492,7 +572,7 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
         t0.elapsed().as_secs_f64()
     );
     for (name, data) in fields.names.iter().zip(fields.fields) {
-        let path = a.out.join(format!("dist_{name}.nii.gz"));
+        let path = out.join(format!("dist_{name}.nii.gz"));
         let fv = FloatVolume {
             grid: vol.grid.clone(),
             data,
@@ -510,14 +590,14 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
     let depth = field::sulcal_depth(&brain, &vol.grid, a.closing_radius_mm, gpu.as_ref())?;
     log::info!("sulcal depth in {:.3} s", t0.elapsed().as_secs_f64());
-    let path = a.out.join("sulcal_depth.nii.gz");
+    let path = out.join("sulcal_depth.nii.gz");
     let fv = FloatVolume {
         grid: vol.grid.clone(),
         data: depth,
     };
     nifti_io::write_float(&path, &fv, "sulcal depth (mm)")?;
     eprintln!("wrote {}", path.display());
-    finish_output(&a.out, manifest, t_run)
+    finish_output(&out, manifest, t_run)
 }
 
 fn cmd_plan(a: PlanArgs) -> Result<()> {
@@ -534,6 +614,7 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
         scn.planner.seed = k;
     }
     scn.validate()?;
+    let out_dir = out_or_default(a.out, &scn, "plan")?;
     one_target(&scn, "plan")?;
     let vol = scn.load_volume()?;
     if vol.grid.nearest_voxel(DVec3::from_array(a.entry)).is_none() {
@@ -545,7 +626,7 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     }
     let t_run = Instant::now();
     let (_lock, manifest) = start_output(
-        &a.out,
+        &out_dir,
         "plan",
         &scn,
         needleplan::gpu::Backend::Cpu,
@@ -628,11 +709,11 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
         Some(m) => println!("best: {}", m.name()),
         None => println!("best: none (no feasible path)"),
     }
-    let pj = a.out.join("path.json");
+    let pj = out_dir.join("path.json");
     let doc = export::outcome_json(entry, heading, &out, &world.fields);
     needleplan::sweep::results::write_atomic(&pj, serde_json::to_string_pretty(&doc)?.as_bytes())?;
     if let Some(best) = out.best_path() {
-        let mj = a.out.join("path.mrk.json");
+        let mj = out_dir.join("path.mrk.json");
         let doc = export::slicer_markups(best, best.method.name());
         needleplan::sweep::results::write_atomic(
             &mj,
@@ -642,12 +723,16 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     } else {
         eprintln!("wrote {} (no feasible path, no markups)", pj.display());
     }
-    finish_output(&a.out, manifest, t_run)
+    finish_output(&out_dir, manifest, t_run)
 }
 
 fn cmd_bench(a: BenchArgs) -> Result<()> {
     let scn = load_scenario(&a.scenario)?;
     scn.validate()?;
+    let json = match a.json {
+        Some(j) => j,
+        None => default_output_dir(&scn)?.join("bench.json"),
+    };
     one_target(&scn, "bench")?;
     let gpu = match needleplan::gpu::GpuContext::new(false) {
         Ok(c) => Some(c),
@@ -663,12 +748,12 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
     let rep = needleplan::bench::run(&scn, gpu.as_ref(), &opts)
         .with_context(|| format!("benchmark of scenario {:?}", scn.name))?;
     print!("{}", rep.table());
-    if let Some(dir) = a.json.parent().filter(|d| !d.as_os_str().is_empty()) {
+    if let Some(dir) = json.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let text = serde_json::to_string_pretty(&serde_json::Value::Object(rep.json))?;
-    needleplan::sweep::results::write_atomic(&a.json, text.as_bytes())?;
-    eprintln!("wrote {}", a.json.display());
+    needleplan::sweep::results::write_atomic(&json, text.as_bytes())?;
+    eprintln!("wrote {}", json.display());
     if !rep.failed_checks.is_empty() {
         bail!("agreement checks failed: {}", rep.failed_checks.join(", "));
     }
