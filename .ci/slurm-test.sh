@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Runs the Slurm job-array recipe (scenarios/slurm/) on a real one-node Slurm on this
 # machine and checks that the merged results equal a single-machine run, then that a
-# failed shard is reported by the merge and can be resubmitted alone.
+# failed shard is reported by the merge and can be resubmitted alone; then that a study
+# split over an array (submit-study.sh) equals a study on one machine.
 # Needs root (it installs packages and starts munged, slurmctld and slurmd); every
 # daemon it starts is stopped again by PID on exit.
 set -euo pipefail
@@ -131,4 +132,22 @@ wait_jobs "$r2" "$m3"
 merged_ok "$out2/needleplan-merge-$m3.log" || { cat "$out2"/*.log >&2; exit 1; }
 cmp "$out2/merged/results.csv" "$work/single/results.csv"
 echo "slurm: resubmitted shard 2 alone; merge complete and equal to the single run"
+
+# 4. A study over a job array (issue 16): 2 tasks share 3 grid points, then the
+# collect job writes study.csv; every point equals a single-machine study's, and so
+# does study.csv but for its wall-time column.
+study_args="--vary needle.kappa_max=0.01,0.025,0.04 $sweep_args"
+out4="$work/study"
+read -r _ _ a4 _ _ c4 < <(scenarios/slurm/submit-study.sh "$scenario" "$out4" 2 $study_args)
+wait_jobs "$a4" "$c4"
+grep -q "^collected " "$out4/needleplan-study-collect-$c4.log" || { cat "$out4"/*.log >&2; exit 1; }
+"$bin" study --scenario "$scenario" --out "$work/study-single" $study_args >/dev/null 2>&1
+for k in 0.01 0.025 0.04; do
+  for f in results.csv results.json paths.json; do
+    cmp "$out4/needle.kappa_max=$k/$f" "$work/study-single/needle.kappa_max=$k/$f"
+  done
+done
+drop_wall() { awk -F, -v OFS=, '{ $(NF - 1) = ""; print }' "$1"; }
+cmp <(drop_wall "$out4/study.csv") <(drop_wall "$work/study-single/study.csv")
+echo "slurm: a 2-task study of 3 points + collect equals a single-machine study"
 rm -rf "$work"

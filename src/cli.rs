@@ -62,6 +62,16 @@ pub struct StudyArgs {
     /// Skip finished points and continue unfinished ones.
     #[arg(long)]
     pub resume: bool,
+    /// Plan nothing: write study.csv and study.png from the finished points, or fail
+    /// naming the points that have not finished (the last job of a Slurm study).
+    #[arg(long, conflicts_with_all = ["shard", "resume"])]
+    pub collect: bool,
+    /// RRT* iterations N of the base scenario (overrides it).
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Global seed of the base scenario (overrides it).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Compute backend for distance fields and edge evaluation (D8).
     #[arg(long, value_enum, default_value_t = needleplan::gpu::Backend::Auto)]
     pub backend: needleplan::gpu::Backend,

@@ -300,7 +300,14 @@ fn sweep_targets(
 fn cmd_study(a: StudyArgs) -> Result<()> {
     use needleplan::study;
     set_threads(a.threads)?;
-    let scn = load_scenario(&a.scenario)?;
+    let mut scn = load_scenario(&a.scenario)?;
+    if let Some(n) = a.iterations {
+        scn.planner.iterations = n;
+    }
+    if let Some(s) = a.seed {
+        scn.planner.seed = s;
+    }
+    scn.validate()?;
     let varies = a
         .vary
         .iter()
@@ -311,6 +318,7 @@ fn cmd_study(a: StudyArgs) -> Result<()> {
         out: out.clone(),
         shard: a.shard,
         resume: a.resume,
+        collect_only: a.collect,
         backend: a.backend,
         group: a.group,
         progress: true,

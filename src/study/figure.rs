@@ -88,6 +88,7 @@ fn key_value(scn: &Scenario, key: &str) -> Option<f64> {
 
 const STRAIGHT: [u8; 3] = [230, 150, 20];
 const ARC: [u8; 3] = [30, 170, 90];
+const RRT: [u8; 3] = [130, 80, 190];
 const ANY: [u8; 3] = [200, 30, 30];
 const PALETTE: [[u8; 3]; 6] = [
     [200, 30, 30],
@@ -168,9 +169,15 @@ impl StudyPlot {
                     dashed: false,
                     points: series(&|r| pct(r.summary.feasible_curve, r.summary.entries)),
                 });
+                feasibility.push(Line {
+                    name: name("RRT*"),
+                    color: RRT,
+                    dashed: false,
+                    points: series(&|r| pct(r.summary.feasible_rrt, r.summary.entries)),
+                });
             }
             feasibility.push(Line {
-                name: name("any path (curved)"),
+                name: name("any path (curved or straight)"),
                 color: if single { ANY } else { gc },
                 dashed: false,
                 points: series(&|r| pct(r.summary.feasible_any, r.summary.entries)),
@@ -186,7 +193,7 @@ impl StudyPlot {
                 .unwrap_or_default();
             for (ci, c) in classes.iter().enumerate() {
                 clearance.push(Line {
-                    name: name(c),
+                    name: name(&format!("{c}, best paths")),
                     color: if single {
                         CLASS_COLORS[ci % CLASS_COLORS.len()]
                     } else {
@@ -558,9 +565,10 @@ mod tests {
         let v = Vary::parse("needle.kappa_max=0.01,0.04", &base).unwrap();
         let rows = vec![row(1, 0.04, 30, 80), row(0, 0.01, 30, 50)];
         let p = StudyPlot::new(&base, &[v], &rows).unwrap();
-        assert_eq!(p.feasibility.len(), 3);
+        assert_eq!(p.feasibility.len(), 4);
         assert_eq!(p.feasibility[0].points, vec![(0.01, 30.0), (0.04, 30.0)]);
-        assert_eq!(p.feasibility[2].points, vec![(0.01, 50.0), (0.04, 80.0)]);
+        assert_eq!(p.feasibility[1].points, vec![(0.01, 25.0), (0.04, 40.0)]);
+        assert_eq!(p.feasibility[3].points, vec![(0.01, 50.0), (0.04, 80.0)]);
         assert!(p.clearance[1].points.iter().all(|q| q.1.is_nan()));
         assert_eq!(p.operating_point.as_ref().map(|o| o.0), Some(0.025));
         assert!(p.bend_radius_axis);

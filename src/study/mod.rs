@@ -302,6 +302,8 @@ pub struct StudyOptions {
     pub shard: Option<(usize, usize)>,
     /// Skip finished points and continue unfinished ones.
     pub resume: bool,
+    /// Plan nothing: collect the finished points, or fail naming the unfinished ones.
+    pub collect_only: bool,
     pub backend: Backend,
     pub group: usize,
     pub progress: bool,
@@ -314,6 +316,7 @@ impl Default for StudyOptions {
             out: PathBuf::from("output/study"),
             shard: None,
             resume: false,
+            collect_only: false,
             backend: Backend::Auto,
             group: 32,
             progress: true,
@@ -457,7 +460,7 @@ pub fn run_study(base: &Scenario, varies: &[Vary], opts: &StudyOptions) -> Resul
         .unwrap_or_else(|| format!("CPU ({} threads)", rayon::current_num_threads()));
     let mine: Vec<&Point> = points
         .iter()
-        .filter(|p| opts.shard.is_none_or(|(k, n)| p.index % n == k))
+        .filter(|p| !opts.collect_only && opts.shard.is_none_or(|(k, n)| p.index % n == k))
         .collect();
     let mut reuse = Reuse::new(gpu.as_ref());
     let (mut run, mut skipped) = (0, 0);
@@ -513,6 +516,26 @@ pub fn run_study(base: &Scenario, varies: &[Vary], opts: &StudyOptions) -> Resul
         }
     }
     let rows = collect(&points, &opts.out)?;
+    if opts.collect_only && rows.is_none() {
+        let mut missing = Vec::new();
+        for p in &points {
+            for (name, scn) in p.scenario.target_scenarios() {
+                let mut dir = opts.out.join(&p.rel_dir);
+                if let Some(n) = &name {
+                    dir.push(n);
+                }
+                if !sweep_finished(&dir, &scn)? {
+                    missing.push(p.index.to_string());
+                    break;
+                }
+            }
+        }
+        return Err(Error::Input(format!(
+            "--collect: points {} of {} have not finished (rerun their shards with --resume; point k is in shard k mod N)",
+            missing.join(", "),
+            points.len()
+        )));
+    }
     if let Some(rows) = &rows {
         let classes: Vec<String> = rows
             .first()
