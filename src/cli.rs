@@ -35,8 +35,52 @@ pub enum Command {
     Figures(FiguresArgs),
     /// Measure every speed figure (EDT, edges, planning, sweep, figures, scaling).
     Bench(BenchArgs),
+    /// One sweep per value of varied scenario keys (a grid), on fields computed once;
+    /// study.csv and a figure of feasibility against the first key.
+    Study(StudyArgs),
     /// Rebuild a sweep's report.html, cortex map meshes and best-path markups.
     Report(ReportArgs),
+}
+
+/// `needleplan study`.
+#[derive(Debug, Args)]
+pub struct StudyArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioOpt,
+    /// A numeric scenario key and its values: `KEY=V1,V2,...` or `KEY=START:STOP:COUNT`
+    /// (e.g. `needle.kappa_max=0.005:0.05:10`; `cost.a1` sets a2 = 1 - a1). Several
+    /// make a grid, the first slowest; the figure's x axis is the first.
+    #[arg(long = "vary", value_name = "KEY=VALUES", required = true)]
+    pub vary: Vec<String>,
+    /// Output folder: one sweep per point in DIR/KEY=VALUE/, study.csv, study.png
+    /// (default: output/<scenario name>/study).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Run only grid points K, K+N, K+2N, ... (0 ≤ K < N), e.g. one Slurm array task.
+    #[arg(long, value_name = "K/N", value_parser = parse_shard)]
+    pub shard: Option<(usize, usize)>,
+    /// Skip finished points and continue unfinished ones.
+    #[arg(long)]
+    pub resume: bool,
+    /// Plan nothing: write study.csv and study.png from the finished points, or fail
+    /// naming the points that have not finished (the last job of a Slurm study).
+    #[arg(long, conflicts_with_all = ["shard", "resume"])]
+    pub collect: bool,
+    /// RRT* iterations N of the base scenario (overrides it).
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Global seed of the base scenario (overrides it).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Compute backend for distance fields and edge evaluation (D8).
+    #[arg(long, value_enum, default_value_t = needleplan::gpu::Backend::Auto)]
+    pub backend: needleplan::gpu::Backend,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Entries stepped together in one lockstep group.
+    #[arg(long, default_value_t = 32)]
+    pub group: usize,
 }
 
 /// `needleplan report`.
