@@ -9,12 +9,12 @@ pub mod bench;
 pub mod cost;
 pub mod error;
 pub mod field;
-pub mod figures;
 pub mod geometry;
 pub mod gpu;
 pub mod planner;
 pub mod render;
 pub mod scenario;
+pub mod scenario_figures;
 pub mod sweep;
 pub mod volume;
 

@@ -245,7 +245,7 @@ fn cmd_merge(a: MergeArgs) -> Result<()> {
 /// Renders Fig. 7 and 8 from a finished sweep in `dir`; a missing GPU adapter only
 /// skips them with a warning (the results are already written).
 fn figures_after_sweep(scn: &Scenario, dir: &std::path::Path) -> Result<()> {
-    let painter = match needleplan::figures::Painter::new() {
+    let painter = match needleplan::scenario_figures::Painter::new() {
         Ok(p) => p,
         Err(e) => {
             eprintln!("warning: Fig. 7 and 8 skipped: {e}");
@@ -254,13 +254,20 @@ fn figures_after_sweep(scn: &Scenario, dir: &std::path::Path) -> Result<()> {
     };
     let res = needleplan::sweep::results::read_results(dir)?;
     let vol = scn.load_volume()?;
-    let cortex = needleplan::figures::cortex_mesh(scn, &vol)?;
-    let w = needleplan::figures::sweep_figures(&painter, scn, &cortex, &res, dir, (1600, 1200))?;
+    let cortex = needleplan::scenario_figures::cortex_mesh(scn, &vol)?;
+    let w = needleplan::scenario_figures::sweep_figures(
+        &painter,
+        scn,
+        &cortex,
+        &res,
+        dir,
+        (1600, 1200),
+    )?;
     report_written(&w);
     Ok(())
 }
 
-fn report_written(w: &[needleplan::figures::Written]) {
+fn report_written(w: &[needleplan::scenario_figures::Written]) {
     for f in w {
         eprintln!("wrote {} ({:.2} s)", f.path.display(), f.seconds);
         if let Some(n) = &f.note {
@@ -270,7 +277,7 @@ fn report_written(w: &[needleplan::figures::Written]) {
 }
 
 fn cmd_figures(a: FiguresArgs) -> Result<()> {
-    use needleplan::figures;
+    use needleplan::scenario_figures;
     use needleplan::sweep::manifest::{check_provenance, scenario_of_run};
     let given = match &a.scenario.scenario {
         Some(p) => Some(Scenario::load(p)?),
@@ -292,7 +299,7 @@ fn cmd_figures(a: FiguresArgs) -> Result<()> {
     };
     let from = &from;
     let out = a.out.clone().unwrap_or_else(|| from.clone());
-    let painter = figures::Painter::new()?;
+    let painter = scenario_figures::Painter::new()?;
     if !has_results {
         eprintln!(
             "no sweep results in {}: running the sweep first",
@@ -315,13 +322,13 @@ fn cmd_figures(a: FiguresArgs) -> Result<()> {
             .iter()
             .find(|r| r.id == id)
             .with_context(|| format!("--entry {id}: no such entry in {}", from.display()))?,
-        None => figures::showcase_entry(&res).context("the sweep has no entries")?,
+        None => scenario_figures::showcase_entry(&res).context("the sweep has no entries")?,
     };
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let prep = needleplan::sweep::prepare(&scn, None)?;
-    let cortex = figures::cortex_mesh(&scn, &prep.vol)?;
-    let mut written = figures::sweep_figures(&painter, &scn, &cortex, &res, &out, a.size)?;
-    written.extend(figures::planning_figures(
+    let cortex = scenario_figures::cortex_mesh(&scn, &prep.vol)?;
+    let mut written = scenario_figures::sweep_figures(&painter, &scn, &cortex, &res, &out, a.size)?;
+    written.extend(scenario_figures::planning_figures(
         &painter, &scn, &prep, row, &out, a.size, a.trials,
     )?);
     report_written(&written);

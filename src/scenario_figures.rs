@@ -1,4 +1,5 @@
-//! The paper's figures for a scenario (D11): Fig. 7 and 8 from a finished sweep's
+//! The paper's figures for a scenario (D11), from its sweep: the glue between sweep
+//! results and the painters in [`crate::render::figures`]: Fig. 7 and 8 from a finished sweep's
 //! results, Fig. 5 and 6 by re-planning one entry of it (its paths in 3-D, and the
 //! convergence of RRT* over many seeded trials).
 
