@@ -5,6 +5,7 @@
 use glam::DVec3;
 
 use crate::error::{Error, Result};
+use crate::field::derived::{ClosedHull, HULL_CLOSING_RADIUS_MM};
 use crate::scenario::{HeadingMode, Hemisphere, MaskSpec, Scenario, Side};
 use crate::volume::{nifti_io, Grid, LabelVolume};
 
@@ -21,7 +22,8 @@ pub struct Entry {
     pub normal: DVec3,
     /// Candidate initial headings (unit, world); one unless `heading = "cone"`.
     pub headings: Vec<DVec3>,
-    /// Sulcal depth at the voxel (mm).
+    /// Sulcal depth (mm) of the entry's surface point (where the outward normal from
+    /// the voxel centre leaves the brain): its distance to the closed hull, sub-voxel.
     pub sulcal_depth: f32,
 }
 
@@ -105,6 +107,49 @@ fn inward_normal(grid: &Grid, brain: &[bool], v: [usize; 3], radius: i64) -> DVe
         }
     }
     acc.normalize_or_zero()
+}
+
+/// Where the ray from voxel `v`'s centre along the outward normal (−`inward`, world)
+/// first leaves the brain's voxel cubes, in voxel coordinates (an exact voxel
+/// traversal); the exit of `v`'s own cube when the ray stays inside for 16 voxels.
+fn surface_point(grid: &Grid, brain: &[bool], v: [usize; 3], inward: DVec3) -> DVec3 {
+    let lin = glam::DMat3::from_mat4(grid.world_from_voxel);
+    let u = (lin.inverse() * -inward).normalize_or_zero();
+    let p0 = DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64);
+    if u == DVec3::ZERO {
+        return p0;
+    }
+    let mut q = [v[0] as i64, v[1] as i64, v[2] as i64];
+    let mut t_max = [f64::INFINITY; 3];
+    let mut t_delta = [f64::INFINITY; 3];
+    let mut step = [0i64; 3];
+    for a in 0..3 {
+        if u[a] > 0.0 {
+            step[a] = 1;
+            t_max[a] = 0.5 / u[a];
+            t_delta[a] = 1.0 / u[a];
+        } else if u[a] < 0.0 {
+            step[a] = -1;
+            t_max[a] = 0.5 / -u[a];
+            t_delta[a] = 1.0 / -u[a];
+        }
+    }
+    let first_exit = t_max.iter().copied().fold(f64::INFINITY, f64::min);
+    let d = grid.dims;
+    for _ in 0..16 {
+        let a = (0..3)
+            .min_by(|&x, &y| t_max[x].total_cmp(&t_max[y]))
+            .unwrap_or(0);
+        let t = t_max[a];
+        q[a] += step[a];
+        let outside = (0..3).any(|b| q[b] < 0 || q[b] >= d[b] as i64)
+            || !brain[grid.index(q[0] as usize, q[1] as usize, q[2] as usize)];
+        if outside {
+            return p0 + u * t;
+        }
+        t_max[a] += t_delta[a];
+    }
+    p0 + u * first_exit
 }
 
 /// Unit vectors on a cone of half-angle `alpha` (rad) around `axis`: the axis first,
@@ -201,8 +246,26 @@ pub fn find_entries(
         !obstacle[idx] && !no_entry[idx]
     });
     let max_depth = scn.entry.max_sulcal_depth_mm as f32;
+    let hull = ClosedHull::new(&brain, grid, HULL_CLOSING_RADIUS_MM)?;
+    let radius = (4.0 / grid.spacing().min_element()).ceil().max(2.0) as i64;
+    let normal_of = |v: [usize; 3]| {
+        let n = inward_normal(grid, &brain, v, radius);
+        if n == DVec3::ZERO {
+            (target_point - grid.world(v)).normalize_or_zero()
+        } else {
+            n
+        }
+    };
+    let depth_of = |v: [usize; 3]| -> f32 {
+        let p = surface_point(grid, &brain, v, normal_of(v));
+        let c = DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64);
+        let sp = grid.spacing();
+        let off = ((p - c) * sp).length();
+        let search = f64::from(sulcal_depth[grid.index(v[0], v[1], v[2])]) + off + sp.max_element();
+        hull.depth_mm(p, search) as f32
+    };
     filter("in a sulcus (depth)", &mut cands, &|v| {
-        sulcal_depth[grid.index(v[0], v[1], v[2])] <= max_depth
+        depth_of(v) <= max_depth
     });
     if let Some(spec) = &scn.entry.sulcus_mask {
         let m = load_mask(scn, spec, grid, "entry.sulcus_mask")?;
@@ -229,17 +292,13 @@ pub fn find_entries(
             "no entry candidates left after filtering ({report}); relax the [entry] limits"
         )));
     }
-    let radius = (4.0 / grid.spacing().min_element()).ceil().max(2.0) as i64;
     let alpha = scn.entry.cone_half_angle_deg.to_radians();
     let entries = cands
         .into_iter()
         .enumerate()
         .map(|(id, v)| {
             let pos = grid.world(v);
-            let mut normal = inward_normal(grid, &brain, v, radius);
-            if normal == DVec3::ZERO {
-                normal = (target_point - pos).normalize_or_zero();
-            }
+            let normal = normal_of(v);
             let headings = match scn.entry.heading {
                 HeadingMode::Normal => vec![normal],
                 HeadingMode::Target => vec![(target_point - pos).normalize()],
@@ -251,7 +310,7 @@ pub fn find_entries(
                 pos,
                 normal,
                 headings,
-                sulcal_depth: sulcal_depth[grid.index(v[0], v[1], v[2])],
+                sulcal_depth: depth_of(v),
             }
         })
         .collect();

@@ -51,7 +51,12 @@ pub fn prepare(scn: &Scenario, gpu: Option<&GpuContext>) -> Result<Prepared> {
         .iter()
         .map(|l| !scn.labels.outside.contains(l))
         .collect();
-    let sulcal_depth = field::derived::sulcal_depth(&brain, &vol.grid, 10.0, gpu)?;
+    let sulcal_depth = field::derived::sulcal_depth(
+        &brain,
+        &vol.grid,
+        field::derived::HULL_CLOSING_RADIUS_MM,
+        gpu,
+    )?;
     let fields_seconds = t.elapsed().as_secs_f64();
     let goal = planner::target_goal_mask(scn, &vol, gpu)?;
     let classes = fields.names.clone();
