@@ -427,11 +427,11 @@ fn cmd_merge(a: MergeArgs) -> Result<()> {
 fn after_sweep(scn: &Scenario, dir: &std::path::Path, figures: bool) -> Result<()> {
     let res = needleplan::sweep::results::read_results(dir)?;
     let vol = scn.load_volume()?;
-    let cortex = needleplan::figures::cortex_mesh(scn, &vol)?;
+    let cortex = needleplan::scenario_figures::cortex_mesh(scn, &vol)?;
     if figures {
-        match needleplan::figures::Painter::new() {
+        match needleplan::scenario_figures::Painter::new() {
             Ok(painter) => {
-                let w = needleplan::figures::sweep_figures(
+                let w = needleplan::scenario_figures::sweep_figures(
                     &painter,
                     scn,
                     &cortex,
@@ -490,11 +490,11 @@ fn cmd_report(a: ReportArgs) -> Result<()> {
     };
     let res = needleplan::sweep::results::read_results(&from)?;
     let vol = scn.load_volume()?;
-    let cortex = needleplan::figures::cortex_mesh(&scn, &vol)?;
+    let cortex = needleplan::scenario_figures::cortex_mesh(&scn, &vol)?;
     write_report_files(&scn, &from, &cortex, &res)
 }
 
-fn report_written(w: &[needleplan::figures::Written]) {
+fn report_written(w: &[needleplan::scenario_figures::Written]) {
     for f in w {
         eprintln!("wrote {} ({:.2} s)", f.path.display(), f.seconds);
         if let Some(n) = &f.note {
@@ -504,7 +504,7 @@ fn report_written(w: &[needleplan::figures::Written]) {
 }
 
 fn cmd_figures(a: FiguresArgs) -> Result<()> {
-    use needleplan::figures;
+    use needleplan::scenario_figures;
     use needleplan::sweep::manifest::{check_provenance, scenario_of_run};
     let given = match &a.scenario.scenario {
         Some(p) => Some(Scenario::load(p)?),
@@ -527,7 +527,7 @@ fn cmd_figures(a: FiguresArgs) -> Result<()> {
     let from = &from;
     let out = a.out.clone().unwrap_or_else(|| from.clone());
     one_target(&scn, "figures")?;
-    let painter = figures::Painter::new()?;
+    let painter = scenario_figures::Painter::new()?;
     if !has_results {
         eprintln!(
             "no sweep results in {}: running the sweep first",
@@ -550,13 +550,13 @@ fn cmd_figures(a: FiguresArgs) -> Result<()> {
             .iter()
             .find(|r| r.id == id)
             .with_context(|| format!("--entry {id}: no such entry in {}", from.display()))?,
-        None => figures::showcase_entry(&res).context("the sweep has no entries")?,
+        None => scenario_figures::showcase_entry(&res).context("the sweep has no entries")?,
     };
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let prep = needleplan::sweep::prepare(&scn, None)?;
-    let cortex = figures::cortex_mesh(&scn, &prep.vol)?;
-    let mut written = figures::sweep_figures(&painter, &scn, &cortex, &res, &out, a.size)?;
-    written.extend(figures::planning_figures(
+    let cortex = scenario_figures::cortex_mesh(&scn, &prep.vol)?;
+    let mut written = scenario_figures::sweep_figures(&painter, &scn, &cortex, &res, &out, a.size)?;
+    written.extend(scenario_figures::planning_figures(
         &painter, &scn, &prep, row, &out, a.size, a.trials,
     )?);
     report_written(&written);

@@ -380,7 +380,7 @@ fn meshes_read_by_vtk_and_meshio_match_results_csv() {
     let res = needleplan::sweep::results::read_results(out).unwrap();
     let scn = needleplan::Scenario::load(&fx.p("quick.toml")).unwrap();
     let vol = scn.load_volume().unwrap();
-    let cortex = needleplan::figures::cortex_mesh(&scn, &vol).unwrap();
+    let cortex = needleplan::scenario_figures::cortex_mesh(&scn, &vol).unwrap();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/report/check_mesh.py");
     for (mesh, module, package) in [
         ("cortex_map.vtk", "vtkmodules.vtkIOLegacy", "python3-vtk9"),
