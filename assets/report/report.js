@@ -18,6 +18,7 @@
   var count = document.getElementById('np-count');
   var filterSel = document.getElementById('np-filter');
   var METHOD = { line: 'straight line', curve: 'single arc', rrt: 'RRT*' };
+  var SHORT = { line: 'line', curve: 'arc', rrt: 'RRT*' };
   var LABELS = {
     id: 'entry id', position: 'entry point (mm, RAS)', heading: 'initial heading (unit)',
     sulcal_depth_mm: 'sulcal depth (mm)', line_feasible: 'straight line feasible',
@@ -67,7 +68,7 @@
   for (var i = 0; i < n; i++) {
     var r = rows[i];
     var s = '<tr data-i="' + i + '" class="' + (r.method ? 'ok' : 'no') + '"><td>' + r.id +
-      '</td><td>' + (r.method ? METHOD[r.method] || esc(r.method) : 'none') +
+      '</td><td>' + (r.method ? SHORT[r.method] || esc(r.method) : 'none') +
       '</td><td class="num">' + fmt(r.cost, 4) + '</td><td class="num">' + fmt(minClear(r), 2) + '</td>';
     for (var k = 0; k < classes.length; k++) s += '<td class="num">' + fmt((r.min_dist_mm || [])[k], 2) + '</td>';
     s += '<td class="num">' + fmt(r.length_mm, 1) + '</td><td class="num">' +
@@ -408,7 +409,12 @@
   var byId = {};
   for (var q = 0; q < n; q++) byId[rows[q].id] = q;
   if (params.sort && keys[params.sort]) sortBy(params.sort, params.desc ? -1 : 1);
-  if (params.entry !== undefined && byId[+params.entry] !== undefined) detail(byId[+params.entry]);
+  if (params.entry !== undefined && byId[+params.entry] !== undefined) {
+    var at = byId[+params.entry], wrap = tbody.closest('.tablewrap');
+    detail(at);
+    // Bring the selected row into the table's view (not the page's).
+    wrap.scrollTop = Math.max(0, trs[at].offsetTop - wrap.clientHeight / 3);
+  }
   if (params.selfcheck) {
     var out = { entries: n, tr_in_table: tbody.querySelectorAll('tr').length };
     sortBy('cost', 1);
