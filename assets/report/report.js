@@ -328,7 +328,7 @@
           var Ry = new Float32Array([cy, 0, -sy, 0, 0, 1, 0, 0, sy, 0, cy, 0, 0, 0, 0, 1]);
           var Rx = new Float32Array([1, 0, 0, 0, 0, cp, sp, 0, 0, -sp, cp, 0, 0, 0, 0, 1]);
           var R = mul(Rx, mul(Ry, B));
-          var dist = 1.5 * rad * cam.zoom;
+          var dist = 1.75 * rad * cam.zoom;
           var T = new Float32Array([1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, -ctr[0], -ctr[1], -ctr[2], 1]);
           var E = new Float32Array([1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, -dist, 1]);
           var V = mul(E, mul(R, T));
