@@ -16,6 +16,7 @@ pub mod planner;
 pub mod render;
 pub mod report;
 pub mod scenario;
+pub mod study;
 pub mod sweep;
 pub mod volume;
 
