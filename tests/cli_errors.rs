@@ -440,3 +440,110 @@ fn merge_of_bad_shards_is_refused() {
     expect_error(&o, &["junk", "manifest.json"]);
     no_partial(Path::new(&out));
 }
+
+#[test]
+fn study_and_targets_bad_input_is_refused() {
+    let fx = Fixture::new();
+    let out = fx.s("study_out");
+    let scn = fx.scenario("ok.toml", "vol.nii", "");
+    for (vary, needles) in [
+        ("needle.kappa=0.1", vec!["needle.kappa", "not a key"]),
+        ("name=1", vec!["name", "numeric"]),
+        ("cost.a2=0.5", vec!["cost.a1"]),
+        ("needle.kappa_max=0.1:0.2", vec!["START:STOP:COUNT"]),
+        ("needle.kappa_max=0.01,-1", vec!["kappa_max"]),
+        ("planner.iterations=10.5", vec!["whole numbers"]),
+    ] {
+        let o = run_in(
+            fx.path(),
+            &[
+                "study",
+                "-s",
+                &scn,
+                "--backend",
+                "cpu",
+                "--out",
+                &out,
+                "--vary",
+                vary,
+            ],
+            &[],
+        );
+        expect_error(&o, &needles);
+        // Refused before any work: nothing written.
+        assert!(!Path::new(&out).exists(), "{vary}: {out} was created");
+    }
+    let two = "targets_min_separation_mm = 20.0\n[[targets]]\nname = \"a\"\nlabel = 4\nside = \"left\"\n[[targets]]\nname = \"a\"\nlabel = 4\nside = \"right\"\n";
+    let cases = [
+        (
+            fx.scenario("dup.toml", "vol.nii", two),
+            vec!["\"a\"", "twice"],
+        ),
+        (
+            fx.scenario(
+                "slash.toml",
+                "vol.nii",
+                "[[targets]]\nname = \"../x\"\nlabel = 4\nside = \"left\"\n",
+            ),
+            vec!["../x"],
+        ),
+        (
+            fx.scenario(
+                "absent.toml",
+                "vol.nii",
+                "[[targets]]\nname = \"x\"\nlabel = 77\nside = \"left\"\n",
+            ),
+            vec!["\"x\"", "77"],
+        ),
+        (
+            fx.scenario("sep.toml", "vol.nii", "targets_min_separation_mm = 20.0\n"),
+            vec!["targets_min_separation_mm"],
+        ),
+    ];
+    for (file, needles) in cases {
+        let o = run_in(
+            fx.path(),
+            &[
+                "sweep",
+                "--backend",
+                "cpu",
+                "-s",
+                &file,
+                "--out",
+                &out,
+                "--no-figures",
+            ],
+            &[],
+        );
+        expect_error(&o, &needles);
+        no_partial(Path::new(&out));
+    }
+    // One-target commands refuse a scenario with [[targets]], naming it.
+    let multi = fx.scenario(
+        "multi.toml",
+        "vol.nii",
+        "[[targets]]\nname = \"l\"\nlabel = 4\nside = \"left\"\n",
+    );
+    let o = run_in(
+        fx.path(),
+        &["plan", "-s", &multi, "--entry=-30,10,60", "--out", &out],
+        &[],
+    );
+    expect_error(&o, &["[[targets]]"]);
+    let o = run_in(
+        fx.path(),
+        &[
+            "sweep",
+            "--backend",
+            "cpu",
+            "-s",
+            &multi,
+            "--out",
+            &out,
+            "--shard",
+            "0/2",
+        ],
+        &[],
+    );
+    expect_error(&o, &["--shard", "[[targets]]"]);
+}

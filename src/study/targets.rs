@@ -72,12 +72,16 @@ pub fn run_targets(
             resume,
             ..opts.clone()
         };
-        let (prep, _) = reuse.prepare(&one)?;
-        let rep =
-            sweep::run_sweep_prepared(&one, &o, gpu, Some(prep)).map_err(|e| match &name {
-                Some(n) => Error::Input(format!("target {n:?}: {e}")),
-                None => e,
-            })?;
+        let named = |e: Error| match &name {
+            Some(n) => Error::Input(format!("target {n:?}: {e}")),
+            None => e,
+        };
+        let (prep, _) = reuse.prepare(&one).map_err(named)?;
+        if multi && run.run == 0 {
+            // Every target's label must occur before the first sweep starts.
+            scn.check_labels(&prep.vol)?;
+        }
+        let rep = sweep::run_sweep_prepared(&one, &o, gpu, Some(prep)).map_err(named)?;
         all_done &= rep.summary.is_some();
         run.run += 1;
         run.sweeps.push((name, dir, Some(rep)));
