@@ -86,12 +86,12 @@ pub struct StudyArgs {
 /// `needleplan report`.
 #[derive(Debug, Args)]
 pub struct ReportArgs {
-    /// Scenario (default: the one in --from's manifest).
+    /// Scenario (default: the one in --from's manifest); checked against the sweep's.
     #[command(flatten)]
     pub scenario: ScenarioOpt,
-    /// Folder holding a finished sweep (or merge).
-    #[arg(long, default_value = "output")]
-    pub from: PathBuf,
+    /// Folder holding a finished sweep or merge (default: output/<scenario name>/).
+    #[arg(long, value_name = "DIR")]
+    pub from: Option<PathBuf>,
 }
 
 /// `needleplan figures`.
@@ -145,6 +145,10 @@ pub struct BenchArgs {
     /// Small sizes (under 30 s): every stage and check runs, timings mean little.
     #[arg(long)]
     pub quick: bool,
+    /// Clearance model of the planning and scaling stages (the sweep stage always runs
+    /// both models, the edge stage checks both).
+    #[arg(long, value_name = "exact|bound", value_parser = parse_clearance)]
+    pub clearance: Option<needleplan::scenario::Clearance>,
     /// Where to write the JSON report (default: output/<scenario name>/bench.json).
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
@@ -178,6 +182,10 @@ pub struct PlanArgs {
     /// Initial heading (any length); default: toward the target.
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true)]
     pub heading: Option<[f64; 3]>,
+    /// Clearance model (overrides the scenario's `cost.clearance`): `exact` (D2) or
+    /// `bound` (the trilinear bound alone, the fast approximate baseline).
+    #[arg(long, value_name = "exact|bound", value_parser = parse_clearance)]
+    pub clearance: Option<needleplan::scenario::Clearance>,
     /// RRT* iterations N (default: the scenario's).
     #[arg(long, value_name = "N")]
     pub iterations: Option<usize>,
@@ -213,6 +221,10 @@ pub struct SweepArgs {
     /// Compute backend for distance fields and edge evaluation (D8).
     #[arg(long, value_enum, default_value_t = needleplan::gpu::Backend::Auto)]
     pub backend: needleplan::gpu::Backend,
+    /// Clearance model (overrides the scenario's `cost.clearance`): `exact` (D2) or
+    /// `bound` (the trilinear bound alone, the fast approximate baseline).
+    #[arg(long, value_name = "exact|bound", value_parser = parse_clearance)]
+    pub clearance: Option<needleplan::scenario::Clearance>,
     /// RRT* iterations N (overrides the scenario).
     #[arg(long)]
     pub iterations: Option<usize>,
@@ -254,6 +266,12 @@ pub struct MergeArgs {
     /// Do not render Fig. 7 and 8.
     #[arg(long)]
     pub no_figures: bool,
+}
+
+/// Parses `exact` or `bound`.
+fn parse_clearance(s: &str) -> Result<needleplan::scenario::Clearance, String> {
+    needleplan::scenario::Clearance::parse(s)
+        .ok_or_else(|| format!("{s:?} is not a clearance model (exact or bound)"))
 }
 
 /// Parses `K/N`.
