@@ -90,6 +90,9 @@ pub struct BenchArgs {
     /// Where to write the JSON report.
     #[arg(long, value_name = "FILE", default_value = "output/bench.json")]
     pub json: PathBuf,
+    /// Run only this stage.
+    #[arg(long, value_parser = ["completeness"])]
+    pub only: Option<String>,
 }
 
 /// `needleplan fields`.
@@ -122,6 +125,10 @@ pub struct PlanArgs {
     /// RRT* iterations N (default: the scenario's).
     #[arg(long, value_name = "N")]
     pub iterations: Option<usize>,
+    /// Most RRT* iterations of an entry without a solution after N (D14; default: the
+    /// scenario's). `--iterations N --max-iterations N` is the paper's fixed budget.
+    #[arg(long, value_name = "M")]
+    pub max_iterations: Option<usize>,
     /// Seed of the RRT* sampler (default: the scenario's).
     #[arg(long, value_name = "K")]
     pub seed: Option<u64>,
@@ -157,6 +164,10 @@ pub struct SweepArgs {
     /// RRT* iterations N (overrides the scenario).
     #[arg(long)]
     pub iterations: Option<usize>,
+    /// Most RRT* iterations of an entry without a solution after N (D14; overrides the
+    /// scenario). `--iterations N --max-iterations N` is the paper's fixed budget.
+    #[arg(long, value_name = "M")]
+    pub max_iterations: Option<usize>,
     /// Global seed (overrides the scenario).
     #[arg(long)]
     pub seed: Option<u64>,

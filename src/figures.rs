@@ -238,7 +238,7 @@ pub fn planning_figures(
         })?;
     let heading = DVec3::from_array(row.heading);
     let eval = crate::cost::CpuEvaluator::new(&world.fields, &world.cost)?;
-    let seed = sweep::entry_seed(scn.planner.seed, entry.id, 0);
+    let seed = sweep::entry_seed(scn.planner.seed, entry.pos, 0);
     let t = Instant::now();
     let out1 = planner::plan_one(world, &eval, entry.pos, heading, seed)?;
     let named = |p: &Option<PathResult>, ok: &str, blocked: &str, fallback: Option<Vec<Arc>>| match (
@@ -344,7 +344,7 @@ pub fn planning_figures(
     let n = scn.planner.iterations;
     let iterations: Vec<f64> = (1..=n).map(|i| i as f64).collect();
     let seeds: Vec<u64> = (0..trials)
-        .map(|k| sweep::entry_seed(scn.planner.seed ^ 0x6F16_0000, entry.id, k))
+        .map(|k| sweep::entry_seed(scn.planner.seed ^ 0x6F16_0000, entry.pos, k))
         .collect();
     use rayon::prelude::*;
     let runs: Vec<Result<Vec<Option<f64>>>> = seeds

@@ -151,6 +151,9 @@ fn cmd_sweep(a: SweepArgs) -> Result<()> {
     if let Some(n) = a.iterations {
         scn.planner.iterations = n;
     }
+    if let Some(n) = a.max_iterations {
+        scn.planner.max_iterations = n;
+    }
     if let Some(s) = a.seed {
         scn.planner.seed = s;
     }
@@ -358,6 +361,9 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     if let Some(n) = a.iterations {
         scn.planner.iterations = n;
     }
+    if let Some(n) = a.max_iterations {
+        scn.planner.max_iterations = n;
+    }
     if let Some(k) = a.seed {
         scn.planner.seed = k;
     }
@@ -445,10 +451,24 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
             None => println!("{name:9} infeasible  time {:.1} ms", secs * 1e3),
         }
     }
-    if let Some(i) = out.rrt_first_iteration {
+    match out.rrt_first_iteration {
+        Some(i) => println!(
+            "rrt_star first solution after {i} iterations; {} iterations run (N = {}, max {})",
+            out.iterations, scn.planner.iterations, scn.planner.max_iterations
+        ),
+        None => println!(
+            "rrt_star no solution in {} iterations (N = {}, max {})",
+            out.iterations, scn.planner.iterations, scn.planner.max_iterations
+        ),
+    }
+    if let (None, Some(f)) = (out.best, out.failure) {
         println!(
-            "rrt_star first solution after {i} of {} iterations",
-            scn.planner.iterations
+            "why: the tree came within {:.1} mm of the target and grew {:.1} mm from the entry ({} vertices); start within r_c of an obstacle: {}; heading cone blocked: {}",
+            f.closest_goal_mm,
+            f.tree_extent_mm,
+            f.tree_vertices,
+            if f.start_blocked { "yes" } else { "no" },
+            if f.heading_blocked { "yes" } else { "no" },
         );
     }
     match out.best {
@@ -484,6 +504,7 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
     };
     let opts = needleplan::bench::BenchOptions {
         quick: a.quick,
+        only: a.only.clone(),
         ..Default::default()
     };
     let rep = needleplan::bench::run(&scn, gpu.as_ref(), &opts)

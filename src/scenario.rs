@@ -201,14 +201,19 @@ pub struct PlannerParams {
     pub w_theta: f64,
     /// Steering step (arc length, mm).
     pub eta: f64,
-    /// Number of RRT* iterations N.
+    /// Number of RRT* iterations N: the anytime budget of an entry that has a solution
+    /// (D14; the paper's N).
     pub iterations: usize,
+    /// Largest number of RRT* iterations of an entry (D14): one without a solution
+    /// after N iterations continues up to this many. `max_iterations = iterations`
+    /// gives the paper's fixed budget; a value below `iterations` counts as `iterations`.
+    pub max_iterations: usize,
     /// Probability of sampling inside the goal region instead of free space.
     pub goal_bias: f64,
     /// RRT* near-radius constant γ (mm); computed from the free-space volume when absent.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gamma: Option<f64>,
-    /// Global seed; each entry's seed derives from it and the entry index.
+    /// Global seed; each entry's seed derives from it and the entry's position (mm).
     pub seed: u64,
 }
 
@@ -310,6 +315,7 @@ impl Default for PlannerParams {
             w_theta: 0.1,
             eta: 8.0,
             iterations: 1000,
+            max_iterations: 10000,
             goal_bias: 0.05,
             gamma: None,
             seed: 0,
@@ -395,6 +401,12 @@ impl Scenario {
             return Err(Error::Param {
                 name: "planner.iterations",
                 msg: format!("{} must be between 1 and 10000000", p.iterations),
+            });
+        }
+        if p.max_iterations == 0 || p.max_iterations > 10_000_000 {
+            return Err(Error::Param {
+                name: "planner.max_iterations",
+                msg: format!("{} must be between 1 and 10000000", p.max_iterations),
             });
         }
         if let Some(g) = p.gamma {

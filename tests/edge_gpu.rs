@@ -243,7 +243,7 @@ fn gpu_matches_cpu_on_batches_recorded_from_the_phantom_planner() {
             (
                 e.pos,
                 e.headings[0],
-                needleplan::sweep::entry_seed(7, e.id, 0),
+                needleplan::sweep::entry_seed(7, e.pos, 0),
             )
         })
         .collect();

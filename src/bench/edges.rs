@@ -24,7 +24,7 @@ pub(super) fn stage_edges(
             (
                 e.pos,
                 e.headings[0],
-                sweep::entry_seed(world.planner.seed, e.id, 0),
+                sweep::entry_seed(world.planner.seed, e.pos, 0),
             )
         })
         .collect();

@@ -2,10 +2,12 @@
 //! and as JSON, with the agreement checks of the fast evaluators against a literal
 //! brute-force baseline (issue 7).
 //!
-//! Stages: machine, prepare, EDT, edge evaluation, planning, sweep, figures, scaling.
+//! Stages: machine, prepare, EDT, edge evaluation, planning, sweep, figures, scaling,
+//! completeness.
 //! Each stage records its wall time and its peak resident set (VmHWM, reset before the
 //! stage through `/proc/self/clear_refs` where the kernel allows it).
 
+mod completeness;
 mod edges;
 mod edt;
 mod figures;
@@ -43,6 +45,8 @@ pub struct BenchOptions {
     pub quick: bool,
     /// Threads of the CPU sweep (the issue's machine has 2).
     pub sweep_threads: usize,
+    /// Run only this stage (`completeness`); all stages when `None`.
+    pub only: Option<String>,
 }
 
 impl Default for BenchOptions {
@@ -50,6 +54,7 @@ impl Default for BenchOptions {
         BenchOptions {
             quick: false,
             sweep_threads: 2,
+            only: None,
         }
     }
 }
@@ -202,6 +207,21 @@ pub fn run(scn: &Scenario, gpu: Option<&GpuContext>, opts: &BenchOptions) -> Res
         json!({"cpu": cpu_model, "threads": threads, "adapter": adapter}),
     );
 
+    match opts.only.as_deref() {
+        None => {}
+        Some("completeness") => {
+            let s = completeness::stage_completeness(&mut rep, scn, opts)?;
+            rep.json.insert("completeness".into(), s);
+            return Ok(rep);
+        }
+        Some(other) => {
+            return Err(Error::Param {
+                name: "--only",
+                msg: format!("{other:?} is not a stage that runs alone (completeness)"),
+            })
+        }
+    }
+
     // ---------------- prepare (fields, world, entries)
     reset_peak();
     let (prep, t_prep) = secs(|| sweep::prepare(scn, None))?;
@@ -235,8 +255,17 @@ pub fn run(scn: &Scenario, gpu: Option<&GpuContext>, opts: &BenchOptions) -> Res
     rep.json.insert("figures".into(), s);
     let s = scaling::stage_scaling(&mut rep, scn, &prep, opts)?;
     rep.json.insert("scaling".into(), s);
+    let s = completeness::stage_completeness(&mut rep, scn, opts)?;
+    rep.json.insert("completeness".into(), s);
     for st in [
-        "prepare", "edt", "edges", "planning", "sweep", "figures", "scaling",
+        "prepare",
+        "edt",
+        "edges",
+        "planning",
+        "sweep",
+        "figures",
+        "scaling",
+        "completeness",
     ] {
         let peak = |v: &Value| v.get("peak_rss_mib").and_then(Value::as_f64);
         let v = rep.json.get(st).cloned().unwrap_or(Value::Null);

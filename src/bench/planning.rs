@@ -34,7 +34,7 @@ pub(super) fn stage_planning(
                 &eval,
                 e.pos,
                 e.headings[0],
-                sweep::entry_seed(w.planner.seed, e.id, 0),
+                sweep::entry_seed(w.planner.seed, e.pos, 0),
             )?;
             t_rrt += t.elapsed().as_secs_f64();
             feasible += usize::from(o.rrt.is_some());

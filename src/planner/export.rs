@@ -57,7 +57,14 @@ pub fn outcome_json(
         "heading": v3(heading),
         "best": out.best.map(|m| m.name()),
         "rrt_first_iteration": out.rrt_first_iteration,
+        "iterations_used": out.iterations,
         "edges_evaluated": out.edges_evaluated,
+        "failure": out.failure.filter(|_| out.best.is_none()).map(|f| json!({
+            "closest_goal_mm": f.closest_goal_mm,
+            "tree_extent_mm": f.tree_extent_mm,
+            "start_blocked": f.start_blocked,
+            "heading_blocked": f.heading_blocked,
+        })),
         "paths": {
             "line": opt(&out.line),
             "curve": opt(&out.curve),

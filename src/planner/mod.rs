@@ -7,6 +7,7 @@
 
 pub mod curve;
 pub mod export;
+pub mod index;
 pub mod linear;
 pub mod rrt_star;
 pub mod tree;
@@ -69,10 +70,33 @@ pub struct PlanOutcome {
     pub best: Option<Method>,
     /// 1-based iteration after which RRT* first had a solution.
     pub rrt_first_iteration: Option<usize>,
+    /// RRT* iterations run (D14: N once a solution exists, up to `max_iterations`).
+    pub iterations: usize,
     /// Best RRT* cost after each iteration (`f64::INFINITY` before the first solution).
     pub best_cost_per_iteration: Vec<f64>,
     /// Number of edges sent to the evaluator.
     pub edges_evaluated: u64,
+    /// Why RRT* found no path; `None` when it found one.
+    pub failure: Option<FailureEvidence>,
+}
+
+/// What an RRT* run without a solution shows about why (D14).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FailureEvidence {
+    /// Closest approach of the tree to the goal: the smallest distance (mm) from a tree
+    /// vertex to a goal voxel centre.
+    pub closest_goal_mm: f64,
+    /// How far the tree grew from the entry: the largest distance (mm) from the entry
+    /// to a tree vertex (0 when only the root is there).
+    pub tree_extent_mm: f64,
+    /// Vertices in the tree, the root included.
+    pub tree_vertices: usize,
+    /// The entry lies within r_c of an obstacle voxel centre (exact distance): no
+    /// edge can start there.
+    pub start_blocked: bool,
+    /// No edge from the entry was collision-free (the tree holds only the root): every
+    /// sample that the entry could reach along its heading within κ_max was blocked.
+    pub heading_blocked: bool,
 }
 
 impl PlanOutcome {
@@ -107,11 +131,48 @@ pub struct World {
     pub diagonal: f64,
     /// Element spacing h (mm).
     pub element_spacing: f64,
-    /// Linear indices of the free voxels (SampleFree draws from these).
+    /// Linear indices of the free voxels (SampleFree draws from these), sorted by
+    /// world position so that sampling does not depend on the voxel order (D6).
     pub free_voxels: Vec<u32>,
-    /// Linear indices of the goal voxels (goal bias draws from these).
+    /// Linear indices of the goal voxels (goal bias draws from these), sorted likewise.
     pub goal_voxels: Vec<u32>,
+    /// The voxel axes in world mm, each pointed along its largest world component and
+    /// ordered by that component (x, y, z): SampleFree's jitter frame, the same for a
+    /// volume stored flipped or with permuted axes.
+    pub jitter_axes: [DVec3; 3],
+    /// The world box of the voxel cells (centres ± half a voxel), `(lo, hi)`.
+    pub bounds: (DVec3, DVec3),
     voxel_from_world: DMat4,
+}
+
+/// Sorts voxel indices by their centres' world position (µm, lexicographic x, y, z).
+fn sort_by_world(grid: &crate::volume::Grid, v: &mut [u32]) {
+    let key = |i: u32| {
+        let p = grid.world(grid.ijk(i as usize)) * 1000.0;
+        [p.x.round() as i64, p.y.round() as i64, p.z.round() as i64]
+    };
+    v.sort_by_cached_key(|&i| key(i));
+}
+
+/// See [`World::jitter_axes`].
+fn jitter_axes(m: &DMat4) -> [DVec3; 3] {
+    let mut cols: Vec<(usize, DVec3)> = [m.x_axis, m.y_axis, m.z_axis]
+        .iter()
+        .map(|c| {
+            let c = c.truncate();
+            let a = c.abs();
+            let k = if a.x >= a.y && a.x >= a.z {
+                0
+            } else if a.y >= a.z {
+                1
+            } else {
+                2
+            };
+            (k, if c[k] < 0.0 { -c } else { c })
+        })
+        .collect();
+    cols.sort_by_key(|c| c.0);
+    [cols[0].1, cols[1].1, cols[2].1]
 }
 
 impl World {
@@ -142,7 +203,8 @@ impl World {
         if n > u32::MAX as usize {
             return Err(Error::Input("volume too large for the planner".into()));
         }
-        let goal_voxels: Vec<u32> = (0..n).filter(|&i| goal[i]).map(|i| i as u32).collect();
+        let mut goal_voxels: Vec<u32> = (0..n).filter(|&i| goal[i]).map(|i| i as u32).collect();
+        sort_by_world(&grid, &mut goal_voxels);
         if goal_voxels.is_empty() {
             return Err(Error::Input("the goal region is empty".into()));
         }
@@ -152,7 +214,8 @@ impl World {
                 "the goal region lies entirely inside obstacles".into(),
             ));
         }
-        let free_voxels: Vec<u32> = (0..n).filter(|&i| free[i]).map(|i| i as u32).collect();
+        let mut free_voxels: Vec<u32> = (0..n).filter(|&i| free[i]).map(|i| i as u32).collect();
+        sort_by_world(&grid, &mut free_voxels);
         if free_voxels.is_empty() {
             return Err(Error::Input(
                 "there is no free space inside the brain".into(),
@@ -174,7 +237,22 @@ impl World {
                 2.0 * (4.0f64 / 3.0).cbrt() * (mu / zeta).cbrt()
             }
         };
+        let mut lo = DVec3::splat(f64::INFINITY);
+        let mut hi = DVec3::splat(f64::NEG_INFINITY);
+        let d = grid.dims;
+        for c in 0..8 {
+            let v = DVec3::new(
+                if c & 1 == 0 { -0.5 } else { d[0] as f64 - 0.5 },
+                if c & 2 == 0 { -0.5 } else { d[1] as f64 - 0.5 },
+                if c & 4 == 0 { -0.5 } else { d[2] as f64 - 0.5 },
+            );
+            let p = grid.world_from_voxel.transform_point3(v);
+            lo = lo.min(p);
+            hi = hi.max(p);
+        }
         let mut w = World {
+            jitter_axes: jitter_axes(&grid.world_from_voxel),
+            bounds: (lo, hi),
             goal_point: goal_centroid,
             goal_centroid,
             needle: scn.needle.clone(),
@@ -226,6 +304,41 @@ impl World {
     #[inline]
     pub fn is_free(&self, p: DVec3) -> bool {
         self.voxel_index(p).is_some_and(|i| self.free[i])
+    }
+
+    /// The exact distance (mm) from `p` to the nearest obstacle voxel centre of any
+    /// class when it is at most `r`, else `None` (a search of the voxels within `r`).
+    pub fn obstacle_within(&self, p: DVec3, r: f64) -> Option<f64> {
+        let g = &self.fields.grid;
+        let v = self.voxel_from_world.transform_point3(p);
+        let sp = g.spacing();
+        let mut best: Option<f64> = None;
+        let (mut lo, mut hi) = ([0usize; 3], [0usize; 3]);
+        for a in 0..3 {
+            let reach = r / sp[a] + 1.0;
+            let l = (v[a] - reach).floor().max(0.0);
+            let h = (v[a] + reach).ceil().min(g.dims[a] as f64 - 1.0);
+            if !(l <= h) {
+                return None;
+            }
+            lo[a] = l as usize;
+            hi[a] = h as usize;
+        }
+        for k in lo[2]..=hi[2] {
+            for j in lo[1]..=hi[1] {
+                for i in lo[0]..=hi[0] {
+                    let idx = g.index(i, j, k);
+                    if self.fields.fields.iter().all(|f| f[idx] != 0.0) {
+                        continue;
+                    }
+                    let d = (g.world([i, j, k]) - p).length();
+                    if d <= r && best.is_none_or(|b| d < b) {
+                        best = Some(d);
+                    }
+                }
+            }
+        }
+        best
     }
 
     /// L_min for an entry: the straight distance to the goal point (at least 1 µm).

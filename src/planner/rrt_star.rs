@@ -22,8 +22,10 @@ use glam::DVec3;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
+use super::index::{self, Eq5, GridIndex};
 use super::tree::{Tree, VertexId};
-use super::{curve, linear, Method, PathResult, PlanOutcome, World};
+use super::{curve, linear, FailureEvidence, Method, PathResult, PlanOutcome, World};
+use crate::scenario::PlannerParams;
 use crate::cost::{EdgeEval, EdgeQuery, MAX_CLASSES};
 use crate::geometry::Arc;
 
@@ -82,6 +84,8 @@ pub struct EntryPlanner {
     slot: Vec<u32>,
     desc: Vec<VertexId>,
     stack: Vec<VertexId>,
+    index: GridIndex,
+    eq5: Eq5,
 }
 
 impl EntryPlanner {
@@ -93,6 +97,13 @@ impl EntryPlanner {
             .or_else(|| (world.goal_point - entry).try_normalize())
             .unwrap_or(DVec3::Z);
         let cap = world.planner.iterations + 1;
+        let (lo, hi) = world.bounds;
+        let mut index = GridIndex::new(
+            lo.min(entry) - DVec3::ONE,
+            hi.max(entry) + DVec3::ONE,
+            index_cell(world),
+        );
+        index.insert(0, entry, heading);
         let mut p = EntryPlanner {
             entry,
             l_min: world.l_min(entry),
@@ -123,6 +134,8 @@ impl EntryPlanner {
             slot: Vec::with_capacity(cap),
             desc: Vec::new(),
             stack: Vec::new(),
+            index,
+            eq5: eq5(world),
         };
         p.stamp.push(0);
         p.slot.push(u32::MAX);
@@ -226,14 +239,53 @@ impl EntryPlanner {
                 best = Some((p.method, p.cost));
             }
         }
+        let failure = rrt.is_none().then(|| self.failure_evidence(world));
         PlanOutcome {
             line,
             curve,
             rrt,
             best: best.map(|b| b.0),
             rrt_first_iteration: self.first_iteration,
+            iterations: self.iteration,
             best_cost_per_iteration: self.best_cost_per_iteration,
             edges_evaluated: self.edges_evaluated,
+            failure,
+        }
+    }
+
+    /// Why RRT* found no path (see [`FailureEvidence`]).
+    fn failure_evidence(&self, world: &World) -> FailureEvidence {
+        let t = &self.tree;
+        let g = &world.fields.grid;
+        let goal: Vec<DVec3> = world
+            .goal_voxels
+            .iter()
+            .map(|&i| g.world(g.ijk(i as usize)))
+            .collect();
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for &p in &goal {
+            lo = lo.min(p);
+            hi = hi.max(p);
+        }
+        let mut closest2 = f64::INFINITY;
+        let mut extent2: f64 = 0.0;
+        for &p in &t.pos {
+            extent2 = extent2.max((p - self.entry).length_squared());
+            // The goal's bounding box bounds the distance from below.
+            let gap = (lo - p).max(p - hi).max(DVec3::ZERO);
+            if gap.length_squared() >= closest2 {
+                continue;
+            }
+            for &c in &goal {
+                closest2 = closest2.min((c - p).length_squared());
+            }
+        }
+        FailureEvidence {
+            closest_goal_mm: closest2.sqrt(),
+            tree_extent_mm: extent2.sqrt(),
+            tree_vertices: t.len(),
+            start_blocked: world.obstacle_within(self.entry, world.cost.r_c).is_some(),
+            heading_blocked: t.len() == 1,
         }
     }
 
@@ -248,7 +300,12 @@ impl EntryPlanner {
     }
 
     fn check_done(&mut self, world: &World) {
-        if self.iteration >= world.planner.iterations {
+        if budget_spent(
+            &world.planner,
+            self.iteration,
+            self.first_iteration,
+            self.tree.len(),
+        ) {
             self.phase = Phase::Done;
         }
     }
@@ -267,7 +324,9 @@ impl EntryPlanner {
     }
 
     /// SampleFree: a free voxel (or, with probability goal_bias, a goal voxel),
-    /// jittered uniformly within the voxel.
+    /// jittered uniformly within the voxel. The voxel lists are in world order and the
+    /// jitter runs along [`World::jitter_axes`], so the samples do not depend on how
+    /// the volume is stored (D6).
     fn sample_free(&mut self, world: &World) -> DVec3 {
         let use_goal =
             world.planner.goal_bias > 0.0 && self.rng.random::<f64>() < world.planner.goal_bias;
@@ -278,25 +337,27 @@ impl EntryPlanner {
         };
         let idx = list[self.rng.random_range(0..list.len())] as usize;
         let g = &world.fields.grid;
-        let ijk = g.ijk(idx);
-        let j = DVec3::new(
+        let centre = g.world(g.ijk(idx));
+        let j = [
             self.rng.random::<f64>() - 0.5,
             self.rng.random::<f64>() - 0.5,
             self.rng.random::<f64>() - 0.5,
-        );
-        let v = DVec3::new(ijk[0] as f64, ijk[1] as f64, ijk[2] as f64) + j;
-        g.world_from_voxel.transform_point3(v)
+        ];
+        let a = &world.jitter_axes;
+        centre + a[0] * j[0] + a[1] * j[1] + a[2] * j[2]
     }
 
     /// NearestReachable: the vertex minimising eq. (5) among those whose Curve to `q`
     /// is ahead with κ ≤ κ_max (ties: the lowest index).
-    fn nearest_reachable(&self, world: &World, q: DVec3) -> Option<VertexId> {
-        nearest_reachable_scan(world, &self.tree.pos, &self.tree.head, q).map(|v| v as VertexId)
+    fn nearest_reachable(&self, q: DVec3) -> Option<VertexId> {
+        self.index
+            .nearest_reachable(&self.eq5, &self.tree.pos, &self.tree.head, q)
+            .map(|v| v as VertexId)
     }
 
     fn start_iteration(&mut self, world: &World) {
         let q_rand = self.sample_free(world);
-        let Some(nearest) = self.nearest_reachable(world, q_rand) else {
+        let Some(nearest) = self.nearest_reachable(q_rand) else {
             return self.end_iteration(world);
         };
         let n = nearest as usize;
@@ -348,12 +409,8 @@ impl EntryPlanner {
         let n = self.tree.len() as f64;
         let radius = (world.gamma * (n.ln() / n).cbrt()).min(world.planner.eta);
         let r2 = radius * radius;
-        self.near.clear();
-        for (v, p) in self.tree.pos.iter().enumerate() {
-            if (*p - new_pos).length_squared() <= r2 {
-                self.near.push(v as VertexId);
-            }
-        }
+        self.index
+            .near(&self.tree.pos, new_pos, r2, &mut self.near);
         self.parent_cands.clear();
         for i in 0..self.near.len() {
             let v = self.near[i];
@@ -408,6 +465,8 @@ impl EntryPlanner {
             .push(self.q_min, self.new_arc, self.c_min, self.min_dist, in_goal);
         self.stamp.push(0);
         self.slot.push(u32::MAX);
+        self.index
+            .insert(id, self.tree.pos[id as usize], self.tree.head[id as usize]);
         if in_goal {
             self.goal_vertices.push(id);
         }
@@ -540,6 +599,7 @@ impl EntryPlanner {
             for (k, it) in items.iter().enumerate() {
                 let u = it.v as usize;
                 self.tree.head[u] = it.head;
+                self.index.set_heading(it.v, it.head);
                 self.tree.s[u] = it.s;
                 self.tree.edge[u] = it.arc;
                 self.tree.cost[u] = self.rw_cost[k];
@@ -551,43 +611,59 @@ impl EntryPlanner {
     }
 }
 
-/// NearestReachable as a linear scan (the body of the planner's step, public for the
-/// kernel benchmark): the index `v` minimising eq. (5) among the vertices `(pos[v],
-/// head[v])` whose Curve to `q` is ahead with κ ≤ κ_max (ties: the lowest index).
-/// `head` holds unit tangents; the two slices have the same length.
+/// The search budget (D14): true when an entry's RRT* stops after `done` iterations,
+/// given the iteration of its first solution and its tree size. With `max_iterations ≤
+/// iterations` this is the paper's fixed budget of N iterations.
+pub fn budget_spent(
+    p: &PlannerParams,
+    done: usize,
+    first: Option<usize>,
+    tree_len: usize,
+) -> bool {
+    let n = p.iterations;
+    let m = p.max_iterations.max(n);
+    if done >= m {
+        return true;
+    }
+    if done < n {
+        return false;
+    }
+    let pol = std::env::var("NP_POLICY").unwrap_or_default();
+    let pol: Vec<f64> = pol.split(',').filter_map(|x| x.parse().ok()).collect();
+    let after = pol.first().copied().unwrap_or(0.0);
+    let stuck = pol.get(1).copied().unwrap_or(0.0);
+    match first {
+        Some(f) => done as f64 >= (f as f64 + after * n as f64).max(n as f64),
+        None => stuck > 0.0 && tree_len == 1,
+    }
+}
+
+/// The eq. (5) terms of a world.
+pub fn eq5(world: &World) -> Eq5 {
+    Eq5 {
+        inv_diag2: 1.0 / (world.diagonal * world.diagonal),
+        w_d: world.planner.w_d,
+        w_t: world.planner.w_theta,
+        k2: world.needle.kappa_max * world.needle.kappa_max,
+    }
+}
+
+/// Cell side (mm) of the planner's spatial index: twice the steering step η (the near
+/// radius never exceeds η), at least one voxel. Measured on the real 2 mm STN case
+/// (N = 10000): 2η ran about twice as fast as η and 4η no faster than 2η.
+pub fn index_cell(world: &World) -> f64 {
+    (2.0 * world.planner.eta).max(world.fields.grid.spacing().max_element())
+}
+
+/// NearestReachable as a linear scan (the reference of the planner's spatial index,
+/// public for tests and benchmarks): the index `v` minimising eq. (5) among the
+/// vertices `(pos[v], head[v])` whose Curve to `q` is ahead with κ ≤ κ_max (ties: the
+/// lowest index). `head` holds unit tangents; the two slices have the same length.
 pub fn nearest_reachable_scan(
     world: &World,
     pos: &[DVec3],
     head: &[DVec3],
     q: DVec3,
 ) -> Option<usize> {
-    let inv_diag2 = 1.0 / (world.diagonal * world.diagonal);
-    let (w_d, w_t) = (world.planner.w_d, world.planner.w_theta);
-    let k2 = world.needle.kappa_max * world.needle.kappa_max;
-    let mut best = f64::INFINITY;
-    let mut arg = None;
-    for (v, (&p, &h)) in pos.iter().zip(head).enumerate() {
-        let c = q - p;
-        let along = c.dot(h);
-        if along <= 0.0 {
-            continue;
-        }
-        let d2 = c.length_squared();
-        let rho_d = w_d * d2 * inv_diag2;
-        if rho_d >= best {
-            continue;
-        }
-        // κ ≤ κ_max  ⇔  4‖c × h‖² ≤ κ_max² ‖c‖⁴, with ‖c × h‖² = ‖c‖² − (c·h)².
-        let perp2 = (d2 - along * along).max(0.0);
-        if 4.0 * perp2 > k2 * d2 * d2 {
-            continue;
-        }
-        let one_minus_cos = 1.0 - along / d2.sqrt();
-        let rho = rho_d + w_t * one_minus_cos * one_minus_cos;
-        if rho < best {
-            best = rho;
-            arg = Some(v);
-        }
-    }
-    arg
+    index::scan(&eq5(world), pos, head, q)
 }

@@ -117,15 +117,23 @@ pub struct SweepReport {
     pub fields_seconds: f64,
 }
 
-/// The seed of one planner run: depends only on the global seed, the entry id and the
-/// heading index (D6), never on threads, shards or batch order.
-pub fn entry_seed(global: u64, id: usize, heading: usize) -> u64 {
-    let mut z = global ^ (id as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((heading as u64) << 48);
-    // splitmix64 finaliser
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+/// The seed of one planner run (D6): depends only on the global seed, the entry's
+/// position (world mm, rounded to µm) and the heading index, never on the entry's id,
+/// the voxel order, threads, shards or batch order.
+pub fn entry_seed(global: u64, pos: DVec3, heading: usize) -> u64 {
+    let mix = |mut z: u64| {
+        // splitmix64 finaliser
+        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    };
+    let um = |x: f64| ((x * 1000.0).round() as i64) as u64;
+    let mut z = mix(global ^ ((heading as u64) << 48));
+    for c in [pos.x, pos.y, pos.z] {
+        z = mix(z ^ um(c));
+    }
+    z
 }
 
 fn method_name(m: Method) -> &'static str {
@@ -192,12 +200,34 @@ fn entry_line(e: &Entry, outs: &[PlanOutcome], classes: usize) -> JournalLine {
             .map(|c| best.and_then(|p| p.min_dist.get(c).copied()))
             .collect(),
         rrt_first_iteration: o.rrt_first_iteration,
+        iterations_used: outs.iter().map(|o| o.iterations).sum(),
         edges_evaluated: outs.iter().map(|o| o.edges_evaluated).sum(),
+        failure: if best.is_some() {
+            None
+        } else {
+            failure_of(outs)
+        },
     };
     JournalLine {
         row,
         path: best.map(path_record),
     }
+}
+
+/// The failure evidence of an entry without any path: from the heading whose tree came
+/// closest to the goal (ties: the first); blocked flags hold only when they hold for
+/// every heading.
+fn failure_of(outs: &[PlanOutcome]) -> Option<results::Failure> {
+    let fs: Vec<&planner::FailureEvidence> = outs.iter().filter_map(|o| o.failure.as_ref()).collect();
+    let f = fs
+        .iter()
+        .min_by(|a, b| a.closest_goal_mm.total_cmp(&b.closest_goal_mm))?;
+    Some(results::Failure {
+        closest_goal_mm: f.closest_goal_mm,
+        tree_extent_mm: fs.iter().map(|f| f.tree_extent_mm).fold(0.0, f64::max),
+        start_blocked: fs.iter().all(|f| f.start_blocked),
+        heading_blocked: fs.iter().all(|f| f.heading_blocked),
+    })
 }
 
 /// The chosen (MinimumCost) path of an outcome.
@@ -225,7 +255,7 @@ pub fn plan_entries(
             e.headings
                 .iter()
                 .enumerate()
-                .map(move |(h, &d)| (e.pos, d, entry_seed(seed, e.id, h)))
+                .map(move |(h, &d)| (e.pos, d, entry_seed(seed, e.pos, h)))
         })
         .collect();
     let group = group.max(1);

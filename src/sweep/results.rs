@@ -54,7 +54,32 @@ pub struct EntryRow {
     /// Minimum distance (mm) along the chosen path, per obstacle class (scenario order).
     pub min_dist_mm: Vec<Option<f64>>,
     pub rrt_first_iteration: Option<usize>,
+    /// RRT* iterations this entry used (D14; summed over its headings).
+    #[serde(default)]
+    pub iterations_used: usize,
     pub edges_evaluated: u64,
+    /// Why no path was found; present only for entries without any feasible path.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failure: Option<Failure>,
+}
+
+/// The evidence of an infeasible entry (D14), from its RRT* tree (the heading whose
+/// tree came closest to the goal).
+///
+/// JSON: the object `failure` of a row; CSV: the columns of the same names (empty for
+/// feasible entries).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Failure {
+    /// Closest approach of the tree to the goal: the smallest distance (mm) from a tree
+    /// vertex to a goal voxel centre.
+    pub closest_goal_mm: f64,
+    /// How far the tree grew: the largest distance (mm) from the entry to a vertex.
+    pub tree_extent_mm: f64,
+    /// The entry lies within r_c of an obstacle voxel centre (exact distance).
+    pub start_blocked: bool,
+    /// No edge from the entry along its heading(s) was collision-free: the tree never
+    /// grew beyond the entry.
+    pub heading_blocked: bool,
 }
 
 impl EntryRow {
@@ -171,7 +196,7 @@ pub fn to_csv(rows: &[EntryRow], classes: &[String]) -> String {
     for c in classes {
         s.push_str(&format!(",min_dist_{c}_mm"));
     }
-    s.push_str(",rrt_first_iteration,edges_evaluated\n");
+    s.push_str(",rrt_first_iteration,iterations_used,edges_evaluated,closest_goal_mm,tree_extent_mm,start_blocked,heading_blocked\n");
     for r in rows {
         s.push_str(&format!(
             "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
@@ -197,12 +222,20 @@ pub fn to_csv(rows: &[EntryRow], classes: &[String]) -> String {
             s.push_str(&format!(",{}", opt(*d)));
         }
         s.push_str(&format!(
-            ",{},{}\n",
+            ",{},{},{}",
             r.rrt_first_iteration
                 .map(|v| v.to_string())
                 .unwrap_or_default(),
+            r.iterations_used,
             r.edges_evaluated
         ));
+        match &r.failure {
+            Some(f) => s.push_str(&format!(
+                ",{},{},{},{}\n",
+                f.closest_goal_mm, f.tree_extent_mm, f.start_blocked, f.heading_blocked
+            )),
+            None => s.push_str(",,,,\n"),
+        }
     }
     s
 }

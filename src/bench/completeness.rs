@@ -1,0 +1,185 @@
+//! Completeness stage (D14): on a fixed subset of the real 2 mm STN case, the feasible
+//! count, median best cost and wall time at fixed budgets N = 1000, 3000, 10000 and with
+//! the default budget policy, in one run, and how the default compares with the fixed
+//! N = 10000 search (feasible set contained, cost ratio, time against fixed N = 1000).
+
+#[allow(unused_imports)]
+use super::*;
+
+/// Every `STRIDE`-th entry of the real case (the issue's `entry.stride = 4` subset).
+const STRIDE: usize = 4;
+
+/// The scenario of the real 2 mm STN case: `scn` itself when it is that case, else the
+/// shipped file of the source tree.
+fn real_case(scn: &Scenario) -> Result<Scenario> {
+    if scn.name == "mni-stn-left-2mm" {
+        return Ok(scn.clone());
+    }
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/mni-stn-left-2mm.toml");
+    Scenario::load(&p)
+}
+
+/// One budget's run over the subset.
+struct Run {
+    label: String,
+    n: usize,
+    m: usize,
+    seconds: f64,
+    cost: Vec<Option<f64>>,
+    iterations: Vec<usize>,
+}
+
+impl Run {
+    fn feasible(&self) -> usize {
+        self.cost.iter().filter(|c| c.is_some()).count()
+    }
+    fn median_cost(&self) -> Option<f64> {
+        let mut c: Vec<f64> = self.cost.iter().flatten().copied().collect();
+        c.sort_by(f64::total_cmp);
+        median(&c)
+    }
+}
+
+fn median(sorted: &[f64]) -> Option<f64> {
+    let n = sorted.len();
+    if n == 0 {
+        None
+    } else if n % 2 == 1 {
+        Some(sorted[n / 2])
+    } else {
+        Some(0.5 * (sorted[n / 2 - 1] + sorted[n / 2]))
+    }
+}
+
+pub(super) fn stage_completeness(
+    rep: &mut BenchReport,
+    scn: &Scenario,
+    opts: &BenchOptions,
+) -> Result<Value> {
+    reset_peak();
+    let real = match real_case(scn) {
+        Ok(s) => s,
+        Err(e) => {
+            rep.row("completeness", "skipped", format!("{e}"));
+            return Ok(json!({"skipped": e.to_string()}));
+        }
+    };
+    let prep = match sweep::prepare(&real, None) {
+        Ok(p) => p,
+        Err(e) => {
+            rep.row("completeness", "skipped", format!("{e}"));
+            return Ok(json!({"skipped": e.to_string()}));
+        }
+    };
+    let entries: Vec<Entry> = if opts.quick {
+        subset(&prep.entries, 6)
+    } else {
+        let st = std::env::var("NP_STRIDE").ok().and_then(|s| s.parse().ok()).unwrap_or(STRIDE);
+        prep.entries.iter().step_by(st).cloned().collect()
+    };
+    let scale = if opts.quick { 10 } else { 1 };
+    let default_m = real.planner.max_iterations / scale;
+    let budgets: Vec<(String, usize, usize)> = vec![
+        ("fixed".into(), 1000 / scale, 1000 / scale),
+        ("fixed".into(), 3000 / scale, 3000 / scale),
+        ("fixed".into(), 10000 / scale, 10000 / scale),
+        ("default policy".into(), 1000 / scale, default_m),
+    ];
+    let p = pool(opts.sweep_threads)?;
+    let eval = CpuEvaluator::new(&prep.world.fields, &prep.world.cost)?;
+    let mut runs = Vec::new();
+    for (label, n, m) in budgets {
+        let mut w = prep.world.clone();
+        w.planner.iterations = n;
+        w.planner.max_iterations = m;
+        let (lines, t) = p.install(|| {
+            secs(|| sweep::plan_entries(&w, &eval, &entries, real.planner.seed, 32, true))
+        })?;
+        runs.push(Run {
+            label,
+            n,
+            m,
+            seconds: t,
+            cost: lines.iter().map(|l| l.row.cost).collect(),
+            iterations: lines.iter().map(|l| l.row.iterations_used).collect(),
+        });
+    }
+    let k = entries.len();
+    let mut by_run = Vec::new();
+    for r in &runs {
+        let per = r.seconds / k as f64;
+        let mean_it = r.iterations.iter().sum::<usize>() as f64 / k as f64;
+        rep.row(
+            "completeness",
+            format!(
+                "{}, N = {}, max = {} ({} entries, {} threads)",
+                r.label, r.n, r.m, k, opts.sweep_threads
+            ),
+            format!(
+                "{} feasible, median best cost {}, {:.2} s ({} per entry), {:.0} iterations per entry",
+                r.feasible(),
+                r.median_cost().map_or("-".into(), |c| format!("{c:.4}")),
+                r.seconds,
+                ms(per),
+                mean_it
+            ),
+        );
+        by_run.push(json!({"policy": r.label, "iterations": r.n, "max_iterations": r.m,
+            "entries": k, "feasible": r.feasible(), "median_best_cost": r.median_cost(),
+            "seconds": r.seconds, "seconds_per_entry": per, "mean_iterations": mean_it}));
+    }
+    let (f1, f10, def) = (&runs[0], &runs[2], &runs[3]);
+    // The default against the fixed N = 10000 search.
+    let reach: Vec<usize> = (0..k).filter(|&i| f10.cost[i].is_some()).collect();
+    let kept = reach.iter().filter(|&&i| def.cost[i].is_some()).count();
+    let contained = if reach.is_empty() {
+        1.0
+    } else {
+        kept as f64 / reach.len() as f64
+    };
+    let mut ratios: Vec<f64> = (0..k)
+        .filter_map(|i| Some(def.cost[i]? / f10.cost[i]?))
+        .collect();
+    ratios.sort_by(f64::total_cmp);
+    let med = median(&ratios);
+    let p90 = (!ratios.is_empty()).then(|| ratios[(ratios.len() * 9 / 10).min(ratios.len() - 1)]);
+    let time_ratio = def.seconds / f1.seconds;
+    let t10 = f10.seconds / f1.seconds;
+    rep.row(
+        "completeness",
+        format!("default vs fixed N = {}: feasible set contained", f10.n),
+        format!(
+            "{:.1} % ({kept} of {}; target ≥ 99 %)",
+            100.0 * contained,
+            reach.len()
+        ),
+    );
+    rep.row(
+        "completeness",
+        format!("default / fixed N = {}: best-cost ratio", f10.n),
+        format!(
+            "median {}, p90 {} over {} entries feasible in both (target median ≤ 1.01)",
+            med.map_or("-".into(), |x| format!("{x:.4}")),
+            p90.map_or("-".into(), |x| format!("{x:.4}")),
+            ratios.len()
+        ),
+    );
+    rep.row(
+        "completeness",
+        format!("wall time, default / fixed N = {}", f1.n),
+        format!("{time_ratio:.2}× (target ≤ 3×)"),
+    );
+    rep.row(
+        "completeness",
+        format!("wall time per entry, fixed N = {} / N = {}", f10.n, f1.n),
+        format!("{t10:.1}× (target ≤ 12×)"),
+    );
+    Ok(json!({"scenario": real.name, "stride": if opts.quick { Value::Null } else { json!(STRIDE) },
+        "entries": k, "runs": by_run,
+        "default_vs_fixed_max": {"fixed_feasible": reach.len(), "default_feasible_of_those": kept,
+            "contained": contained, "median_cost_ratio": med, "p90_cost_ratio": p90,
+            "entries_compared": ratios.len()},
+        "time_ratio_default_vs_fixed_1000": time_ratio,
+        "time_ratio_fixed_10000_vs_1000": t10,
+        "peak_rss_mib": peak_mib()}))
+}
