@@ -228,6 +228,7 @@ fn gpu_matches_cpu_on_batches_recorded_from_the_phantom_planner() {
     };
     let mut scn = Scenario::default();
     scn.planner.iterations = 150;
+    scn.planner.max_iterations = 300;
     let prep = needleplan::sweep::prepare(&scn, None).expect("prepare phantom");
     let world = &prep.world;
     let rec = Recorder {

@@ -95,8 +95,13 @@ fn index_equals_scan_on_random_trees_with_ties() {
             if lattice {
                 pos.push(p.round());
                 head.push(
-                    [DVec3::X, DVec3::Y, DVec3::Z, -DVec3::Z, DVec3::ONE.normalize()]
-                        [rng.random_range(0..5)],
+                    [
+                        DVec3::X,
+                        DVec3::Y,
+                        DVec3::Z,
+                        -DVec3::Z,
+                        DVec3::ONE.normalize(),
+                    ][rng.random_range(0..5)],
                 );
             } else {
                 pos.push(p);

@@ -13,10 +13,11 @@ use needleplan::sweep::{self, results, SweepOptions};
 use needleplan::volume::nifti_io;
 use needleplan::Scenario;
 
-/// The phantom STN scenario, thinned for speed (every 8th entry, N = 150).
+/// The phantom STN scenario, thinned for speed (every 8th entry, N = 150, at most 300 iterations).
 fn scenario() -> Scenario {
     let mut scn = Scenario::default();
     scn.planner.iterations = 150;
+    scn.planner.max_iterations = 300;
     scn.entry.stride = 8;
     scn
 }

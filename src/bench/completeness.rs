@@ -15,7 +15,8 @@ fn real_case(scn: &Scenario) -> Result<Scenario> {
     if scn.name == "mni-stn-left-2mm" {
         return Ok(scn.clone());
     }
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/mni-stn-left-2mm.toml");
+    let p =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/mni-stn-left-2mm.toml");
     Scenario::load(&p)
 }
 
@@ -74,8 +75,7 @@ pub(super) fn stage_completeness(
     let entries: Vec<Entry> = if opts.quick {
         subset(&prep.entries, 6)
     } else {
-        let st = std::env::var("NP_STRIDE").ok().and_then(|s| s.parse().ok()).unwrap_or(STRIDE);
-        prep.entries.iter().step_by(st).cloned().collect()
+        prep.entries.iter().step_by(STRIDE).cloned().collect()
     };
     let scale = if opts.quick { 10 } else { 1 };
     let default_m = real.planner.max_iterations / scale;
@@ -124,9 +124,11 @@ pub(super) fn stage_completeness(
                 mean_it
             ),
         );
-        by_run.push(json!({"policy": r.label, "iterations": r.n, "max_iterations": r.m,
+        by_run.push(
+            json!({"policy": r.label, "iterations": r.n, "max_iterations": r.m,
             "entries": k, "feasible": r.feasible(), "median_best_cost": r.median_cost(),
-            "seconds": r.seconds, "seconds_per_entry": per, "mean_iterations": mean_it}));
+            "seconds": r.seconds, "seconds_per_entry": per, "mean_iterations": mean_it}),
+        );
     }
     let (f1, f10, def) = (&runs[0], &runs[2], &runs[3]);
     // The default against the fixed N = 10000 search.
@@ -174,12 +176,14 @@ pub(super) fn stage_completeness(
         format!("wall time per entry, fixed N = {} / N = {}", f10.n, f1.n),
         format!("{t10:.1}× (target ≤ 12×)"),
     );
-    Ok(json!({"scenario": real.name, "stride": if opts.quick { Value::Null } else { json!(STRIDE) },
+    Ok(
+        json!({"scenario": real.name, "stride": if opts.quick { Value::Null } else { json!(STRIDE) },
         "entries": k, "runs": by_run,
         "default_vs_fixed_max": {"fixed_feasible": reach.len(), "default_feasible_of_those": kept,
             "contained": contained, "median_cost_ratio": med, "p90_cost_ratio": p90,
             "entries_compared": ratios.len()},
         "time_ratio_default_vs_fixed_1000": time_ratio,
         "time_ratio_fixed_10000_vs_1000": t10,
-        "peak_rss_mib": peak_mib()}))
+        "peak_rss_mib": peak_mib()}),
+    )
 }

@@ -15,6 +15,7 @@ pub(super) fn stage_planning(
     let sel = subset(entries, n);
     let mut w = world.clone();
     w.planner.iterations = iters;
+    w.planner.max_iterations = iters;
     let one = pool(1)?;
     let eval = CpuEvaluator::new(&w.fields, &w.cost)?;
     let (t_lc, t_rrt, feasible) = one.install(|| -> Result<(f64, f64, usize)> {
@@ -67,4 +68,3 @@ pub(super) fn stage_planning(
         "paper_hardware": "unknown", "peak_rss_mib": peak_mib()}),
     )
 }
-

@@ -42,6 +42,7 @@ pub(super) fn stage_scaling(
     for &n in ns {
         let mut w = prep.world.clone();
         w.planner.iterations = n;
+        w.planner.max_iterations = n;
         let eval = CpuEvaluator::new(&w.fields, &w.cost)?;
         let (_, t) = p.install(|| {
             secs(|| sweep::plan_entries(&w, &eval, &sub, scn.planner.seed, 32, true))
@@ -69,6 +70,7 @@ pub(super) fn stage_scaling(
         let mut w = pr.world.clone();
         if opts.quick {
             w.planner.iterations = 100;
+            w.planner.max_iterations = 100;
         }
         let eval = CpuEvaluator::new(&w.fields, &w.cost)?;
         let (_, t) =

@@ -25,7 +25,6 @@ use rand_pcg::Pcg64Mcg;
 use super::index::{self, Eq5, GridIndex};
 use super::tree::{Tree, VertexId};
 use super::{curve, linear, FailureEvidence, Method, PathResult, PlanOutcome, World};
-use crate::scenario::PlannerParams;
 use crate::cost::{EdgeEval, EdgeQuery, MAX_CLASSES};
 use crate::geometry::Arc;
 
@@ -299,14 +298,68 @@ impl EntryPlanner {
         best
     }
 
+    /// The search budget (D14): N iterations as in the paper; then an entry with a
+    /// solution refines it for N more iterations (counted from N or from its first
+    /// solution, whichever is later), one without continues up to `max_iterations`
+    /// unless its tree never grew beyond the entry. With `max_iterations ≤ iterations`
+    /// exactly N iterations run (the paper's fixed budget).
+    fn budget_spent(&self, world: &World) -> bool {
+        let n = world.planner.iterations;
+        let m = world.planner.max_iterations.max(n);
+        let done = self.iteration;
+        if done >= m {
+            return true;
+        }
+        if done < n {
+            return false;
+        }
+        match self.first_iteration {
+            Some(f) => done >= f.max(n) + n,
+            None => self.tree.len() == 1,
+        }
+    }
+
+    /// True in the refinement phase: a solution exists and N iterations have run.
+    fn refining(&self, world: &World) -> bool {
+        self.first_iteration.is_some() && self.iteration >= world.planner.iterations
+    }
+
     fn check_done(&mut self, world: &World) {
-        if budget_spent(
-            &world.planner,
-            self.iteration,
-            self.first_iteration,
-            self.tree.len(),
-        ) {
+        if self.budget_spent(world) {
             self.phase = Phase::Done;
+        }
+    }
+
+    /// A sample around the best path (refinement phase, D14): a uniform point of a
+    /// uniformly chosen edge of the path, moved uniformly within a ball of radius
+    /// `refine_tube_mm`; `None` (the iteration adds nothing) when that point is not free.
+    fn sample_tube(&mut self, world: &World) -> Option<DVec3> {
+        let g = self.best_goal_vertex()?;
+        let mut chain = 0usize;
+        let mut u = g;
+        while u != 0 {
+            chain += 1;
+            u = self.tree.parent[u as usize];
+        }
+        let mut k = self.rng.random_range(0..chain.max(1));
+        let mut v = g;
+        while k > 0 {
+            v = self.tree.parent[v as usize];
+            k -= 1;
+        }
+        let e = self.tree.edge[v as usize];
+        let p = e.point_at(self.rng.random::<f64>() * e.length);
+        let r = world.planner.refine_tube_mm;
+        loop {
+            let d = DVec3::new(
+                self.rng.random::<f64>() * 2.0 - 1.0,
+                self.rng.random::<f64>() * 2.0 - 1.0,
+                self.rng.random::<f64>() * 2.0 - 1.0,
+            );
+            if d.length_squared() <= 1.0 {
+                let q = p + d * r;
+                return world.is_free(q).then_some(q);
+            }
         }
     }
 
@@ -356,7 +409,16 @@ impl EntryPlanner {
     }
 
     fn start_iteration(&mut self, world: &World) {
-        let q_rand = self.sample_free(world);
+        let bias = world.planner.refine_path_bias;
+        let tube = self.refining(world) && bias > 0.0 && self.rng.random::<f64>() < bias;
+        let q_rand = if tube {
+            match self.sample_tube(world) {
+                Some(q) => q,
+                None => return self.end_iteration(world),
+            }
+        } else {
+            self.sample_free(world)
+        };
         let Some(nearest) = self.nearest_reachable(q_rand) else {
             return self.end_iteration(world);
         };
@@ -409,8 +471,7 @@ impl EntryPlanner {
         let n = self.tree.len() as f64;
         let radius = (world.gamma * (n.ln() / n).cbrt()).min(world.planner.eta);
         let r2 = radius * radius;
-        self.index
-            .near(&self.tree.pos, new_pos, r2, &mut self.near);
+        self.index.near(&self.tree.pos, new_pos, r2, &mut self.near);
         self.parent_cands.clear();
         for i in 0..self.near.len() {
             let v = self.near[i];
@@ -608,33 +669,6 @@ impl EntryPlanner {
             }
         }
         self.end_iteration(world);
-    }
-}
-
-/// The search budget (D14): true when an entry's RRT* stops after `done` iterations,
-/// given the iteration of its first solution and its tree size. With `max_iterations ≤
-/// iterations` this is the paper's fixed budget of N iterations.
-pub fn budget_spent(
-    p: &PlannerParams,
-    done: usize,
-    first: Option<usize>,
-    tree_len: usize,
-) -> bool {
-    let n = p.iterations;
-    let m = p.max_iterations.max(n);
-    if done >= m {
-        return true;
-    }
-    if done < n {
-        return false;
-    }
-    let pol = std::env::var("NP_POLICY").unwrap_or_default();
-    let pol: Vec<f64> = pol.split(',').filter_map(|x| x.parse().ok()).collect();
-    let after = pol.first().copied().unwrap_or(0.0);
-    let stuck = pol.get(1).copied().unwrap_or(0.0);
-    match first {
-        Some(f) => done as f64 >= (f as f64 + after * n as f64).max(n as f64),
-        None => stuck > 0.0 && tree_len == 1,
     }
 }
 

@@ -218,7 +218,8 @@ fn entry_line(e: &Entry, outs: &[PlanOutcome], classes: usize) -> JournalLine {
 /// closest to the goal (ties: the first); blocked flags hold only when they hold for
 /// every heading.
 fn failure_of(outs: &[PlanOutcome]) -> Option<results::Failure> {
-    let fs: Vec<&planner::FailureEvidence> = outs.iter().filter_map(|o| o.failure.as_ref()).collect();
+    let fs: Vec<&planner::FailureEvidence> =
+        outs.iter().filter_map(|o| o.failure.as_ref()).collect();
     let f = fs
         .iter()
         .min_by(|a, b| a.closest_goal_mm.total_cmp(&b.closest_goal_mm))?;
