@@ -1,6 +1,7 @@
 //! Criterion benchmarks of the inner kernels (issue 7): arc sampling, trilinear lookup,
-//! the nearest-reachable scan (eq. 5) and the EDT row pass. Each kernel's result is
-//! checked once before it is timed.
+//! the nearest-reachable scan (eq. 5), NearestReachable and Near through the spatial
+//! index against their linear scans at 1000 and 10000 vertices (issue 13), and the EDT
+//! row pass. Each kernel's result is checked once before it is timed.
 //!
 //! `cargo bench --bench kernels`.
 
@@ -10,7 +11,8 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use glam::DVec3;
 use needleplan::field::{self, cpu};
 use needleplan::geometry::Arc;
-use needleplan::planner::{self, rrt_star};
+use needleplan::planner::index::{self, GridIndex};
+use needleplan::planner::{self, rrt_star, EntryPlanner};
 use needleplan::volume::phantom;
 use needleplan::Scenario;
 use rand::{RngExt, SeedableRng};
@@ -148,6 +150,96 @@ fn nearest_reachable(c: &mut Criterion) {
     g.finish();
 }
 
+/// NearestReachable and Near on grown RRT* trees of the phantom (about 1000 and 10000
+/// vertices): the spatial index against the linear scans, same answers checked first.
+fn tree_queries(c: &mut Criterion) {
+    let prep = needleplan::sweep::prepare(&Scenario::default(), None).expect("phantom");
+    let mut world = prep.world.clone();
+    let entries = prep.entries;
+    let eval = needleplan::cost::CpuEvaluator::new(&world.fields, &world.cost).expect("eval");
+    let e = &entries[entries.len() / 2];
+    let eq = rrt_star::eq5(&world);
+    let mut g = c.benchmark_group("tree_queries");
+    for n in [1000usize, 10000] {
+        world.planner.iterations = n;
+        world.planner.max_iterations = n;
+        let mut p = EntryPlanner::new(&world, e.pos, e.headings[0], 5);
+        let (mut qs, mut rs) = (Vec::new(), Vec::new());
+        while p.propose(&world, &mut qs) {
+            needleplan::cost::EdgeEvaluator::evaluate(&eval, &qs, &mut rs).expect("eval");
+            p.accept(&world, &rs);
+            qs.clear();
+        }
+        let t = p.tree();
+        let (lo, hi) = world.bounds;
+        let mut idx = GridIndex::new(
+            lo - DVec3::ONE,
+            hi + DVec3::ONE,
+            rrt_star::index_cell(&world),
+        );
+        for (v, (&q, &h)) in t.pos.iter().zip(&t.head).enumerate() {
+            idx.insert(v as u32, q, h);
+        }
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(9);
+        let queries: Vec<DVec3> = (0..256)
+            .map(|_| {
+                let k = world.free_voxels[rng.random_range(0..world.free_voxels.len())];
+                world.fields.grid.world(world.fields.grid.ijk(k as usize))
+            })
+            .collect();
+        let r2 = world.planner.eta * world.planner.eta;
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for &q in &queries {
+            assert_eq!(
+                idx.nearest_reachable(&eq, &t.pos, &t.head, q),
+                index::scan(&eq, &t.pos, &t.head, q)
+            );
+            idx.near(&t.pos, q, r2, &mut a);
+            index::near_scan(&t.pos, q, r2, &mut b);
+            assert_eq!(a, b);
+        }
+        let v = t.len();
+        g.throughput(Throughput::Elements(queries.len() as u64));
+        g.bench_function(format!("nearest_scan_{v}"), |bch| {
+            bch.iter(|| {
+                queries
+                    .iter()
+                    .filter_map(|&q| index::scan(&eq, &t.pos, &t.head, black_box(q)))
+                    .sum::<usize>()
+            })
+        });
+        g.bench_function(format!("nearest_index_{v}"), |bch| {
+            bch.iter(|| {
+                queries
+                    .iter()
+                    .filter_map(|&q| idx.nearest_reachable(&eq, &t.pos, &t.head, black_box(q)))
+                    .sum::<usize>()
+            })
+        });
+        g.bench_function(format!("near_scan_{v}"), |bch| {
+            bch.iter(|| {
+                let mut s = 0;
+                for &q in &queries {
+                    index::near_scan(&t.pos, black_box(q), r2, &mut a);
+                    s += a.len();
+                }
+                s
+            })
+        });
+        g.bench_function(format!("near_index_{v}"), |bch| {
+            bch.iter(|| {
+                let mut s = 0;
+                for &q in &queries {
+                    idx.near(&t.pos, black_box(q), r2, &mut a);
+                    s += a.len();
+                }
+                s
+            })
+        });
+    }
+    g.finish();
+}
+
 fn edt_row(c: &mut Criterion) {
     let n = 256;
     let mut rng = rand_pcg::Pcg64::seed_from_u64(4);
@@ -187,5 +279,12 @@ fn edt_row(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, arc_sampling, trilinear, nearest_reachable, edt_row);
+criterion_group!(
+    benches,
+    arc_sampling,
+    trilinear,
+    nearest_reachable,
+    tree_queries,
+    edt_row
+);
 criterion_main!(benches);

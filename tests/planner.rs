@@ -76,7 +76,13 @@ fn straight_path_is_blocked_and_rrt_star_finds_safe_g1_paths() {
         let out = plan_one(&world, &eval, s.entry, heading_down(), seed).unwrap();
         assert!(out.line.is_none(), "the straight path must be blocked");
         assert!(out.curve.is_none(), "the straight arc must be blocked");
-        assert_eq!(out.best_cost_per_iteration.len(), scn.planner.iterations);
+        assert_eq!(out.best_cost_per_iteration.len(), out.iterations);
+        assert!(
+            out.iterations >= scn.planner.iterations
+                && out.iterations <= scn.planner.max_iterations.max(scn.planner.iterations),
+            "{} iterations outside the budget (D14)",
+            out.iterations
+        );
         if let Some(p) = &out.rrt {
             check_path(&world, p, &pts, s.entry, Some(heading_down()));
             assert_eq!(out.best, Some(Method::RrtStar));
