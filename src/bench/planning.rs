@@ -18,6 +18,7 @@ pub(super) fn stage_planning(
     let sel = subset(entries, n);
     let mut w = world.clone();
     w.planner.iterations = iters;
+    w.planner.max_iterations = iters;
     let one = pool(1)?;
     let eval = CpuEvaluator::new(&w.fields, &w.cost)?;
     let (t_lc, t_rrt, feasible) = one.install(|| -> Result<(f64, f64, usize)> {
@@ -37,7 +38,7 @@ pub(super) fn stage_planning(
                 &eval,
                 e.pos,
                 e.headings[0],
-                sweep::entry_seed(w.planner.seed, e.id, 0),
+                sweep::entry_seed(w.planner.seed, e.pos, 0),
             )?;
             t_rrt += t.elapsed().as_secs_f64();
             feasible += usize::from(o.rrt.is_some());
