@@ -534,6 +534,8 @@ fn ten_thousand_entries_in_headless_chromium() {
             length_mm: feasible.then_some(70.0),
             min_dist_mm: vec![feasible.then_some(4.5), feasible.then_some(6.0)],
             rrt_first_iteration: feasible.then_some(id % 300),
+            iterations_used: 0,
+            failure: None,
             edges_evaluated: 1000,
         });
         if let Some(c) = cost {

@@ -446,6 +446,8 @@ mod tests {
             length_mm: cost.map(|_| 60.0),
             min_dist_mm: vec![cost.map(|_| 3.25)],
             rrt_first_iteration: None,
+            iterations_used: 0,
+            failure: None,
             edges_evaluated: 5,
         };
         let res = ResultsFile {

@@ -302,6 +302,8 @@ mod tests {
             length_mm: cost.map(|_| 50.0),
             min_dist_mm: vec![cost.map(|c| c * 10.0)],
             rrt_first_iteration: Some(3),
+            iterations_used: 0,
+            failure: None,
             edges_evaluated: 10,
         }
     }

@@ -327,6 +327,8 @@ mod tests {
             length_mm: cost.map(|_| 70.0),
             min_dist_mm: vec![],
             rrt_first_iteration: None,
+            iterations_used: 0,
+            failure: None,
             edges_evaluated: 1,
         }
     }
