@@ -108,7 +108,9 @@ pub(super) fn stage_edges(
     for (b, &i) in bout.iter().zip(&idx) {
         let f = &cpu_out[i];
         let r = (f.f_d - b.eval.f_d).abs() / b.eval.f_d.abs().max(1e-12);
-        rels.push(r);
+        if f.f_d.is_finite() {
+            rels.push(r);
+        }
         if !f.collides && !b.eval.collides {
             rels_free.push(r);
         }
@@ -147,13 +149,20 @@ pub(super) fn stage_edges(
         "edges",
         "  same, on the edges both find free",
         format!(
-            "{} edges: {:.1} % within 1e-3, median {:.1e}, max {:.2e} (trilinear field vs exact distance)",
+            "{} edges: {:.1} % within 1e-3, median {:.1e}, max {:.2e} ({})",
             st_free.0.len(),
             st_free.within(1e-3) * 100.0,
             st_free.quantile(0.5),
-            st_free.max()
+            st_free.max(),
+            match world.cost.clearance {
+                Clearance::Exact => "feature-transform candidates vs exact distance",
+                Clearance::Bound => "trilinear field vs exact distance",
+            }
         ),
     );
+    if world.cost.clearance == Clearance::Exact && st_free.quantile(0.5) > 1e-6 {
+        rep.failed_checks.push("edges_fd_exact_median".into());
+    }
     let max_rel = st.max();
     rep.row(
         "edges",
@@ -167,6 +176,7 @@ pub(super) fn stage_edges(
     if brute_only_viol > 0 {
         rep.failed_checks.push("edges_collision_unsafe".into());
     }
+    let exact_json = exact_agreement(rep, scn, prep, &edges, &idx, &cpu_out, quick)?;
     // GPU evaluator.
     let mut gpu_json = Value::Null;
     if let Some(ctx) = gpu {
@@ -237,8 +247,133 @@ pub(super) fn stage_edges(
             "brute_only": brute_only, "brute_only_beyond_half_voxel": brute_only_viol,
             "passed": brute_only_viol == 0},
         "gpu": gpu_json,
+        "exact": exact_json,
         "peak_rss_mib": peak_mib(),
     }))
+}
+
+/// The exact-clearance agreement table: collisions of the continuous edge against
+/// brute-force samples every 0.1 mm, the bound-only evaluator's rejections, and the
+/// feature-transform candidate distance against the exact one at random points.
+fn exact_agreement(
+    rep: &mut BenchReport,
+    scn: &Scenario,
+    prep: &sweep::Prepared,
+    edges: &[EdgeQuery],
+    idx: &[usize],
+    cpu_out: &[EdgeEval],
+    quick: bool,
+) -> Result<Value> {
+    let world = &prep.world;
+    let r_c = world.cost.r_c;
+    let mut exact_cost = world.cost.clone();
+    exact_cost.clearance = Clearance::Exact;
+    let mut bound_cost = world.cost.clone();
+    bound_cost.clearance = Clearance::Bound;
+    let exact = CpuEvaluator::new(&world.fields, &exact_cost)?;
+    let bound = CpuEvaluator::new(&world.fields, &bound_cost)?;
+    let brute = BruteEvaluator::new(scn, &prep.vol, &scn.cost)?;
+    // Throughput of the two models on the same recorded edges, one thread.
+    let (eo, t_e) = secs(|| Ok(edges.iter().map(|e| exact.evaluate_one(e)).collect::<Vec<_>>()))?;
+    let (bo, t_b) = secs(|| Ok(edges.iter().map(|e| bound.evaluate_one(e)).collect::<Vec<_>>()))?;
+    let ne = edges.len() as f64;
+    rep.row(
+        "edges",
+        "CPU evaluator exact / bound only, 1 thread",
+        format!("{}edges/s / {}edges/s ({:.2}× the time)", si(ne / t_e), si(ne / t_b), t_e / t_b),
+    );
+    let rescued = eo.iter().zip(&bo).filter(|(e, b)| b.collides && !e.collides).count();
+    let unsafe_bound = eo.iter().zip(&bo).filter(|(e, b)| e.collides && !b.collides).count();
+    rep.row(
+        "edges",
+        "bound-only rejections the exact model accepts",
+        format!(
+            "{rescued} of {} edges ({:.1} %); bound accepts what exact rejects: {unsafe_bound}",
+            edges.len(),
+            100.0 * rescued as f64 / ne
+        ),
+    );
+    // Continuous collisions against brute force at 0.1 mm samples.
+    let (mut agree, mut near, mut differ) = (0usize, 0usize, 0usize);
+    for &i in idx {
+        let q = &edges[i];
+        let m = (0..brute.classes())
+            .map(|c| brute.sampled_min(c, &[q.arc], 0.1, r_c + 0.1))
+            .fold(f64::INFINITY, f64::min);
+        let e = exact.evaluate_one(q).collides;
+        if (m - r_c).abs() <= 0.01 {
+            near += 1;
+        } else if (m <= r_c) == e {
+            agree += 1;
+        } else {
+            differ += 1;
+        }
+    }
+    rep.row(
+        "edges",
+        "check exact collisions vs brute force every 0.1 mm",
+        format!(
+            "{agree} agree, {differ} differ, {near} within 0.01 mm of r_c: {}",
+            if differ == 0 { "ok" } else { "FAIL" }
+        ),
+    );
+    if differ > 0 {
+        rep.failed_checks.push("edges_exact_collisions".into());
+    }
+    let _ = cpu_out;
+    // Candidate distance vs exact distance at random points of the brain.
+    let x = crate::field::exact::ExactDistance::new(&world.fields)
+        .ok_or_else(|| Error::Input("the fields carry no feature transform".into()))?;
+    let n_pts = if quick { 20_000 } else { 1_000_000 };
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+    let g = &world.fields.grid;
+    let eps = world.cost.epsilon_d;
+    let mut per_class = Vec::new();
+    for c in 0..world.fields.classes() {
+        let (mut exact_n, mut below_eps, mut max_err) = (0usize, 0usize, 0f64);
+        let mut errs = Vec::new();
+        let t = std::time::Instant::now();
+        for _ in 0..n_pts {
+            let vi = world.free_voxels[rng.random_range(0..world.free_voxels.len())] as usize;
+            let [i, j, k] = g.ijk(vi);
+            let v = DVec3::new(
+                i as f64 + rng.random::<f64>() - 0.5,
+                j as f64 + rng.random::<f64>() - 0.5,
+                k as f64 + rng.random::<f64>() - 0.5,
+            );
+            let cand = x.candidate(c, v);
+            // Only distances below ε_d enter f_D.
+            let ex = x.exact(c, v, cand, eps);
+            if ex > eps {
+                continue;
+            }
+            below_eps += 1;
+            let err = cand.min(eps) - ex;
+            if err <= 1e-9 {
+                exact_n += 1;
+            } else {
+                errs.push(err);
+            }
+            max_err = max_err.max(err);
+        }
+        let secs_c = t.elapsed().as_secs_f64();
+        let frac = exact_n as f64 / below_eps.max(1) as f64;
+        rep.row(
+            "edges",
+            format!("candidate distance vs exact, class {} ({n_pts} random brain points)", world.fields.names[c]),
+            format!(
+                "{below_eps} within ε_d: {:.4} % exact, max error {max_err:.3} mm ({:.2} µs per exact query)",
+                frac * 100.0,
+                secs_c / n_pts as f64 * 1e6
+            ),
+        );
+        per_class.push(json!({"class": world.fields.names[c], "points": n_pts, "within_eps": below_eps,
+            "fraction_exact": frac, "max_error_mm": max_err}));
+    }
+    Ok(json!({"exact_seconds": t_e, "bound_seconds": t_b, "rescued_edges": rescued,
+        "bound_accepts_exact_rejects": unsafe_bound,
+        "continuous_vs_brute": {"agree": agree, "differ": differ, "within_0_01": near},
+        "candidates": per_class}))
 }
 
 /// Sorted relative errors.

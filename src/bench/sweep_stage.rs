@@ -77,7 +77,47 @@ pub(super) fn stage_sweep(
         "exact / bound-only wall time per entry (target ≤ 1.5)",
         format!("{ratio:.2}"),
     );
+    // Reported clearances: every path of the exact sweep clears r_c, and on a subset
+    // the reported minimum equals brute force at 0.1 mm samples (to 0.01 mm).
+    let r_c = world.cost.r_c;
+    let worst = exact_lines
+        .iter()
+        .flat_map(|l| l.row.min_dist_mm.iter().flatten().copied())
+        .fold(f64::INFINITY, f64::min);
+    let mut ex_world = world.clone();
+    ex_world.cost.clearance = Clearance::Exact;
+    let ex_eval = CpuEvaluator::new(&ex_world.fields, &ex_world.cost)?;
+    let brute = crate::cost::brute::BruteEvaluator::new(scn, &prep.vol, &scn.cost)?;
+    let sub = subset(&entries, if opts.quick { 6 } else { 120 });
+    let tasks: Vec<(DVec3, DVec3, u64)> = sub
+        .iter()
+        .map(|e| (e.pos, e.headings[0], sweep::entry_seed(scn.planner.seed, e.id, 0)))
+        .collect();
+    let outs = planner::plan_lockstep(&ex_world, &ex_eval, &tasks, 32)?;
+    let (mut checked, mut max_err) = (0usize, 0f64);
+    for o in &outs {
+        for p in [&o.line, &o.curve, &o.rrt].into_iter().flatten() {
+            for (c, &m) in p.min_dist.iter().enumerate() {
+                let b = brute.sampled_min(c, &p.arcs, 0.1, m + 0.5);
+                max_err = max_err.max((m - b).abs());
+                checked += 1;
+            }
+        }
+    }
+    rep.row(
+        "sweep",
+        "check reported clearances (exact)",
+        format!(
+            "smallest over all feasible entries {worst:.3} mm (r_c = {r_c}); {checked} path minima of {} entries vs brute force every 0.1 mm: max |Δ| {max_err:.4} mm: {}",
+            sub.len(),
+            if worst > r_c && max_err <= 0.01 { "ok" } else { "FAIL" }
+        ),
+    );
+    if !(worst > r_c && max_err <= 0.01) {
+        rep.failed_checks.push("sweep_exact_clearance".into());
+    }
     let clearance_json = json!({
+        "smallest_reported_mm": worst, "paths_checked": checked, "max_abs_error_vs_brute_mm": max_err,
         "exact": {"seconds": t_exact, "ms_per_entry": t_exact / n * 1e3,
             "straight": count(exact_lines, &|r| r.line_feasible), "any": count(exact_lines, &|r| r.feasible())},
         "bound": {"seconds": t_bound, "ms_per_entry": t_bound / n * 1e3,

@@ -165,11 +165,25 @@ impl<'a> CpuEvaluator<'a> {
             let mut gsum = 0.0;
             for c in 0..n_o {
                 let (_, lb) = s.class(self.fields, c, &self.spacing2, self.dims);
+                let mut cand = None;
                 if lb - s.clamp_mm - 0.5 * h <= self.r_c {
-                    // Not proven clear: the exact minimum over the edge's part of the cell.
+                    // Not proven clear. The candidate is the distance from p to a real
+                    // obstacle voxel centre: at most r_c with p on the edge is a
+                    // collision already; otherwise the exact minimum over the edge's
+                    // part of the cell decides.
+                    let d = x.candidate(c, v);
+                    cand = Some(d);
+                    let on_edge = (0.0..=l).contains(&s_local);
                     let a = (s_local - 0.5 * h).max(0.0);
                     let b = (s_local + 0.5 * h).min(l);
-                    if x.piece_min(c, &q.arc, a, b, self.r_c) <= self.r_c {
+                    let full = a == s_local - 0.5 * h && b == s_local + 0.5 * h;
+                    let hit = (on_edge && d <= self.r_c)
+                        || if full {
+                            x.piece_min_at(c, &q.arc, a, b, self.r_c, v, d) <= self.r_c
+                        } else {
+                            x.piece_min(c, &q.arc, a, b, self.r_c) <= self.r_c
+                        };
+                    if hit {
                         return EdgeEval {
                             cost: f64::INFINITY,
                             f_d: f64::INFINITY,
@@ -183,7 +197,7 @@ impl<'a> CpuEvaluator<'a> {
                 let d = if lb - s.clamp_mm >= self.eps {
                     self.eps
                 } else {
-                    x.candidate(c, v)
+                    cand.unwrap_or_else(|| x.candidate(c, v))
                 };
                 min_dist[c] = min_dist[c].min(d.min(self.eps) as f32);
                 gsum += self.g(d);

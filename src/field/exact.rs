@@ -251,10 +251,25 @@ impl<'a> ExactDistance<'a> {
     /// the piece is found in closed form ([`site_piece_dist2`]).
     pub fn piece_min(&self, c: usize, arc: &Arc, a: f64, b: f64, cap: f64) -> f64 {
         let m = 0.5 * (a + b);
-        let rho = 0.5 * (b - a);
-        let pm = arc.point_at(m);
-        let v = self.voxel(pm);
+        let v = self.voxel(arc.point_at(m));
         let ub = self.candidate(c, v);
+        self.piece_min_at(c, arc, a, b, cap, v, ub)
+    }
+
+    /// [`Self::piece_min`] with the piece midpoint's voxel coordinates `v` and its
+    /// candidate distance `ub` already known.
+    #[allow(clippy::too_many_arguments)]
+    pub fn piece_min_at(
+        &self,
+        c: usize,
+        arc: &Arc,
+        a: f64,
+        b: f64,
+        cap: f64,
+        v: DVec3,
+        ub: f64,
+    ) -> f64 {
+        let rho = 0.5 * (b - a);
         if ub >= FAR as f64 {
             return ub;
         }
