@@ -6,8 +6,8 @@
 // Exact clearance (P.exact = 1, see src/cost/gpu.rs): the bound is only a pre-filter. An
 // element it does not prove clear by more than P.margin marks the edge uncertain
 // (collides = 2) and the host finishes that edge on the CPU; otherwise f_D and min_dist
-// use the feature-transform candidate distance (the features of the 2×2×2 voxels
-// around the element point, as ExactDistance::candidate).
+// use the feature-transform candidate distance (the features of the trilinear cell's
+// 8 corners, as ExactDistance::candidate).
 
 struct Edge {
     start: vec4<f32>,    // xyz start (mm), w = kappa (1/mm)
@@ -57,16 +57,19 @@ struct Eval {
 const NO_FEATURE: u32 = 0xffffffffu;
 
 // Candidate distance (mm) of class c at voxel point v: the nearest of the features of
-// the voxels floor(vc)..floor(vc)+1 per axis (clamped to the grid), vc = v clamped.
+// the 8 corners of the trilinear cell (per axis min(floor(vc), n - 2) and +1, vc = v
+// clamped to the voxel-centre box), as ExactDistance::candidate.
 fn candidate(c: u32, v: vec3<f32>) -> f32 {
     var lo = vec3<u32>(0u);
     var hi = vec3<u32>(0u);
     for (var a = 0u; a < 3u; a = a + 1u) {
         let na = P.dims[a];
-        let x = clamp(v[a], 0.0, f32(na - 1u));
-        let f = u32(floor(x));
-        lo[a] = f;
-        hi[a] = min(f + 1u, na - 1u);
+        if (na > 1u) {
+            let x = clamp(v[a], 0.0, f32(na - 1u));
+            let f = min(u32(floor(x)), na - 2u);
+            lo[a] = f;
+            hi[a] = f + 1u;
+        }
     }
     let nx = P.dims.x;
     let nxy = P.dims.x * P.dims.y;

@@ -162,6 +162,7 @@ impl<'a> CpuEvaluator<'a> {
             let p = q.arc.point_at(s_local);
             let s = self.sample(p);
             let v = x.voxel(p);
+            let (base, st) = s.cell(self.dims);
             let mut gsum = 0.0;
             for c in 0..n_o {
                 let (_, lb) = s.class(self.fields, c, &self.spacing2, self.dims);
@@ -171,7 +172,7 @@ impl<'a> CpuEvaluator<'a> {
                     // obstacle voxel centre: at most r_c with p on the edge is a
                     // collision already; otherwise the exact minimum over the edge's
                     // part of the cell decides.
-                    let d = x.candidate(c, v);
+                    let d = x.candidate_cell(c, v, base, st);
                     cand = Some(d);
                     let on_edge = (0.0..=l).contains(&s_local);
                     let a = (s_local - 0.5 * h).max(0.0);
@@ -197,7 +198,7 @@ impl<'a> CpuEvaluator<'a> {
                 let d = if lb - s.clamp_mm >= self.eps {
                     self.eps
                 } else {
-                    cand.unwrap_or_else(|| x.candidate(c, v))
+                    cand.unwrap_or_else(|| x.candidate_cell(c, v, base, st))
                 };
                 min_dist[c] = min_dist[c].min(d.min(self.eps) as f32);
                 gsum += self.g(d);
@@ -398,6 +399,20 @@ struct Sample {
 }
 
 impl Sample {
+    /// The cell's lowest corner (linear index) and steps to its upper neighbours, as
+    /// [`ExactDistance::candidate_cell`] takes them.
+    #[inline]
+    fn cell(&self, dims: [usize; 3]) -> (usize, [usize; 3]) {
+        let nx = dims[0];
+        let nxy = dims[0] * dims[1];
+        let st = [
+            usize::from(dims[0] > 1),
+            if dims[1] > 1 { nx } else { 0 },
+            if dims[2] > 1 { nxy } else { 0 },
+        ];
+        (self.i0[0] + nx * self.i0[1] + nxy * self.i0[2], st)
+    }
+
     /// (interpolated distance, sqrt(max(0, interp(d²) − var))) of class `c`.
     #[inline]
     fn class(

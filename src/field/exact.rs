@@ -2,7 +2,7 @@
 //! from the feature transform: a cheap candidate value, and a certified exact value.
 //!
 //! * [`ExactDistance::candidate`]: the smallest distance from x to the features of the
-//!   voxels around x (a block of `2·CANDIDATE_HALF` voxels per axis). Each feature is a
+//!   8 voxels around x (the trilinear cell's corners). Each feature is a
 //!   real obstacle voxel centre, so the value is an *upper bound* on the exact distance,
 //!   and equal to it for nearly every point (measured in `needleplan bench`).
 //! * [`ExactDistance::exact`]: certified. Every obstacle voxel centre within the
@@ -20,9 +20,6 @@ use crate::geometry::Arc;
 
 use super::cpu::NO_FEATURE;
 use super::{DistanceFields, FAR};
-
-/// Half-width (voxels) of the candidate block: 1 → the 8 voxels around x, 2 → 4×4×4.
-pub const CANDIDATE_HALF: i64 = 1;
 
 /// Exact point queries on one set of fields (cheap to build; borrows the fields).
 #[derive(Clone, Debug)]
@@ -113,39 +110,49 @@ impl<'a> ExactDistance<'a> {
     }
 
     /// Candidate distance (mm) of class `c` at voxel point `v` (an upper bound on the
-    /// exact distance, see the module docs); [`FAR`] when the class has no voxel.
+    /// exact distance, see the module docs): the nearest of the features of the 8
+    /// corners of the trilinear cell of `v` (per axis `i0 = min(floor(v_c), n − 2)` and
+    /// `i0 + 1`, v_c = v clamped to the voxel-centre box); [`FAR`] when the class has no
+    /// voxel.
     #[inline]
     pub fn candidate(&self, c: usize, v: DVec3) -> f64 {
-        let feat = &self.fields.features[c];
         let d = self.dims;
-        let nx = d[0];
-        let nxy = d[0] * d[1];
         let va = v.to_array();
-        let mut lo = [0i64; 3];
-        let mut hi = [0i64; 3];
+        let mut i0 = [0usize; 3];
+        let mut st = [0usize; 3];
+        let strides = [1usize, d[0] as usize, (d[0] * d[1]) as usize];
         for a in 0..3 {
-            let x = if va[a].is_finite() {
-                va[a].clamp(0.0, (d[a] - 1) as f64)
-            } else {
-                0.0
-            };
-            let f = x as i64; // x ≥ 0: truncation is floor
-            lo[a] = (f + 1 - CANDIDATE_HALF).max(0);
-            hi[a] = (f + CANDIDATE_HALF).min(d[a] - 1);
-        }
-        let mut best = f64::INFINITY;
-        let mut last = NO_FEATURE;
-        for k in lo[2]..=hi[2] {
-            for j in lo[1]..=hi[1] {
-                let row = (nx * j + nxy * k) as usize;
-                for i in lo[0]..=hi[0] {
-                    let f = feat[row + i as usize];
-                    if f != last && f != NO_FEATURE {
-                        last = f;
-                        best = best.min(self.dist2_to(v, f));
-                    }
-                }
+            let n = d[a];
+            if n > 1 {
+                let x = if va[a].is_finite() {
+                    va[a].clamp(0.0, (n - 1) as f64)
+                } else {
+                    0.0
+                };
+                i0[a] = (x as usize).min(n as usize - 2); // x ≥ 0: truncation is floor
+                st[a] = strides[a];
             }
+        }
+        let base = i0[0] + strides[1] * i0[1] + strides[2] * i0[2];
+        self.candidate_cell(c, v, base, st)
+    }
+
+    /// [`Self::candidate`] for the cell whose lowest corner has linear index `base` and
+    /// whose steps to the upper neighbours are `st` (0 along an axis of one voxel).
+    #[inline]
+    pub fn candidate_cell(&self, c: usize, v: DVec3, base: usize, st: [usize; 3]) -> f64 {
+        let feat = &self.fields.features[c];
+        let [sx, sy, sz] = st;
+        let offs = [0, sx, sy, sx + sy, sz, sx + sz, sy + sz, sx + sy + sz];
+        let mut best = f64::INFINITY;
+        let mut seen = [NO_FEATURE; 8];
+        for (n, o) in offs.iter().enumerate() {
+            let f = feat[base + o];
+            if f == NO_FEATURE || seen[..n].contains(&f) {
+                continue;
+            }
+            seen[n] = f;
+            best = best.min(self.dist2_to(v, f));
         }
         if best.is_finite() {
             best.sqrt()
