@@ -108,7 +108,7 @@ pub(super) fn stage_sweep(
         "sweep",
         "check reported clearances (exact)",
         format!(
-            "smallest over all feasible entries {worst:.3} mm (r_c = {r_c}); {checked} path minima of {} entries vs brute force every 0.1 mm: max |Δ| {max_err:.4} mm: {}",
+            "smallest over all feasible entries {worst:.4} mm (r_c = {r_c}); {checked} path minima of {} entries vs brute force every 0.1 mm: max |Δ| {max_err:.4} mm: {}",
             sub.len(),
             if worst > r_c && max_err <= 0.01 { "ok" } else { "FAIL" }
         ),
