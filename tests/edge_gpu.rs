@@ -105,7 +105,10 @@ fn compare(
         let (c, g) = (&c[i], &g[i]);
         assert_eq!(g.elements, c.elements, "edge {i} {q:?}: elements");
         if exact {
-            assert_eq!(g.collides, c.collides, "edge {i} {q:?}: exact collision flag flipped");
+            assert_eq!(
+                g.collides, c.collides,
+                "edge {i} {q:?}: exact collision flag flipped"
+            );
             tally.edges += 1;
             tally.colliding += usize::from(c.collides);
             if c.collides {

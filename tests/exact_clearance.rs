@@ -5,7 +5,9 @@
 
 mod common;
 
-use common::{brute_edt, centres, exact_dist, mni_dir, rand_unit, synthetic_scenario, synthetic_world};
+use common::{
+    brute_edt, centres, exact_dist, mni_dir, rand_unit, synthetic_scenario, synthetic_world,
+};
 use glam::{DMat4, DVec3, DVec4};
 use needleplan::cost::brute::BruteEvaluator;
 use needleplan::cost::{CpuEvaluator, EdgeEvaluator, EdgeQuery};
@@ -32,7 +34,11 @@ fn grids() -> Vec<Grid> {
     );
     vec![
         Grid::axis_aligned([17, 11, 13], DVec3::splat(2.0), DVec3::ZERO),
-        Grid::axis_aligned([9, 14, 12], DVec3::new(1.0, 1.5, 0.75), DVec3::new(-3.0, 2.0, 1.0)),
+        Grid::axis_aligned(
+            [9, 14, 12],
+            DVec3::new(1.0, 1.5, 0.75),
+            DVec3::new(-3.0, 2.0, 1.0),
+        ),
         Grid {
             dims: [12, 10, 9],
             world_from_voxel: rot,
@@ -51,15 +57,25 @@ fn cpu_feature_transform_points_at_a_nearest_obstacle_voxel_centre() {
             let want = brute_edt(&mask, &grid);
             let any = mask.iter().any(|&m| m);
             for i in 0..grid.len() {
-                assert!((d[i] - want[i]).abs() <= 1e-4 * want[i].max(1.0), "distance at {i}");
+                assert!(
+                    (d[i] - want[i]).abs() <= 1e-4 * want[i].max(1.0),
+                    "distance at {i}"
+                );
                 if !any {
                     assert_eq!(f[i], NO_FEATURE);
                     continue;
                 }
                 let fi = f[i] as usize;
-                assert!(mask[fi], "feature {fi} of voxel {i} is not an obstacle voxel");
+                assert!(
+                    mask[fi],
+                    "feature {fi} of voxel {i} is not an obstacle voxel"
+                );
                 let df = (grid.world(grid.ijk(fi)) - grid.world(grid.ijk(i))).length();
-                assert!((df - want[i] as f64).abs() <= 1e-4 * df.max(1.0), "feature not nearest at {i}: {df} vs {}", want[i]);
+                assert!(
+                    (df - want[i] as f64).abs() <= 1e-4 * df.max(1.0),
+                    "feature not nearest at {i}: {df} vs {}",
+                    want[i]
+                );
             }
         }
     }
@@ -73,7 +89,9 @@ fn gpu_feature_transform_equals_cpu_chunked_and_not() {
     let mut rng = Pcg64Mcg::seed_from_u64(2);
     let grid = Grid::axis_aligned([23, 19, 17], DVec3::splat(2.0), DVec3::ZERO);
     let pipe = EdtPipeline::new(&ctx).unwrap();
-    let small = EdtPipeline::new(&ctx).unwrap().with_chunk_limit(23 * 19 * 17);
+    let small = EdtPipeline::new(&ctx)
+        .unwrap()
+        .with_chunk_limit(23 * 19 * 17);
     for density in [0.0, 0.001, 0.01, 0.1] {
         let mask = random_mask(&mut rng, grid.len(), density);
         let want = edt_ft(&mask, &grid).unwrap();
@@ -88,8 +106,18 @@ fn gpu_feature_transform_equals_cpu_chunked_and_not() {
 /// The synthetic world's fields from the fast feature transform (not brute force).
 fn fast_fields(scn: &Scenario) -> (DistanceFields, Vec<Vec<DVec3>>, BruteEvaluator) {
     let s = common::synthetic_volume();
-    let masks: Vec<Vec<bool>> = scn.labels.obstacles.iter().map(|o| s.vol.mask_of(&o.labels)).collect();
-    let names: Vec<&str> = scn.labels.obstacles.iter().map(|o| o.name.as_str()).collect();
+    let masks: Vec<Vec<bool>> = scn
+        .labels
+        .obstacles
+        .iter()
+        .map(|o| s.vol.mask_of(&o.labels))
+        .collect();
+    let names: Vec<&str> = scn
+        .labels
+        .obstacles
+        .iter()
+        .map(|o| o.name.as_str())
+        .collect();
     let f = DistanceFields::from_masks(&s.vol.grid, &names, &masks).unwrap();
     let pts = masks.iter().map(|m| centres(m, &s.vol.grid)).collect();
     let brute = BruteEvaluator::new(scn, &s.vol, &scn.cost).unwrap();
@@ -113,7 +141,10 @@ fn exact_point_distance_equals_brute_force_and_candidates_bound_it() {
         for (c, pc) in pts.iter().enumerate() {
             let want = exact_dist(p, pc);
             let got = x.distance(c, p);
-            assert!((got - want).abs() <= 1e-9 * want.max(1.0), "class {c} at {p}: {got} vs {want}");
+            assert!(
+                (got - want).abs() <= 1e-9 * want.max(1.0),
+                "class {c} at {p}: {got} vs {want}"
+            );
             let cand = x.candidate(c, x.voxel(p));
             assert!(cand >= want - 1e-9, "candidate {cand} below exact {want}");
             exact_cand += usize::from(cand - want <= 1e-9);
@@ -155,7 +186,10 @@ fn piece_minimum_equals_dense_sampling() {
             let got = x.piece_min(c, &arc, a, b, f64::INFINITY);
             // Dense sampling overestimates by at most (Δs/2)²/(2 d) plus rounding.
             assert!(got <= want + 1e-9, "piece min {got} above sampled {want}");
-            assert!(got >= want - 1e-4, "piece min {got} far below sampled {want}");
+            assert!(
+                got >= want - 1e-4,
+                "piece min {got} far below sampled {want}"
+            );
             // With a cap: exact below it, above it otherwise.
             let cap = want - 0.5;
             let capped = x.piece_min(c, &arc, a, b, cap);
@@ -164,10 +198,16 @@ fn piece_minimum_equals_dense_sampling() {
             let q = pc[it % pc.len()];
             let mut w2 = f64::INFINITY;
             for i in 0..=n {
-                w2 = w2.min(arc.point_at(a + (b - a) * i as f64 / n as f64).distance_squared(q));
+                w2 = w2.min(
+                    arc.point_at(a + (b - a) * i as f64 / n as f64)
+                        .distance_squared(q),
+                );
             }
             let g2 = site_piece_dist2(&arc, a, b, q);
-            assert!(g2 <= w2 + 1e-9 && g2.sqrt() >= w2.sqrt() - 1e-4, "site: {g2} vs {w2}");
+            assert!(
+                g2 <= w2 + 1e-9 && g2.sqrt() >= w2.sqrt() - 1e-4,
+                "site: {g2} vs {w2}"
+            );
         }
     }
 }
@@ -194,7 +234,11 @@ fn exact_evaluator_decides_collisions_to_a_hundredth_of_a_millimetre() {
         let Some(arc) = Arc::curve(start, h, start + (aim - start) * 1.5) else {
             continue;
         };
-        let q = EdgeQuery { arc, s0: rng.random::<f64>() * 10.0, l_min: 50.0 };
+        let q = EdgeQuery {
+            arc,
+            s0: rng.random::<f64>() * 10.0,
+            l_min: 50.0,
+        };
         eval.evaluate(&[q], &mut out).unwrap();
         bound.evaluate(&[q], &mut outb).unwrap();
         // Continuous minimum by dense sampling (0.02 mm) against every obstacle centre.
@@ -208,14 +252,25 @@ fn exact_evaluator_decides_collisions_to_a_hundredth_of_a_millimetre() {
         }
         if out[0].collides {
             hit += 1;
-            assert!(min_d <= r_c + 0.01, "rejected an edge that clears by {min_d} mm");
+            assert!(
+                min_d <= r_c + 0.01,
+                "rejected an edge that clears by {min_d} mm"
+            );
         } else {
             clear += 1;
-            assert!(min_d > r_c - 1e-6, "accepted an edge that passes at {min_d} mm");
+            assert!(
+                min_d > r_c - 1e-6,
+                "accepted an edge that passes at {min_d} mm"
+            );
             // f_D from exact distances at the element points: brute agrees closely.
             let b = brute.evaluate_one(&q).eval;
             assert!(!b.collides);
-            assert!((out[0].f_d - b.f_d).abs() <= 0.02 * b.f_d, "f_D {} vs brute {}", out[0].f_d, b.f_d);
+            assert!(
+                (out[0].f_d - b.f_d).abs() <= 0.02 * b.f_d,
+                "f_D {} vs brute {}",
+                out[0].f_d,
+                b.f_d
+            );
         }
         // The bound never accepts what the exact model rejects.
         if !outb[0].collides {
@@ -231,9 +286,16 @@ fn exact_evaluator_decides_collisions_to_a_hundredth_of_a_millimetre() {
             for (c, pc) in pts.iter().enumerate() {
                 let mut m = f64::INFINITY;
                 for i in 0..=n {
-                    m = m.min(exact_dist(arc.point_at(arc.length * i as f64 / n as f64), pc));
+                    m = m.min(exact_dist(
+                        arc.point_at(arc.length * i as f64 / n as f64),
+                        pc,
+                    ));
                 }
-                assert!(md[c] <= m + 1e-9 && md[c] >= m - 0.01, "class {c}: {} vs sampled {m}", md[c]);
+                assert!(
+                    md[c] <= m + 1e-9 && md[c] >= m - 0.01,
+                    "class {c}: {} vs sampled {m}",
+                    md[c]
+                );
                 want = want.min(m);
                 got = got.min(md[c]);
             }
@@ -241,7 +303,10 @@ fn exact_evaluator_decides_collisions_to_a_hundredth_of_a_millimetre() {
         }
     }
     assert!(clear > 50 && hit > 50, "clear {clear}, hit {hit}");
-    assert!(rescued > 0, "the exact model should accept some edges the bound rejects");
+    assert!(
+        rescued > 0,
+        "the exact model should accept some edges the bound rejects"
+    );
 }
 
 #[test]
@@ -264,7 +329,8 @@ fn real_anatomy_straight_feasibility_equals_brute_force_recount() {
     let Some(_) = mni_dir() else {
         return;
     };
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/mni-stn-left-2mm.toml");
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/mni-stn-left-2mm.toml");
     let scn = Scenario::load(&path).unwrap();
     let prep = needleplan::sweep::prepare(&scn, None).unwrap();
     let w = &prep.world;
@@ -273,7 +339,11 @@ fn real_anatomy_straight_feasibility_equals_brute_force_recount() {
     let r_c = scn.cost.r_c;
     let (mut feasible, mut brute_feasible, mut near_margin, mut differ) = (0, 0, 0, 0);
     let mut out = Vec::new();
-    let queries: Vec<EdgeQuery> = prep.entries.iter().map(|e| needleplan::planner::linear::query(w, e.pos)).collect();
+    let queries: Vec<EdgeQuery> = prep
+        .entries
+        .iter()
+        .map(|e| needleplan::planner::linear::query(w, e.pos))
+        .collect();
     eval.evaluate(&queries, &mut out).unwrap();
     for (q, r) in queries.iter().zip(&out) {
         // Only obstacle centres within r_c + 0.1 mm can decide; farther ones are capped.
@@ -294,6 +364,9 @@ fn real_anatomy_straight_feasibility_equals_brute_force_recount() {
         "{} entries: exact {feasible} straight-feasible, brute force {brute_feasible}, {near_margin} within 0.01 mm of r_c",
         prep.entries.len()
     );
-    assert_eq!(differ, 0, "straight feasibility differs from brute force on {differ} entries");
+    assert_eq!(
+        differ, 0,
+        "straight feasibility differs from brute force on {differ} entries"
+    );
     assert!(feasible > 400, "{feasible}");
 }

@@ -274,16 +274,39 @@ fn exact_agreement(
     let bound = CpuEvaluator::new(&world.fields, &bound_cost)?;
     let brute = BruteEvaluator::new(scn, &prep.vol, &scn.cost)?;
     // Throughput of the two models on the same recorded edges, one thread.
-    let (eo, t_e) = secs(|| Ok(edges.iter().map(|e| exact.evaluate_one(e)).collect::<Vec<_>>()))?;
-    let (bo, t_b) = secs(|| Ok(edges.iter().map(|e| bound.evaluate_one(e)).collect::<Vec<_>>()))?;
+    let (eo, t_e) = secs(|| {
+        Ok(edges
+            .iter()
+            .map(|e| exact.evaluate_one(e))
+            .collect::<Vec<_>>())
+    })?;
+    let (bo, t_b) = secs(|| {
+        Ok(edges
+            .iter()
+            .map(|e| bound.evaluate_one(e))
+            .collect::<Vec<_>>())
+    })?;
     let ne = edges.len() as f64;
     rep.row(
         "edges",
         "CPU evaluator exact / bound only, 1 thread",
-        format!("{}edges/s / {}edges/s ({:.2}× the time)", si(ne / t_e), si(ne / t_b), t_e / t_b),
+        format!(
+            "{}edges/s / {}edges/s ({:.2}× the time)",
+            si(ne / t_e),
+            si(ne / t_b),
+            t_e / t_b
+        ),
     );
-    let rescued = eo.iter().zip(&bo).filter(|(e, b)| b.collides && !e.collides).count();
-    let unsafe_bound = eo.iter().zip(&bo).filter(|(e, b)| e.collides && !b.collides).count();
+    let rescued = eo
+        .iter()
+        .zip(&bo)
+        .filter(|(e, b)| b.collides && !e.collides)
+        .count();
+    let unsafe_bound = eo
+        .iter()
+        .zip(&bo)
+        .filter(|(e, b)| e.collides && !b.collides)
+        .count();
     rep.row(
         "edges",
         "bound-only rejections the exact model accepts",
@@ -367,13 +390,17 @@ fn exact_agreement(
                 secs_c / n_pts as f64 * 1e6
             ),
         );
-        per_class.push(json!({"class": world.fields.names[c], "points": n_pts, "within_eps": below_eps,
-            "fraction_exact": frac, "max_error_mm": max_err}));
+        per_class.push(
+            json!({"class": world.fields.names[c], "points": n_pts, "within_eps": below_eps,
+            "fraction_exact": frac, "max_error_mm": max_err}),
+        );
     }
-    Ok(json!({"exact_seconds": t_e, "bound_seconds": t_b, "rescued_edges": rescued,
+    Ok(
+        json!({"exact_seconds": t_e, "bound_seconds": t_b, "rescued_edges": rescued,
         "bound_accepts_exact_rejects": unsafe_bound,
         "continuous_vs_brute": {"agree": agree, "differ": differ, "within_0_01": near},
-        "candidates": per_class}))
+        "candidates": per_class}),
+    )
 }
 
 /// Sorted relative errors.

@@ -252,4 +252,3 @@ pub fn run(scn: &Scenario, gpu: Option<&GpuContext>, opts: &BenchOptions) -> Res
         .insert("checks_passed".into(), json!(rep.failed_checks.is_empty()));
     Ok(rep)
 }
-

@@ -67,4 +67,3 @@ pub(super) fn stage_planning(
         "paper_hardware": "unknown", "peak_rss_mib": peak_mib()}),
     )
 }
-

@@ -59,7 +59,11 @@ pub(super) fn stage_sweep(
     ] {
         rep.row(
             "sweep",
-            format!("clearance {name}, CPU, {} threads, {} entries", opts.sweep_threads, entries.len()),
+            format!(
+                "clearance {name}, CPU, {} threads, {} entries",
+                opts.sweep_threads,
+                entries.len()
+            ),
             format!(
                 "{:.3} s, {} per entry (best of 2); straight {} ({:.1} %), any path {} ({:.1} %)",
                 t,
@@ -91,7 +95,13 @@ pub(super) fn stage_sweep(
     let sub = subset(&entries, if opts.quick { 6 } else { 120 });
     let tasks: Vec<(DVec3, DVec3, u64)> = sub
         .iter()
-        .map(|e| (e.pos, e.headings[0], sweep::entry_seed(scn.planner.seed, e.id, 0)))
+        .map(|e| {
+            (
+                e.pos,
+                e.headings[0],
+                sweep::entry_seed(scn.planner.seed, e.id, 0),
+            )
+        })
         .collect();
     let outs = planner::plan_lockstep(&ex_world, &ex_eval, &tasks, 32)?;
     let (mut checked, mut max_err) = (0usize, 0f64);

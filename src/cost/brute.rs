@@ -131,7 +131,13 @@ impl BruteEvaluator {
     /// The smallest distance (mm) to class `c` over samples every `step` mm (and the
     /// ends) of the path `arcs`, exact at each sample when at most `reach`, else
     /// `reach`: the independent check of the exact continuous clearance.
-    pub fn sampled_min(&self, c: usize, arcs: &[crate::geometry::Arc], step: f64, reach: f64) -> f64 {
+    pub fn sampled_min(
+        &self,
+        c: usize,
+        arcs: &[crate::geometry::Arc],
+        step: f64,
+        reach: f64,
+    ) -> f64 {
         let mut best = reach;
         for a in arcs {
             let n = (a.length / step).ceil().max(1.0) as usize;

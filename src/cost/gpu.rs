@@ -118,11 +118,7 @@ fn mat(m: glam::DMat4) -> [[f32; 4]; 4] {
 impl<'a> GpuEvaluator<'a> {
     /// Uploads the fields and builds the pipeline. Errors when a field does not fit one
     /// storage binding of the device (the caller then evaluates on the CPU).
-    pub fn new(
-        ctx: &'a GpuContext,
-        fields: &'a DistanceFields,
-        cost: &CostParams,
-    ) -> Result<Self> {
+    pub fn new(ctx: &'a GpuContext, fields: &'a DistanceFields, cost: &CostParams) -> Result<Self> {
         let n_o = fields.classes();
         if n_o == 0 || n_o > MAX_CLASSES {
             return Err(Error::Input(format!(
@@ -448,10 +444,14 @@ impl EdgeEvaluator for GpuEvaluator<'_> {
             }));
             if let Some(cpu) = &self.cpu {
                 // Uncertain edges (collides = 2): the CPU twin decides.
-                let todo: Vec<usize> = (0..evals.len()).filter(|&i| evals[i].collides == 2).collect();
+                let todo: Vec<usize> = (0..evals.len())
+                    .filter(|&i| evals[i].collides == 2)
+                    .collect();
                 let done: Vec<EdgeEval> = if todo.len() >= 64 {
                     use rayon::prelude::*;
-                    todo.par_iter().map(|&i| cpu.evaluate_one(&edges[i])).collect()
+                    todo.par_iter()
+                        .map(|&i| cpu.evaluate_one(&edges[i]))
+                        .collect()
                 } else {
                     todo.iter().map(|&i| cpu.evaluate_one(&edges[i])).collect()
                 };

@@ -48,7 +48,15 @@ impl Scratch {
     /// Transforms `line` in place (see [`envelope_1d`]).
     #[inline]
     fn run(&mut self, w: f32, line: &mut [f32]) {
-        envelope_1d::<false>(w, line, &mut [], &mut self.v, &mut self.z, &mut self.fv, &mut []);
+        envelope_1d::<false>(
+            w,
+            line,
+            &mut [],
+            &mut self.v,
+            &mut self.z,
+            &mut self.fv,
+            &mut [],
+        );
     }
 
     /// Transforms `line` and carries its features `feat` along (see [`envelope_1d`]).
@@ -473,10 +481,8 @@ pub fn edt_ft(mask: &[bool], grid: &Grid) -> Result<(Vec<f32>, Vec<u32>)> {
                             s.run_ft(w[1], &mut line[..ny], &mut fline[..ny]);
                         }
                     }
-                    for (j, (row, frow)) in slice
-                        .chunks_mut(nx)
-                        .zip(fslice.chunks_mut(nx))
-                        .enumerate()
+                    for (j, (row, frow)) in
+                        slice.chunks_mut(nx).zip(fslice.chunks_mut(nx)).enumerate()
                     {
                         for (i, (x, f)) in row.iter_mut().zip(frow.iter_mut()).enumerate() {
                             *x = finish(block[i * st + j], last_xy);

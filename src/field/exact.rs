@@ -67,7 +67,9 @@ impl<'a> ExactDistance<'a> {
             inv_nxy: 1.0 / (d[0] * d[1]) as f64,
             diag: {
                 let m = DMat3::from_mat4(g.world_from_voxel);
-                let off = [m.x_axis.y, m.x_axis.z, m.y_axis.x, m.y_axis.z, m.z_axis.x, m.z_axis.y];
+                let off = [
+                    m.x_axis.y, m.x_axis.z, m.y_axis.x, m.y_axis.z, m.z_axis.x, m.z_axis.y,
+                ];
                 off.iter()
                     .all(|&x| x == 0.0)
                     .then_some(DVec3::new(m.x_axis.x, m.y_axis.y, m.z_axis.z))
@@ -198,7 +200,13 @@ impl<'a> ExactDistance<'a> {
         // c, c+1, c−1, c+2, c−2, … restricted to [lo, hi].
         let order = |c: i64, lo: i64, hi: i64| {
             (0..=2 * (hi - lo))
-                .map(move |t| if t % 2 == 1 { c + (t + 1) / 2 } else { c - t / 2 })
+                .map(move |t| {
+                    if t % 2 == 1 {
+                        c + (t + 1) / 2
+                    } else {
+                        c - t / 2
+                    }
+                })
                 .filter(move |x| (lo..=hi).contains(x))
         };
         for k in order(kc, lo[2], hi[2]) {

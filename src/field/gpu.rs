@@ -316,7 +316,8 @@ impl EdtPipeline {
         ctx.queue
             .write_buffer(&bufs.data, 0, bytemuck::cast_slice(host));
         if let Some(f) = feat.as_deref() {
-            ctx.queue.write_buffer(&bufs.feat, 0, bytemuck::cast_slice(f));
+            ctx.queue
+                .write_buffer(&bufs.feat, 0, bytemuck::cast_slice(f));
         }
         let mut enc = ctx
             .device

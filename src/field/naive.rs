@@ -45,7 +45,9 @@ pub fn exact_edt_ft(mask: &[bool], grid: &Grid) -> (Vec<f32>, Vec<u32>) {
             for i in 0..dims[b] {
                 let base = i * strides[b] + j * strides[c];
                 line.clear();
-                line.extend((0..n).map(|x| (d2[base + x * strides[a]], feat[base + x * strides[a]])));
+                line.extend(
+                    (0..n).map(|x| (d2[base + x * strides[a]], feat[base + x * strides[a]])),
+                );
                 outl.clear();
                 outl.extend((0..n).map(|x| {
                     let mut best = (inf, NO_FEATURE);

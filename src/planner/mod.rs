@@ -319,10 +319,9 @@ pub fn plan_lockstep(
     let group = group.max(1);
     // Reported clearances are exact (D2): re-measured over each returned path.
     let exact = match world.cost.clearance {
-        crate::scenario::Clearance::Exact => Some(crate::cost::CpuEvaluator::new(
-            &world.fields,
-            &world.cost,
-        )?),
+        crate::scenario::Clearance::Exact => {
+            Some(crate::cost::CpuEvaluator::new(&world.fields, &world.cost)?)
+        }
         crate::scenario::Clearance::Bound => None,
     };
     let mut outcomes = Vec::with_capacity(entries.len());
@@ -367,7 +366,10 @@ pub fn plan_lockstep(
         for p in planners {
             let mut o = p.finish(world);
             if let Some(ev) = &exact {
-                for path in [&mut o.line, &mut o.curve, &mut o.rrt].into_iter().flatten() {
+                for path in [&mut o.line, &mut o.curve, &mut o.rrt]
+                    .into_iter()
+                    .flatten()
+                {
                     path.min_dist = ev.path_min_dist(&path.arcs)?;
                 }
             }
