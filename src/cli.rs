@@ -35,6 +35,31 @@ pub enum Command {
     Figures(FiguresArgs),
     /// Measure every speed figure (EDT, edges, planning, sweep, figures, scaling).
     Bench(BenchArgs),
+    /// Score trajectories planned elsewhere (3D Slicer markups or CSV) beside ours.
+    Score(ScoreArgs),
+}
+
+/// `needleplan score`.
+#[derive(Debug, Args)]
+pub struct ScoreArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioOpt,
+    /// Trajectories: a 3D Slicer markups file (.mrk.json, lines or curves) or a CSV of
+    /// entry and target points or of polylines.
+    #[arg(long, value_name = "FILE")]
+    pub paths: PathBuf,
+    /// Coordinate system of CSV points (markups files name their own).
+    #[arg(long, value_name = "RAS|LPS", default_value = "RAS")]
+    pub csv_coordinates: String,
+    /// RRT* iterations N of our paths (default: the scenario's).
+    #[arg(long, value_name = "N")]
+    pub iterations: Option<usize>,
+    /// Seed of our RRT* runs (default: the scenario's).
+    #[arg(long, value_name = "K")]
+    pub seed: Option<u64>,
+    /// Output folder for scores.csv, scores.json and needleplan_paths.mrk.json.
+    #[arg(long, value_name = "DIR", default_value = "output/score")]
+    pub out: PathBuf,
 }
 
 /// `needleplan figures`.

@@ -15,6 +15,7 @@ pub mod gpu;
 pub mod planner;
 pub mod render;
 pub mod scenario;
+pub mod score;
 pub mod sweep;
 pub mod volume;
 

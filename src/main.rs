@@ -9,7 +9,7 @@ use clap::Parser;
 
 use cli::{
     BenchArgs, Cli, Command, FieldsArgs, FiguresArgs, MergeArgs, PhantomArgs, PlanArgs,
-    ScenarioArgs, ScenarioOpt, SweepArgs,
+    ScenarioArgs, ScenarioOpt, ScoreArgs, SweepArgs,
 };
 use needleplan::volume::{nifti_io, phantom};
 use needleplan::Scenario;
@@ -45,6 +45,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Plan(a) => cmd_plan(a),
         Command::Figures(a) => cmd_figures(a),
         Command::Bench(a) => cmd_bench(a),
+        Command::Score(a) => cmd_score(a),
     }
 }
 
@@ -499,4 +500,110 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
         bail!("agreement checks failed: {}", rep.failed_checks.join(", "));
     }
     Ok(())
+}
+
+fn cmd_score(a: ScoreArgs) -> Result<()> {
+    use needleplan::score::{self, input, output};
+    use std::time::Instant;
+
+    let mut scn = load_scenario(&a.scenario)?;
+    if let Some(n) = a.iterations {
+        scn.planner.iterations = n;
+    }
+    if let Some(k) = a.seed {
+        scn.planner.seed = k;
+    }
+    scn.validate()?;
+    let system = input::CoordinateSystem::parse(&a.csv_coordinates).context("--csv-coordinates")?;
+    let trajectories = input::read_trajectories(&a.paths, system)?;
+    let t_run = Instant::now();
+    let vol = scn.load_volume()?;
+    let fields = needleplan::field::compute_fields(&scn, &vol, None)?;
+    let classes = score::classes_from_labels(&scn, &vol, &fields)?;
+    let world = needleplan::planner::build_world(&scn, &vol, fields, None)?;
+    score::check_inside(&world, &trajectories).with_context(|| format!("{}", a.paths.display()))?;
+    let (_lock, manifest) = start_output(
+        &a.out,
+        "score",
+        &scn,
+        needleplan::gpu::Backend::Cpu,
+        &format!("CPU ({} threads)", rayon::current_num_threads()),
+    )?;
+    let opts = score::ScoreOptions {
+        seed: scn.planner.seed,
+    };
+    let scores = score::score(&world, &classes, &trajectories, &opts)?;
+    let names: Vec<String> = classes.iter().map(|c| c.name.clone()).collect();
+    for t in &scores {
+        print_score(
+            &t.trajectory.name,
+            "given",
+            &t.given,
+            &names,
+            world.cost.r_c,
+        );
+        match &t.ours {
+            Some(o) => print_score(
+                &t.trajectory.name,
+                &format!("ours ({})", o.method.name()),
+                &o.score,
+                &names,
+                world.cost.r_c,
+            ),
+            None => println!(
+                "{}  ours: no feasible path from this entry",
+                t.trajectory.name
+            ),
+        }
+    }
+    let write = |name: &str, text: String| -> Result<()> {
+        needleplan::sweep::results::write_atomic(&a.out.join(name), text.as_bytes())?;
+        Ok(())
+    };
+    write("scores.csv", output::to_csv(&scores, &names))?;
+    let doc = output::to_json(&scores, &names, world.needle.kappa_max, world.cost.r_c);
+    write("scores.json", serde_json::to_string_pretty(&doc)?)?;
+    write(
+        "needleplan_paths.mrk.json",
+        serde_json::to_string_pretty(&output::our_markups(&scores))?,
+    )?;
+    eprintln!(
+        "wrote scores.csv, scores.json and needleplan_paths.mrk.json in {}",
+        a.out.display()
+    );
+    finish_output(&a.out, manifest, t_run)
+}
+
+fn print_score(
+    name: &str,
+    which: &str,
+    p: &needleplan::score::PathScore,
+    classes: &[String],
+    r_c: f64,
+) {
+    let cl: Vec<String> = classes
+        .iter()
+        .zip(&p.clearance)
+        .map(|(n, c)| match c {
+            Some(c) => format!(
+                "{n} {:.3} mm at s = {:.2} mm ({:.2}, {:.2}, {:.2})",
+                c.distance, c.s, c.point.x, c.point.y, c.point.z
+            ),
+            None => format!("{n} none"),
+        })
+        .collect();
+    println!(
+        "{name}  {which}: length {:.1} mm, cost {:.4}, max curvature {:.4}/mm{}, {}, {}; clearance {}",
+        p.length_mm,
+        p.cost,
+        p.max_curvature,
+        if p.within_kappa_max { "" } else { " (over κ_max)" },
+        if p.ends_in_target { "ends in the target" } else { "misses the target" },
+        if p.clear {
+            format!("clear of r_c = {r_c} mm")
+        } else {
+            format!("within r_c = {r_c} mm of an obstacle")
+        },
+        cl.join("; ")
+    );
 }
