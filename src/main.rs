@@ -105,7 +105,7 @@ fn cmd_scenario(a: ScenarioArgs) -> Result<()> {
     }
     if let Some(p) = a.check {
         let s = Scenario::load(&p)?;
-        let vol = s.load_volume()?;
+        let (_, vol) = s.load_model()?;
         eprintln!(
             "{}: ok ({}×{}×{} voxels)",
             p.display(),
@@ -230,8 +230,8 @@ fn figures_after_sweep(scn: &Scenario, dir: &std::path::Path) -> Result<()> {
         }
     };
     let res = needleplan::sweep::results::read_results(dir)?;
-    let vol = scn.load_volume()?;
-    let cortex = needleplan::figures::cortex_mesh(scn, &vol)?;
+    let (eff, vol) = scn.load_model()?;
+    let cortex = needleplan::figures::cortex_mesh(&eff, &vol)?;
     let w = needleplan::figures::sweep_figures(&painter, scn, &cortex, &res, dir, (1600, 1200))?;
     report_written(&w);
     Ok(())
@@ -273,7 +273,7 @@ fn cmd_figures(a: FiguresArgs) -> Result<()> {
     let res = needleplan::sweep::results::read_results(&a.from)?;
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let prep = needleplan::sweep::prepare(&scn, None)?;
-    let cortex = figures::cortex_mesh(&scn, &prep.vol)?;
+    let cortex = figures::cortex_mesh(&prep.scn, &prep.vol)?;
     let mut written = figures::sweep_figures(&painter, &scn, &cortex, &res, &out, a.size)?;
     let row = match a.entry {
         Some(id) => res
@@ -287,7 +287,7 @@ fn cmd_figures(a: FiguresArgs) -> Result<()> {
         bail!("--trials must be at least 1");
     }
     written.extend(figures::planning_figures(
-        &painter, &scn, &prep, row, &out, a.size, a.trials,
+        &painter, &prep.scn, &prep, row, &out, a.size, a.trials,
     )?);
     report_written(&written);
     Ok(())
@@ -303,8 +303,8 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
             a.closing_radius_mm
         );
     }
-    let scn = load_scenario(&a.scenario)?;
-    let vol = scn.load_volume().context("loading the label volume")?;
+    let given = load_scenario(&a.scenario)?;
+    let (scn, vol) = given.load_model().context("loading the label volume")?;
     let gpu = needleplan::gpu::select_compute(a.backend)?;
     let device = match &gpu {
         Some(ctx) => ctx.describe(),
@@ -312,7 +312,7 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
     };
     log::info!("distance fields on {device}");
     let t_run = std::time::Instant::now();
-    let (_lock, manifest) = start_output(&a.out, "fields", &scn, a.backend, &device)?;
+    let (_lock, manifest) = start_output(&a.out, "fields", &given, a.backend, &device)?;
     let t0 = std::time::Instant::now();
     let fields = field::compute_fields(&scn, &vol, gpu.as_ref())?;
     log::info!(
@@ -363,7 +363,8 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
         scn.planner.seed = k;
     }
     scn.validate()?;
-    let vol = scn.load_volume()?;
+    let given = scn.clone();
+    let (scn, vol) = given.load_model()?;
     if vol.grid.nearest_voxel(DVec3::from_array(a.entry)).is_none() {
         bail!(
             "--entry {:?} mm lies outside the volume of scenario {:?}",
@@ -375,7 +376,7 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     let (_lock, manifest) = start_output(
         &a.out,
         "plan",
-        &scn,
+        &given,
         needleplan::gpu::Backend::Cpu,
         &format!("CPU ({} threads)", rayon::current_num_threads()),
     )?;
@@ -517,7 +518,8 @@ fn cmd_score(a: ScoreArgs) -> Result<()> {
     let system = input::CoordinateSystem::parse(&a.csv_coordinates).context("--csv-coordinates")?;
     let trajectories = input::read_trajectories(&a.paths, system)?;
     let t_run = Instant::now();
-    let vol = scn.load_volume()?;
+    let given = scn.clone();
+    let (scn, vol) = given.load_model()?;
     let fields = needleplan::field::compute_fields(&scn, &vol, None)?;
     let classes = score::classes_from_labels(&scn, &vol, &fields)?;
     let world = needleplan::planner::build_world(&scn, &vol, fields, None)?;
@@ -525,7 +527,7 @@ fn cmd_score(a: ScoreArgs) -> Result<()> {
     let (_lock, manifest) = start_output(
         &a.out,
         "score",
-        &scn,
+        &given,
         needleplan::gpu::Backend::Cpu,
         &format!("CPU ({} threads)", rayon::current_num_threads()),
     )?;

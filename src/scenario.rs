@@ -30,25 +30,80 @@ pub struct Scenario {
     pub base_dir: PathBuf,
 }
 
-/// Where the label volume comes from.
+/// Where the label volume and the other inputs come from.
+///
+/// With `brain` set, the inputs may be separate files, each on its own grid (D1): the
+/// brain mask, obstacle masks (`labels.obstacles[].masks`), a target mask
+/// (`target.mask`), no-entry and region masks (`entry.*_mask`). They meet in world mm
+/// on the *working grid*: `grid`'s when given, else the brain mask's, else the label
+/// volume's. Selector masks are read onto it by nearest neighbour
+/// ([`crate::volume::resample`]); obstacle masks must lie on it (so that no resampling
+/// moves an obstacle).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(try_from = "VolumeToml")]
 pub struct VolumeSpec {
-    /// A NIfTI label volume; `"phantom"` (the default) selects the built-in phantom.
+    /// A NIfTI label volume; `"phantom"` (the default) selects the built-in phantom;
+    /// empty (the default when `brain` is given) means none.
+    #[serde(skip_serializing_if = "String::is_empty")]
     pub path: String,
     /// Voxel size of the built-in phantom in mm (1 or 2).
     pub phantom_resolution_mm: f64,
     /// Optional T1 image on the same grid, used as figure background.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub t1: Option<String>,
+    /// Optional brain (free-space) mask; replaces "not `labels.outside`".
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub brain: Option<MaskSpec>,
+    /// Optional NIfTI file whose grid is the working grid.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub grid: Option<String>,
 }
 
-/// One obstacle class: a name and the labels that belong to it.
+/// `[volume]` as written: `path` defaults to the phantom only without a brain mask.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct VolumeToml {
+    path: Option<String>,
+    phantom_resolution_mm: Option<f64>,
+    t1: Option<String>,
+    brain: Option<MaskSpec>,
+    grid: Option<String>,
+}
+
+impl TryFrom<VolumeToml> for VolumeSpec {
+    type Error = String;
+
+    fn try_from(t: VolumeToml) -> std::result::Result<Self, String> {
+        let d = VolumeSpec::default();
+        let path = match (t.path, &t.brain) {
+            (Some(p), _) => p,
+            (None, Some(_)) => String::new(),
+            (None, None) => d.path,
+        };
+        if path.is_empty() && t.brain.is_none() {
+            return Err("volume: an empty path needs a brain mask (volume.brain)".into());
+        }
+        Ok(VolumeSpec {
+            path,
+            phantom_resolution_mm: t.phantom_resolution_mm.unwrap_or(d.phantom_resolution_mm),
+            t1: t.t1,
+            brain: t.brain,
+            grid: t.grid,
+        })
+    }
+}
+
+/// One obstacle class: a name, the labels of the label volume and the mask files that
+/// belong to it (their union is the class).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObstacleClass {
     pub name: String,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub labels: Vec<u32>,
+    /// Separate mask files of this class (on the working grid).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub masks: Vec<MaskSpec>,
 }
 
 /// The role of each label value.
@@ -98,6 +153,7 @@ impl Labels {
         let class = |name: &str, labels: &[u32]| ObstacleClass {
             name: name.into(),
             labels: labels.to_vec(),
+            masks: Vec::new(),
         };
         let (outside, obstacles, no_entry) = match name {
             "mni-dbs" => (
@@ -191,6 +247,10 @@ pub struct TargetSpec {
     /// When set, the goal is a shell around the label, not the label itself.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub shell: Option<Shell>,
+    /// A target mask file (binary, labels, or a probabilistic map with a threshold)
+    /// used instead of `label`; read onto the working grid by nearest neighbour.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mask: Option<MaskSpec>,
 }
 
 /// Entry hemisphere rule.
@@ -216,13 +276,18 @@ pub enum HeadingMode {
     Cone,
 }
 
-/// A mask from another NIfTI file on the same grid.
+/// A mask from another NIfTI file, on any grid (selector masks are read onto the
+/// working grid by nearest neighbour).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MaskSpec {
     pub path: String,
-    /// Label values that count as "in the mask".
+    /// Label values that count as "in the mask" (empty: any non-zero value).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub labels: Vec<u32>,
+    /// For a probabilistic map: values ≥ this count as in the mask.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub threshold: Option<f64>,
 }
 
 /// Entry-point constraints (D7).
@@ -247,6 +312,9 @@ pub struct EntrySpec {
     /// Optional region mask: only entries on these labels are kept.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub region_mask: Option<MaskSpec>,
+    /// Optional no-entry mask: entries on it are removed (as `labels.no_entry`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub no_entry_mask: Option<MaskSpec>,
     pub heading: HeadingMode,
     /// Half-angle of the heading cone (degrees), for `heading = "cone"`.
     pub cone_half_angle_deg: f64,
@@ -323,6 +391,8 @@ impl Default for VolumeSpec {
             path: "phantom".into(),
             phantom_resolution_mm: 2.0,
             t1: None,
+            brain: None,
+            grid: None,
         }
     }
 }
@@ -343,6 +413,7 @@ impl Default for TargetSpec {
             label: 4,
             side: Side::Left,
             shell: None,
+            mask: None,
         }
     }
 }
@@ -357,6 +428,7 @@ impl Default for EntrySpec {
             max_sulcal_depth_mm: 3.0,
             sulcus_mask: None,
             region_mask: None,
+            no_entry_mask: None,
             heading: HeadingMode::Normal,
             cone_half_angle_deg: 10.0,
             cone_samples: 6,
@@ -524,11 +596,61 @@ impl Scenario {
                 "labels.obstacles: at least one obstacle class is required".into(),
             ));
         }
+        let no_labels = self.volume.path.is_empty();
+        let mut masks: Vec<(&str, &MaskSpec)> = Vec::new();
+        for (what, m) in [
+            ("volume.brain", &self.volume.brain),
+            ("target.mask", &self.target.mask),
+            ("entry.sulcus_mask", &self.entry.sulcus_mask),
+            ("entry.region_mask", &self.entry.region_mask),
+            ("entry.no_entry_mask", &self.entry.no_entry_mask),
+        ] {
+            if let Some(m) = m {
+                masks.push((what, m));
+            }
+        }
+        for o in &self.labels.obstacles {
+            for m in &o.masks {
+                masks.push(("labels.obstacles[].masks", m));
+            }
+        }
+        for (what, m) in masks {
+            if let Some(t) = m.threshold {
+                if !t.is_finite() {
+                    return Err(Error::Scenario(format!(
+                        "{what}: threshold {t} is not finite"
+                    )));
+                }
+                if !m.labels.is_empty() {
+                    return Err(Error::Scenario(format!(
+                        "{what} {}: give labels or a threshold, not both",
+                        m.path
+                    )));
+                }
+            }
+        }
+        if self.uses_phantom() && (self.volume.brain.is_some() || self.volume.grid.is_some()) {
+            return Err(Error::Scenario(
+                "volume.brain and volume.grid need a label volume file or none, not the phantom"
+                    .into(),
+            ));
+        }
+        if no_labels && self.target.mask.is_none() {
+            return Err(Error::Scenario(
+                "without a label volume (volume.path) the target needs target.mask".into(),
+            ));
+        }
         let mut seen = std::collections::BTreeSet::new();
         for o in &self.labels.obstacles {
-            if o.name.is_empty() || o.labels.is_empty() {
+            if o.name.is_empty() || (o.labels.is_empty() && o.masks.is_empty()) {
                 return Err(Error::Scenario(format!(
-                    "labels.obstacles: class {:?} needs a name and at least one label",
+                    "labels.obstacles: class {:?} needs a name and at least one label or mask",
+                    o.name
+                )));
+            }
+            if no_labels && !o.labels.is_empty() {
+                return Err(Error::Scenario(format!(
+                    "labels.obstacles: class {:?} names labels but there is no label volume (volume.path)",
                     o.name
                 )));
             }
@@ -547,13 +669,16 @@ impl Scenario {
                 }
             }
         }
-        if self.labels.outside.contains(&self.target.label) {
+        if self.target.mask.is_none() && self.labels.outside.contains(&self.target.label) {
             return Err(Error::Scenario(format!(
                 "target label {} is listed as outside",
                 self.target.label
             )));
         }
-        if self.target.shell.is_none() && self.obstacle_labels().contains(&self.target.label) {
+        if self.target.mask.is_none()
+            && self.target.shell.is_none()
+            && self.obstacle_labels().contains(&self.target.label)
+        {
             return Err(Error::Scenario(format!(
                 "target label {} is an obstacle; use target.shell to plan to its neighbourhood",
                 self.target.label
@@ -584,6 +709,27 @@ impl Scenario {
     /// True when the scenario uses the built-in phantom.
     pub fn uses_phantom(&self) -> bool {
         self.volume.path == "phantom"
+    }
+
+    /// True when the scenario uses separate input files (a brain mask or obstacle
+    /// masks) that [`Scenario::load_model`] composes onto a working grid.
+    pub fn has_separate_inputs(&self) -> bool {
+        self.volume.brain.is_some()
+            || self.volume.grid.is_some()
+            || self.labels.obstacles.iter().any(|o| !o.masks.is_empty())
+    }
+
+    /// The planning model on the working grid: the scenario the pipeline runs with and
+    /// its label volume. For a single label volume that is this scenario and its
+    /// volume; with separate inputs, a volume composed on the working grid whose labels
+    /// are role flags, and this scenario with its label roles rewritten to them (see
+    /// [`crate::volume::compose`]).
+    pub fn load_model(&self) -> Result<(Scenario, LabelVolume)> {
+        if self.has_separate_inputs() {
+            crate::volume::compose::compose(self)
+        } else {
+            Ok((self.clone(), self.load_volume()?))
+        }
     }
 
     /// Loads (or generates) the label volume and checks the scenario's labels against it.
@@ -620,14 +766,14 @@ impl Scenario {
         } else {
             self.volume.path.clone()
         };
-        if !has(self.target.label) {
+        if self.target.mask.is_none() && !has(self.target.label) {
             return Err(Error::Scenario(format!(
                 "target label {} does not occur in {what}",
                 self.target.label
             )));
         }
         for o in &self.labels.obstacles {
-            if !o.labels.iter().any(|&l| has(l)) {
+            if o.masks.is_empty() && !o.labels.iter().any(|&l| has(l)) {
                 return Err(Error::Scenario(format!(
                     "obstacle class {:?}: none of its labels {:?} occurs in {what}",
                     o.name, o.labels

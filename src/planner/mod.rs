@@ -261,7 +261,7 @@ pub fn build_world(
     World::new(scn, fields, free, goal)
 }
 
-/// The goal mask of a scenario: the target label on the scenario's side, or, with
+/// The goal mask of a scenario: the target label (or `target.mask`) on the scenario's side, or, with
 /// `target.shell`, the free voxels (not outside, not obstacle) on that side whose
 /// distance to the target label lies in `[min_mm, max_mm]` (exact EDT, CPU or GPU).
 pub fn target_goal_mask(
@@ -274,9 +274,21 @@ pub fn target_goal_mask(
     let on_side: Vec<bool> = (0..g.len())
         .map(|i| side.contains_x(g.world(g.ijk(i)).x))
         .collect();
-    let target: Vec<bool> = (0..g.len())
-        .map(|i| vol.data[i] == scn.target.label && on_side[i])
-        .collect();
+    let target: Vec<bool> = match &scn.target.mask {
+        // A target file on any grid, read at the voxel centres by nearest neighbour.
+        Some(spec) => {
+            let m = crate::volume::resample::load_onto(
+                &scn.resolve(&spec.path),
+                spec,
+                g,
+                "target.mask",
+            )?;
+            m.iter().zip(&on_side).map(|(&t, &s)| t && s).collect()
+        }
+        None => (0..g.len())
+            .map(|i| vol.data[i] == scn.target.label && on_side[i])
+            .collect(),
+    };
     match scn.target.shell {
         None => Ok(target),
         Some(sh) => {

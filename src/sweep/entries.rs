@@ -6,7 +6,7 @@ use glam::DVec3;
 
 use crate::error::{Error, Result};
 use crate::scenario::{HeadingMode, Hemisphere, MaskSpec, Scenario, Side};
-use crate::volume::{nifti_io, Grid, LabelVolume};
+use crate::volume::{Grid, LabelVolume};
 
 /// One entry candidate.
 #[derive(Clone, Debug, PartialEq)]
@@ -53,27 +53,10 @@ fn entry_side(scn: &Scenario) -> Side {
     }
 }
 
-/// Loads a mask file on the volume's grid; errors when the grids differ.
+/// Loads a mask file onto the volume's grid by nearest neighbour (D1; the identity for
+/// a file on the same grid), warning when the grids do not overlap.
 fn load_mask(scn: &Scenario, spec: &MaskSpec, grid: &Grid, what: &str) -> Result<Vec<bool>> {
-    let path = scn.resolve(&spec.path);
-    let m = nifti_io::read_labels(&path)?;
-    if m.grid.dims != grid.dims {
-        return Err(Error::Input(format!(
-            "{what} {}: grid {:?} differs from the label volume's {:?}",
-            path.display(),
-            m.grid.dims,
-            grid.dims
-        )));
-    }
-    let a = m.grid.world_from_voxel.to_cols_array();
-    let b = grid.world_from_voxel.to_cols_array();
-    if a.iter().zip(b.iter()).any(|(x, y)| (x - y).abs() > 1e-3) {
-        return Err(Error::Input(format!(
-            "{what} {}: affine differs from the label volume's",
-            path.display()
-        )));
-    }
-    Ok(m.mask_of(&spec.labels))
+    crate::volume::resample::load_onto(&scn.resolve(&spec.path), spec, grid, what)
 }
 
 /// The inward normal at a surface voxel: the direction to the centre of mass of the
@@ -141,7 +124,13 @@ pub fn find_entries(
         .map(|l| !scn.labels.outside.contains(l))
         .collect();
     let obstacle = vol.mask_of(&scn.obstacle_labels());
-    let no_entry = vol.mask_of(&scn.labels.no_entry);
+    let mut no_entry = vol.mask_of(&scn.labels.no_entry);
+    if let Some(spec) = &scn.entry.no_entry_mask {
+        let m = load_mask(scn, spec, grid, "entry.no_entry_mask")?;
+        for (a, b) in no_entry.iter_mut().zip(m) {
+            *a |= b;
+        }
+    }
     let d = grid.dims;
     let mut surface = Vec::new();
     for k in 0..d[2] {

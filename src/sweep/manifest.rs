@@ -68,15 +68,25 @@ fn hex(b: &[u8]) -> String {
 /// The input files a scenario reads, with checksums.
 pub fn scenario_inputs(scn: &Scenario) -> Result<Vec<InputFile>> {
     let mut paths = Vec::new();
-    if !scn.uses_phantom() {
+    if !scn.uses_phantom() && !scn.volume.path.is_empty() {
         paths.push(scn.volume.path.clone());
     }
     if let Some(t1) = &scn.volume.t1 {
         paths.push(t1.clone());
     }
-    for m in [&scn.entry.sulcus_mask, &scn.entry.region_mask]
-        .into_iter()
-        .flatten()
+    if let Some(g) = &scn.volume.grid {
+        paths.push(g.clone());
+    }
+    for m in [
+        &scn.volume.brain,
+        &scn.target.mask,
+        &scn.entry.sulcus_mask,
+        &scn.entry.region_mask,
+        &scn.entry.no_entry_mask,
+    ]
+    .into_iter()
+    .flatten()
+    .chain(scn.labels.obstacles.iter().flat_map(|o| o.masks.iter()))
     {
         paths.push(m.path.clone());
     }

@@ -30,6 +30,9 @@ const GPU_GROUP: usize = 512;
 
 /// Everything a sweep needs before planning: volume, fields, world and entries.
 pub struct Prepared {
+    /// The scenario the pipeline runs with ([`Scenario::load_model`]: the given one, or
+    /// with separate inputs its roles rewritten onto `vol`'s flags).
+    pub scn: Scenario,
     pub vol: LabelVolume,
     pub sulcal_depth: Vec<f32>,
     pub world: World,
@@ -43,7 +46,8 @@ pub struct Prepared {
 
 /// Loads the volume, computes the fields, builds the world and finds the entries.
 pub fn prepare(scn: &Scenario, gpu: Option<&GpuContext>) -> Result<Prepared> {
-    let vol = scn.load_volume()?;
+    let (eff, vol) = scn.load_model()?;
+    let scn = &eff;
     let t = Instant::now();
     let fields: DistanceFields = field::compute_fields(scn, &vol, gpu)?;
     let brain: Vec<bool> = vol
@@ -58,6 +62,7 @@ pub fn prepare(scn: &Scenario, gpu: Option<&GpuContext>) -> Result<Prepared> {
     let world = planner::build_world(scn, &vol, fields, Some(goal))?;
     let (entries, filters) = entries::find_entries(scn, &vol, &sulcal_depth, world.goal_centroid)?;
     Ok(Prepared {
+        scn: eff.clone(),
         vol,
         sulcal_depth,
         world,
@@ -573,7 +578,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary> {
         .map(|o| o.name.clone())
         .collect();
     let (summary, res) = results::write_final(out, lines, &classes)?;
-    let vol = scn.load_volume()?;
+    let (_, vol) = scn.load_model()?;
     write_maps_from(out, &vol, &res)?;
     let mut m = m0.clone();
     m.shard = None;

@@ -3,8 +3,10 @@
 //! Layout: voxel (i, j, k) lives at `i + nx * (j + ny * k)` (x fastest, as in NIfTI).
 //! World coordinates are millimetres, RAS+.
 
+pub mod compose;
 pub mod nifti_io;
 pub mod phantom;
+pub mod resample;
 
 use glam::{DMat4, DVec3};
 

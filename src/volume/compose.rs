@@ -1,0 +1,191 @@
+//! Separate inputs, one model (D1, D2): a brain mask, obstacle masks, a label volume
+//! and selector masks, each from its own file, composed on the working grid.
+//!
+//! The working grid is `volume.grid`'s when given, else the brain mask's, else the
+//! label volume's. On it, every voxel gets a label made of role flags:
+//!
+//! | bit | role |
+//! | --- | --- |
+//! | 0 | brain: in `volume.brain` (else: the label volume's label is not `outside`) |
+//! | 1 | no entry: the label volume's label is in `labels.no_entry` |
+//! | 2 + i | obstacle class i: in one of its mask files, or its label in the label volume |
+//!
+//! and the scenario the pipeline runs with has its roles rewritten to these values
+//! (`outside` = no brain and no obstacle flag: an obstacle voxel outside the brain mask
+//! is not free space either way). A target given as a label of the label volume
+//! becomes `target.mask` on that file, so every selector is read the same way.
+//!
+//! Selector masks (brain, target, no entry, region, sulcus) are read onto the working
+//! grid by nearest neighbour at its voxel centres ([`super::resample`]), with a warning
+//! when a file's grid does not overlap the working grid. Obstacle masks, and the label
+//! volume when a class names labels, must lie on the working grid itself: their EDT is
+//! then the EDT of the file's own voxel centres, and no resampling moves an obstacle.
+//! A class on another grid is refused with an error naming it.
+
+use crate::error::{Error, Result};
+use crate::scenario::{MaskSpec, ObstacleClass, Scenario};
+use crate::volume::resample::{
+    coincide, load_onto, nearest_onto, read_mask, warn_if_apart, Select,
+};
+use crate::volume::{nifti_io, phantom, Grid, LabelVolume, Volume};
+
+/// Flag of the brain role.
+pub const BRAIN: u32 = 1;
+/// Flag of the no-entry role.
+pub const NO_ENTRY: u32 = 2;
+/// Flag of obstacle class `i`.
+pub fn obstacle_flag(i: usize) -> u32 {
+    4 << i
+}
+
+/// Composes the inputs of `scn` on its working grid (see the module docs).
+pub fn compose(scn: &Scenario) -> Result<(Scenario, LabelVolume)> {
+    let n_o = scn.labels.obstacles.len();
+    if n_o > 8 {
+        return Err(Error::Scenario(format!(
+            "separate inputs support up to 8 obstacle classes, got {n_o}"
+        )));
+    }
+    let labels: Option<LabelVolume> = if scn.volume.path.is_empty() {
+        None
+    } else if scn.uses_phantom() {
+        Some(phantom::generate(scn.volume.phantom_resolution_mm))
+    } else {
+        Some(nifti_io::read_labels(&scn.resolve(&scn.volume.path))?)
+    };
+    if let Some(v) = &labels {
+        scn.check_labels(v)?;
+    }
+    let working: Grid = match (&scn.volume.grid, &scn.volume.brain, &labels) {
+        (Some(g), _, _) => nifti_io::read_grid(&scn.resolve(g))?,
+        (None, Some(b), _) => nifti_io::read_grid(&scn.resolve(&b.path))?,
+        (None, None, Some(v)) => v.grid.clone(),
+        (None, None, None) => {
+            return Err(Error::Scenario(
+                "no working grid: give volume.path, volume.brain or volume.grid".into(),
+            ))
+        }
+    };
+    working.validate()?;
+    let n = working.len();
+    let mut data = vec![0u32; n];
+    // Brain.
+    let brain = match (&scn.volume.brain, &labels) {
+        (Some(b), _) => load_onto(&scn.resolve(&b.path), b, &working, "volume.brain")?,
+        (None, Some(v)) => {
+            warn_if_apart(
+                &v.grid,
+                &working,
+                "volume.path",
+                &scn.resolve(&scn.volume.path),
+            );
+            let m: Vec<bool> = v
+                .data
+                .iter()
+                .map(|l| !scn.labels.outside.contains(l))
+                .collect();
+            nearest_onto(&v.grid, &m, &working)
+        }
+        (None, None) => unreachable!("a working grid needs a brain mask or labels"),
+    };
+    // No entry (labels of the label volume).
+    let no_entry = match &labels {
+        Some(v) if !scn.labels.no_entry.is_empty() => {
+            nearest_onto(&v.grid, &v.mask_of(&scn.labels.no_entry), &working)
+        }
+        _ => vec![false; n],
+    };
+    for i in 0..n {
+        data[i] = u32::from(brain[i]) * BRAIN | u32::from(no_entry[i]) * NO_ENTRY;
+    }
+    // Obstacles: on the working grid only.
+    for (c, class) in scn.labels.obstacles.iter().enumerate() {
+        let mut any = false;
+        if !class.labels.is_empty() {
+            let v = labels
+                .as_ref()
+                .expect("validated: labels need a label volume");
+            if !coincide(&v.grid, &working) {
+                return Err(apart(class, &scn.volume.path));
+            }
+            for (d, l) in data.iter_mut().zip(&v.data) {
+                if class.labels.contains(l) {
+                    *d |= obstacle_flag(c);
+                    any = true;
+                }
+            }
+        }
+        for m in &class.masks {
+            let path = scn.resolve(&m.path);
+            let (g, mask) = read_mask(&path, &Select::of(m))?;
+            if !coincide(&g, &working) {
+                return Err(apart(class, &m.path));
+            }
+            for (d, &b) in data.iter_mut().zip(&mask) {
+                if b {
+                    *d |= obstacle_flag(c);
+                    any = true;
+                }
+            }
+        }
+        if !any {
+            eprintln!(
+                "warning: obstacle class {:?} has no voxel on the working grid",
+                class.name
+            );
+        }
+    }
+    let all = 1u32 << (2 + n_o);
+    let with = |f: u32| (0..all).filter(|v| v & f != 0).collect::<Vec<u32>>();
+    let obstacle_bits: u32 = (0..n_o).map(obstacle_flag).sum();
+    let mut eff = scn.clone();
+    // The roles now refer to the composed volume, which no file holds: name it so, and
+    // drop the inputs that are already composed.
+    eff.volume.path = "(composed on the working grid)".into();
+    eff.volume.brain = None;
+    eff.volume.grid = None;
+    eff.labels.preset = None;
+    eff.labels.outside = (0..all)
+        .filter(|v| v & BRAIN == 0 && v & obstacle_bits == 0)
+        .collect();
+    eff.labels.no_entry = with(NO_ENTRY);
+    eff.labels.obstacles = scn
+        .labels
+        .obstacles
+        .iter()
+        .enumerate()
+        .map(|(c, o)| ObstacleClass {
+            name: o.name.clone(),
+            labels: with(obstacle_flag(c)),
+            masks: Vec::new(),
+        })
+        .collect();
+    if eff.target.mask.is_none() {
+        let path = scn.resolve(&scn.volume.path);
+        if scn.uses_phantom() {
+            return Err(Error::Scenario(
+                "the phantom's target label cannot be read onto another grid; give target.mask"
+                    .into(),
+            ));
+        }
+        eff.target.mask = Some(MaskSpec {
+            path: path.display().to_string(),
+            labels: vec![scn.target.label],
+            threshold: None,
+        });
+    }
+    Ok((
+        eff,
+        Volume {
+            grid: working,
+            data,
+        },
+    ))
+}
+
+fn apart(class: &ObstacleClass, path: &str) -> Error {
+    Error::Scenario(format!(
+        "obstacle class {:?}: {path} is not on the working grid; obstacle masks must lie on it (same dimensions and affine) so that no resampling moves an obstacle",
+        class.name
+    ))
+}
