@@ -237,10 +237,10 @@ pub fn planning_figures(
             ))
         })?;
     let heading = DVec3::from_array(row.heading);
-    let eval = crate::cost::CpuEvaluator::new(&world.fields, &world.cost)?;
+    let eval = crate::planner::multigrid::evaluator(world)?;
     let seed = sweep::entry_seed(scn.planner.seed, entry.id, 0);
     let t = Instant::now();
-    let out1 = planner::plan_one(world, &eval, entry.pos, heading, seed)?;
+    let out1 = planner::plan_one(world, &*eval, entry.pos, heading, seed)?;
     let named = |p: &Option<PathResult>, ok: &str, blocked: &str, fallback: Option<Vec<Arc>>| match (
         p, fallback,
     ) {
@@ -350,7 +350,7 @@ pub fn planning_figures(
     let runs: Vec<Result<Vec<Option<f64>>>> = seeds
         .par_iter()
         .map(|&s| {
-            let o = planner::plan_one(world, &eval, entry.pos, heading, s)?;
+            let o = planner::plan_one(world, &*eval, entry.pos, heading, s)?;
             let mut v: Vec<Option<f64>> = o
                 .best_cost_per_iteration
                 .iter()

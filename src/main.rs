@@ -431,7 +431,6 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
 
 fn cmd_plan(a: PlanArgs) -> Result<()> {
     use glam::DVec3;
-    use needleplan::cost::{CpuEvaluator, EdgeEvaluator};
     use needleplan::planner::{self, export};
     use std::time::Instant;
 
@@ -445,7 +444,7 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     scn.validate()?;
     let out_dir = out_or_default(a.out, &scn, "plan")?;
     let given = scn.clone();
-    let (scn, vol) = given.load_model()?;
+    let (scn, vol, own) = given.load_model_grids()?;
     if vol.grid.nearest_voxel(DVec3::from_array(a.entry)).is_none() {
         bail!(
             "--entry {:?} mm lies outside the volume of scenario {:?}",
@@ -463,7 +462,8 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     )?;
     let t = Instant::now();
     let fields = needleplan::field::compute_fields(&scn, &vol, None)?;
-    let world = planner::build_world(&scn, &vol, fields, None)?;
+    let mut world = planner::build_world(&scn, &vol, fields, None)?;
+    planner::multigrid::attach_own_grids(&mut world, &own, None)?;
     eprintln!(
         "distance fields and world: {:.2} s",
         t.elapsed().as_secs_f64()
@@ -488,7 +488,7 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
             .try_normalize()
             .context("the entry coincides with the target point")?,
     };
-    let eval = CpuEvaluator::new(&world.fields, &world.cost)?;
+    let eval = planner::multigrid::evaluator(&world)?;
     // Line + curve alone, for their timing.
     let t = Instant::now();
     let mut qs = vec![planner::linear::query(&world, entry)];
@@ -497,7 +497,7 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     eval.evaluate(&qs, &mut tmp)?;
     let t_lc = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let out = planner::plan_one(&world, &eval, entry, heading, scn.planner.seed)?;
+    let out = planner::plan_one(&world, &*eval, entry, heading, scn.planner.seed)?;
     let t_all = t.elapsed().as_secs_f64();
     println!(
         "entry {entry:?} heading {heading:?} target point {:?}",
@@ -605,10 +605,11 @@ fn cmd_score(a: ScoreArgs) -> Result<()> {
     let out = out_or_default(a.out.clone(), &scn, "score")?;
     let t_run = Instant::now();
     let given = scn.clone();
-    let (scn, vol) = given.load_model()?;
+    let (scn, vol, own) = given.load_model_grids()?;
     let fields = needleplan::field::compute_fields(&scn, &vol, None)?;
-    let classes = score::classes_from_labels(&scn, &vol, &fields)?;
-    let world = needleplan::planner::build_world(&scn, &vol, fields, None)?;
+    let mut world = needleplan::planner::build_world(&scn, &vol, fields, None)?;
+    needleplan::planner::multigrid::attach_own_grids(&mut world, &own, None)?;
+    let classes = score::classes_of(&scn, &vol, &world, &own)?;
     score::check_inside(&world, &trajectories).with_context(|| format!("{}", a.paths.display()))?;
     let (_lock, manifest) = start_output(
         &out,

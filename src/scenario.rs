@@ -725,10 +725,24 @@ impl Scenario {
     /// are role flags, and this scenario with its label roles rewritten to them (see
     /// [`crate::volume::compose`]).
     pub fn load_model(&self) -> Result<(Scenario, LabelVolume)> {
+        let (s, v, _) = self.load_model_grids()?;
+        Ok((s, v))
+    }
+
+    /// [`Scenario::load_model`] and, per obstacle class, its own grid and mask when it
+    /// does not lie on the working grid (see [`crate::planner::multigrid`]).
+    pub fn load_model_grids(
+        &self,
+    ) -> Result<(
+        Scenario,
+        LabelVolume,
+        Vec<Option<crate::volume::compose::ClassGrid>>,
+    )> {
         if self.has_separate_inputs() {
             crate::volume::compose::compose(self)
         } else {
-            Ok((self.clone(), self.load_volume()?))
+            let n = self.labels.obstacles.len();
+            Ok((self.clone(), self.load_volume()?, vec![None; n]))
         }
     }
 

@@ -9,7 +9,7 @@
 mod cli_common;
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use glam::DVec3;
 use needleplan::geometry::Arc;
@@ -267,7 +267,7 @@ fn a_selector_mask_that_misses_the_working_grid_is_warned_about() {
 }
 
 #[test]
-fn an_obstacle_mask_on_another_grid_is_refused_by_name() {
+fn a_class_whose_files_lie_on_different_grids_is_refused_by_name() {
     let tmp = tempfile::tempdir().unwrap();
     let d = tmp.path();
     let ph = needleplan::volume::phantom::generate(2.0);
@@ -275,17 +275,200 @@ fn an_obstacle_mask_on_another_grid_is_refused_by_name() {
     let mut shifted = ph.clone();
     shifted.grid.world_from_voxel.w_axis.y += 1.0;
     nifti_io::write_labels(&d.join("v.nii.gz"), &shifted.map(|l| u32::from(l == 3))).unwrap();
-    let text = "[volume]\npath = \"ph.nii.gz\"\n[labels]\nobstacles = [{ name = \"vessels\", masks = [{ path = \"v.nii.gz\" }] }, { name = \"ventricles\", labels = [2] }]\n";
+    // Labels of the label volume and a mask on another grid in one class: refused.
+    let text = "[volume]\npath = \"ph.nii.gz\"\n[labels]\nobstacles = [{ name = \"vessels\", labels = [3], masks = [{ path = \"v.nii.gz\" }] }, { name = \"ventricles\", labels = [2] }]\n";
     let s = Scenario::from_toml(text, d).unwrap();
     let m = s.load_model().unwrap_err().to_string();
-    assert!(
-        m.contains("\"vessels\"") && m.contains("not on the working grid"),
-        "{m}"
-    );
-    // On the phantom's own grid the same mask is accepted and equals label 3.
+    assert!(m.contains("\"vessels\"") && m.contains("one grid"), "{m}");
+    // The mask alone is a class on its own grid.
+    let text = "[volume]\npath = \"ph.nii.gz\"\n[labels]\nobstacles = [{ name = \"vessels\", masks = [{ path = \"v.nii.gz\" }] }, { name = \"ventricles\", labels = [2] }]\n";
+    let s = Scenario::from_toml(text, d).unwrap();
+    let (_, _, own) = s.load_model_grids().unwrap();
+    assert_eq!(own[0].as_ref().unwrap().grid, shifted.grid);
+    assert!(own[1].is_none());
+    // On the phantom's own grid the same mask lies on the working grid and equals label 3.
     nifti_io::write_labels(&d.join("v.nii.gz"), &ph.map(|l| u32::from(l == 3))).unwrap();
-    let (eff, vol) = s.load_model().unwrap();
-    let a = vol.mask_of(&eff.labels.obstacles[0].labels);
-    assert_eq!(a, ph.mask_of(&[3]));
-    let _: PathBuf = d.to_path_buf();
+    let (eff, vol, own) = s.load_model_grids().unwrap();
+    assert!(own.iter().all(Option::is_none));
+    assert_eq!(
+        vol.mask_of(&eff.labels.obstacles[0].labels),
+        ph.mask_of(&[3])
+    );
+}
+
+/// An oblique grid of `n`³ voxels of `sp` mm centred at `c`, rotated by `angle`.
+fn oblique_grid(n: usize, sp: f64, c: DVec3, angle: f64) -> needleplan::Grid {
+    let rot = glam::DMat3::from_quat(glam::DQuat::from_axis_angle(
+        DVec3::new(1.0, 0.5, 0.3).normalize(),
+        angle,
+    ));
+    let lin = rot * sp;
+    let half = (n as f64 - 1.0) / 2.0;
+    let origin = c - lin * DVec3::splat(half);
+    needleplan::Grid {
+        dims: [n, n, n],
+        world_from_voxel: glam::DMat4::from_cols(
+            lin.x_axis.extend(0.0),
+            lin.y_axis.extend(0.0),
+            lin.z_axis.extend(0.0),
+            origin.extend(1.0),
+        ),
+    }
+}
+
+#[test]
+fn an_oblique_half_millimetre_vessel_mask_keeps_its_grid_and_every_path_is_exactly_safe() {
+    use needleplan::planner::{self, multigrid};
+    use needleplan::volume::compose::ClassGrid;
+    let Some(mni) = common::mni_dir() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let labels = nifti_io::read_labels(&mni.join("dbs_labels_2mm.nii.gz")).unwrap();
+    // The same vessels at 0.5 mm on an oblique grid (20°) over a 100 mm cube of the left
+    // hemisphere: a voxel is vessel when its centre falls in a 2 mm vessel voxel.
+    let og = oblique_grid(200, 0.5, DVec3::new(-30.0, -10.0, 30.0), 20f64.to_radians());
+    let vmask: Vec<u32> = (0..og.len())
+        .map(|i| {
+            let p = og.world(og.ijk(i));
+            labels
+                .grid
+                .nearest_voxel(p)
+                .map_or(0, |v| u32::from(labels.get(v[0], v[1], v[2]) == 3))
+        })
+        .collect();
+    nifti_io::write_labels(
+        &d.join("vessels_oblique.nii.gz"),
+        &Volume {
+            grid: og.clone(),
+            data: vmask.clone(),
+        },
+    )
+    .unwrap();
+    // What needleplan reads back (the sform is stored in f32).
+    let og = nifti_io::read_grid(&d.join("vessels_oblique.nii.gz")).unwrap();
+    let base = format!(
+        "[volume]\npath = \"{}\"\n[target]\nlabel = 4\nside = \"left\"\n[entry]\nstride = 8\n[planner]\niterations = 150\n",
+        mni.join("dbs_labels_2mm.nii.gz").display()
+    );
+    let oblique = format!(
+        "{base}[labels]\nobstacles = [{{ name = \"vessels\", masks = [{{ path = \"vessels_oblique.nii.gz\" }}] }}, {{ name = \"ventricles\", labels = [2] }}]\n"
+    );
+    let s_obl = Scenario::from_toml(&oblique, d).unwrap();
+    let s_lab = Scenario::from_toml(&base, d).unwrap();
+    let p_obl = needleplan::sweep::prepare(&s_obl, None).unwrap();
+    let p_lab = needleplan::sweep::prepare(&s_lab, None).unwrap();
+    let w = &p_obl.world;
+    assert!(w.has_own_grids());
+    assert_eq!(
+        w.class_fields[0].grid, og,
+        "the vessels keep their oblique grid"
+    );
+    assert_eq!(w.class_fields[1].grid, labels.grid);
+    // The exact obstacle model of the oblique run: the 0.5 mm voxel centres.
+    let obl_mask: Vec<bool> = vmask.iter().map(|&v| v == 1).collect();
+    let vessels = score::ExactClass {
+        name: "vessels".into(),
+        parts: vec![score::SitePart::new(
+            og.clone(),
+            obl_mask,
+            w.class_fields[0].fields[0].clone(),
+        )],
+    };
+    let ventricles = score::ExactClass {
+        name: "ventricles".into(),
+        parts: vec![score::SitePart::new(
+            labels.grid.clone(),
+            labels.mask_of(&[2]),
+            w.fields.fields[1].clone(),
+        )],
+    };
+    let plan = |p: &needleplan::sweep::Prepared| {
+        let eval = multigrid::evaluator(&p.world).unwrap();
+        let tasks: Vec<(DVec3, DVec3, u64)> = p
+            .entries
+            .iter()
+            .map(|e| {
+                (
+                    e.pos,
+                    e.headings[0],
+                    needleplan::sweep::entry_seed(0, e.id, 0),
+                )
+            })
+            .collect();
+        planner::plan_lockstep(&p.world, &*eval, &tasks, 32).unwrap()
+    };
+    let outs = plan(&p_obl);
+    let mut feasible = 0;
+    let mut closest = f64::INFINITY;
+    for o in &outs {
+        for path in [&o.line, &o.curve, &o.rrt].into_iter().flatten() {
+            feasible += 1;
+            for class in [&vessels, &ventricles] {
+                let c = score::clearance::path_clearance(class, &path.arcs).unwrap();
+                assert!(
+                    c.distance > w.cost.r_c,
+                    "{} path {:?} is {} mm from {}",
+                    path.method.name(),
+                    path.arcs[0].start,
+                    c.distance,
+                    class.name
+                );
+                closest = closest.min(c.distance);
+            }
+        }
+    }
+    let lab_feasible: usize = plan(&p_lab)
+        .iter()
+        .map(|o| [&o.line, &o.curve, &o.rrt].into_iter().flatten().count())
+        .sum();
+    eprintln!(
+        "oblique 0.5 mm vessels: {feasible} feasible paths over {} entries, closest exact approach {closest:.3} mm; label-grid vessels: {lab_feasible}",
+        outs.len()
+    );
+    assert!(feasible > 0 && lab_feasible > 0);
+
+    // Where the grids coincide the per-class evaluator is the single-grid one: the
+    // label-grid world evaluated class by class gives the same decisions and distances.
+    let mut w2 = p_lab.world.clone();
+    let own = vec![
+        Some(ClassGrid {
+            grid: labels.grid.clone(),
+            mask: labels.mask_of(&[3]),
+        }),
+        None,
+    ];
+    multigrid::attach_own_grids(&mut w2, &own, None).unwrap();
+    let multi = multigrid::evaluator(&w2).unwrap();
+    let single = multigrid::evaluator(&p_lab.world).unwrap();
+    let mut qs = Vec::new();
+    for o in plan(&p_lab) {
+        for path in [&o.line, &o.curve, &o.rrt].into_iter().flatten() {
+            let mut s0 = 0.0;
+            for a in &path.arcs {
+                qs.push(needleplan::cost::EdgeQuery {
+                    arc: *a,
+                    s0,
+                    l_min: p_lab.world.l_min(path.arcs[0].start),
+                });
+                s0 += a.length;
+            }
+        }
+    }
+    for e in &p_lab.entries {
+        qs.push(planner::linear::query(&p_lab.world, e.pos));
+    }
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    multi.evaluate(&qs, &mut a).unwrap();
+    single.evaluate(&qs, &mut b).unwrap();
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.collides, y.collides);
+        assert_eq!(x.min_dist, y.min_dist);
+        assert_eq!(x.elements, y.elements);
+        assert!(
+            (x.cost - y.cost).abs() <= 1e-12 * y.cost,
+            "{} vs {}",
+            x.cost,
+            y.cost
+        );
+    }
 }

@@ -8,6 +8,7 @@
 pub mod curve;
 pub mod export;
 pub mod linear;
+pub mod multigrid;
 pub mod rrt_star;
 pub mod tree;
 
@@ -111,6 +112,12 @@ pub struct World {
     pub free_voxels: Vec<u32>,
     /// Linear indices of the goal voxels (goal bias draws from these).
     pub goal_voxels: Vec<u32>,
+    /// Obstacle classes on their own grids ([`multigrid`]): empty when every class
+    /// lies on the working grid; else one single-class field per class, on the class's
+    /// own grid (a copy of `fields`' class for those on the working grid). Edges are
+    /// then evaluated on these, and `fields` (EDT of the classes read onto the working
+    /// grid by nearest neighbour) only selects.
+    pub class_fields: Vec<DistanceFields>,
     voxel_from_world: DMat4,
 }
 
@@ -185,6 +192,7 @@ impl World {
             element_spacing: scn.cost.element_spacing_vox * sp.min_element(),
             free_voxels,
             goal_voxels,
+            class_fields: Vec::new(),
             voxel_from_world: grid.voxel_from_world(),
             fields,
             free,
@@ -226,6 +234,11 @@ impl World {
     #[inline]
     pub fn is_free(&self, p: DVec3) -> bool {
         self.voxel_index(p).is_some_and(|i| self.free[i])
+    }
+
+    /// True when some obstacle class lies on its own grid (see `class_fields`).
+    pub fn has_own_grids(&self) -> bool {
+        !self.class_fields.is_empty()
     }
 
     /// L_min for an entry: the straight distance to the goal point (at least 1 µm).

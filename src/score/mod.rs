@@ -25,7 +25,7 @@ pub mod output;
 use glam::DVec3;
 
 use crate::cost::cpu::elements;
-use crate::cost::{CpuEvaluator, EdgeQuery};
+use crate::cost::EdgeQuery;
 use crate::error::{Error, Result};
 use crate::field::DistanceFields;
 use crate::geometry::Arc;
@@ -63,6 +63,43 @@ pub fn classes_from_labels(
                 vol.mask_of(&c.labels),
                 d.clone(),
             )],
+        })
+        .collect())
+}
+
+/// The exact obstacle model of a world: per class one part, on the class's own grid
+/// when `own` gives one (with the world's own-grid EDT), else on the working grid.
+pub fn classes_of(
+    scn: &Scenario,
+    vol: &LabelVolume,
+    world: &World,
+    own: &[Option<crate::volume::compose::ClassGrid>],
+) -> Result<Vec<ExactClass>> {
+    if !world.has_own_grids() {
+        return classes_from_labels(scn, vol, &world.fields);
+    }
+    Ok(scn
+        .labels
+        .obstacles
+        .iter()
+        .enumerate()
+        .map(|(c, o)| {
+            let part = match own.get(c).and_then(Option::as_ref) {
+                Some(cg) => SitePart::new(
+                    cg.grid.clone(),
+                    cg.mask.clone(),
+                    world.class_fields[c].fields[0].clone(),
+                ),
+                None => SitePart::new(
+                    vol.grid.clone(),
+                    vol.mask_of(&o.labels),
+                    world.fields.fields[c].clone(),
+                ),
+            };
+            ExactClass {
+                name: o.name.clone(),
+                parts: vec![part],
+            }
         })
         .collect())
 }
@@ -212,7 +249,7 @@ pub fn score(
         ));
     }
     check_inside(world, trajectories)?;
-    let eval = CpuEvaluator::new(&world.fields, &world.cost)?;
+    let eval = planner::multigrid::evaluator(world)?;
     let mut out = Vec::with_capacity(trajectories.len());
     for (i, t) in trajectories.iter().enumerate() {
         let arcs: Vec<Arc> = t.points.windows(2).map(|w| Arc::line(w[0], w[1])).collect();
@@ -220,7 +257,7 @@ pub fn score(
         let entry = t.points[0];
         let heading = arcs[0].head;
         let seed = crate::sweep::entry_seed(opts.seed, i, 0);
-        let outcome = planner::plan_one(world, &eval, entry, heading, seed)?;
+        let outcome = planner::plan_one(world, &*eval, entry, heading, seed)?;
         let ours = outcome.best_path().map(|p| {
             let kmax = p.arcs.iter().map(|a| a.kappa).fold(0.0, f64::max);
             OurPath {

@@ -12,7 +12,7 @@ use std::time::Instant;
 use glam::DVec3;
 use rayon::prelude::*;
 
-use crate::cost::{CpuEvaluator, EdgeEvaluator, GpuEvaluator};
+use crate::cost::{EdgeEvaluator, GpuEvaluator};
 use crate::error::{Error, Result};
 use crate::field::{self, DistanceFields};
 use crate::gpu::{Backend, GpuContext};
@@ -60,7 +60,8 @@ impl Prepared {
 
 /// Loads the volume, computes the fields, builds the world and finds the entries.
 pub fn prepare(scn: &Scenario, gpu: Option<&GpuContext>) -> Result<Prepared> {
-    let (eff, vol) = scn.load_model()?;
+    let given = scn.clone();
+    let (eff, vol, own) = scn.load_model_grids()?;
     let scn = &eff;
     let t = Instant::now();
     let fields: DistanceFields = field::compute_fields(scn, &vol, gpu)?;
@@ -73,7 +74,8 @@ pub fn prepare(scn: &Scenario, gpu: Option<&GpuContext>) -> Result<Prepared> {
     let fields_seconds = t.elapsed().as_secs_f64();
     let goal = planner::target_goal_mask(scn, &vol, gpu)?;
     let classes = fields.names.clone();
-    let world = planner::build_world(scn, &vol, fields, Some(goal))?;
+    let mut world = planner::build_world(scn, &vol, fields, Some(goal))?;
+    planner::multigrid::attach_own_grids(&mut world, &own, gpu)?;
     let (entries, filters) = entries::find_entries(scn, &vol, &sulcal_depth, world.goal_centroid)?;
     Ok(Prepared {
         scn: eff.clone(),
@@ -84,7 +86,7 @@ pub fn prepare(scn: &Scenario, gpu: Option<&GpuContext>) -> Result<Prepared> {
         filters,
         classes,
         fields_seconds,
-        scenario: scn.clone(),
+        scenario: given,
     })
 }
 
@@ -369,11 +371,17 @@ pub fn run_sweep_prepared(
         .cloned()
         .collect();
     let resumed = mine.len() - todo.len();
-    let cpu_eval = CpuEvaluator::new(&prep.world.fields, &scn.cost)?;
+    let cpu_eval = planner::multigrid::evaluator(&prep.world)?;
+    let own_grids = prep.world.has_own_grids();
     // Edge batches go to the GPU that `select_compute` chose (a real one for `auto`,
     // any for `gpu`) when the fields fit its storage binding; otherwise to the CPU.
     let gpu_eval = match gpu {
         // `auto` hands over a context only for a real GPU (D8); `gpu` always does.
+        // Obstacle classes on their own grids are evaluated on the CPU only.
+        Some(_) if own_grids => {
+            eprintln!("warning: obstacle classes on their own grids: evaluating edges on the CPU");
+            None
+        }
         Some(ctx) => match GpuEvaluator::new(ctx, &prep.world.fields, &scn.cost) {
             Ok(e) => Some(e),
             Err(e) => {
@@ -385,7 +393,7 @@ pub fn run_sweep_prepared(
     };
     let eval: &(dyn EdgeEvaluator + Sync) = match &gpu_eval {
         Some(g) => g,
-        None => &cpu_eval,
+        None => &*cpu_eval,
     };
     if let (Some(ctx), None) = (gpu, gpu_eval.as_ref()) {
         // The fields ran on the GPU but the edges fall back to the CPU: say so.

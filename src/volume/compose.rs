@@ -17,10 +17,13 @@
 //!
 //! Selector masks (brain, target, no entry, region, sulcus) are read onto the working
 //! grid by nearest neighbour at its voxel centres ([`super::resample`]), with a warning
-//! when a file's grid does not overlap the working grid. Obstacle masks, and the label
-//! volume when a class names labels, must lie on the working grid itself: their EDT is
-//! then the EDT of the file's own voxel centres, and no resampling moves an obstacle.
-//! A class on another grid is refused with an error naming it.
+//! when a file's grid does not overlap the working grid. An obstacle class keeps the
+//! one grid its files (masks, or the label volume for its labels) share: on the
+//! working grid its voxels are flagged as they are; on another grid it is returned as
+//! a [`ClassGrid`] whose EDT is computed on that grid ([`crate::planner::multigrid`]),
+//! and it is read onto the working grid by nearest neighbour only to select (free
+//! space, entry candidates). No resampling moves an obstacle. A class whose files lie
+//! on different grids is refused with an error naming it.
 
 use crate::error::{Error, Result};
 use crate::scenario::{MaskSpec, ObstacleClass, Scenario};
@@ -38,8 +41,16 @@ pub fn obstacle_flag(i: usize) -> u32 {
     4 << i
 }
 
-/// Composes the inputs of `scn` on its working grid (see the module docs).
-pub fn compose(scn: &Scenario) -> Result<(Scenario, LabelVolume)> {
+/// An obstacle class on its own grid: the grid its voxel centres lie on and its mask.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClassGrid {
+    pub grid: Grid,
+    pub mask: Vec<bool>,
+}
+
+/// Composes the inputs of `scn` on its working grid (see the module docs); per class,
+/// its own grid when that is not the working grid.
+pub fn compose(scn: &Scenario) -> Result<(Scenario, LabelVolume, Vec<Option<ClassGrid>>)> {
     let n_o = scn.labels.obstacles.len();
     if n_o > 8 {
         return Err(Error::Scenario(format!(
@@ -98,42 +109,68 @@ pub fn compose(scn: &Scenario) -> Result<(Scenario, LabelVolume)> {
     for i in 0..n {
         data[i] = u32::from(brain[i]) * BRAIN | u32::from(no_entry[i]) * NO_ENTRY;
     }
-    // Obstacles: on the working grid only.
+    // Obstacles: each class on the one grid its files share; on the working grid its
+    // voxels are flagged as they are, on another grid it keeps that grid and is read
+    // onto the working grid by nearest neighbour only to select (free space, entries).
+    let mut own: Vec<Option<ClassGrid>> = Vec::with_capacity(n_o);
     for (c, class) in scn.labels.obstacles.iter().enumerate() {
-        let mut any = false;
+        let mut grid: Option<Grid> = None;
+        let mut mask: Vec<bool> = Vec::new();
+        let mut add = |g: &Grid, m: Vec<bool>, from: &str| -> Result<()> {
+            match &grid {
+                None => {
+                    grid = Some(g.clone());
+                    mask = m;
+                }
+                Some(g0) if coincide(g0, g) => {
+                    for (a, b) in mask.iter_mut().zip(m) {
+                        *a |= b;
+                    }
+                }
+                Some(_) => {
+                    return Err(Error::Scenario(format!(
+                        "obstacle class {:?}: {from} lies on another grid than the class's other files; a class keeps one grid",
+                        class.name
+                    )))
+                }
+            }
+            Ok(())
+        };
         if !class.labels.is_empty() {
             let v = labels
                 .as_ref()
                 .expect("validated: labels need a label volume");
-            if !coincide(&v.grid, &working) {
-                return Err(apart(class, &scn.volume.path));
-            }
-            for (d, l) in data.iter_mut().zip(&v.data) {
-                if class.labels.contains(l) {
-                    *d |= obstacle_flag(c);
-                    any = true;
-                }
-            }
+            add(&v.grid, v.mask_of(&class.labels), &scn.volume.path)?;
         }
         for m in &class.masks {
             let path = scn.resolve(&m.path);
-            let (g, mask) = read_mask(&path, &Select::of(m))?;
-            if !coincide(&g, &working) {
-                return Err(apart(class, &m.path));
-            }
-            for (d, &b) in data.iter_mut().zip(&mask) {
-                if b {
-                    *d |= obstacle_flag(c);
-                    any = true;
-                }
-            }
+            let (g, mk) = read_mask(&path, &Select::of(m))?;
+            g.validate()
+                .map_err(|e| Error::Input(format!("{}: {e}", path.display())))?;
+            add(&g, mk, &m.path)?;
         }
-        if !any {
-            eprintln!(
-                "warning: obstacle class {:?} has no voxel on the working grid",
-                class.name
+        let g = grid.expect("validated: a class has labels or masks");
+        if !mask.iter().any(|&b| b) {
+            eprintln!("warning: obstacle class {:?} has no voxel", class.name);
+        }
+        let on_working = coincide(&g, &working);
+        let flags = if on_working {
+            mask.clone()
+        } else {
+            warn_if_apart(
+                &g,
+                &working,
+                &format!("obstacle class {:?}", class.name),
+                &scn.resolve(class.masks.first().map_or(&scn.volume.path, |m| &m.path)),
             );
+            nearest_onto(&g, &mask, &working)
+        };
+        for (d, b) in data.iter_mut().zip(flags) {
+            if b {
+                *d |= obstacle_flag(c);
+            }
         }
+        own.push((!on_working).then_some(ClassGrid { grid: g, mask }));
     }
     let all = 1u32 << (2 + n_o);
     let with = |f: u32| (0..all).filter(|v| v & f != 0).collect::<Vec<u32>>();
@@ -180,12 +217,6 @@ pub fn compose(scn: &Scenario) -> Result<(Scenario, LabelVolume)> {
             grid: working,
             data,
         },
-    ))
-}
-
-fn apart(class: &ObstacleClass, path: &str) -> Error {
-    Error::Scenario(format!(
-        "obstacle class {:?}: {path} is not on the working grid; obstacle masks must lie on it (same dimensions and affine) so that no resampling moves an obstacle",
-        class.name
+        own,
     ))
 }
