@@ -384,7 +384,9 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
     }
     let given = load_scenario(&a.scenario)?;
     let out = out_or_default(a.out, &given, "fields")?;
-    let (scn, vol) = given.load_model().context("loading the label volume")?;
+    let (scn, vol, own) = given
+        .load_model_grids()
+        .context("loading the label volume")?;
     let gpu = needleplan::gpu::select_compute(a.backend)?;
     let device = match &gpu {
         Some(ctx) => ctx.describe(),
@@ -400,11 +402,18 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
         fields.classes(),
         t0.elapsed().as_secs_f64()
     );
-    for (name, data) in fields.names.iter().zip(fields.fields) {
+    for (c, (name, data)) in fields.names.iter().zip(fields.fields).enumerate() {
         let path = out.join(format!("dist_{name}.nii.gz"));
-        let fv = FloatVolume {
-            grid: vol.grid.clone(),
-            data,
+        // A class on its own grid: its distance map on that grid (D2).
+        let fv = match own.get(c).and_then(Option::as_ref) {
+            Some(cg) => FloatVolume {
+                grid: cg.grid.clone(),
+                data: field::edt(&cg.mask, &cg.grid, gpu.as_ref())?,
+            },
+            None => FloatVolume {
+                grid: vol.grid.clone(),
+                data,
+            },
         };
         nifti_io::write_float(&path, &fv, &format!("distance to {name} (mm)"))?;
         eprintln!("wrote {}", path.display());

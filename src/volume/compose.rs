@@ -107,7 +107,7 @@ pub fn compose(scn: &Scenario) -> Result<(Scenario, LabelVolume, Vec<Option<Clas
         _ => vec![false; n],
     };
     for i in 0..n {
-        data[i] = u32::from(brain[i]) * BRAIN | u32::from(no_entry[i]) * NO_ENTRY;
+        data[i] = (u32::from(brain[i]) * BRAIN) | (u32::from(no_entry[i]) * NO_ENTRY);
     }
     // Obstacles: each class on the one grid its files share; on the working grid its
     // voxels are flagged as they are, on another grid it keeps that grid and is read
