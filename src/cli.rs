@@ -35,6 +35,9 @@ pub enum Command {
     Figures(FiguresArgs),
     /// Measure every speed figure (EDT, edges, planning, sweep, figures, scaling).
     Bench(BenchArgs),
+    /// One sweep per value of varied scenario keys (a grid), on fields computed once;
+    /// study.csv and a figure of feasibility against the first key.
+    Study(StudyArgs),
     /// Rebuild a sweep's report.html, cortex map meshes and best-path markups.
     Report(ReportArgs),
     /// Score trajectories planned elsewhere (3D Slicer markups or CSV) beside ours.
@@ -65,15 +68,56 @@ pub struct ScoreArgs {
     pub out: Option<PathBuf>,
 }
 
+/// `needleplan study`.
+#[derive(Debug, Args)]
+pub struct StudyArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioOpt,
+    /// A numeric scenario key and its values: `KEY=V1,V2,...` or `KEY=START:STOP:COUNT`
+    /// (e.g. `needle.kappa_max=0.005:0.05:10`; `cost.a1` sets a2 = 1 - a1). Several
+    /// make a grid, the first slowest; the figure's x axis is the first.
+    #[arg(long = "vary", value_name = "KEY=VALUES", required = true)]
+    pub vary: Vec<String>,
+    /// Output folder: one sweep per point in DIR/KEY=VALUE/, study.csv, study.png
+    /// (default: output/<scenario name>/study).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Run only grid points K, K+N, K+2N, ... (0 ≤ K < N), e.g. one Slurm array task.
+    #[arg(long, value_name = "K/N", value_parser = parse_shard)]
+    pub shard: Option<(usize, usize)>,
+    /// Skip finished points and continue unfinished ones.
+    #[arg(long)]
+    pub resume: bool,
+    /// Plan nothing: write study.csv and study.png from the finished points, or fail
+    /// naming the points that have not finished (the last job of a Slurm study).
+    #[arg(long, conflicts_with_all = ["shard", "resume"])]
+    pub collect: bool,
+    /// RRT* iterations N of the base scenario (overrides it).
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Global seed of the base scenario (overrides it).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Compute backend for distance fields and edge evaluation (D8).
+    #[arg(long, value_enum, default_value_t = needleplan::gpu::Backend::Auto)]
+    pub backend: needleplan::gpu::Backend,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Entries stepped together in one lockstep group.
+    #[arg(long, default_value_t = 32)]
+    pub group: usize,
+}
+
 /// `needleplan report`.
 #[derive(Debug, Args)]
 pub struct ReportArgs {
-    /// Scenario (default: the one in --from's manifest).
+    /// Scenario (default: the one in --from's manifest); checked against the sweep's.
     #[command(flatten)]
     pub scenario: ScenarioOpt,
-    /// Folder holding a finished sweep (or merge).
-    #[arg(long, default_value = "output")]
-    pub from: PathBuf,
+    /// Folder holding a finished sweep or merge (default: output/<scenario name>/).
+    #[arg(long, value_name = "DIR")]
+    pub from: Option<PathBuf>,
 }
 
 /// `needleplan figures`.
@@ -127,6 +171,10 @@ pub struct BenchArgs {
     /// Small sizes (under 30 s): every stage and check runs, timings mean little.
     #[arg(long)]
     pub quick: bool,
+    /// Clearance model of the planning and scaling stages (the sweep stage always runs
+    /// both models, the edge stage checks both).
+    #[arg(long, value_name = "exact|bound", value_parser = parse_clearance)]
+    pub clearance: Option<needleplan::scenario::Clearance>,
     /// Where to write the JSON report (default: output/<scenario name>/bench.json).
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
@@ -160,6 +208,10 @@ pub struct PlanArgs {
     /// Initial heading (any length); default: toward the target.
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true)]
     pub heading: Option<[f64; 3]>,
+    /// Clearance model (overrides the scenario's `cost.clearance`): `exact` (D2) or
+    /// `bound` (the trilinear bound alone, the fast approximate baseline).
+    #[arg(long, value_name = "exact|bound", value_parser = parse_clearance)]
+    pub clearance: Option<needleplan::scenario::Clearance>,
     /// RRT* iterations N (default: the scenario's).
     #[arg(long, value_name = "N")]
     pub iterations: Option<usize>,
@@ -195,6 +247,10 @@ pub struct SweepArgs {
     /// Compute backend for distance fields and edge evaluation (D8).
     #[arg(long, value_enum, default_value_t = needleplan::gpu::Backend::Auto)]
     pub backend: needleplan::gpu::Backend,
+    /// Clearance model (overrides the scenario's `cost.clearance`): `exact` (D2) or
+    /// `bound` (the trilinear bound alone, the fast approximate baseline).
+    #[arg(long, value_name = "exact|bound", value_parser = parse_clearance)]
+    pub clearance: Option<needleplan::scenario::Clearance>,
     /// RRT* iterations N (overrides the scenario).
     #[arg(long)]
     pub iterations: Option<usize>,
@@ -236,6 +292,12 @@ pub struct MergeArgs {
     /// Do not render Fig. 7 and 8.
     #[arg(long)]
     pub no_figures: bool,
+}
+
+/// Parses `exact` or `bound`.
+fn parse_clearance(s: &str) -> Result<needleplan::scenario::Clearance, String> {
+    needleplan::scenario::Clearance::parse(s)
+        .ok_or_else(|| format!("{s:?} is not a clearance model (exact or bound)"))
 }
 
 /// Parses `K/N`.

@@ -17,6 +17,7 @@ pub mod render;
 pub mod report;
 pub mod scenario;
 pub mod score;
+pub mod study;
 pub mod sweep;
 pub mod volume;
 

@@ -465,7 +465,7 @@ fn an_oblique_half_millimetre_vessel_mask_keeps_its_grid_and_every_path_is_exact
         assert_eq!(x.min_dist, y.min_dist);
         assert_eq!(x.elements, y.elements);
         assert!(
-            (x.cost - y.cost).abs() <= 1e-12 * y.cost,
+            x.cost == y.cost || (x.cost - y.cost).abs() <= 1e-12 * y.cost,
             "{} vs {}",
             x.cost,
             y.cost

@@ -6,7 +6,8 @@
 //! single-class field, all with the same element spacing h (the world's) and so the
 //! same elements, and combines them exactly as eq. 3 does across classes:
 //! f_D = (1/N_o) Σ_i f_D,i (f_D,i the one-class sum over the same elements), collision
-//! when any class collides, the minimum distance of each class from its own evaluator.
+//! when any class collides (then, as for one grid, cost = f_D = ∞ and no distances),
+//! the minimum distance of each class from its own evaluator.
 //! The safety argument of `cost::cpu` holds per class on its own grid (the corner
 //! values are exact distances to that class's voxel centres). The GPU evaluator is not
 //! used for such worlds.
@@ -34,15 +35,23 @@ pub fn attach_own_grids(
     for c in 0..world.fields.classes() {
         let name = world.fields.names[c].clone();
         let f = match own.get(c).and_then(Option::as_ref) {
-            Some(cg) => DistanceFields {
-                grid: cg.grid.clone(),
-                names: vec![name],
-                fields: vec![field::edt(&cg.mask, &cg.grid, gpu)?],
-            },
+            Some(cg) => {
+                let (d, ft) = match gpu {
+                    Some(ctx) => field::EdtPipeline::new(ctx)?.run_ft(ctx, &cg.mask, &cg.grid)?,
+                    None => field::cpu::edt_ft(&cg.mask, &cg.grid)?,
+                };
+                DistanceFields {
+                    grid: cg.grid.clone(),
+                    names: vec![name],
+                    fields: vec![d],
+                    features: vec![ft],
+                }
+            }
             None => DistanceFields {
                 grid: world.fields.grid.clone(),
                 names: vec![name],
                 fields: vec![world.fields.fields[c].clone()],
+                features: world.fields.features.get(c).cloned().into_iter().collect(),
             },
         };
         out.push(f);
@@ -59,6 +68,38 @@ pub fn evaluator(world: &World) -> Result<Box<dyn EdgeEvaluator + Sync + '_>> {
     } else {
         Ok(Box::new(CpuEvaluator::new(&world.fields, &world.cost)?))
     }
+}
+
+/// The cost parameters of a class field: the world's, with the element spacing h of
+/// the world reproduced on the class's grid.
+fn class_cost(world: &World, f: &DistanceFields) -> CostParams {
+    CostParams {
+        element_spacing_vox: spacing_vox_for(world.element_spacing, f.grid.spacing().min_element()),
+        ..world.cost.clone()
+    }
+}
+
+/// Evaluators that re-measure the exact clearance of returned paths: one for the
+/// world's fields, or one per class on its own grid.
+pub fn clearance_evaluators(world: &World) -> Result<Vec<CpuEvaluator<'_>>> {
+    if world.has_own_grids() {
+        world
+            .class_fields
+            .iter()
+            .map(|f| CpuEvaluator::new(f, &class_cost(world, f)))
+            .collect()
+    } else {
+        Ok(vec![CpuEvaluator::new(&world.fields, &world.cost)?])
+    }
+}
+
+/// The exact minimum distance per class over a path, from [`clearance_evaluators`].
+pub fn path_min_dist(evs: &[CpuEvaluator<'_>], arcs: &[crate::geometry::Arc]) -> Result<Vec<f64>> {
+    let mut out = Vec::new();
+    for e in evs {
+        out.extend(e.path_min_dist(arcs)?);
+    }
+    Ok(out)
 }
 
 /// An `element_spacing_vox` for a grid of smallest spacing `m` that gives exactly h.
@@ -98,14 +139,7 @@ impl<'a> MultiGridEvaluator<'a> {
         let evals = world
             .class_fields
             .iter()
-            .map(|f| {
-                let m = f.grid.spacing().min_element();
-                let cost = CostParams {
-                    element_spacing_vox: spacing_vox_for(h, m),
-                    ..world.cost.clone()
-                };
-                CpuEvaluator::new(f, &cost)
-            })
+            .map(|f| CpuEvaluator::new(f, &class_cost(world, f)))
             .collect::<Result<Vec<_>>>()?;
         if let Some(e) = evals.iter().find(|e| e.element_spacing() != h) {
             return Err(Error::Input(format!(
@@ -142,6 +176,16 @@ impl EdgeEvaluator for MultiGridEvaluator<'_> {
                 collides |= r[k].collides;
             }
             let f_d = f_d / n_o;
+            if collides {
+                // As the single-grid evaluator reports a colliding edge.
+                return EdgeEval {
+                    cost: f64::INFINITY,
+                    f_d: f64::INFINITY,
+                    min_dist: [FAR; MAX_CLASSES],
+                    collides,
+                    elements: per[0][k].elements,
+                };
+            }
             EdgeEval {
                 cost: self.a1 * q.arc.length / q.l_min + self.a2 * f_d,
                 f_d,
