@@ -40,6 +40,32 @@ pub enum Command {
     Study(StudyArgs),
     /// Rebuild a sweep's report.html, cortex map meshes and best-path markups.
     Report(ReportArgs),
+    /// Score trajectories planned elsewhere (3D Slicer markups or CSV) beside ours.
+    Score(ScoreArgs),
+}
+
+/// `needleplan score`.
+#[derive(Debug, Args)]
+pub struct ScoreArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioOpt,
+    /// Trajectories: a 3D Slicer markups file (.mrk.json, lines or curves) or a CSV of
+    /// entry and target points or of polylines.
+    #[arg(long, value_name = "FILE")]
+    pub paths: PathBuf,
+    /// Coordinate system of CSV points (markups files name their own).
+    #[arg(long, value_name = "RAS|LPS", default_value = "RAS")]
+    pub csv_coordinates: String,
+    /// RRT* iterations N of our paths (default: the scenario's).
+    #[arg(long, value_name = "N")]
+    pub iterations: Option<usize>,
+    /// Seed of our RRT* runs (default: the scenario's).
+    #[arg(long, value_name = "K")]
+    pub seed: Option<u64>,
+    /// Output folder for scores.csv, scores.json and needleplan_paths.mrk.json
+    /// (default: output/<scenario name>/score).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
 }
 
 /// `needleplan study`.

@@ -16,6 +16,7 @@ pub mod render;
 pub mod report;
 pub mod scenario;
 pub mod scenario_figures;
+pub mod score;
 pub mod study;
 pub mod sweep;
 pub mod volume;

@@ -9,7 +9,7 @@ use clap::Parser;
 
 use cli::{
     BenchArgs, Cli, Command, FieldsArgs, FiguresArgs, MergeArgs, PhantomArgs, PlanArgs, ReportArgs,
-    ScenarioArgs, ScenarioOpt, StudyArgs, SweepArgs,
+    ScenarioArgs, ScenarioOpt, ScoreArgs, StudyArgs, SweepArgs,
 };
 use needleplan::volume::{nifti_io, phantom};
 use needleplan::Scenario;
@@ -47,6 +47,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Bench(a) => cmd_bench(a),
         Command::Study(a) => cmd_study(a),
         Command::Report(a) => cmd_report(a),
+        Command::Score(a) => cmd_score(a),
     }
 }
 
@@ -133,7 +134,7 @@ fn cmd_scenario(a: ScenarioArgs) -> Result<()> {
     }
     if let Some(p) = a.check {
         let s = Scenario::load(&p)?;
-        let vol = s.load_volume()?;
+        let (_, vol) = s.load_model()?;
         eprintln!(
             "{}: ok ({}×{}×{} voxels)",
             p.display(),
@@ -429,8 +430,8 @@ fn cmd_merge(a: MergeArgs) -> Result<()> {
 /// best-path markups and `report.html`.
 fn after_sweep(scn: &Scenario, dir: &std::path::Path, figures: bool) -> Result<()> {
     let res = needleplan::sweep::results::read_results(dir)?;
-    let vol = scn.load_volume()?;
-    let cortex = needleplan::scenario_figures::cortex_mesh(scn, &vol)?;
+    let (eff, vol) = scn.load_model()?;
+    let cortex = needleplan::scenario_figures::cortex_mesh(&eff, &vol)?;
     if figures {
         match needleplan::scenario_figures::Painter::new() {
             Ok(painter) => {
@@ -492,8 +493,8 @@ fn cmd_report(a: ReportArgs) -> Result<()> {
         None => scenario_of_run(&from)?,
     };
     let res = needleplan::sweep::results::read_results(&from)?;
-    let vol = scn.load_volume()?;
-    let cortex = needleplan::scenario_figures::cortex_mesh(&scn, &vol)?;
+    let (eff, vol) = scn.load_model()?;
+    let cortex = needleplan::scenario_figures::cortex_mesh(&eff, &vol)?;
     write_report_files(&scn, &from, &cortex, &res)
 }
 
@@ -557,10 +558,10 @@ fn cmd_figures(a: FiguresArgs) -> Result<()> {
     };
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let prep = needleplan::sweep::prepare(&scn, None)?;
-    let cortex = scenario_figures::cortex_mesh(&scn, &prep.vol)?;
+    let cortex = scenario_figures::cortex_mesh(&prep.scn, &prep.vol)?;
     let mut written = scenario_figures::sweep_figures(&painter, &scn, &cortex, &res, &out, a.size)?;
     written.extend(scenario_figures::planning_figures(
-        &painter, &scn, &prep, row, &out, a.size, a.trials,
+        &painter, &prep.scn, &prep, row, &out, a.size, a.trials,
     )?);
     report_written(&written);
     Ok(())
@@ -576,9 +577,11 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
             a.closing_radius_mm
         );
     }
-    let scn = load_scenario(&a.scenario)?;
-    let out = out_or_default(a.out, &scn, "fields")?;
-    let vol = scn.load_volume().context("loading the label volume")?;
+    let given = load_scenario(&a.scenario)?;
+    let out = out_or_default(a.out, &given, "fields")?;
+    let (scn, vol, own) = given
+        .load_model_grids()
+        .context("loading the label volume")?;
     let gpu = needleplan::gpu::select_compute(a.backend)?;
     let device = match &gpu {
         Some(ctx) => ctx.describe(),
@@ -586,7 +589,7 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
     };
     log::info!("distance fields on {device}");
     let t_run = std::time::Instant::now();
-    let (_lock, manifest) = start_output(&out, "fields", &scn, a.backend, &device)?;
+    let (_lock, manifest) = start_output(&out, "fields", &given, a.backend, &device)?;
     let t0 = std::time::Instant::now();
     let fields = field::compute_fields(&scn, &vol, gpu.as_ref())?;
     log::info!(
@@ -594,11 +597,18 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
         fields.classes(),
         t0.elapsed().as_secs_f64()
     );
-    for (name, data) in fields.names.iter().zip(fields.fields) {
+    for (c, (name, data)) in fields.names.iter().zip(fields.fields).enumerate() {
         let path = out.join(format!("dist_{name}.nii.gz"));
-        let fv = FloatVolume {
-            grid: vol.grid.clone(),
-            data,
+        // A class on its own grid: its distance map on that grid (D2).
+        let fv = match own.get(c).and_then(Option::as_ref) {
+            Some(cg) => FloatVolume {
+                grid: cg.grid.clone(),
+                data: field::edt(&cg.mask, &cg.grid, gpu.as_ref())?,
+            },
+            None => FloatVolume {
+                grid: vol.grid.clone(),
+                data,
+            },
         };
         nifti_io::write_float(&path, &fv, &format!("distance to {name} (mm)"))?;
         eprintln!("wrote {}", path.display());
@@ -625,7 +635,6 @@ fn cmd_fields(a: FieldsArgs) -> Result<()> {
 
 fn cmd_plan(a: PlanArgs) -> Result<()> {
     use glam::DVec3;
-    use needleplan::cost::{CpuEvaluator, EdgeEvaluator};
     use needleplan::planner::{self, export};
     use std::time::Instant;
 
@@ -645,7 +654,8 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     scn.validate()?;
     let out_dir = out_or_default(a.out, &scn, "plan")?;
     one_target(&scn, "plan")?;
-    let vol = scn.load_volume()?;
+    let given = scn.clone();
+    let (scn, vol, own) = given.load_model_grids()?;
     if vol.grid.nearest_voxel(DVec3::from_array(a.entry)).is_none() {
         bail!(
             "--entry {:?} mm lies outside the volume of scenario {:?}",
@@ -657,13 +667,14 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     let (_lock, manifest) = start_output(
         &out_dir,
         "plan",
-        &scn,
+        &given,
         needleplan::gpu::Backend::Cpu,
         &format!("CPU ({} threads)", rayon::current_num_threads()),
     )?;
     let t = Instant::now();
     let fields = needleplan::field::compute_fields(&scn, &vol, None)?;
-    let world = planner::build_world(&scn, &vol, fields, None)?;
+    let mut world = planner::build_world(&scn, &vol, fields, None)?;
+    planner::multigrid::attach_own_grids(&mut world, &own, None)?;
     eprintln!(
         "distance fields and world: {:.2} s",
         t.elapsed().as_secs_f64()
@@ -688,7 +699,7 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
             .try_normalize()
             .context("the entry coincides with the target point")?,
     };
-    let eval = CpuEvaluator::new(&world.fields, &world.cost)?;
+    let eval = planner::multigrid::evaluator(&world)?;
     // Line + curve alone, for their timing.
     let t = Instant::now();
     let mut qs = vec![planner::linear::query(&world, entry)];
@@ -697,7 +708,7 @@ fn cmd_plan(a: PlanArgs) -> Result<()> {
     eval.evaluate(&qs, &mut tmp)?;
     let t_lc = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let out = planner::plan_one(&world, &eval, entry, heading, scn.planner.seed)?;
+    let out = planner::plan_one(&world, &*eval, entry, heading, scn.planner.seed)?;
     let t_all = t.elapsed().as_secs_f64();
     println!(
         "entry {entry:?} heading {heading:?} target point {:?}",
@@ -805,4 +816,113 @@ fn cmd_bench(a: BenchArgs) -> Result<()> {
         bail!("agreement checks failed: {}", rep.failed_checks.join(", "));
     }
     Ok(())
+}
+
+fn cmd_score(a: ScoreArgs) -> Result<()> {
+    use needleplan::score::{self, input, output};
+    use std::time::Instant;
+
+    let mut scn = load_scenario(&a.scenario)?;
+    if let Some(n) = a.iterations {
+        scn.planner.iterations = n;
+    }
+    if let Some(k) = a.seed {
+        scn.planner.seed = k;
+    }
+    scn.validate()?;
+    let system = input::CoordinateSystem::parse(&a.csv_coordinates).context("--csv-coordinates")?;
+    let trajectories = input::read_trajectories(&a.paths, system)?;
+    let out = out_or_default(a.out.clone(), &scn, "score")?;
+    let t_run = Instant::now();
+    let given = scn.clone();
+    let (scn, vol, own) = given.load_model_grids()?;
+    let fields = needleplan::field::compute_fields(&scn, &vol, None)?;
+    let mut world = needleplan::planner::build_world(&scn, &vol, fields, None)?;
+    needleplan::planner::multigrid::attach_own_grids(&mut world, &own, None)?;
+    let classes = score::classes_of(&scn, &vol, &world, &own)?;
+    score::check_inside(&world, &trajectories).with_context(|| format!("{}", a.paths.display()))?;
+    let (_lock, manifest) = start_output(
+        &out,
+        "score",
+        &given,
+        needleplan::gpu::Backend::Cpu,
+        &format!("CPU ({} threads)", rayon::current_num_threads()),
+    )?;
+    let opts = score::ScoreOptions {
+        seed: scn.planner.seed,
+    };
+    let scores = score::score(&world, &classes, &trajectories, &opts)?;
+    let names: Vec<String> = classes.iter().map(|c| c.name.clone()).collect();
+    for t in &scores {
+        print_score(
+            &t.trajectory.name,
+            "given",
+            &t.given,
+            &names,
+            world.cost.r_c,
+        );
+        match &t.ours {
+            Some(o) => print_score(
+                &t.trajectory.name,
+                &format!("ours ({})", o.method.name()),
+                &o.score,
+                &names,
+                world.cost.r_c,
+            ),
+            None => println!(
+                "{}  ours: no feasible path from this entry",
+                t.trajectory.name
+            ),
+        }
+    }
+    let write = |name: &str, text: String| -> Result<()> {
+        needleplan::sweep::results::write_atomic(&out.join(name), text.as_bytes())?;
+        Ok(())
+    };
+    write("scores.csv", output::to_csv(&scores, &names))?;
+    let doc = output::to_json(&scores, &names, world.needle.kappa_max, world.cost.r_c);
+    write("scores.json", serde_json::to_string_pretty(&doc)?)?;
+    write(
+        "needleplan_paths.mrk.json",
+        serde_json::to_string_pretty(&output::our_markups(&scores))?,
+    )?;
+    eprintln!(
+        "wrote scores.csv, scores.json and needleplan_paths.mrk.json in {}",
+        out.display()
+    );
+    finish_output(&out, manifest, t_run)
+}
+
+fn print_score(
+    name: &str,
+    which: &str,
+    p: &needleplan::score::PathScore,
+    classes: &[String],
+    r_c: f64,
+) {
+    let cl: Vec<String> = classes
+        .iter()
+        .zip(&p.clearance)
+        .map(|(n, c)| match c {
+            Some(c) => format!(
+                "{n} {:.3} mm at s = {:.2} mm ({:.2}, {:.2}, {:.2})",
+                c.distance, c.s, c.point.x, c.point.y, c.point.z
+            ),
+            None => format!("{n} none"),
+        })
+        .collect();
+    println!(
+        "{name}  {which}: length {:.1} mm, cost {:.4}, max curvature {:.4}/mm{}, {}, {}; clearance {}",
+        p.length_mm,
+        p.cost,
+        p.max_curvature,
+        if p.within_kappa_max { "" } else { " (over κ_max)" },
+        if p.ends_in_target { "ends in the target" } else { "misses the target" },
+        if p.clear {
+            format!("clear of r_c = {r_c} mm")
+        } else {
+            format!("within r_c = {r_c} mm of an obstacle")
+        },
+        cl.join("; ")
+    );
 }

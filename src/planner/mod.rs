@@ -9,6 +9,7 @@ pub mod curve;
 pub mod export;
 pub mod index;
 pub mod linear;
+pub mod multigrid;
 pub mod rrt_star;
 pub mod tree;
 
@@ -145,6 +146,12 @@ pub struct World {
     pub jitter_axes: [DVec3; 3],
     /// The world box of the voxel cells (centres ± half a voxel), `(lo, hi)`.
     pub bounds: (DVec3, DVec3),
+    /// Obstacle classes on their own grids ([`multigrid`]): empty when every class
+    /// lies on the working grid; else one single-class field per class, on the class's
+    /// own grid (a copy of `fields`' class for those on the working grid). Edges are
+    /// then evaluated on these, and `fields` (EDT of the classes read onto the working
+    /// grid by nearest neighbour) only selects.
+    pub class_fields: Vec<DistanceFields>,
     voxel_from_world: DMat4,
 }
 
@@ -266,6 +273,7 @@ impl World {
             element_spacing: scn.cost.element_spacing_vox * sp.min_element(),
             free_voxels,
             goal_voxels,
+            class_fields: Vec::new(),
             voxel_from_world: grid.voxel_from_world(),
             fields,
             free,
@@ -344,6 +352,11 @@ impl World {
         best
     }
 
+    /// True when some obstacle class lies on its own grid (see `class_fields`).
+    pub fn has_own_grids(&self) -> bool {
+        !self.class_fields.is_empty()
+    }
+
     /// L_min for an entry: the straight distance to the goal point (at least 1 µm).
     #[inline]
     pub fn l_min(&self, entry: DVec3) -> f64 {
@@ -377,7 +390,7 @@ pub fn build_world(
     World::new(scn, fields, free, goal)
 }
 
-/// The goal mask of a scenario: the target label on the scenario's side, or, with
+/// The goal mask of a scenario: the target label (or `target.mask`) on the scenario's side, or, with
 /// `target.shell`, the free voxels (not outside, not obstacle) on that side whose
 /// distance to the target label lies in `[min_mm, max_mm]` (exact EDT, CPU or GPU).
 pub fn target_goal_mask(
@@ -390,9 +403,21 @@ pub fn target_goal_mask(
     let on_side: Vec<bool> = (0..g.len())
         .map(|i| side.contains_x(g.world(g.ijk(i)).x))
         .collect();
-    let target: Vec<bool> = (0..g.len())
-        .map(|i| vol.data[i] == scn.target.label && on_side[i])
-        .collect();
+    let target: Vec<bool> = match &scn.target.mask {
+        // A target file on any grid, read at the voxel centres by nearest neighbour.
+        Some(spec) => {
+            let m = crate::volume::resample::load_onto(
+                &scn.resolve(&spec.path),
+                spec,
+                g,
+                "target.mask",
+            )?;
+            m.iter().zip(&on_side).map(|(&t, &s)| t && s).collect()
+        }
+        None => (0..g.len())
+            .map(|i| vol.data[i] == scn.target.label && on_side[i])
+            .collect(),
+    };
     match scn.target.shell {
         None => Ok(target),
         Some(sh) => {
@@ -431,10 +456,9 @@ pub fn plan_lockstep(
 ) -> Result<Vec<PlanOutcome>> {
     let group = group.max(1);
     // Reported clearances are exact (D2): re-measured over each returned path.
+    // (Per class on its own grid when the world has such classes, see `multigrid`.)
     let exact = match world.cost.clearance {
-        crate::scenario::Clearance::Exact => {
-            Some(crate::cost::CpuEvaluator::new(&world.fields, &world.cost)?)
-        }
+        crate::scenario::Clearance::Exact => Some(multigrid::clearance_evaluators(world)?),
         crate::scenario::Clearance::Bound => None,
     };
     let mut outcomes = Vec::with_capacity(entries.len());
@@ -483,7 +507,7 @@ pub fn plan_lockstep(
                     .into_iter()
                     .flatten()
                 {
-                    path.min_dist = ev.path_min_dist(&path.arcs)?;
+                    path.min_dist = multigrid::path_min_dist(ev, &path.arcs)?;
                 }
             }
             outcomes.push(o);

@@ -139,7 +139,13 @@ fn partial(
     level: Recomputed,
     gpu: Option<&GpuContext>,
 ) -> Result<Prepared> {
+    if scn.has_separate_inputs() {
+        // The roles live on a composed volume (and maybe on own grids): prepare anew.
+        drop(p);
+        return sweep::prepare(scn, gpu);
+    }
     let Prepared {
+        scn: _,
         vol,
         sulcal_depth,
         world,
@@ -164,6 +170,7 @@ fn partial(
         (entries, filters) = entries::find_entries(scn, &vol, &sulcal_depth, world.goal_centroid)?;
     }
     Ok(Prepared {
+        scn: scn.clone(),
         vol,
         sulcal_depth,
         world,

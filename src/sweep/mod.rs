@@ -12,7 +12,7 @@ use std::time::Instant;
 use glam::DVec3;
 use rayon::prelude::*;
 
-use crate::cost::{CpuEvaluator, EdgeEvaluator, GpuEvaluator};
+use crate::cost::{EdgeEvaluator, GpuEvaluator};
 use crate::error::{Error, Result};
 use crate::field::{self, DistanceFields};
 use crate::gpu::{Backend, GpuContext};
@@ -30,6 +30,9 @@ const GPU_GROUP: usize = 512;
 
 /// Everything a sweep needs before planning: volume, fields, world and entries.
 pub struct Prepared {
+    /// The scenario the pipeline runs with ([`Scenario::load_model`]: the given one, or
+    /// with separate inputs its roles rewritten onto `vol`'s flags).
+    pub scn: Scenario,
     pub vol: LabelVolume,
     pub sulcal_depth: Vec<f32>,
     pub world: World,
@@ -57,7 +60,9 @@ impl Prepared {
 
 /// Loads the volume, computes the fields, builds the world and finds the entries.
 pub fn prepare(scn: &Scenario, gpu: Option<&GpuContext>) -> Result<Prepared> {
-    let vol = scn.load_volume()?;
+    let given = scn.clone();
+    let (eff, vol, own) = scn.load_model_grids()?;
+    let scn = &eff;
     let t = Instant::now();
     let fields: DistanceFields = field::compute_fields(scn, &vol, gpu)?;
     let brain: Vec<bool> = vol
@@ -74,9 +79,11 @@ pub fn prepare(scn: &Scenario, gpu: Option<&GpuContext>) -> Result<Prepared> {
     let fields_seconds = t.elapsed().as_secs_f64();
     let goal = planner::target_goal_mask(scn, &vol, gpu)?;
     let classes = fields.names.clone();
-    let world = planner::build_world(scn, &vol, fields, Some(goal))?;
+    let mut world = planner::build_world(scn, &vol, fields, Some(goal))?;
+    planner::multigrid::attach_own_grids(&mut world, &own, gpu)?;
     let (entries, filters) = entries::find_entries(scn, &vol, &sulcal_depth, world.goal_centroid)?;
     Ok(Prepared {
+        scn: eff.clone(),
         vol,
         sulcal_depth,
         world,
@@ -84,7 +91,7 @@ pub fn prepare(scn: &Scenario, gpu: Option<&GpuContext>) -> Result<Prepared> {
         filters,
         classes,
         fields_seconds,
-        scenario: scn.clone(),
+        scenario: given,
     })
 }
 
@@ -400,11 +407,17 @@ pub fn run_sweep_prepared(
         .cloned()
         .collect();
     let resumed = mine.len() - todo.len();
-    let cpu_eval = CpuEvaluator::new(&prep.world.fields, &scn.cost)?;
+    let cpu_eval = planner::multigrid::evaluator(&prep.world)?;
+    let own_grids = prep.world.has_own_grids();
     // Edge batches go to the GPU that `select_compute` chose (a real one for `auto`,
     // any for `gpu`) when the fields fit its storage binding; otherwise to the CPU.
     let gpu_eval = match gpu {
         // `auto` hands over a context only for a real GPU (D8); `gpu` always does.
+        // Obstacle classes on their own grids are evaluated on the CPU only.
+        Some(_) if own_grids => {
+            eprintln!("warning: obstacle classes on their own grids: evaluating edges on the CPU");
+            None
+        }
         Some(ctx) => match GpuEvaluator::new(ctx, &prep.world.fields, &scn.cost) {
             Ok(e) => Some(e),
             Err(e) => {
@@ -416,7 +429,7 @@ pub fn run_sweep_prepared(
     };
     let eval: &(dyn EdgeEvaluator + Sync) = match &gpu_eval {
         Some(g) => g,
-        None => &cpu_eval,
+        None => &*cpu_eval,
     };
     if let (Some(ctx), None) = (gpu, gpu_eval.as_ref()) {
         // The fields ran on the GPU but the edges fall back to the CPU: say so.
@@ -666,7 +679,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary> {
         .map(|o| o.name.clone())
         .collect();
     let (summary, res) = results::write_final(out, lines, &classes)?;
-    let vol = scn.load_volume()?;
+    let (_, vol) = scn.load_model()?;
     write_maps_from(out, &vol, &res)?;
     let mut m = m0.clone();
     m.shard = None;
