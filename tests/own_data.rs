@@ -391,7 +391,7 @@ fn an_oblique_half_millimetre_vessel_mask_keeps_its_grid_and_every_path_is_exact
                 (
                     e.pos,
                     e.headings[0],
-                    needleplan::sweep::entry_seed(0, e.id, 0),
+                    needleplan::sweep::entry_seed(0, e.pos, 0),
                 )
             })
             .collect();
