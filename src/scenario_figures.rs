@@ -52,13 +52,14 @@ impl Painter {
     }
 }
 
-/// The cortex surface of a volume: the brain mask (every label not outside),
-/// smoothed; coarser sampling on fine grids keeps the mesh near 100k vertices.
+/// The cortex surface of a volume: the tissue mask (every label neither outside nor a
+/// no-entry label such as CSF, so that CSF-filled sulci show as folds), smoothed;
+/// coarser sampling on fine grids keeps the mesh near 100k vertices.
 pub fn cortex_mesh(scn: &Scenario, vol: &LabelVolume) -> Result<Mesh> {
     let brain: Vec<bool> = vol
         .data
         .iter()
-        .map(|l| !scn.labels.outside.contains(l))
+        .map(|l| !scn.labels.outside.contains(l) && !scn.labels.no_entry.contains(l))
         .collect();
     let stride = if vol.grid.spacing().min_element() < 1.5 {
         2

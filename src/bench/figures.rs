@@ -16,14 +16,8 @@ pub(super) fn stage_figures(
         rep.row("figures", "Fig. 7 panel", "skipped: no GPU adapter");
         return Ok(json!({"skipped": "no GPU adapter"}));
     };
-    let brain: Vec<bool> = prep
-        .vol
-        .data
-        .iter()
-        .map(|l| !scn.labels.outside.contains(l))
-        .collect();
-    let (cortex, t_mesh) =
-        secs(|| crate::render::smooth::smooth_surface(&brain, &prep.vol.grid, 1, 10))?;
+    // The cortex exactly as `figures` builds it.
+    let (cortex, t_mesh) = secs(|| crate::scenario_figures::cortex_mesh(scn, &prep.vol))?;
     let (renderer, t_init) = secs(|| Renderer::new(ctx))?;
     let pos: Vec<DVec3> = prep.entries.iter().map(|e| e.pos).collect();
     let data = figures::EntryMap {
