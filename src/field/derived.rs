@@ -245,6 +245,33 @@ impl ClosedHull {
     }
 }
 
+/// The voxels of `free` whose centre lies within `min_mm..=max_mm` (distance from the
+/// nearest voxel centre of `label_mask`), e.g. a target shell "within 1–4 mm of the
+/// fornix". Needs `0 ≤ min_mm ≤ max_mm`, finite.
+pub fn shell_mask(
+    label_mask: &[bool],
+    free: &[bool],
+    grid: &Grid,
+    min_mm: f64,
+    max_mm: f64,
+    gpu: Option<&GpuContext>,
+) -> Result<Vec<bool>> {
+    check_len("label mask", label_mask.len(), grid)?;
+    check_len("free mask", free.len(), grid)?;
+    if !(min_mm.is_finite() && max_mm.is_finite() && min_mm >= 0.0 && min_mm <= max_mm) {
+        return Err(Error::Param {
+            name: "shell",
+            msg: format!("need 0 ≤ min_mm ≤ max_mm, got {min_mm}..{max_mm}"),
+        });
+    }
+    let d = super::edt(label_mask, grid, gpu)?;
+    let (lo, hi) = (min_mm as f32 - TOL_MM, max_mm as f32 + TOL_MM);
+    Ok(d.iter()
+        .zip(free)
+        .map(|(&d, &f)| f && d >= lo && d <= hi)
+        .collect())
+}
+
 #[cfg(test)]
 mod hull_tests {
     use super::*;
@@ -284,31 +311,4 @@ mod hull_tests {
         assert!((c - 5.0).abs() < 1e-4, "{c}");
         assert!((d(20.0, 20.0, 24.0) - (c - 0.5)).abs() < 1e-4);
     }
-}
-
-/// The voxels of `free` whose centre lies within `min_mm..=max_mm` (distance from the
-/// nearest voxel centre of `label_mask`), e.g. a target shell "within 1–4 mm of the
-/// fornix". Needs `0 ≤ min_mm ≤ max_mm`, finite.
-pub fn shell_mask(
-    label_mask: &[bool],
-    free: &[bool],
-    grid: &Grid,
-    min_mm: f64,
-    max_mm: f64,
-    gpu: Option<&GpuContext>,
-) -> Result<Vec<bool>> {
-    check_len("label mask", label_mask.len(), grid)?;
-    check_len("free mask", free.len(), grid)?;
-    if !(min_mm.is_finite() && max_mm.is_finite() && min_mm >= 0.0 && min_mm <= max_mm) {
-        return Err(Error::Param {
-            name: "shell",
-            msg: format!("need 0 ≤ min_mm ≤ max_mm, got {min_mm}..{max_mm}"),
-        });
-    }
-    let d = super::edt(label_mask, grid, gpu)?;
-    let (lo, hi) = (min_mm as f32 - TOL_MM, max_mm as f32 + TOL_MM);
-    Ok(d.iter()
-        .zip(free)
-        .map(|(&d, &f)| f && d >= lo && d <= hi)
-        .collect())
 }
