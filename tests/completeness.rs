@@ -146,8 +146,8 @@ fn a_fixed_budget_runs_exactly_n_iterations_and_the_default_runs_at_least_n() {
             assert!(l.row.rrt_cost.unwrap() <= f.row.rrt_cost.unwrap() + 1e-12);
         }
         longer += usize::from(l.row.iterations_used > 150);
-        if f.row.rrt_first_iteration.is_none() && l.row.rrt_first_iteration.is_some() {
-            assert!(l.row.rrt_first_iteration.unwrap() > 150);
+        if let (None, Some(i)) = (f.row.rrt_first_iteration, l.row.rrt_first_iteration) {
+            assert!(i > 150, "a solution the fixed run missed comes after N");
         }
     }
     assert!(longer > 0, "no entry used more than N iterations");
