@@ -472,15 +472,7 @@ fn write_report_files(
 
 fn cmd_report(a: ReportArgs) -> Result<()> {
     use needleplan::sweep::manifest::{check_provenance, scenario_of_run};
-    let given = match &a.scenario.scenario {
-        Some(p) => Some(Scenario::load(p)?),
-        None => None,
-    };
-    let from = match (&a.from, &given) {
-        (Some(f), _) => f.clone(),
-        (None, Some(s)) => default_output_dir(s)?,
-        (None, None) => default_output_dir(&Scenario::default())?,
-    };
+    let (given, from) = given_and_from(&a.scenario, &a.from)?;
     if !from.join("results.json").exists() {
         bail!(
             "{} holds no finished sweep (no results.json); run `needleplan sweep` first or pass its folder with --from",
@@ -492,10 +484,25 @@ fn cmd_report(a: ReportArgs) -> Result<()> {
         Some(s) => check_provenance(&from, &s)?,
         None => scenario_of_run(&from)?,
     };
-    let res = needleplan::sweep::results::read_results(&from)?;
-    let (eff, vol) = scn.load_model()?;
-    let cortex = needleplan::scenario_figures::cortex_mesh(&eff, &vol)?;
-    write_report_files(&scn, &from, &cortex, &res)
+    after_sweep(&scn, &from, false)
+}
+
+/// The scenario a reader of a sweep folder was given (`-s`, if any) and the folder it
+/// reads: `--from`, else that scenario's default folder, else the built-in default's.
+fn given_and_from(
+    scenario: &ScenarioOpt,
+    from: &Option<std::path::PathBuf>,
+) -> Result<(Option<Scenario>, std::path::PathBuf)> {
+    let given = match &scenario.scenario {
+        Some(p) => Some(Scenario::load(p)?),
+        None => None,
+    };
+    let from = match (from, &given) {
+        (Some(f), _) => f.clone(),
+        (None, Some(s)) => default_output_dir(s)?,
+        (None, None) => default_output_dir(&Scenario::default())?,
+    };
+    Ok((given, from))
 }
 
 fn report_written(w: &[needleplan::scenario_figures::Written]) {
@@ -510,15 +517,7 @@ fn report_written(w: &[needleplan::scenario_figures::Written]) {
 fn cmd_figures(a: FiguresArgs) -> Result<()> {
     use needleplan::scenario_figures;
     use needleplan::sweep::manifest::{check_provenance, scenario_of_run};
-    let given = match &a.scenario.scenario {
-        Some(p) => Some(Scenario::load(p)?),
-        None => None,
-    };
-    let from = match (&a.from, &given) {
-        (Some(f), _) => f.clone(),
-        (None, Some(s)) => default_output_dir(s)?,
-        (None, None) => default_output_dir(&Scenario::default())?,
-    };
+    let (given, from) = given_and_from(&a.scenario, &a.from)?;
     let has_results = from.join("results.json").exists();
     // The scenario to draw: the one given, checked against the sweep's manifest; else
     // the sweep's own; else (no sweep yet) the built-in default.

@@ -106,18 +106,7 @@ fn gpu_feature_transform_equals_cpu_chunked_and_not() {
 /// The synthetic world's fields from the fast feature transform (not brute force).
 fn fast_fields(scn: &Scenario) -> (DistanceFields, Vec<Vec<DVec3>>, BruteEvaluator) {
     let s = common::synthetic_volume();
-    let masks: Vec<Vec<bool>> = scn
-        .labels
-        .obstacles
-        .iter()
-        .map(|o| s.vol.mask_of(&o.labels))
-        .collect();
-    let names: Vec<&str> = scn
-        .labels
-        .obstacles
-        .iter()
-        .map(|o| o.name.as_str())
-        .collect();
+    let (masks, names) = common::obstacle_masks(scn, &s.vol);
     let f = DistanceFields::from_masks(&s.vol.grid, &names, &masks).unwrap();
     let pts = masks.iter().map(|m| centres(m, &s.vol.grid)).collect();
     let brute = BruteEvaluator::new(scn, &s.vol, &scn.cost).unwrap();

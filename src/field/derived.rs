@@ -71,23 +71,10 @@ pub fn sulcal_depth(
     let spacing = [sp.x, sp.y, sp.z];
     let r = closing_radius_mm as f32;
     // Padding in voxels per side: beyond r of any brain voxel, so never dilated.
-    let pad: [usize; 3] =
-        std::array::from_fn(|a| (closing_radius_mm / spacing[a]).ceil() as usize + 1);
+    let (pad, pd, padded_len) = padding(grid, closing_radius_mm)?;
     let [nx, ny, nz] = grid.dims;
-    let pd = [nx + 2 * pad[0], ny + 2 * pad[1], nz + 2 * pad[2]];
     let pidx =
         |i: usize, j: usize, k: usize| (i + pad[0]) + pd[0] * ((j + pad[1]) + pd[1] * (k + pad[2]));
-    let padded_len = pd[0]
-        .checked_mul(pd[1])
-        .and_then(|v| v.checked_mul(pd[2]))
-        .filter(|&n| n <= 1 << 31)
-        .ok_or_else(|| Error::Param {
-            name: "closing_radius_mm",
-            msg: format!(
-                "{closing_radius_mm} mm pads the {:?} grid to {pd:?} voxels, too many",
-                grid.dims
-            ),
-        })?;
     let outside_hull = outside_hull_padded(brain, grid, pad, pd, padded_len, spacing, r, gpu)?;
     let depth = edt_mm(&outside_hull, pd, spacing, gpu)?;
     let mut out = vec![0f32; grid.len()];

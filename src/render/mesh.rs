@@ -96,14 +96,12 @@ impl Mesh {
     }
 }
 
-/// Extracts the boundary of `mask` (one flag per voxel of `grid`, x fastest) as a
-/// closed surface-nets mesh in world mm. `stride` ≥ 1 samples every `stride`-th voxel
-/// along each axis (a cheap decimation for 1 mm volumes). Voxels outside the grid
-/// count as outside the mask, so the surface is closed at the grid border.
-pub fn surface_nets(mask: &[bool], grid: &Grid, stride: usize) -> Result<Mesh> {
+/// Checks the arguments of a mesh extraction: one mask flag per voxel of `grid`, and a
+/// stride of at least 1. `who` names the caller in the error.
+pub(crate) fn check_mask(mask: &[bool], grid: &Grid, stride: usize, who: &str) -> Result<()> {
     if mask.len() != grid.len() {
         return Err(Error::Input(format!(
-            "surface_nets: mask has {} voxels, grid {}",
+            "{who}: mask has {} voxels, grid {}",
             mask.len(),
             grid.len()
         )));
@@ -114,6 +112,15 @@ pub fn surface_nets(mask: &[bool], grid: &Grid, stride: usize) -> Result<Mesh> {
             msg: "must be at least 1".into(),
         });
     }
+    Ok(())
+}
+
+/// Extracts the boundary of `mask` (one flag per voxel of `grid`, x fastest) as a
+/// closed surface-nets mesh in world mm. `stride` ≥ 1 samples every `stride`-th voxel
+/// along each axis (a cheap decimation for 1 mm volumes). Voxels outside the grid
+/// count as outside the mask, so the surface is closed at the grid border.
+pub fn surface_nets(mask: &[bool], grid: &Grid, stride: usize) -> Result<Mesh> {
+    check_mask(mask, grid, stride, "surface_nets")?;
     let [nx, ny, nz] = grid.dims;
     let m = [
         nx.div_ceil(stride),

@@ -5,8 +5,8 @@
 
 use glam::{DMat3, DVec3};
 
-use super::mesh::{smooth_taubin, surface_nets, Mesh};
-use crate::error::{Error, Result};
+use super::mesh::{check_mask, smooth_taubin, surface_nets, Mesh};
+use crate::error::Result;
 use crate::field::cpu;
 use crate::volume::Grid;
 
@@ -29,19 +29,7 @@ pub fn smooth_surface(
     stride: usize,
     iterations: usize,
 ) -> Result<Mesh> {
-    if mask.len() != grid.len() {
-        return Err(Error::Input(format!(
-            "smooth_surface: mask has {} voxels, grid {}",
-            mask.len(),
-            grid.len()
-        )));
-    }
-    if stride == 0 {
-        return Err(Error::Param {
-            name: "stride",
-            msg: "must be at least 1".into(),
-        });
-    }
+    check_mask(mask, grid, stride, "smooth_surface")?;
     let (m, g) = subsample(mask, grid, stride);
     let mut mesh = surface_nets(&m, &g, 1)?;
     if mesh.positions.is_empty() {

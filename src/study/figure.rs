@@ -182,15 +182,7 @@ impl StudyPlot {
                 dashed: false,
                 points: series(&|r| pct(r.summary.feasible_any, r.summary.entries)),
             });
-            let classes: Vec<String> = rs
-                .first()
-                .map(|r| {
-                    r.median_clearance_mm
-                        .iter()
-                        .map(|(c, _)| c.clone())
-                        .collect()
-                })
-                .unwrap_or_default();
+            let classes = super::clearance_classes(rs.first().copied());
             for (ci, c) in classes.iter().enumerate() {
                 clearance.push(Line {
                     name: name(&format!("{c}, best paths")),

@@ -336,6 +336,19 @@ pub struct StudySpec {
     pub varies: Vec<Vary>,
 }
 
+/// The obstacle class names of a study's median clearances, from its first row (every
+/// row of a study has the same classes); none without rows.
+pub(crate) fn clearance_classes(first: Option<&StudyRow>) -> Vec<String> {
+    first
+        .map(|r| {
+            r.median_clearance_mm
+                .iter()
+                .map(|(c, _)| c.clone())
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
 /// One row of `study.csv`: a point (and target, with `[[targets]]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StudyRow {
@@ -537,15 +550,7 @@ pub fn run_study(base: &Scenario, varies: &[Vary], opts: &StudyOptions) -> Resul
         )));
     }
     if let Some(rows) = &rows {
-        let classes: Vec<String> = rows
-            .first()
-            .map(|r| {
-                r.median_clearance_mm
-                    .iter()
-                    .map(|(c, _)| c.clone())
-                    .collect()
-            })
-            .unwrap_or_default();
+        let classes = clearance_classes(rows.first());
         results::write_atomic(
             &opts.out.join("study.csv"),
             to_csv(varies, rows, &classes).as_bytes(),

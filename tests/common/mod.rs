@@ -127,21 +127,18 @@ pub fn synthetic_scenario() -> Scenario {
     Scenario::default()
 }
 
+/// The mask and the name of each of the scenario's obstacle classes in `vol`.
+pub fn obstacle_masks<'a>(scn: &'a Scenario, vol: &LabelVolume) -> (Vec<Vec<bool>>, Vec<&'a str>) {
+    let obstacles = &scn.labels.obstacles;
+    let masks = obstacles.iter().map(|o| vol.mask_of(&o.labels)).collect();
+    let names = obstacles.iter().map(|o| o.name.as_str()).collect();
+    (masks, names)
+}
+
 /// The synthetic world with brute-force fields; also returns the obstacle centres per class.
 pub fn synthetic_world(scn: &Scenario) -> (World, Synthetic, Vec<Vec<DVec3>>) {
     let s = synthetic_volume();
-    let masks: Vec<Vec<bool>> = scn
-        .labels
-        .obstacles
-        .iter()
-        .map(|o| s.vol.mask_of(&o.labels))
-        .collect();
-    let names: Vec<&str> = scn
-        .labels
-        .obstacles
-        .iter()
-        .map(|o| o.name.as_str())
-        .collect();
+    let (masks, names) = obstacle_masks(scn, &s.vol);
     let fields = brute_fields(&masks, &names, &s.vol.grid);
     let pts = masks.iter().map(|m| centres(m, &s.vol.grid)).collect();
     let w = needleplan::planner::build_world(scn, &s.vol, fields, None).expect("world");
