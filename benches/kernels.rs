@@ -11,7 +11,7 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use glam::DVec3;
 use needleplan::field::{self, cpu};
 use needleplan::geometry::Arc;
-use needleplan::planner::index::{self, GridIndex};
+use needleplan::planner::index::{self, TreeIndex};
 use needleplan::planner::{self, rrt_star, EntryPlanner};
 use needleplan::volume::phantom;
 use needleplan::Scenario;
@@ -172,7 +172,7 @@ fn tree_queries(c: &mut Criterion) {
         }
         let t = p.tree();
         let (lo, hi) = world.bounds;
-        let mut idx = GridIndex::new(
+        let mut idx = TreeIndex::new(
             lo - DVec3::ONE,
             hi + DVec3::ONE,
             rrt_star::index_cell(&world),
@@ -191,7 +191,7 @@ fn tree_queries(c: &mut Criterion) {
         let (mut a, mut b) = (Vec::new(), Vec::new());
         for &q in &queries {
             assert_eq!(
-                idx.nearest_reachable(&eq, &t.pos, &t.head, q),
+                idx.nearest_reachable(&eq, q),
                 index::scan(&eq, &t.pos, &t.head, q)
             );
             idx.near(&t.pos, q, r2, &mut a);
@@ -212,7 +212,7 @@ fn tree_queries(c: &mut Criterion) {
             bch.iter(|| {
                 queries
                     .iter()
-                    .filter_map(|&q| idx.nearest_reachable(&eq, &t.pos, &t.head, black_box(q)))
+                    .filter_map(|&q| idx.nearest_reachable(&eq, black_box(q)))
                     .sum::<usize>()
             })
         });

@@ -435,9 +435,12 @@ pub struct PlannerParams {
     /// after N iterations continues up to this many. `max_iterations = iterations`
     /// gives the paper's fixed budget; a value below `iterations` counts as `iterations`.
     pub max_iterations: usize,
-    /// Probability that a refinement iteration (D14: the N iterations after the first
-    /// N, for an entry that has a solution) samples around the best path instead of
-    /// the whole free space.
+    /// Length of the refinement phase (D14) as a fraction of N: an entry with a
+    /// solution runs `refine_fraction · N` more iterations, counted from N or from its
+    /// first solution, whichever is later (0: none).
+    pub refine_fraction: f64,
+    /// Probability that a refinement iteration samples around the best path instead
+    /// of the whole free space.
     pub refine_path_bias: f64,
     /// Radius (mm) of the tube around the best path that refinement samples from.
     pub refine_tube_mm: f64,
@@ -547,8 +550,9 @@ impl Default for PlannerParams {
             eta: 8.0,
             iterations: 1000,
             max_iterations: 10000,
-            refine_path_bias: 0.7,
-            refine_tube_mm: 4.0,
+            refine_fraction: 0.5,
+            refine_path_bias: 0.9,
+            refine_tube_mm: 2.0,
             goal_bias: 0.05,
             gamma: None,
             seed: 0,
@@ -630,6 +634,7 @@ impl Scenario {
         finite_in("planner.w_theta", p.w_theta, 0.0, 1.0)?;
         finite_in("planner.eta", p.eta, 1e-3, 1e4)?;
         finite_in("planner.goal_bias", p.goal_bias, 0.0, 1.0)?;
+        finite_in("planner.refine_fraction", p.refine_fraction, 0.0, 100.0)?;
         finite_in("planner.refine_path_bias", p.refine_path_bias, 0.0, 1.0)?;
         finite_in("planner.refine_tube_mm", p.refine_tube_mm, 1e-3, 1e3)?;
         if p.iterations == 0 || p.iterations > 10_000_000 {

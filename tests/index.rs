@@ -6,7 +6,7 @@ mod common;
 use common::*;
 use glam::DVec3;
 use needleplan::cost::{CpuEvaluator, EdgeEvaluator};
-use needleplan::planner::index::{self, Eq5, GridIndex};
+use needleplan::planner::index::{self, Eq5, TreeIndex};
 use needleplan::planner::{rrt_star, EntryPlanner, World};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
@@ -24,7 +24,7 @@ fn compare(
     queries: &[DVec3],
     radii: &[f64],
 ) -> (usize, usize) {
-    let mut idx = GridIndex::new(lo, hi, cell);
+    let mut idx = TreeIndex::new(lo, hi, cell);
     for (v, &p) in pos.iter().enumerate() {
         idx.insert(v as u32, p, head0[v]);
     }
@@ -38,7 +38,7 @@ fn compare(
     let (mut a, mut b) = (Vec::new(), Vec::new());
     for (i, &q) in queries.iter().enumerate() {
         let want = index::scan(eq, pos, head, q);
-        let got = idx.nearest_reachable(eq, pos, head, q);
+        let got = idx.nearest_reachable(eq, q);
         assert_eq!(got, want, "nearest of query {i} at {q:?}");
         if let Some(w) = want {
             answered += 1;
@@ -65,6 +65,66 @@ fn random_eq(rng: &mut Pcg64Mcg) -> Eq5 {
         w_t: rng.random_range(0.0..1.0),
         k2: kappa * kappa,
     }
+}
+
+/// The k-d tree changes as it is used: leaves split, the whole tree is rebuilt when the
+/// count doubles, and headings turn between insertions. Queries at every stage, with
+/// clustered points (as a tree near its root) and headings that turn by small and by
+/// large angles, must still equal the scan.
+#[test]
+fn index_equals_scan_while_growing_and_turning() {
+    let mut rng = Pcg64Mcg::seed_from_u64(29);
+    let mut checked = 0;
+    for trial in 0..8 {
+        let eq = random_eq(&mut rng);
+        let size = [30.0, 200.0][trial % 2];
+        let mut idx = TreeIndex::new(DVec3::ZERO, DVec3::splat(size), 8.0);
+        let (mut pos, mut head): (Vec<DVec3>, Vec<DVec3>) = (Vec::new(), Vec::new());
+        for v in 0..2500u32 {
+            // Half the points cluster around earlier ones.
+            let p = if v > 0 && rng.random::<f64>() < 0.5 {
+                let u = rng.random_range(0..pos.len());
+                pos[u] + rand_unit(&mut rng) * rng.random_range(0.0..2.0)
+            } else {
+                DVec3::new(
+                    rng.random_range(0.0..size),
+                    rng.random_range(0.0..size),
+                    rng.random_range(0.0..size),
+                )
+            };
+            let h = rand_unit(&mut rng);
+            idx.insert(v, p, h);
+            pos.push(p);
+            head.push(h);
+            if rng.random::<f64>() < 0.3 {
+                let u = rng.random_range(0..pos.len());
+                let turned = if rng.random::<f64>() < 0.7 {
+                    (head[u] + rand_unit(&mut rng) * 0.1).normalize()
+                } else {
+                    rand_unit(&mut rng)
+                };
+                head[u] = turned;
+                idx.set_heading(u as u32, turned);
+            }
+            if v % 97 == 0 || v == 2499 {
+                for _ in 0..20 {
+                    let q = DVec3::new(
+                        rng.random_range(-0.1 * size..1.1 * size),
+                        rng.random_range(-0.1 * size..1.1 * size),
+                        rng.random_range(-0.1 * size..1.1 * size),
+                    );
+                    assert_eq!(
+                        idx.nearest_reachable(&eq, q),
+                        index::scan(&eq, &pos, &head, q),
+                        "trial {trial}, {} vertices, query {q:?}",
+                        pos.len()
+                    );
+                    checked += 1;
+                }
+            }
+        }
+    }
+    assert!(checked > 2000);
 }
 
 #[test]

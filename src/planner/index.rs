@@ -1,21 +1,28 @@
-//! A uniform-grid spatial index over the RRT* tree's vertices for NearestReachable
-//! (eq. 5) and Near (radius) queries, with answers identical to a linear scan (D14).
+//! The spatial index over the RRT* tree's vertices for NearestReachable (eq. 5) and Near
+//! (radius) queries, with answers identical to a linear scan, ties included (D14).
 //!
-//! Vertex positions never move (rewiring changes headings, costs and parents only), so
-//! each vertex is filed once in the cell that holds its position. Cells are cubes of
-//! side `cell` (mm) over a box covering the volume and the root; the outermost cells
-//! extend to infinity, so every point has a cell and the lower bounds below hold for
-//! points outside the box too.
+//! Vertex positions never move (rewiring changes headings, costs and parents only).
 //!
-//! * **Near** visits the cells that overlap the query ball (with a margin against
-//!   rounding), tests each vertex with the scan's own predicate and sorts the hits by
-//!   id: the scan's order.
-//! * **NearestReachable** visits Chebyshev rings of cells around the query's cell.
-//!   Eq. (5) is ρ = w_d·d²/D² + w_θ(1 − cos θ)² ≥ w_d·d²/D², so a cell (and a ring)
-//!   whose smallest distance to the query gives a bound above the best ρ found so far
-//!   cannot hold the answer; the search ends when a whole ring is beyond the bound or
-//!   outside the occupied cells. Candidates are compared by (ρ, id), so ties go to the
-//!   lowest id, as in the scan; ρ is computed by the same function as the scan.
+//! * **NearestReachable** goes through a k-d tree over the positions. New vertices
+//!   descend to a leaf, which splits at its median when it holds more than
+//!   [`LEAF_MAX`]; the whole tree is rebuilt balanced whenever the vertex count has
+//!   doubled. Every node keeps the box and a bounding ball of its members' positions
+//!   and a cone that holds their headings. A node is skipped when either bound proves
+//!   that none of its members can beat the best answer found so far:
+//!   - eq. (5) is ρ = w_d·d²/D² + w_θ(1 − cos θ)² ≥ w_d·d²/D², with d at least the
+//!     distance from the query to the box;
+//!   - a member is reachable only if the angle θ between its heading and the direction
+//!     to the query is below π/2 with sin θ ≤ κ_max·d/2. Seen from the query, the ball
+//!     (centre c, radius r) lies within β = asin(r/|q − c|) of the direction to c, and
+//!     the headings within α of the cone's axis, so θ ≥ φ − α − β (φ: the angle between
+//!     q − c and the axis) while d ≤ |q − c| + r bounds the angle allowed.
+//!   Both tests compare cosines (no trigonometric calls) and carry margins far above
+//!   the rounding of the per-vertex test, which is the scan's own function. Candidates
+//!   compare by (ρ, id), so ties go to the lowest id, as in the scan. A rewire that
+//!   turns a heading widens the cones of its leaf and the leaf's ancestors.
+//! * **Near** visits the cells of a uniform grid that overlap the query ball (with a
+//!   margin against rounding), tests each vertex with the scan's own predicate and sorts
+//!   the hits by id: the scan's order.
 
 use glam::DVec3;
 
@@ -56,73 +63,284 @@ impl Eq5 {
     }
 }
 
-/// Sentinel for "no vertex" / "no cell".
+/// Sentinel for "no vertex" / "no node" / "no cell".
 const NONE: u32 = u32::MAX;
 
-/// An occupied cell: the ball that holds its vertices and their heading buckets.
+/// Most vertices of a leaf before it splits; a balanced rebuild makes leaves of at
+/// most half as many.
+pub const LEAF_MAX: usize = 8;
+
+/// One node of the k-d tree.
 #[derive(Clone, Debug)]
-struct Cell {
-    /// The first vertex's position; every vertex of the cell lies within `radius` of it.
+struct Node {
+    lo: DVec3,
+    hi: DVec3,
     centre: DVec3,
+    /// Every member lies within `radius` of `centre` (a little more, against rounding).
     radius: f64,
-    buckets: Vec<Bucket>,
-}
-
-/// The vertices of a cell whose headings fall in one bin of the cube map.
-#[derive(Clone, Debug)]
-struct Bucket {
-    bin: u8,
-    /// Every heading a member had (or has) lies within `alpha` (rad) of `axis`.
     axis: DVec3,
-    alpha: f64,
+    /// Every member's heading h has h·axis ≥ cos_a: (cos_a, sin_a) = (cos α, sin α).
+    cos_a: f64,
+    sin_a: f64,
+    /// Children (both `NONE` for a leaf).
+    left: u32,
+    right: u32,
+}
+
+/// The rest of a node, kept apart so that the search reads compact nodes.
+#[derive(Clone, Debug, Default)]
+struct Info {
+    parent: u32,
+    /// The split: the left child holds the positions with `p[dim] < value`.
+    dim: u8,
+    value: f64,
+    /// A leaf's vertices, and their positions and headings (copies kept next to each
+    /// other for the search).
     members: Vec<u32>,
+    points: Vec<(DVec3, DVec3)>,
 }
 
-/// Bins per cube face side: 6·B² heading bins.
-const B: usize = 3;
+impl Node {
+    /// A node holding `ids` (bounds computed from them; no children yet).
+    fn over(ids: &[u32], pos: &[DVec3], head: &[DVec3]) -> Node {
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        let mut sum = DVec3::ZERO;
+        for &v in ids {
+            let p = pos[v as usize];
+            lo = lo.min(p);
+            hi = hi.max(p);
+            sum += head[v as usize];
+        }
+        let centre = (lo + hi) * 0.5;
+        let axis = sum.try_normalize().unwrap_or(head[ids[0] as usize]);
+        let mut node = Node {
+            lo,
+            hi,
+            centre,
+            radius: 0.0,
+            axis,
+            cos_a: 1.0,
+            sin_a: 0.0,
+            left: NONE,
+            right: NONE,
+        };
+        for &v in ids {
+            node.hold(pos[v as usize], head[v as usize]);
+        }
+        node
+    }
 
-/// Heading bin of a unit vector on the cube map (face of the largest component, then a
-/// B × B subdivision of the face).
-#[inline]
-fn bin_of(h: DVec3) -> u8 {
-    let a = h.abs();
-    let (face, u, v, m) = if a.x >= a.y && a.x >= a.z {
-        (usize::from(h.x < 0.0), h.y, h.z, a.x)
-    } else if a.y >= a.z {
-        (2 + usize::from(h.y < 0.0), h.x, h.z, a.y)
+    /// Widens the ball and the cone to hold a member at `p` with heading `h` (the box
+    /// is widened by the caller where `p` is new).
+    #[inline]
+    fn hold(&mut self, p: DVec3, h: DVec3) {
+        let d = (p - self.centre).length();
+        let r = d * (1.0 + 1e-12) + 1e-9 * (1.0 + self.centre.abs().max_element());
+        if r > self.radius {
+            self.radius = r;
+        }
+        self.turn(h);
+    }
+
+    /// Widens the cone to hold the heading `h`.
+    #[inline]
+    fn turn(&mut self, h: DVec3) {
+        let c = h.dot(self.axis) - 1e-12;
+        if c < self.cos_a {
+            self.cos_a = c.clamp(-1.0, 1.0);
+            self.sin_a = (1.0 - self.cos_a * self.cos_a).max(0.0).sqrt();
+        }
+    }
+
+    #[inline]
+    fn is_leaf(&self) -> bool {
+        self.left == NONE
+    }
+}
+
+/// The k-d tree of NearestReachable (see the module docs).
+#[derive(Clone, Debug, Default)]
+struct KdTree {
+    nodes: Vec<Node>,
+    info: Vec<Info>,
+    /// Per vertex: the leaf that holds it.
+    leaf: Vec<u32>,
+    /// Vertex count at the last balanced rebuild.
+    built: usize,
+}
+
+impl KdTree {
+    /// Rebuilds the tree balanced over all vertices.
+    fn rebuild(&mut self, pos: &[DVec3], head: &[DVec3]) {
+        self.nodes.clear();
+        self.info.clear();
+        self.leaf.resize(pos.len(), NONE);
+        let mut ids: Vec<u32> = (0..pos.len() as u32).collect();
+        self.built = pos.len();
+        if !ids.is_empty() {
+            self.build(&mut ids, NONE, LEAF_MAX / 2, pos, head);
+        }
+    }
+
+    /// Builds the node over `ids` (reordering them) and its subtree; returns its index.
+    fn build(
+        &mut self,
+        ids: &mut [u32],
+        parent: u32,
+        leaf: usize,
+        pos: &[DVec3],
+        head: &[DVec3],
+    ) -> u32 {
+        let me = self.nodes.len() as u32;
+        self.nodes.push(Node::over(ids, pos, head));
+        self.info.push(Info {
+            parent,
+            ..Info::default()
+        });
+        if ids.len() <= leaf.max(1) {
+            for &v in ids.iter() {
+                self.leaf[v as usize] = me;
+            }
+            let i = &mut self.info[me as usize];
+            i.members = ids.to_vec();
+            i.points = ids
+                .iter()
+                .map(|&v| (pos[v as usize], head[v as usize]))
+                .collect();
+            return me;
+        }
+        let (dim, value, mid) = median_split(ids, &self.nodes[me as usize], pos);
+        let (a, b) = ids.split_at_mut(mid);
+        let l = self.build(a, me, leaf, pos, head);
+        let r = self.build(b, me, leaf, pos, head);
+        let n = &mut self.nodes[me as usize];
+        (n.left, n.right) = (l, r);
+        let i = &mut self.info[me as usize];
+        (i.dim, i.value) = (dim, value);
+        me
+    }
+
+    /// Files the newest vertex `v` (`pos` and `head` already hold it).
+    fn insert(&mut self, v: u32, pos: &[DVec3], head: &[DVec3]) {
+        self.leaf.push(NONE);
+        if pos.len() >= 2 * self.built.max(LEAF_MAX) || self.nodes.is_empty() {
+            return self.rebuild(pos, head);
+        }
+        let (p, h) = (pos[v as usize], head[v as usize]);
+        let mut k = 0u32;
+        loop {
+            let n = &mut self.nodes[k as usize];
+            n.lo = n.lo.min(p);
+            n.hi = n.hi.max(p);
+            n.hold(p, h);
+            if n.is_leaf() {
+                break;
+            }
+            let i = &self.info[k as usize];
+            k = if p[i.dim as usize] < i.value {
+                n.left
+            } else {
+                n.right
+            };
+        }
+        self.leaf[v as usize] = k;
+        let leaf = &mut self.info[k as usize];
+        leaf.members.push(v);
+        leaf.points.push((p, h));
+        if leaf.members.len() > LEAF_MAX {
+            leaf.points = Vec::new();
+            let mut ids = std::mem::take(&mut leaf.members);
+            let (dim, value, mid) = median_split(&mut ids, &self.nodes[k as usize], pos);
+            let l = self.nodes.len() as u32;
+            for (c, part) in [&ids[..mid], &ids[mid..]].into_iter().enumerate() {
+                self.nodes.push(Node::over(part, pos, head));
+                self.info.push(Info {
+                    parent: k,
+                    members: part.to_vec(),
+                    points: part
+                        .iter()
+                        .map(|&u| (pos[u as usize], head[u as usize]))
+                        .collect(),
+                    ..Info::default()
+                });
+                for &u in part {
+                    self.leaf[u as usize] = l + c as u32;
+                }
+            }
+            let n = &mut self.nodes[k as usize];
+            (n.left, n.right) = (l, l + 1);
+            let i = &mut self.info[k as usize];
+            (i.dim, i.value) = (dim, value);
+        }
+    }
+
+    /// Widens the cones from `v`'s leaf up to the root to hold its new heading `h`.
+    fn turn(&mut self, v: u32, h: DVec3) {
+        let mut k = self.leaf[v as usize];
+        let leaf = &mut self.info[k as usize];
+        if let Some(i) = leaf.members.iter().position(|&u| u == v) {
+            leaf.points[i].1 = h;
+        }
+        while k != NONE {
+            self.nodes[k as usize].turn(h);
+            k = self.info[k as usize].parent;
+        }
+    }
+}
+
+/// Splits `ids` at the median of the node's widest box axis: (axis, value, count left),
+/// with every left position below `value` along the axis and none of the right ones.
+fn median_split(ids: &mut [u32], n: &Node, pos: &[DVec3]) -> (u8, f64, usize) {
+    let e = n.hi - n.lo;
+    let dim = if e.x >= e.y && e.x >= e.z {
+        0
+    } else if e.y >= e.z {
+        1
     } else {
-        (4 + usize::from(h.z < 0.0), h.x, h.y, a.z)
+        2
     };
-    let m = if m > 0.0 { m } else { 1.0 };
-    let q = |t: f64| (((t / m + 1.0) * 0.5 * B as f64) as usize).min(B - 1);
-    (face * B * B + q(u) * B + q(v)) as u8
+    let key = |v: u32| pos[v as usize][dim];
+    let mid = ids.len() / 2;
+    ids.select_nth_unstable_by(mid, |&a, &b| key(a).total_cmp(&key(b)).then(a.cmp(&b)));
+    let value = key(ids[mid]);
+    // Positions equal to the median go right, so that routing by `< value` agrees.
+    let mut left = 0;
+    for i in 0..ids.len() {
+        if key(ids[i]) < value {
+            ids.swap(i, left);
+            left += 1;
+        }
+    }
+    // All equal along the axis: split by count (new equal positions then go right).
+    if left == 0 {
+        left = mid.max(1);
+    }
+    (dim as u8, value, left)
 }
 
-/// Angle (rad) between two vectors.
-#[inline]
-fn angle(a: DVec3, b: DVec3) -> f64 {
-    a.cross(b).length().atan2(a.dot(b))
-}
-
-/// The grid (see the module docs).
+/// The index (see the module docs).
 #[derive(Clone, Debug)]
-pub struct GridIndex {
+pub struct TreeIndex {
+    // Near: a uniform grid.
     origin: DVec3,
     cell: f64,
     dims: [i64; 3],
     /// Slot in `cells` of each grid cell (`NONE` when empty).
     slot: Vec<u32>,
-    cells: Vec<Cell>,
-    /// Per vertex: (cell slot, bucket in the cell, position among the members).
-    home: Vec<(u32, u32, u32)>,
+    cells: Vec<Vec<u32>>,
     /// Occupied cell range (inclusive), per axis; empty when lo > hi.
     occ_lo: [i64; 3],
     occ_hi: [i64; 3],
+    // NearestReachable.
+    pos: Vec<DVec3>,
+    head: Vec<DVec3>,
+    kd: KdTree,
 }
 
-impl GridIndex {
-    /// An empty index with cubic cells of side `cell` (mm) over the box `lo..hi`.
-    pub fn new(lo: DVec3, hi: DVec3, cell: f64) -> GridIndex {
+impl TreeIndex {
+    /// An empty index whose Near grid has cubic cells of side `cell` (mm) over the box
+    /// `lo..hi` (points outside fall into the outermost cells).
+    pub fn new(lo: DVec3, hi: DVec3, cell: f64) -> TreeIndex {
         let cell = if cell.is_finite() && cell > 0.0 {
             cell
         } else {
@@ -135,26 +353,28 @@ impl GridIndex {
             ((ext.z / cell).ceil() as i64).clamp(1, 1024),
         ];
         let n = (dims[0] * dims[1] * dims[2]) as usize;
-        GridIndex {
+        TreeIndex {
             origin: lo,
             cell,
             dims,
             slot: vec![NONE; n],
             cells: Vec::new(),
-            home: Vec::new(),
             occ_lo: [i64::MAX; 3],
             occ_hi: [i64::MIN; 3],
+            pos: Vec::new(),
+            head: Vec::new(),
+            kd: KdTree::default(),
         }
     }
 
     /// Number of vertices filed.
     pub fn len(&self) -> usize {
-        self.home.len()
+        self.pos.len()
     }
 
     /// True when no vertex is filed.
     pub fn is_empty(&self) -> bool {
-        self.home.is_empty()
+        self.pos.is_empty()
     }
 
     /// Cell coordinates of a point (clamped to the grid: outer cells are unbounded).
@@ -180,97 +400,33 @@ impl GridIndex {
         (c[0] + self.dims[0] * (c[1] + self.dims[1] * c[2])) as usize
     }
 
-    /// Puts `id` with heading `h` into the right bucket of cell `k`; returns its home.
-    fn file(&mut self, k: u32, id: u32, h: DVec3) -> (u32, u32, u32) {
-        let bin = bin_of(h);
-        let cell = &mut self.cells[k as usize];
-        let bi = match cell.buckets.iter().position(|b| b.bin == bin) {
-            Some(i) => i,
-            None => {
-                cell.buckets.push(Bucket {
-                    bin,
-                    axis: h,
-                    alpha: 0.0,
-                    members: Vec::new(),
-                });
-                cell.buckets.len() - 1
-            }
-        };
-        let b = &mut cell.buckets[bi];
-        b.alpha = b.alpha.max(angle(h, b.axis));
-        b.members.push(id);
-        (k, bi as u32, (b.members.len() - 1) as u32)
-    }
-
     /// Files vertex `id` (ids must be added in order 0, 1, 2, …) at `p` with heading `h`.
     pub fn insert(&mut self, id: u32, p: DVec3, h: DVec3) {
-        debug_assert_eq!(id as usize, self.home.len());
+        assert_eq!(
+            id as usize,
+            self.pos.len(),
+            "vertices are filed in id order"
+        );
         let c = self.cell_of(p);
         let f = self.flat(c);
         if self.slot[f] == NONE {
             self.slot[f] = self.cells.len() as u32;
-            self.cells.push(Cell {
-                centre: p,
-                radius: 0.0,
-                buckets: Vec::new(),
-            });
+            self.cells.push(Vec::new());
         }
-        let k = self.slot[f];
-        let cell = &mut self.cells[k as usize];
-        cell.radius = cell.radius.max((p - cell.centre).length());
-        let home = self.file(k, id, h);
-        self.home.push(home);
+        self.cells[self.slot[f] as usize].push(id);
         for a in 0..3 {
             self.occ_lo[a] = self.occ_lo[a].min(c[a]);
             self.occ_hi[a] = self.occ_hi[a].max(c[a]);
         }
+        self.pos.push(p);
+        self.head.push(h);
+        self.kd.insert(id, &self.pos, &self.head);
     }
 
     /// Records that vertex `id` now has heading `h` (after a rewire).
     pub fn set_heading(&mut self, id: u32, h: DVec3) {
-        let (k, bi, pi) = self.home[id as usize];
-        let b = &mut self.cells[k as usize].buckets[bi as usize];
-        if b.bin == bin_of(h) {
-            b.alpha = b.alpha.max(angle(h, b.axis));
-            return;
-        }
-        b.members.swap_remove(pi as usize);
-        if let Some(&moved) = b.members.get(pi as usize) {
-            self.home[moved as usize].2 = pi;
-        }
-        self.home[id as usize] = self.file(k, id, h);
-    }
-
-    /// Squared distance from `q` to cell `c` (its box, unbounded at the grid's outer
-    /// faces), shrunk slightly so that it never exceeds the squared distance computed
-    /// in floating point from `q` to a vertex filed in that cell.
-    #[inline]
-    fn cell_dist2(&self, q: DVec3, c: [i64; 3]) -> f64 {
-        let qa = q.to_array();
-        let oa = self.origin.to_array();
-        let mut s = 0.0;
-        for a in 0..3 {
-            let lo = if c[a] == 0 {
-                f64::NEG_INFINITY
-            } else {
-                oa[a] + c[a] as f64 * self.cell
-            };
-            let hi = if c[a] == self.dims[a] - 1 {
-                f64::INFINITY
-            } else {
-                oa[a] + (c[a] + 1) as f64 * self.cell
-            };
-            let g = if qa[a] < lo {
-                lo - qa[a]
-            } else if qa[a] > hi {
-                qa[a] - hi
-            } else {
-                0.0
-            };
-            let g = (g - 1e-6 * (1.0 + self.cell)).max(0.0);
-            s += g * g;
-        }
-        s * (1.0 - 1e-12)
+        self.head[id as usize] = h;
+        self.kd.turn(id, h);
     }
 
     /// Near: the ids `v` with `(pos[v] − q)² ≤ r2` (the scan's test), ascending.
@@ -292,11 +448,9 @@ impl GridIndex {
                     if k == NONE {
                         continue;
                     }
-                    for b in &self.cells[k as usize].buckets {
-                        for &v in &b.members {
-                            if (pos[v as usize] - q).length_squared() <= r2 {
-                                out.push(v);
-                            }
+                    for &v in &self.cells[k as usize] {
+                        if (pos[v as usize] - q).length_squared() <= r2 {
+                            out.push(v);
                         }
                     }
                 }
@@ -305,116 +459,92 @@ impl GridIndex {
         out.sort_unstable();
     }
 
-    /// NearestReachable: the id minimising eq. (5) among the vertices `(pos[v],
-    /// head[v])` whose Curve to `q` is ahead with κ ≤ κ_max (ties: the lowest id).
-    pub fn nearest_reachable(
-        &self,
-        eq: &Eq5,
-        pos: &[DVec3],
-        head: &[DVec3],
-        q: DVec3,
-    ) -> Option<usize> {
-        if self.is_empty() {
+    /// NearestReachable: the id minimising eq. (5) among the vertices filed (with
+    /// their current headings) whose Curve to `q` is ahead with κ ≤ κ_max (ties: the
+    /// lowest id).
+    pub fn nearest_reachable(&self, eq: &Eq5, q: DVec3) -> Option<usize> {
+        let nodes = &self.kd.nodes;
+        let info = &self.kd.info;
+        if nodes.is_empty() {
             return None;
         }
-        let c0 = self.cell_of(q);
-        let mut best = f64::INFINITY;
-        let mut arg = u32::MAX;
         let ksq = eq.k2.sqrt();
-        let visit = |c: [i64; 3], best: &mut f64, arg: &mut u32| {
-            const EPS: f64 = 1e-7;
-            let k = self.slot[self.flat(c)];
-            if k == NONE {
-                return;
-            }
-            let cell = &self.cells[k as usize];
-            // Position term: ρ ≥ w_d·d²/D² with d at least the distance to the cell's box
-            // and to its ball.
-            let qc = q - cell.centre;
-            let dc = qc.length();
-            let ball = (dc - cell.radius - EPS).max(0.0);
-            let d2 = self.cell_dist2(q, c).max(ball * ball * (1.0 - 1e-12));
-            let pos_lb = eq.w_d * d2 * eq.inv_diag2;
-            if pos_lb > *best {
-                return;
-            }
-            // Every direction from a vertex of the cell to q lies within β of q − centre;
-            // every heading of a bucket within α of its axis: the angle θ between them
-            // is at least φ − α − β. Reachable needs θ < π/2 and sin θ ≤ κ_max·d/2.
-            let r = cell.radius + EPS;
-            let far = dc > r * (1.0 + 1e-9);
-            let beta = if far { (r / dc).min(1.0).asin() } else { 0.0 };
-            let s = ksq * (dc + r) * 0.5 * (1.0 + 1e-9);
-            let theta_max = if s < 1.0 {
-                s.asin() + EPS
-            } else {
-                std::f64::consts::FRAC_PI_2
-            };
-            for b in &cell.buckets {
-                if far {
-                    let theta = angle(qc, b.axis) - b.alpha - beta - EPS;
-                    if theta > 0.0 {
-                        if theta >= theta_max {
-                            continue;
-                        }
-                        let omc = 1.0 - theta.cos();
-                        if (pos_lb + eq.w_t * omc * omc) * (1.0 - 1e-9) > *best {
-                            continue;
-                        }
-                    }
-                }
-                for &v in &b.members {
-                    let vu = v as usize;
-                    if let Some(rho) = eq.rho(q, pos[vu], head[vu], *best) {
-                        if rho < *best || (rho == *best && v < *arg) {
-                            *best = rho;
-                            *arg = v;
-                        }
-                    }
-                }
-            }
-        };
-        // Rings: every cell at Chebyshev offset k from c0 lies (k − 1) full interior
-        // cells away from q's cell along some axis.
-        let kmax = (0..3)
-            .map(|a| (c0[a] - self.occ_lo[a]).max(self.occ_hi[a] - c0[a]))
-            .max()
-            .unwrap_or(0)
-            .max(0);
-        for k in 0..=kmax {
-            if k >= 2 {
-                let g = ((k - 1) as f64 * self.cell) * (1.0 - 1e-9) - 1e-6 * (1.0 + self.cell);
-                let g = g.max(0.0);
-                if eq.w_d * (g * g) * (1.0 - 1e-12) * eq.inv_diag2 > best {
-                    break;
-                }
-            }
-            let lo = [0, 1, 2].map(|a| (c0[a] - k).max(self.occ_lo[a]));
-            let hi = [0, 1, 2].map(|a| (c0[a] + k).min(self.occ_hi[a]));
-            if (0..3).any(|a| lo[a] > hi[a]) {
+        let mut best = f64::INFINITY;
+        let mut arg = NONE;
+        // Nodes to visit with their position bounds; the cone test runs when a node is
+        // taken, after the best answer may have tightened enough to skip it outright.
+        let mut stack: Vec<(u32, f64)> = Vec::with_capacity(64);
+        stack.push((0, box_bound(&nodes[0], eq, q)));
+        while let Some((k, lb)) = stack.pop() {
+            if lb > best {
                 continue;
             }
-            for z in lo[2]..=hi[2] {
-                let zf = (z - c0[2]).abs() == k;
-                for y in lo[1]..=hi[1] {
-                    let yf = zf || (y - c0[1]).abs() == k;
-                    if yf {
-                        for x in lo[0]..=hi[0] {
-                            visit([x, y, z], &mut best, &mut arg);
-                        }
-                    } else {
-                        // Off the y and z faces (then k > 0): only the two x faces.
-                        for x in [c0[0] - k, c0[0] + k] {
-                            if x >= lo[0] && x <= hi[0] {
-                                visit([x, y, z], &mut best, &mut arg);
-                            }
+            let n = &nodes[k as usize];
+            if cone_excludes(n, ksq, q) {
+                continue;
+            }
+            if n.is_leaf() {
+                let leaf = &info[k as usize];
+                for (&v, &(p, h)) in leaf.members.iter().zip(&leaf.points) {
+                    if let Some(rho) = eq.rho(q, p, h, best) {
+                        if rho < best || (rho == best && v < arg) {
+                            best = rho;
+                            arg = v;
                         }
                     }
                 }
+                continue;
+            }
+            let a = box_bound(&nodes[n.left as usize], eq, q);
+            let b = box_bound(&nodes[n.right as usize], eq, q);
+            // The nearer child is searched first (pushed last).
+            if a <= b {
+                stack.push((n.right, b));
+                stack.push((n.left, a));
+            } else {
+                stack.push((n.left, a));
+                stack.push((n.right, b));
             }
         }
-        (arg != u32::MAX).then_some(arg as usize)
+        (arg != NONE).then_some(arg as usize)
     }
+}
+
+/// A lower bound of ρ over a node's members for the query `q` from their positions:
+/// w_d·d²/D² with d the distance from q to the node's box, shrunk against rounding.
+#[inline]
+fn box_bound(n: &Node, eq: &Eq5, q: DVec3) -> f64 {
+    let g = (n.lo - q).max(q - n.hi).max(DVec3::ZERO);
+    eq.w_d * g.length_squared() * eq.inv_diag2 * (1.0 - 1e-10)
+}
+
+/// True when no member of the node can reach `q` (the cone test of the module docs):
+/// θ ≥ φ − α − β exceeds the largest angle allowed at distance |q − c| + r.
+#[inline]
+fn cone_excludes(n: &Node, ksq: f64, q: DVec3) -> bool {
+    let qc = q - n.centre;
+    let dc2 = qc.length_squared();
+    let r = n.radius;
+    if dc2 <= r * r * (1.0 + 1e-9) {
+        return false;
+    }
+    let dc = dc2.sqrt();
+    // dc·(cos β, sin β) = (√(dc² − r²), r).
+    let cb = (dc2 - r * r).max(0.0).sqrt();
+    let sb = r;
+    let s = ksq * (dc + r) * 0.5 * (1.0 + 1e-9);
+    let (st, ct) = if s < 1.0 {
+        (s, (1.0 - s * s).sqrt())
+    } else {
+        (1.0, 0.0)
+    };
+    // γ1 = β + θ_max (both in [0, π/2]), then γ = α + γ1; all scaled by dc.
+    let c1 = cb * ct - sb * st;
+    let s1 = sb * ct + cb * st;
+    let cg = n.cos_a * c1 - n.sin_a * s1;
+    let sg = n.sin_a * c1 + n.cos_a * s1;
+    // sin γ > 0 ⇔ γ < π; then φ > γ ⇔ cos φ < cos γ.
+    sg > 1e-9 * dc && qc.dot(n.axis) < cg - 1e-9 * dc
 }
 
 /// NearestReachable as a linear scan over `(pos, head)` (the reference the index is

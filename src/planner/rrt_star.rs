@@ -22,7 +22,7 @@ use glam::DVec3;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
-use super::index::{self, Eq5, GridIndex};
+use super::index::{self, Eq5, TreeIndex};
 use super::tree::{Tree, VertexId};
 use super::{curve, linear, FailureEvidence, Method, PathResult, PlanOutcome, World};
 use crate::cost::{EdgeEval, EdgeQuery, MAX_CLASSES};
@@ -67,6 +67,11 @@ pub struct EntryPlanner {
     best_cost_per_iteration: Vec<f64>,
     edges_evaluated: u64,
     goal_vertices: Vec<VertexId>,
+    /// The goal vertex of least cost, the first in `goal_vertices` among equals (kept
+    /// up to date as vertices are added and rewired).
+    best_goal: Option<VertexId>,
+    /// Per vertex: its place in `goal_vertices` (`u32::MAX` when not a goal vertex).
+    goal_rank: Vec<u32>,
     // Scratch of the current iteration.
     nearest: VertexId,
     new_arc: Arc,
@@ -81,9 +86,12 @@ pub struct EntryPlanner {
     rw_cost: Vec<f64>,
     stamp: Vec<u32>,
     slot: Vec<u32>,
-    desc: Vec<VertexId>,
+    /// `iteration + 1` on q_min and its ancestors during the current rewire round.
+    ancestor: Vec<u32>,
+    /// Lower bounds of the re-derived costs of the current rewire candidate.
+    lbs: Vec<f64>,
     stack: Vec<VertexId>,
-    index: GridIndex,
+    index: TreeIndex,
     eq5: Eq5,
 }
 
@@ -97,7 +105,7 @@ impl EntryPlanner {
             .unwrap_or(DVec3::Z);
         let cap = world.planner.iterations + 1;
         let (lo, hi) = world.bounds;
-        let mut index = GridIndex::new(
+        let mut index = TreeIndex::new(
             lo.min(entry) - DVec3::ONE,
             hi.max(entry) + DVec3::ONE,
             index_cell(world),
@@ -118,6 +126,8 @@ impl EntryPlanner {
             best_cost_per_iteration: Vec::with_capacity(world.planner.iterations),
             edges_evaluated: 0,
             goal_vertices: Vec::new(),
+            best_goal: None,
+            goal_rank: Vec::with_capacity(cap),
             nearest: 0,
             new_arc: Arc::line(entry, entry),
             new_id: 0,
@@ -131,13 +141,16 @@ impl EntryPlanner {
             rw_cost: Vec::new(),
             stamp: Vec::with_capacity(cap),
             slot: Vec::with_capacity(cap),
-            desc: Vec::new(),
+            ancestor: Vec::with_capacity(cap),
+            lbs: Vec::new(),
             stack: Vec::new(),
             index,
             eq5: eq5(world),
         };
         p.stamp.push(0);
         p.slot.push(u32::MAX);
+        p.goal_rank.push(u32::MAX);
+        p.ancestor.push(0);
         p.pending.push(linear::query(world, entry));
         if let Some(q) = curve::query(world, entry, heading) {
             p.pending.push(q);
@@ -289,20 +302,14 @@ impl EntryPlanner {
     }
 
     fn best_goal_vertex(&self) -> Option<VertexId> {
-        let mut best: Option<VertexId> = None;
-        for &v in &self.goal_vertices {
-            if best.is_none_or(|b| self.tree.cost[v as usize] < self.tree.cost[b as usize]) {
-                best = Some(v);
-            }
-        }
-        best
+        self.best_goal
     }
 
     /// The search budget (D14): N iterations as in the paper; then an entry with a
-    /// solution refines it for N more iterations (counted from N or from its first
-    /// solution, whichever is later), one without continues up to `max_iterations`
-    /// unless its tree never grew beyond the entry. With `max_iterations ≤ iterations`
-    /// exactly N iterations run (the paper's fixed budget).
+    /// solution refines it for `refine_fraction`·N more iterations (counted from N or
+    /// from its first solution, whichever is later), one without continues up to
+    /// `max_iterations` unless its tree never grew beyond the entry. With
+    /// `max_iterations ≤ iterations` exactly N iterations run (the paper's fixed budget).
     fn budget_spent(&self, world: &World) -> bool {
         let n = world.planner.iterations;
         let m = world.planner.max_iterations.max(n);
@@ -314,7 +321,7 @@ impl EntryPlanner {
             return false;
         }
         match self.first_iteration {
-            Some(f) => done >= f.max(n) + n,
+            Some(f) => done >= f.max(n) + refine_len(world),
             None => self.tree.len() == 1,
         }
     }
@@ -404,7 +411,7 @@ impl EntryPlanner {
     /// is ahead with κ ≤ κ_max (ties: the lowest index).
     fn nearest_reachable(&self, q: DVec3) -> Option<VertexId> {
         self.index
-            .nearest_reachable(&self.eq5, &self.tree.pos, &self.tree.head, q)
+            .nearest_reachable(&self.eq5, q)
             .map(|v| v as VertexId)
     }
 
@@ -526,10 +533,14 @@ impl EntryPlanner {
             .push(self.q_min, self.new_arc, self.c_min, self.min_dist, in_goal);
         self.stamp.push(0);
         self.slot.push(u32::MAX);
+        self.goal_rank.push(u32::MAX);
+        self.ancestor.push(0);
         self.index
             .insert(id, self.tree.pos[id as usize], self.tree.head[id as usize]);
         if in_goal {
+            self.goal_rank[id as usize] = self.goal_vertices.len() as u32;
             self.goal_vertices.push(id);
+            offer_goal(&mut self.best_goal, &self.tree.cost, &self.goal_rank, id);
         }
         self.new_id = id;
         let new_pos = self.tree.pos[id as usize];
@@ -540,9 +551,18 @@ impl EntryPlanner {
         self.rw_items.clear();
         self.rw_ranges.clear();
         let near = std::mem::take(&mut self.near);
+        // q_min and its ancestors would form a cycle.
+        let mark = self.iteration as u32 + 1;
+        let mut u = self.q_min;
+        loop {
+            self.ancestor[u as usize] = mark;
+            if u == 0 {
+                break;
+            }
+            u = self.tree.parent[u as usize];
+        }
         for &v in &near {
-            // q_min and its ancestors would form a cycle.
-            if self.tree.is_ancestor_or_self(v, self.q_min) {
+            if self.ancestor[v as usize] == mark {
                 continue;
             }
             let vu = v as usize;
@@ -564,12 +584,15 @@ impl EntryPlanner {
                 head: arc.end_heading(),
                 s: new_s + arc.length,
             });
-            let mut lbs = vec![lb_v];
+            self.lbs.clear();
+            self.lbs.push(lb_v);
             self.slot[vu] = start as u32;
-            self.desc.clear();
-            self.tree.descendants(v, &mut self.desc, &mut self.stack);
+            // The subtree below v in depth-first pre-order (every vertex after its
+            // parent), walked only as far as the candidate stays admissible.
+            self.stack.clear();
+            self.stack.extend(self.tree.children[vu].iter().rev());
             let mut ok = true;
-            for &u in &self.desc {
+            while let Some(u) = self.stack.pop() {
                 let uu = u as usize;
                 let pu = self.tree.parent[uu] as usize;
                 let pi = self.slot[pu] as usize;
@@ -582,13 +605,13 @@ impl EntryPlanner {
                     ok = false;
                     break;
                 }
-                let lb = lbs[pi - start] + self.cost_lb(world, a.length);
+                let lb = self.lbs[pi - start] + self.cost_lb(world, a.length);
                 if lb > self.tree.cost[uu] {
                     ok = false;
                     break;
                 }
                 self.slot[uu] = self.rw_items.len() as u32;
-                lbs.push(lb);
+                self.lbs.push(lb);
                 self.rw_items.push(RewireItem {
                     v: u,
                     parent_item: pi as u32,
@@ -596,6 +619,7 @@ impl EntryPlanner {
                     head: a.end_heading(),
                     s: pitem.s + a.length,
                 });
+                self.stack.extend(self.tree.children[uu].iter().rev());
             }
             if ok {
                 for it in &self.rw_items[start..] {
@@ -666,10 +690,33 @@ impl EntryPlanner {
                 self.tree.cost[u] = self.rw_cost[k];
                 self.tree.edge_min_dist[u] = res[k].min_dist;
                 self.stamp[u] = stamp;
+                if self.goal_rank[u] != u32::MAX {
+                    offer_goal(&mut self.best_goal, &self.tree.cost, &self.goal_rank, it.v);
+                }
             }
         }
         self.end_iteration(world);
     }
+}
+
+/// Updates `best` after goal vertex `v` was added or got cheaper (costs only fall): the
+/// cheapest goal vertex wins, the first in the goal list (`rank`) among equals.
+fn offer_goal(best: &mut Option<VertexId>, cost: &[f64], rank: &[u32], v: VertexId) {
+    let better = match *best {
+        None => true,
+        Some(b) => {
+            let (cv, cb) = (cost[v as usize], cost[b as usize]);
+            cv < cb || (cv == cb && rank[v as usize] < rank[b as usize])
+        }
+    };
+    if better {
+        *best = Some(v);
+    }
+}
+
+/// Iterations of the refinement phase (D14): `refine_fraction · N`, rounded.
+fn refine_len(world: &World) -> usize {
+    (world.planner.refine_fraction * world.planner.iterations as f64).round() as usize
 }
 
 /// The eq. (5) terms of a world.
