@@ -150,26 +150,45 @@ fn nearest_reachable(c: &mut Criterion) {
     g.finish();
 }
 
-/// NearestReachable and Near on grown RRT* trees of the phantom (about 1000 and 10000
-/// vertices): the spatial index against the linear scans, same answers checked first.
+/// NearestReachable and Near on grown RRT* trees (about 1000 and 10000 iterations) of
+/// the real 2 mm STN case (the phantom when `../shared` is absent): the spatial index
+/// against the linear scans, same answers checked first.
 fn tree_queries(c: &mut Criterion) {
-    let prep = needleplan::sweep::prepare(&Scenario::default(), None).expect("phantom");
+    let real =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/mni-stn-left-2mm.toml");
+    let prep = Scenario::load(&real)
+        .ok()
+        .and_then(|s| needleplan::sweep::prepare(&s, None).ok())
+        .unwrap_or_else(|| {
+            needleplan::sweep::prepare(&Scenario::default(), None).expect("phantom")
+        });
     let mut world = prep.world.clone();
-    let entries = prep.entries;
     let eval = needleplan::cost::CpuEvaluator::new(&world.fields, &world.cost).expect("eval");
-    let e = &entries[entries.len() / 2];
+    let grow = |world: &planner::World, pos: DVec3, head: DVec3| {
+        let mut p = EntryPlanner::new(world, pos, head, 5);
+        let (mut qs, mut rs) = (Vec::new(), Vec::new());
+        while p.propose(world, &mut qs) {
+            needleplan::cost::EdgeEvaluator::evaluate(&eval, &qs, &mut rs).expect("eval");
+            p.accept(world, &rs);
+            qs.clear();
+        }
+        p
+    };
+    // The first entry from the middle on whose tree grows.
+    world.planner.iterations = 300;
+    world.planner.max_iterations = 300;
+    let half = prep.entries.len() / 2;
+    let e = prep.entries[half..]
+        .iter()
+        .chain(&prep.entries[..half])
+        .find(|e| grow(&world, e.pos, e.headings[0]).tree().len() > 100)
+        .expect("an entry whose tree grows");
     let eq = rrt_star::eq5(&world);
     let mut g = c.benchmark_group("tree_queries");
     for n in [1000usize, 10000] {
         world.planner.iterations = n;
         world.planner.max_iterations = n;
-        let mut p = EntryPlanner::new(&world, e.pos, e.headings[0], 5);
-        let (mut qs, mut rs) = (Vec::new(), Vec::new());
-        while p.propose(&world, &mut qs) {
-            needleplan::cost::EdgeEvaluator::evaluate(&eval, &qs, &mut rs).expect("eval");
-            p.accept(&world, &rs);
-            qs.clear();
-        }
+        let p = grow(&world, e.pos, e.headings[0]);
         let t = p.tree();
         let (lo, hi) = world.bounds;
         let mut idx = TreeIndex::new(

@@ -16,6 +16,7 @@
 //!     (centre c, radius r) lies within β = asin(r/|q − c|) of the direction to c, and
 //!     the headings within α of the cone's axis, so θ ≥ φ − α − β (φ: the angle between
 //!     q − c and the axis) while d ≤ |q − c| + r bounds the angle allowed.
+//!
 //!   Both tests compare cosines (no trigonometric calls) and carry margins far above
 //!   the rounding of the per-vertex test, which is the scan's own function. Candidates
 //!   compare by (ρ, id), so ties go to the lowest id, as in the scan. A rewire that
