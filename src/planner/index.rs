@@ -474,7 +474,8 @@ impl TreeIndex {
         let mut arg = NONE;
         // Nodes to visit with their position bounds; the cone test runs when a node is
         // taken, after the best answer may have tightened enough to skip it outright.
-        let mut stack: Vec<(u32, f64)> = Vec::with_capacity(64);
+        let mut stack = STACK.take();
+        stack.clear();
         stack.push((0, box_bound(&nodes[0], eq, q)));
         while let Some((k, lb)) = stack.pop() {
             if lb > best {
@@ -507,8 +508,14 @@ impl TreeIndex {
                 stack.push((n.right, b));
             }
         }
+        STACK.set(stack);
         (arg != NONE).then_some(arg as usize)
     }
+}
+
+thread_local! {
+    /// The search stack of NearestReachable, kept between queries.
+    static STACK: std::cell::Cell<Vec<(u32, f64)>> = const { std::cell::Cell::new(Vec::new()) };
 }
 
 /// A lower bound of ρ over a node's members for the query `q` from their positions:
