@@ -19,8 +19,9 @@
 //!
 //!   Both tests compare cosines (no trigonometric calls) and carry margins far above
 //!   the rounding of the per-vertex test, which is the scan's own function. Candidates
-//!   compare by (ρ, id), so ties go to the lowest id, as in the scan. A rewire that
-//!   turns a heading widens the cones of its leaf and the leaf's ancestors.
+//!   compare by (ρ, id), so ties go to the lowest id, as in the scan. A new vertex or a
+//!   rewire that turns a heading refits its leaf's bounds to the leaf's members and
+//!   widens the ancestors' bounds to hold it.
 //! * **Near** visits the cells of a uniform grid that overlap the query ball (with a
 //!   margin against rounding), tests each vertex with the scan's own predicate and sorts
 //!   the hits by id: the scan's order.
@@ -104,16 +105,24 @@ struct Info {
 impl Node {
     /// A node holding `ids` (bounds computed from them; no children yet).
     fn over(ids: &[u32], pos: &[DVec3], head: &[DVec3]) -> Node {
+        let points: Vec<(DVec3, DVec3)> = ids
+            .iter()
+            .map(|&v| (pos[v as usize], head[v as usize]))
+            .collect();
+        Node::fit(&points)
+    }
+
+    /// A node whose bounds fit the members `(position, heading)` (no children yet).
+    fn fit(points: &[(DVec3, DVec3)]) -> Node {
         let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
         let mut sum = DVec3::ZERO;
-        for &v in ids {
-            let p = pos[v as usize];
+        for &(p, h) in points {
             lo = lo.min(p);
             hi = hi.max(p);
-            sum += head[v as usize];
+            sum += h;
         }
         let centre = (lo + hi) * 0.5;
-        let axis = sum.try_normalize().unwrap_or(head[ids[0] as usize]);
+        let axis = sum.try_normalize().unwrap_or(points[0].1);
         let mut node = Node {
             lo,
             hi,
@@ -125,10 +134,17 @@ impl Node {
             left: NONE,
             right: NONE,
         };
-        for &v in ids {
-            node.hold(pos[v as usize], head[v as usize]);
+        for &(p, h) in points {
+            node.hold(p, h);
         }
         node
+    }
+
+    /// Refits a leaf's bounds to its members (tighter than widening them one by one).
+    fn refit(&mut self, points: &[(DVec3, DVec3)]) {
+        let (left, right) = (self.left, self.right);
+        *self = Node::fit(points);
+        (self.left, self.right) = (left, right);
     }
 
     /// Widens the ball and the cone to hold a member at `p` with heading `h` (the box
@@ -248,6 +264,7 @@ impl KdTree {
         let leaf = &mut self.info[k as usize];
         leaf.members.push(v);
         leaf.points.push((p, h));
+        self.nodes[k as usize].refit(&leaf.points);
         if leaf.members.len() > LEAF_MAX {
             leaf.points = Vec::new();
             let mut ids = std::mem::take(&mut leaf.members);
@@ -277,11 +294,13 @@ impl KdTree {
 
     /// Widens the cones from `v`'s leaf up to the root to hold its new heading `h`.
     fn turn(&mut self, v: u32, h: DVec3) {
-        let mut k = self.leaf[v as usize];
+        let k = self.leaf[v as usize];
         let leaf = &mut self.info[k as usize];
         if let Some(i) = leaf.members.iter().position(|&u| u == v) {
             leaf.points[i].1 = h;
         }
+        self.nodes[k as usize].refit(&leaf.points);
+        let mut k = leaf.parent;
         while k != NONE {
             self.nodes[k as usize].turn(h);
             k = self.info[k as usize].parent;
