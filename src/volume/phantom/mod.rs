@@ -20,6 +20,13 @@ use rayon::prelude::*;
 
 use super::{Grid, LabelVolume, Volume};
 
+mod sulci;
+pub use sulci::{
+    shoulder_mm, sulci, Sulcus, SulcusPoint, ARTERY_RADIUS_MM, MIN_FLOOR_MM, OPEN_DEPTH_MM,
+    SHOULDER_WIDTH_MM,
+};
+use sulci::{Cleft, Sheets};
+
 /// Label values of the phantom (same as the `mni-dbs` atlas).
 pub const OUTSIDE: u32 = 0;
 pub const PARENCHYMA: u32 = 1;
@@ -45,21 +52,6 @@ const CEREBRUM_A: f64 = 68.0;
 const CEREBRUM_B: f64 = 84.0;
 const CEREBRUM_TOP: f64 = 60.0;
 const CEREBRUM_BOTTOM: f64 = 44.0;
-
-/// Radius at which the sulcal pattern's wave vectors are evaluated (mm).
-const PATTERN_R: f64 = 70.0;
-
-/// Wave vectors (direction, wavelength in mm) and phases of the sulcal pattern.
-const SULCUS_WAVES: [([f64; 3], f64, f64, f64); 4] = [
-    ([0.62, 0.48, 0.62], 34.0, 0.3, 1.0),
-    ([-0.35, 0.85, 0.39], 38.0, 1.7, 1.0),
-    ([0.80, -0.20, -0.56], 31.0, 4.1, 0.8),
-    ([0.10, 0.30, 0.95], 45.0, 2.6, 0.6),
-];
-/// Modulates sulcal depth between 8 and 20 mm.
-const DEPTH_WAVE: ([f64; 3], f64, f64) = ([0.3, -0.7, 0.65], 60.0, 0.9);
-/// Decides which sulci carry an artery on their floor.
-const ARTERY_WAVE: ([f64; 3], f64, f64) = ([-0.6, 0.2, 0.77], 70.0, 2.2);
 
 /// Priority of each label when structures overlap (higher wins); `None` for outside.
 fn rank(label: u32) -> u8 {
@@ -114,45 +106,48 @@ pub fn generate(resolution_mm: f64) -> LabelVolume {
     vol
 }
 
+/// Where the ray from the cerebrum's centre through `p` meets the cerebral ellipsoid.
+fn surface_of(p: DVec3) -> DVec3 {
+    let q = p - CEREBRUM_C;
+    CEREBRUM_C + q / ellipsoid_radius(q).max(1e-12)
+}
+
+/// The ellipsoid "radius" of `q` (relative to the cerebrum's centre): 1 on its surface.
+fn ellipsoid_radius(q: DVec3) -> f64 {
+    let c = if q.z >= 0.0 {
+        CEREBRUM_TOP
+    } else {
+        CEREBRUM_BOTTOM
+    };
+    DVec3::new(q.x / CEREBRUM_A, q.y / CEREBRUM_B, q.z / c).length()
+}
+
+/// Width (mm) of the Sylvian fissure.
+const SYLVIAN_WIDTH_MM: f64 = 3.0;
+/// Deepest point below the surface (mm) that a sulcus can reach.
+const SHELL_MM: f64 = 22.0;
+
 /// The analytic part: brain mask, sulci, fissures and sulcal arteries.
 struct Shape {
     res: f64,
-    /// Half-width of sulcal clefts and fissures (mm).
-    cleft_hw: f64,
-    /// Radius of the arteries on the sulcal floors (mm).
-    artery_r: f64,
-    waves: Vec<(DVec3, f64, f64)>,
-    depth: (DVec3, f64),
-    artery: (DVec3, f64),
-}
-
-fn wave(dir: [f64; 3], lambda: f64) -> DVec3 {
-    DVec3::from_array(dir).normalize() * (std::f64::consts::TAU / lambda)
+    /// Half-width of the Sylvian fissure (mm).
+    sylvian_hw: f64,
+    sheets: Sheets,
 }
 
 impl Shape {
     fn new(res: f64) -> Self {
         Shape {
             res,
-            cleft_hw: 0.75 * res + 0.3,
-            artery_r: tube_radius(1.1, res),
-            waves: SULCUS_WAVES
-                .iter()
-                .map(|&(d, l, ph, amp)| (wave(d, l), ph, amp))
-                .collect(),
-            depth: (wave(DEPTH_WAVE.0, DEPTH_WAVE.1), DEPTH_WAVE.2),
-            artery: (wave(ARTERY_WAVE.0, ARTERY_WAVE.1), ARTERY_WAVE.2),
+            // A horizontal-ish slab: one voxel per column at least.
+            sylvian_hw: 0.5 * SYLVIAN_WIDTH_MM.max(res),
+            sheets: Sheets::new(res, tube_radius(ARTERY_RADIUS_MM, res)),
         }
     }
 
     fn base_label(&self, p: DVec3) -> u32 {
         let q = p - CEREBRUM_C;
-        let c = if q.z >= 0.0 {
-            CEREBRUM_TOP
-        } else {
-            CEREBRUM_BOTTOM
-        };
-        let re = DVec3::new(q.x / CEREBRUM_A, q.y / CEREBRUM_B, q.z / c).length();
+        let re = ellipsoid_radius(q);
         let in_cerebrum = re < 1.0;
         let in_cerebellum = (p - DVec3::new(0.0, -58.0, -40.0)) / DVec3::new(48.0, 28.0, 20.0);
         let in_cerebellum = in_cerebellum.length_squared() < 1.0;
@@ -167,63 +162,37 @@ impl Shape {
         if !in_cerebrum {
             return PARENCHYMA;
         }
-        let mut label = PARENCHYMA;
-        if self.in_midline_fissure(p) || self.in_sylvian_fissure(p, re) {
-            label = CSF;
+        if in_vallecula(p) {
+            return OUTSIDE;
         }
-        if p.z > -20.0 && re > 0.5 {
-            let rho = q.length();
-            let depth = (1.0 - re) * rho / re;
+        let rho = q.length();
+        // Depth below the cerebral surface along the ray from the centre.
+        let depth = (1.0 - re) * rho / re.max(1e-12);
+        // An open cleft mouth is outside the brain, unless the cerebellum or the stem is there.
+        let open = if in_cerebellum || in_stem {
+            PARENCHYMA
+        } else {
+            OUTSIDE
+        };
+        if depth < SHELL_MM && re > 0.5 {
             // Mirror the pattern so both hemispheres have the same sulci.
-            let n = DVec3::new(q.x.abs(), q.y, q.z) / rho;
-            let s = self.sulcus(n, rho, depth);
-            if s == Sulcus::Artery {
-                return VESSEL;
-            }
-            if s == Sulcus::Cleft {
-                label = CSF;
-            }
-        }
-        label
-    }
-
-    /// Classifies a point at unit direction `n`, radius `rho` and depth `depth` (mm)
-    /// below the cerebral surface.
-    fn sulcus(&self, n: DVec3, rho: f64, depth: f64) -> Sulcus {
-        if depth > 22.0 {
-            return Sulcus::None;
-        }
-        let x = n * PATTERN_R;
-        let mut g = 0.0;
-        let mut grad = DVec3::ZERO;
-        for &(k, ph, amp) in &self.waves {
-            let a = k.dot(x) + ph;
-            g += amp * a.sin();
-            grad += amp * a.cos() * k;
-        }
-        let gt = grad - grad.dot(n) * n;
-        let gt_len = gt.length();
-        let k0 = self.waves[0].0.length();
-        if gt_len < 0.35 * k0 {
-            return Sulcus::None;
-        }
-        // Distance along the surface to the zero set of g (the sulcal mid-plane).
-        let dist = g.abs() * rho / (PATTERN_R * gt_len);
-        if dist > self.artery_r.max(self.cleft_hw) {
-            return Sulcus::None;
-        }
-        let floor = 8.0 + 6.0 * (1.0 + (self.depth.0.dot(x) + self.depth.1).sin());
-        let has_artery = (self.artery.0.dot(x) + self.artery.1).sin() > -0.2;
-        if has_artery {
-            let c = floor - 0.5 * self.artery_r;
-            if dist * dist + (depth - c) * (depth - c) < self.artery_r * self.artery_r {
-                return Sulcus::Artery;
+            let m = DVec3::new(-p.x.abs(), p.y, p.z);
+            match self.sheets.classify(surface_of(m), depth, re) {
+                Cleft::Artery => return VESSEL,
+                Cleft::Open => return open,
+                Cleft::Csf => return CSF,
+                Cleft::None => {}
             }
         }
-        if dist < self.cleft_hw && depth < floor {
-            return Sulcus::Cleft;
+        if let Some(d) = self.sylvian_distance(p, re) {
+            if (-self.sylvian_hw..self.sylvian_hw).contains(&d) || depth < shoulder_mm(d.abs()) {
+                return if depth < OPEN_DEPTH_MM { open } else { CSF };
+            }
         }
-        Sulcus::None
+        if self.in_midline_fissure(p) {
+            return CSF;
+        }
+        PARENCHYMA
     }
 
     /// The interhemispheric fissure: CSF at x ≈ 0 from the top down to the corpus
@@ -240,27 +209,33 @@ impl Shape {
         p.z > bottom
     }
 
-    /// The Sylvian (lateral) fissure: a cleft running back and up on each side.
-    fn in_sylvian_fissure(&self, p: DVec3, re: f64) -> bool {
+    /// The Sylvian (lateral) fissure, a cleft running back and up on each side: the
+    /// signed height of `p` above its mid-plane, where the fissure can be.
+    fn sylvian_distance(&self, p: DVec3, re: f64) -> Option<f64> {
         let ax = p.x.abs();
         if ax < 30.0 || !(-42.0..=12.0).contains(&p.y) || re < 0.55 {
-            return false;
+            return None;
         }
-        (p.z - sylvian_z(p.y)).abs() < self.cleft_hw
+        Some(p.z - sylvian_z(p.y))
     }
-}
-
-#[derive(PartialEq, Eq)]
-enum Sulcus {
-    None,
-    Cleft,
-    Artery,
 }
 
 /// Height of the corpus callosum's upper surface at `y`, or `None` outside it.
 fn corpus_callosum_top(y: f64) -> Option<f64> {
     let u = (y + 3.0) / 36.0;
     (u.abs() < 1.0).then(|| 12.0 + 14.0 * (1.0 - u * u).sqrt())
+}
+
+/// The gap below the frontal lobe and in front of the temporal pole (the Sylvian
+/// vallecula): below the Sylvian fissure's plane, extended forward, lateral to the
+/// insula, except for a 4 mm rim of frontal operculum and the rounded temporal pole
+/// (its tip at y ≈ 20, z ≈ −16).
+fn in_vallecula(p: DVec3) -> bool {
+    if p.x.abs() < 26.0 || p.y < 10.0 || p.z > sylvian_z(p.y) - 4.0 {
+        return false;
+    }
+    let u = ((p.z + 16.0) / 12.0).clamp(-1.0, 1.0);
+    p.y > 12.0 + 8.0 * (1.0 - u * u).sqrt()
 }
 
 /// Height of the Sylvian fissure at `y` (it rises towards the back).
