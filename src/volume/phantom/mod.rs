@@ -112,14 +112,40 @@ fn surface_of(p: DVec3) -> DVec3 {
     CEREBRUM_C + q / ellipsoid_radius(q).max(1e-12)
 }
 
-/// The ellipsoid "radius" of `q` (relative to the cerebrum's centre): 1 on its surface.
+/// Lobes laid over the cerebral ellipsoid: (direction from the centre, left side;
+/// relative change of the radius; angular width). The temporal lobe reaches lower,
+/// the frontal base rises, the occipital lobe comes down over the cerebellum, and the
+/// parietal lobes are wider than the frontal ones.
+const LOBES: [([f64; 3], f64, f64); 5] = [
+    ([-0.55, -0.05, -0.83], 0.22, 0.35),
+    ([-0.30, 0.55, -0.78], -0.15, 0.35),
+    ([-0.30, -0.80, -0.50], 0.08, 0.35),
+    ([-0.90, -0.35, 0.25], 0.05, 0.45),
+    ([-0.80, 0.55, 0.20], -0.05, 0.40),
+];
+
+/// The cerebrum's "radius" of `q` (relative to its centre): 1 on its surface, which
+/// is an ellipsoid (flatter below) scaled along each ray by [`LOBES`].
 fn ellipsoid_radius(q: DVec3) -> f64 {
     let c = if q.z >= 0.0 {
         CEREBRUM_TOP
     } else {
         CEREBRUM_BOTTOM
     };
-    DVec3::new(q.x / CEREBRUM_A, q.y / CEREBRUM_B, q.z / c).length()
+    let e = DVec3::new(q.x / CEREBRUM_A, q.y / CEREBRUM_B, q.z / c).length();
+    let len = q.length();
+    if len < 1e-9 {
+        return e;
+    }
+    let u = DVec3::new(-q.x.abs(), q.y, q.z) / len;
+    let scale: f64 = LOBES
+        .iter()
+        .map(|&(dir, amp, width)| {
+            let d = u - DVec3::from_array(dir).normalize();
+            amp * (-d.length_squared() / (width * width)).exp()
+        })
+        .sum();
+    e / (1.0 + scale)
 }
 
 /// Width (mm) of the Sylvian fissure.
