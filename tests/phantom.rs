@@ -282,3 +282,343 @@ fn thin_structures_stay_connected_at_both_resolutions() {
         assert_eq!(supra, 1, "supratentorial ventricles at {res} mm");
     }
 }
+
+/// Cleft labels: the open mouth (outside), CSF and the artery in it.
+fn is_cleft(v: u32) -> bool {
+    matches!(v, 0 | 3 | 6)
+}
+
+/// The label of the voxel whose cube holds `p` (outside the grid: 0).
+fn label_at(vol: &LabelVolume, p: DVec3) -> u32 {
+    let s = vol.grid.spacing().x;
+    let f = (p - vol.grid.world([0, 0, 0])) / s;
+    let r = f.round();
+    let [nx, ny, nz] = vol.grid.dims;
+    if r.min_element() < 0.0 || r.x >= nx as f64 || r.y >= ny as f64 || r.z >= nz as f64 {
+        return 0;
+    }
+    vol.get(r.x as usize, r.y as usize, r.z as usize)
+}
+
+/// Mid-line samples of every sulcus at least 6 mm from its ends and 12 mm from every
+/// other sulcus, with the sulcus's index.
+fn lone_samples() -> Vec<(usize, phantom::SulcusPoint)> {
+    let all = phantom::sulci();
+    let mut out = Vec::new();
+    for (n, s) in all.iter().enumerate() {
+        let m = s.points.len();
+        for p in s.points.iter().take(m.saturating_sub(4)).skip(4) {
+            let alone = all.iter().enumerate().all(|(o, t)| {
+                o == n
+                    || t.points
+                        .iter()
+                        .all(|q| (q.surface - p.surface).length() > 12.0)
+            });
+            if alone {
+                out.push((n, *p));
+            }
+        }
+    }
+    out
+}
+
+/// Whether a cleft voxel lies on the line across the sheet at `depth` below `p`, from
+/// 2 mm on one side to 2 mm on the other: every voxel the line passes through is
+/// visited (an exact voxel traversal).
+fn cleft_across(vol: &LabelVolume, p: &phantom::SulcusPoint, depth: f64) -> bool {
+    let res = vol.grid.spacing().x;
+    let c = p.surface + depth * p.inward;
+    let origin = vol.grid.world([0, 0, 0]);
+    // In voxel units, with voxel centres at integers (cubes from -0.5 to 0.5).
+    let a = (c - 2.0 * p.across - origin) / res;
+    let dir = 4.0 * p.across / res;
+    let mut q = a.round();
+    let mut t_max = DVec3::splat(f64::INFINITY);
+    let mut t_delta = DVec3::splat(f64::INFINITY);
+    let mut step = DVec3::ZERO;
+    for k in 0..3 {
+        if dir[k] > 0.0 {
+            step[k] = 1.0;
+            t_max[k] = (q[k] + 0.5 - a[k]) / dir[k];
+            t_delta[k] = 1.0 / dir[k];
+        } else if dir[k] < 0.0 {
+            step[k] = -1.0;
+            t_max[k] = (q[k] - 0.5 - a[k]) / dir[k];
+            t_delta[k] = -1.0 / dir[k];
+        }
+    }
+    loop {
+        if is_cleft(label_at(vol, origin + q * res)) {
+            return true;
+        }
+        let k = if t_max.x <= t_max.y && t_max.x <= t_max.z {
+            0
+        } else if t_max.y <= t_max.z {
+            1
+        } else {
+            2
+        };
+        if t_max[k] > 1.0 {
+            return false;
+        }
+        q[k] += step[k];
+        t_max[k] += t_delta[k];
+    }
+}
+
+#[test]
+fn sulci_are_named_curves_with_widths_and_depths_in_mm() {
+    let all = phantom::sulci();
+    assert!(all.len() >= 15, "only {} sulci", all.len());
+    for name in [
+        "central",
+        "postcentral",
+        "intraparietal",
+        "superior temporal",
+    ] {
+        assert!(
+            all.iter().any(|s| s.name.contains(name)),
+            "no {name} sulcus"
+        );
+    }
+    for s in &all {
+        assert!(
+            (1.0..=3.0).contains(&s.width_mm),
+            "{} width {}",
+            s.name,
+            s.width_mm
+        );
+        for p in &s.points {
+            assert!(
+                (8.0..=20.0).contains(&p.floor_mm),
+                "{} floor {}",
+                s.name,
+                p.floor_mm
+            );
+            assert!(p.surface.x < 0.0, "{} not on the left", s.name);
+            assert!((p.inward.length() - 1.0).abs() < 1e-9 && p.inward.dot(p.across).abs() < 1e-6);
+        }
+        // Curved, not straight: the mid-line strays from its chord.
+        let (a, b) = (s.points[0].surface, s.points[s.points.len() - 1].surface);
+        let stray = s
+            .points
+            .iter()
+            .map(|p| seg_dist2(p.surface, a, b - a, 1.0 / (b - a).length_squared()).sqrt())
+            .fold(0.0, f64::max);
+        assert!(
+            stray > 1.0,
+            "{} is straight ({stray:.2} mm off its chord)",
+            s.name
+        );
+    }
+    let deepest = all.iter().flat_map(|s| &s.points).map(|p| p.floor_mm);
+    let deepest = deepest.fold(0.0, f64::max);
+    assert!(deepest > 18.0, "deepest floor {deepest}");
+}
+
+#[test]
+fn sulci_in_the_volume_have_their_widths_and_depths() {
+    let all = phantom::sulci();
+    let samples = lone_samples();
+    assert!(samples.len() > 200, "only {} lone samples", samples.len());
+    for res in [1.0, 2.0] {
+        let vol = phantom::generate(res);
+        // Width: the cleft's volume per unit area of a 6 mm × (depth window) patch of
+        // its sheet, below the open mouth and away from the artery and the floor.
+        let mut widths: Vec<Vec<f64>> = vec![Vec::new(); all.len()];
+        let mut cut = 0;
+        let mut depth_err: f64 = 0.0;
+        for (n, p) in &samples {
+            let along = p.across.cross(p.inward);
+            let (t0, t1) = (phantom::OPEN_DEPTH_MM + 1.0, p.floor_mm - 1.5);
+            let skip = |t: f64| {
+                p.artery_mm
+                    .is_some_and(|a| (t - a).abs() < 0.87 * res + phantom::ARTERY_RADIUS_MM + 0.5)
+            };
+            let lo = p.surface - 6.0 - 20.0 * p.inward.abs();
+            let hi = p.surface + 6.0 + 20.0 * p.inward.abs();
+            let (mut count, mut window) = (0usize, 0.0);
+            let step = 0.25;
+            let mut t = t0;
+            while t < t1 {
+                if !skip(t) {
+                    window += step;
+                }
+                t += step;
+            }
+            let o = vol.grid.world([0, 0, 0]);
+            let ijk = |v: f64, o: f64| ((v - o) / res).round().max(0.0) as usize;
+            let dims = vol.grid.dims;
+            for k in ijk(lo.z, o.z)..=ijk(hi.z, o.z).min(dims[2] - 1) {
+                for j in ijk(lo.y, o.y)..=ijk(hi.y, o.y).min(dims[1] - 1) {
+                    for i in ijk(lo.x, o.x)..=ijk(hi.x, o.x).min(dims[0] - 1) {
+                        let rel = vol.grid.world([i, j, k]) - p.surface;
+                        let t = rel.dot(p.inward);
+                        if t < t0 || t >= t1 || skip(t) {
+                            continue;
+                        }
+                        if rel.dot(along).abs() < 3.0
+                            && rel.dot(p.across).abs() < 4.0
+                            && is_cleft(vol.get(i, j, k))
+                        {
+                            count += 1;
+                        }
+                    }
+                }
+            }
+            if window >= 2.0 {
+                widths[*n].push(count as f64 * res.powi(3) / (6.0 * window));
+            }
+            // The cleft cuts the gyri apart: a cleft voxel on the line across at mid-depth.
+            if cleft_across(&vol, p, 0.5 * (t0 + t1)) {
+                cut += 1;
+            }
+            // Depth: the cleft reaches down to its floor, and no further.
+            let mut t = 0.0;
+            while t < 30.0 && cleft_across(&vol, p, t + 0.25) {
+                t += 0.25;
+            }
+            depth_err = depth_err.max((t - p.floor_mm).abs());
+            assert!(
+                (8.0 - res..=20.0 + res).contains(&t),
+                "{} at {res} mm: cleft {t} mm deep at {:?} (floor {})",
+                all[*n].name,
+                p.surface,
+                p.floor_mm
+            );
+        }
+        println!(
+            "{res} mm: {} samples, {cut} cut across at mid-depth, cleft depth within {depth_err:.2} mm of the floor",
+            samples.len()
+        );
+        assert_eq!(cut, samples.len(), "a cleft is broken at {res} mm");
+        assert!(depth_err <= res, "depth off by {depth_err} at {res} mm");
+        for (s, w) in all.iter().zip(&widths) {
+            if w.is_empty() {
+                continue;
+            }
+            let mean = w.iter().sum::<f64>() / w.len() as f64;
+            let (lo, hi) = w
+                .iter()
+                .fold((f64::MAX, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
+            println!(
+                "{res} mm: {:<34} width {:.1} mm, measured {mean:.2} ({lo:.2}–{hi:.2}) over {} samples",
+                s.name,
+                s.width_mm,
+                w.len()
+            );
+            if res == 1.0 {
+                assert!(
+                    (1.0..=3.0).contains(&mean),
+                    "{} mean width {mean} mm",
+                    s.name
+                );
+                assert!(
+                    (mean - s.width_mm).abs() < 0.2 * s.width_mm,
+                    "{}: width {mean:.2} mm, meant {}",
+                    s.name,
+                    s.width_mm
+                );
+            } else {
+                // At 2 mm a cleft is one voxel, or two where it is wider than the voxel
+                // across: never less than a voxel's thickness, never more than its spec.
+                assert!(
+                    mean >= 0.5 * res && mean <= s.width_mm.max(res) * 1.2,
+                    "{} mean width {mean} mm at 2 mm",
+                    s.name
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn sulcal_arteries_run_inside_the_csf_of_their_sulci() {
+    for res in [1.0, 2.0] {
+        let vol = phantom::generate(res);
+        // Along the mid-lines: an artery at its depth wherever the table gives one.
+        let (mut want, mut found) = (0, 0);
+        for (_, p) in lone_samples() {
+            if let Some(a) = p.artery_mm {
+                want += 1;
+                let c = p.surface + a * p.inward;
+                let r = 0.87 * res;
+                if (-10..=10).any(|i| label_at(&vol, c + r * 0.1 * i as f64 * p.across) == 3) {
+                    found += 1;
+                }
+            }
+        }
+        println!("{res} mm: sulcal artery found at {found} of {want} mid-line samples");
+        assert!(want > 100 && found == want, "{found} of {want} at {res} mm");
+        // Every cortical vessel voxel (lateral to the deep veins, above the basal
+        // arteries) touches CSF and never the outside: it lies within a cleft, below
+        // its open mouth.
+        let [nx, ny, nz] = vol.grid.dims;
+        let mut cortical = 0;
+        for k in 1..nz - 1 {
+            for j in 1..ny - 1 {
+                for i in 1..nx - 1 {
+                    if vol.get(i, j, k) != 3 {
+                        continue;
+                    }
+                    let p = vol.grid.world([i, j, k]);
+                    if p.x.abs() <= 20.0 || p.z <= 0.0 {
+                        continue;
+                    }
+                    cortical += 1;
+                    let mut csf = false;
+                    for (a, b, c) in
+                        (0..27).map(|n| (i + n % 3 - 1, j + n / 3 % 3 - 1, k + n / 9 - 1))
+                    {
+                        let l = vol.get(a, b, c);
+                        assert!(l != 0, "vessel at {p} touches the outside at {res} mm");
+                        csf |= l == 6;
+                    }
+                    assert!(csf, "vessel at {p} has no CSF beside it at {res} mm");
+                }
+            }
+        }
+        println!("{res} mm: {cortical} cortical vessel voxels, all in CSF clefts");
+        assert!(
+            cortical as f64 * res.powi(3) > 500.0,
+            "{cortical} cortical vessel voxels"
+        );
+    }
+}
+
+#[test]
+fn entries_lie_at_a_range_of_sulcal_depths() {
+    let scn = needleplan::Scenario::default();
+    let prep = needleplan::sweep::prepare(&scn, None).expect("prepare the default scenario");
+    let depths: Vec<f64> = prep
+        .entries
+        .iter()
+        .map(|e| f64::from(e.sulcal_depth))
+        .collect();
+    let n = depths.len() as f64;
+    let share = |lo: f64, hi: f64| depths.iter().filter(|&&d| d >= lo && d < hi).count() as f64 / n;
+    let bins: Vec<f64> = (0..6)
+        .map(|b| share(0.5 * b as f64, 0.5 * (b + 1) as f64))
+        .collect();
+    println!(
+        "{} entries; sulcal depth shares per 0.5 mm from 0: {:?}",
+        depths.len(),
+        bins.iter()
+            .map(|b| format!("{:.1} %", 100.0 * b))
+            .collect::<Vec<_>>()
+    );
+    let max = depths.iter().copied().fold(0.0, f64::max);
+    assert!(
+        max <= scn.entry.max_sulcal_depth_mm + 1e-6,
+        "entry at depth {max}"
+    );
+    // Crowns and the banks of the grooves: most on crowns, a sizeable share deeper,
+    // spread over at least three half-millimetre bands beyond the first.
+    assert!(share(0.0, 0.25) > 0.4, "crowns {:.2}", share(0.0, 0.25));
+    assert!(share(0.5, 3.01) > 0.1, "banks {:.2}", share(0.5, 3.01));
+    let bands = bins[1..].iter().filter(|&&b| b >= 0.02).count();
+    assert!(
+        bands >= 3,
+        "depths in only {bands} bands beyond 0.5 mm: {bins:?}"
+    );
+}

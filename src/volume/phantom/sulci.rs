@@ -21,7 +21,7 @@ pub const OPEN_DEPTH_MM: f64 = 4.0;
 /// Floor depth (mm) at a sulcus's two ends; it deepens to the sulcus's maximum midway.
 pub const MIN_FLOOR_MM: f64 = 8.0;
 /// Depth of a sulcal artery's axis above the local floor (mm).
-pub const ARTERY_ABOVE_FLOOR_MM: f64 = 2.25;
+pub const ARTERY_ABOVE_FLOOR_MM: f64 = 4.0;
 /// Radius of the sulcal arteries (mm) before widening to stay connected on the grid.
 pub const ARTERY_RADIUS_MM: f64 = 0.75;
 
