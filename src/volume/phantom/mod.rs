@@ -112,20 +112,21 @@ fn surface_of(p: DVec3) -> DVec3 {
     CEREBRUM_C + q / ellipsoid_radius(q).max(1e-12)
 }
 
-/// Lobes laid over the cerebral ellipsoid: (direction from the centre, left side;
-/// relative change of the radius; angular width). The temporal lobe reaches lower,
-/// the frontal base rises, the occipital lobe comes down over the cerebellum, and the
-/// parietal lobes are wider than the frontal ones.
+/// Lobes laid over the cerebral ellipsoid: (unit direction from the centre, left side;
+/// relative change of the radius; angular reach, as a chord of the unit sphere). The
+/// temporal lobe reaches lower, the frontal base rises, the occipital lobe comes down
+/// over the cerebellum, and the parietal lobes are wider than the frontal ones.
 const LOBES: [([f64; 3], f64, f64); 5] = [
-    ([-0.55, -0.05, -0.83], 0.22, 0.35),
-    ([-0.30, 0.55, -0.78], -0.15, 0.35),
-    ([-0.30, -0.80, -0.50], 0.08, 0.35),
-    ([-0.90, -0.35, 0.25], 0.05, 0.45),
-    ([-0.80, 0.55, 0.20], -0.05, 0.40),
+    ([-0.5517, -0.0502, -0.8325], 0.22, 0.63),
+    ([-0.2999, 0.5498, -0.7796], -0.15, 0.63),
+    ([-0.3030, -0.8081, -0.5051], 0.08, 0.63),
+    ([-0.9023, -0.3509, 0.2506], 0.05, 0.81),
+    ([-0.8071, 0.5549, 0.2018], -0.05, 0.72),
 ];
 
 /// The cerebrum's "radius" of `q` (relative to its centre): 1 on its surface, which
-/// is an ellipsoid (flatter below) scaled along each ray by [`LOBES`].
+/// is an ellipsoid (flatter below) scaled along each ray by [`LOBES`], each a smooth
+/// bump `amp · (1 − (chord / reach)²)²` on the sphere of directions.
 fn ellipsoid_radius(q: DVec3) -> f64 {
     let c = if q.z >= 0.0 {
         CEREBRUM_TOP
@@ -138,14 +139,16 @@ fn ellipsoid_radius(q: DVec3) -> f64 {
         return e;
     }
     let u = DVec3::new(-q.x.abs(), q.y, q.z) / len;
-    let scale: f64 = LOBES
-        .iter()
-        .map(|&(dir, amp, width)| {
-            let d = u - DVec3::from_array(dir).normalize();
-            amp * (-d.length_squared() / (width * width)).exp()
-        })
-        .sum();
-    e / (1.0 + scale)
+    let mut scale = 1.0;
+    for &(dir, amp, reach) in &LOBES {
+        // Squared chord between the two unit vectors.
+        let chord2 = 2.0 - 2.0 * u.dot(DVec3::from_array(dir));
+        let f = 1.0 - chord2 / (reach * reach);
+        if f > 0.0 {
+            scale += amp * f * f;
+        }
+    }
+    e / scale
 }
 
 /// Width (mm) of the Sylvian fissure.
