@@ -466,7 +466,7 @@ fn sulci_in_the_volume_have_their_widths_and_depths() {
                     }
                 }
             }
-            if window >= 2.0 {
+            if window >= 2.0 * res {
                 widths[*n].push(count as f64 * res.powi(3) / (6.0 * window));
             }
             // The cleft cuts the gyri apart: a cleft voxel on the line across at mid-depth.
