@@ -469,7 +469,7 @@ pub struct Sheets {
 }
 
 /// Bin size (mm) of the segment index.
-const CELL: f64 = 6.0;
+const CELL: f64 = 3.0;
 /// How far from a segment (mm on the surface) a voxel's surface point may lie and still
 /// be in its cleft, artery or shoulder (the widest of these over the smallest radius
 /// ratio where each occurs, with room to spare).
