@@ -6,14 +6,16 @@
 //! MNI152 (2 mm: 91×109×91 voxels; 1 mm: 181×217×181).
 //!
 //! Labels (as in `mni-dbs`): 0 outside, 1 parenchyma, 2 ventricles, 3 vessels, 4 STN,
-//! 5 fornix, 6 CSF (sulci, midline and Sylvian fissures). Where structures overlap the
+//! 5 fornix, 6 CSF (sulci below their open mouths, midline and Sylvian fissures). Where
+//! structures overlap the
 //! later one of 1, 6, 2, 3, 5, 4 wins, as in the real atlas.
 //!
-//! Built in two passes: every voxel is first classified analytically (brain mask, gyri
-//! and sulci, fissures, arteries along the sulcal floors), in parallel over z slices;
-//! then the deep structures (ventricles, deep veins and arteries, fornix, STN) are
-//! stamped as tubes and ellipsoids. No randomness is used: the sulcal pattern comes
-//! from fixed wave vectors, so every call gives the same bytes.
+//! Built in two passes: every voxel is first classified analytically (brain mask with
+//! its lobes, the named sulci of [`sulci`] with their open mouths, CSF and arteries, the
+//! fissures), in parallel over z slices; then the deep structures (ventricles, deep
+//! veins and arteries, fornix, STN) are stamped as tubes and ellipsoids. No randomness
+//! is used: the sulci come from a fixed table of control points, so every call gives the
+//! same bytes.
 
 use glam::DVec3;
 use rayon::prelude::*;
