@@ -7,8 +7,7 @@
 //!
 //! Labels (as in `mni-dbs`): 0 outside, 1 parenchyma, 2 ventricles, 3 vessels, 4 STN,
 //! 5 fornix, 6 CSF (sulci below their open mouths, midline and Sylvian fissures). Where
-//! structures overlap the
-//! later one of 1, 6, 2, 3, 5, 4 wins, as in the real atlas.
+//! structures overlap the later one of 1, 6, 2, 3, 5, 4 wins, as in the real atlas.
 //!
 //! Built in two passes: every voxel is first classified analytically (brain mask with
 //! its lobes, the named sulci of [`sulci`] with their open mouths, CSF and arteries, the
