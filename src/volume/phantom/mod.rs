@@ -125,16 +125,38 @@ const LOBES: [([f64; 3], f64, f64); 5] = [
     ([-0.8071, 0.5549, 0.2018], -0.05, 0.72),
 ];
 
-/// The cerebrum's "radius" of `q` (relative to its centre): 1 on its surface, which
-/// is an ellipsoid (flatter below) scaled along each ray by [`LOBES`], each a smooth
-/// bump `amp · (1 − (chord / reach)²)²` on the sphere of directions.
-fn ellipsoid_radius(q: DVec3) -> f64 {
+/// The largest factor by which [`LOBES`] scale a ray (1 + the positive amplitudes).
+const LOBES_MAX: f64 = 1.35;
+const _: () = {
+    let mut sum = 1.0;
+    let mut i = 0;
+    while i < LOBES.len() {
+        if LOBES[i].1 > 0.0 {
+            sum += LOBES[i].1;
+        }
+        i += 1;
+    }
+    assert!(
+        sum <= LOBES_MAX,
+        "LOBES_MAX is below the lobes' largest scale"
+    );
+};
+
+/// The ellipsoid's own "radius" of `q`, before the lobes.
+fn plain_ellipsoid_radius(q: DVec3) -> f64 {
     let c = if q.z >= 0.0 {
         CEREBRUM_TOP
     } else {
         CEREBRUM_BOTTOM
     };
-    let e = DVec3::new(q.x / CEREBRUM_A, q.y / CEREBRUM_B, q.z / c).length();
+    DVec3::new(q.x / CEREBRUM_A, q.y / CEREBRUM_B, q.z / c).length()
+}
+
+/// The cerebrum's "radius" of `q` (relative to its centre): 1 on its surface, which
+/// is an ellipsoid (flatter below) scaled along each ray by [`LOBES`], each a smooth
+/// bump `amp · (1 − (chord / reach)²)²` on the sphere of directions.
+fn ellipsoid_radius(q: DVec3) -> f64 {
+    let e = plain_ellipsoid_radius(q);
     let len = q.length();
     if len < 1e-9 {
         return e;
@@ -177,7 +199,12 @@ impl Shape {
 
     fn base_label(&self, p: DVec3) -> u32 {
         let q = p - CEREBRUM_C;
-        let re = ellipsoid_radius(q);
+        // The lobes scale a ray by at most LOBES_MAX, so beyond that the point is out.
+        let re = if plain_ellipsoid_radius(q) < LOBES_MAX {
+            ellipsoid_radius(q)
+        } else {
+            f64::INFINITY
+        };
         let in_cerebrum = re < 1.0;
         let in_cerebellum = (p - DVec3::new(0.0, -58.0, -40.0)) / DVec3::new(48.0, 28.0, 20.0);
         let in_cerebellum = in_cerebellum.length_squared() < 1.0;
@@ -207,7 +234,9 @@ impl Shape {
         if depth < SHELL_MM && re > 0.5 {
             // Mirror the pattern so both hemispheres have the same sulci.
             let m = DVec3::new(-p.x.abs(), p.y, p.z);
-            match self.sheets.classify(surface_of(m), depth, re) {
+            // On the ray through `m`, which has the same radius `re` as `p`.
+            let s = CEREBRUM_C + (m - CEREBRUM_C) / re;
+            match self.sheets.classify(s, depth, re) {
                 Cleft::Artery => return VESSEL,
                 Cleft::Open => return open,
                 Cleft::Csf => return CSF,

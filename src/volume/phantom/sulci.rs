@@ -462,6 +462,9 @@ struct Segment {
 pub struct Sheets {
     res: f64,
     artery_r: f64,
+    /// Square of the farthest a voxel can lie from a segment (mm) and still be in its
+    /// cleft, artery or shoulder.
+    reach2: f64,
     segments: Vec<Segment>,
     bins: Vec<Vec<u32>>,
     lo: DVec3,
@@ -528,9 +531,18 @@ impl Sheets {
                 }
             }
         }
+        let cleft2 = segments
+            .iter()
+            .map(|s| s.half_width * s.half_width)
+            .fold(0.0, f64::max)
+            + 0.25 * res * res;
+        let reach2 = cleft2
+            .max(artery_r * artery_r)
+            .max(SHOULDER_WIDTH_MM * SHOULDER_WIDTH_MM);
         Sheets {
             res,
             artery_r,
+            reach2,
             segments,
             bins,
             lo,
@@ -551,19 +563,23 @@ impl Sheets {
             return Cleft::None;
         }
         let mut out = Cleft::None;
-        let mut nearest = f64::INFINITY;
+        let mut nearest2 = f64::INFINITY;
         for &idx in &self.bins[i + self.dims[0] * (j + self.dims[1] * k)] {
             let seg = &self.segments[idx as usize];
             let u = ((s - seg.a).dot(seg.ab) * seg.inv_len2).clamp(0.0, 1.0);
             let d = (s - (seg.a + u * seg.ab)) * ratio;
+            let d2 = d.length_squared();
+            nearest2 = nearest2.min(d2);
+            // Beyond every cleft, artery and shoulder of this segment.
+            if d2 >= self.reach2 {
+                continue;
+            }
             if let Some([a0, a1]) = seg.artery {
                 let da = a0 + u * (a1 - a0);
-                if d.length_squared() + (depth - da) * (depth - da) < self.artery_r * self.artery_r
-                {
+                if d2 + (depth - da) * (depth - da) < self.artery_r * self.artery_r {
                     return Cleft::Artery;
                 }
             }
-            nearest = nearest.min(d.length());
             let floor = seg.floor[0] + u * (seg.floor[1] - seg.floor[0]);
             if depth >= floor || out == Cleft::Open {
                 continue;
@@ -578,6 +594,7 @@ impl Sheets {
                 });
             }
         }
+        let nearest = nearest2.sqrt();
         if out == Cleft::None && depth < shoulder_mm(nearest) {
             return Cleft::Open;
         }
