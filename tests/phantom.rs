@@ -129,30 +129,37 @@ fn odd_resolutions_do_not_panic() {
 
 /// Left-hemisphere cortex surface voxels in the upper frontal/parietal region.
 fn left_entries(vol: &LabelVolume) -> Vec<DVec3> {
+    let mut out = Vec::new();
+    for ([i, j, k], p) in interior_voxels(vol, 1) {
+        if !(p.x < 0.0 && (-50.0..=40.0).contains(&p.y) && p.z > 10.0) {
+            continue;
+        }
+        let surface = [
+            (i - 1, j, k),
+            (i + 1, j, k),
+            (i, j - 1, k),
+            (i, j + 1, k),
+            (i, j, k - 1),
+            (i, j, k + 1),
+        ]
+        .iter()
+        .any(|&(a, b, c)| vol.get(a, b, c) == 0);
+        if surface {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// The voxels of `label` off the volume's border, with their world positions.
+fn interior_voxels(vol: &LabelVolume, label: u32) -> Vec<([usize; 3], DVec3)> {
     let [nx, ny, nz] = vol.grid.dims;
     let mut out = Vec::new();
     for k in 1..nz - 1 {
         for j in 1..ny - 1 {
             for i in 1..nx - 1 {
-                if vol.get(i, j, k) != 1 {
-                    continue;
-                }
-                let p = vol.grid.world([i, j, k]);
-                if !(p.x < 0.0 && (-50.0..=40.0).contains(&p.y) && p.z > 10.0) {
-                    continue;
-                }
-                let surface = [
-                    (i - 1, j, k),
-                    (i + 1, j, k),
-                    (i, j - 1, k),
-                    (i, j + 1, k),
-                    (i, j, k - 1),
-                    (i, j, k + 1),
-                ]
-                .iter()
-                .any(|&(a, b, c)| vol.get(a, b, c) == 0);
-                if surface {
-                    out.push(p);
+                if vol.get(i, j, k) == label {
+                    out.push(([i, j, k], vol.grid.world([i, j, k])));
                 }
             }
         }
@@ -553,30 +560,19 @@ fn sulcal_arteries_run_inside_the_csf_of_their_sulci() {
         // Every cortical vessel voxel (lateral to the deep veins, above the basal
         // arteries) touches CSF and never the outside: it lies within a cleft, below
         // its open mouth.
-        let [nx, ny, nz] = vol.grid.dims;
         let mut cortical = 0;
-        for k in 1..nz - 1 {
-            for j in 1..ny - 1 {
-                for i in 1..nx - 1 {
-                    if vol.get(i, j, k) != 3 {
-                        continue;
-                    }
-                    let p = vol.grid.world([i, j, k]);
-                    if p.x.abs() <= 20.0 || p.z <= 0.0 {
-                        continue;
-                    }
-                    cortical += 1;
-                    let mut csf = false;
-                    for (a, b, c) in
-                        (0..27).map(|n| (i + n % 3 - 1, j + n / 3 % 3 - 1, k + n / 9 - 1))
-                    {
-                        let l = vol.get(a, b, c);
-                        assert!(l != 0, "vessel at {p} touches the outside at {res} mm");
-                        csf |= l == 6;
-                    }
-                    assert!(csf, "vessel at {p} has no CSF beside it at {res} mm");
-                }
+        for ([i, j, k], p) in interior_voxels(&vol, 3) {
+            if p.x.abs() <= 20.0 || p.z <= 0.0 {
+                continue;
             }
+            cortical += 1;
+            let mut csf = false;
+            for (a, b, c) in (0..27).map(|n| (i + n % 3 - 1, j + n / 3 % 3 - 1, k + n / 9 - 1)) {
+                let l = vol.get(a, b, c);
+                assert!(l != 0, "vessel at {p} touches the outside at {res} mm");
+                csf |= l == 6;
+            }
+            assert!(csf, "vessel at {p} has no CSF beside it at {res} mm");
         }
         println!("{res} mm: {cortical} cortical vessel voxels, all in CSF clefts");
         assert!(
