@@ -69,8 +69,9 @@ impl Eq5 {
 const NONE: u32 = u32::MAX;
 
 /// Most vertices of a leaf before it splits; a balanced rebuild makes leaves of at
-/// most half as many.
-pub const LEAF_MAX: usize = 8;
+/// most half as many. Measured on real trees (criterion `tree_queries`, quiet machine):
+/// 24 answered 1.3× faster than 8 at 6851 vertices and about as fast as 32 at 624.
+pub const LEAF_MAX: usize = 24;
 
 /// One node of the k-d tree.
 #[derive(Clone, Debug)]
