@@ -9,6 +9,9 @@ use super::*;
 /// Every `STRIDE`-th entry of the real case (the issue's `entry.stride = 4` subset).
 const STRIDE: usize = 4;
 
+/// Runs of fixed N = 1000 and of the default policy, alternated; the fastest is kept.
+const REPEATS: usize = 3;
+
 /// The scenario of the real 2 mm STN case: `scn` itself when it is that case, else the
 /// shipped file of the source tree.
 fn real_case(scn: &Scenario) -> Result<Scenario> {
@@ -87,22 +90,43 @@ pub(super) fn stage_completeness(
     ];
     let p = pool(opts.sweep_threads)?;
     let eval = CpuEvaluator::new(&prep.world.fields, &prep.world.cost)?;
-    let mut runs = Vec::new();
-    for (label, n, m) in budgets {
-        let mut w = prep.world.clone();
-        w.planner.iterations = n;
-        w.planner.max_iterations = m;
-        let (lines, t) = p.install(|| {
-            secs(|| sweep::plan_entries(&w, &eval, &entries, real.planner.seed, 32, true))
-        })?;
-        runs.push(Run {
-            label,
-            n,
-            m,
-            seconds: t,
-            cost: lines.iter().map(|l| l.row.cost).collect(),
-            iterations: lines.iter().map(|l| l.row.iterations_used).collect(),
-        });
+    // The two budgets whose times are compared (fixed N = 1000 and the default policy)
+    // run alternately `REPEATS` times and keep their fastest time, as their sweeps are
+    // short against the machine's noise; the longer budgets run once. Every repeat
+    // gives the same results (the runs are deterministic); the first is kept.
+    let repeats = if opts.quick { 1 } else { REPEATS };
+    let mut runs: Vec<Run> = Vec::new();
+    for round in 0..repeats {
+        for (i, (label, n, m)) in budgets.iter().enumerate() {
+            let timed = i == 0 || i == 3;
+            if round > 0 && !timed {
+                continue;
+            }
+            let mut w = prep.world.clone();
+            w.planner.iterations = *n;
+            w.planner.max_iterations = *m;
+            let (lines, t) = p.install(|| {
+                secs(|| sweep::plan_entries(&w, &eval, &entries, real.planner.seed, 32, true))
+            })?;
+            if round > 0 {
+                let r = &mut runs[i];
+                r.seconds = r.seconds.min(t);
+                continue;
+            }
+            let label = if timed && repeats > 1 {
+                format!("{label} (fastest of {repeats})")
+            } else {
+                label.clone()
+            };
+            runs.push(Run {
+                label,
+                n: *n,
+                m: *m,
+                seconds: t,
+                cost: lines.iter().map(|l| l.row.cost).collect(),
+                iterations: lines.iter().map(|l| l.row.iterations_used).collect(),
+            });
+        }
     }
     let k = entries.len();
     let mut by_run = Vec::new();
