@@ -213,7 +213,7 @@ fn tree_queries(c: &mut Criterion) {
                 idx.nearest_reachable(&eq, q),
                 index::scan(&eq, &t.pos, &t.head, q)
             );
-            idx.near(&t.pos, q, r2, &mut a);
+            idx.near(q, r2, &mut a);
             index::near_scan(&t.pos, q, r2, &mut b);
             assert_eq!(a, b);
         }
@@ -249,7 +249,7 @@ fn tree_queries(c: &mut Criterion) {
             bch.iter(|| {
                 let mut s = 0;
                 for &q in &queries {
-                    idx.near(&t.pos, black_box(q), r2, &mut a);
+                    idx.near(black_box(q), r2, &mut a);
                     s += a.len();
                 }
                 s

@@ -50,7 +50,7 @@ fn compare(
         }
         let r = radii[i % radii.len()];
         index::near_scan(pos, q, r * r, &mut a);
-        idx.near(pos, q, r * r, &mut b);
+        idx.near(q, r * r, &mut b);
         assert_eq!(a, b, "near of query {i} at {q:?}, r = {r}");
     }
     (answered, ties)

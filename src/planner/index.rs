@@ -196,45 +196,50 @@ impl KdTree {
         let mut ids: Vec<u32> = (0..pos.len() as u32).collect();
         self.built = pos.len();
         if !ids.is_empty() {
-            self.build(&mut ids, NONE, LEAF_MAX / 2, pos, head);
+            self.build(&mut ids, NONE, pos, head);
         }
     }
 
-    /// Builds the node over `ids` (reordering them) and its subtree; returns its index.
-    fn build(
-        &mut self,
-        ids: &mut [u32],
-        parent: u32,
-        leaf: usize,
-        pos: &[DVec3],
-        head: &[DVec3],
-    ) -> u32 {
+    /// Builds the node over `ids` (reordering them) and its subtree, with leaves of at
+    /// most `LEAF_MAX / 2` vertices; returns its index.
+    fn build(&mut self, ids: &mut [u32], parent: u32, pos: &[DVec3], head: &[DVec3]) -> u32 {
+        if ids.len() <= LEAF_MAX / 2 {
+            return self.push_leaf(ids, parent, pos, head);
+        }
         let me = self.nodes.len() as u32;
         self.nodes.push(Node::over(ids, pos, head));
         self.info.push(Info {
             parent,
             ..Info::default()
         });
-        if ids.len() <= leaf.max(1) {
-            for &v in ids.iter() {
-                self.leaf[v as usize] = me;
-            }
-            let i = &mut self.info[me as usize];
-            i.members = ids.to_vec();
-            i.points = ids
-                .iter()
-                .map(|&v| (pos[v as usize], head[v as usize]))
-                .collect();
-            return me;
-        }
         let (dim, value, mid) = median_split(ids, &self.nodes[me as usize], pos);
         let (a, b) = ids.split_at_mut(mid);
-        let l = self.build(a, me, leaf, pos, head);
-        let r = self.build(b, me, leaf, pos, head);
+        let l = self.build(a, me, pos, head);
+        let r = self.build(b, me, pos, head);
         let n = &mut self.nodes[me as usize];
         (n.left, n.right) = (l, r);
         let i = &mut self.info[me as usize];
         (i.dim, i.value) = (dim, value);
+        me
+    }
+
+    /// Appends a leaf holding `ids` below `parent`; returns its index.
+    fn push_leaf(&mut self, ids: &[u32], parent: u32, pos: &[DVec3], head: &[DVec3]) -> u32 {
+        let me = self.nodes.len() as u32;
+        let points: Vec<(DVec3, DVec3)> = ids
+            .iter()
+            .map(|&v| (pos[v as usize], head[v as usize]))
+            .collect();
+        self.nodes.push(Node::fit(&points));
+        self.info.push(Info {
+            parent,
+            members: ids.to_vec(),
+            points,
+            ..Info::default()
+        });
+        for &v in ids {
+            self.leaf[v as usize] = me;
+        }
         me
     }
 
@@ -246,14 +251,15 @@ impl KdTree {
         }
         let (p, h) = (pos[v as usize], head[v as usize]);
         let mut k = 0u32;
+        // Internal nodes on the way widen to hold the vertex; its leaf is refit.
         loop {
             let n = &mut self.nodes[k as usize];
-            n.lo = n.lo.min(p);
-            n.hi = n.hi.max(p);
-            n.hold(p, h);
             if n.is_leaf() {
                 break;
             }
+            n.lo = n.lo.min(p);
+            n.hi = n.hi.max(p);
+            n.hold(p, h);
             let i = &self.info[k as usize];
             k = if p[i.dim as usize] < i.value {
                 n.left
@@ -270,24 +276,10 @@ impl KdTree {
             leaf.points = Vec::new();
             let mut ids = std::mem::take(&mut leaf.members);
             let (dim, value, mid) = median_split(&mut ids, &self.nodes[k as usize], pos);
-            let l = self.nodes.len() as u32;
-            for (c, part) in [&ids[..mid], &ids[mid..]].into_iter().enumerate() {
-                self.nodes.push(Node::over(part, pos, head));
-                self.info.push(Info {
-                    parent: k,
-                    members: part.to_vec(),
-                    points: part
-                        .iter()
-                        .map(|&u| (pos[u as usize], head[u as usize]))
-                        .collect(),
-                    ..Info::default()
-                });
-                for &u in part {
-                    self.leaf[u as usize] = l + c as u32;
-                }
-            }
+            let l = self.push_leaf(&ids[..mid], k, pos, head);
+            let r = self.push_leaf(&ids[mid..], k, pos, head);
             let n = &mut self.nodes[k as usize];
-            (n.left, n.right) = (l, l + 1);
+            (n.left, n.right) = (l, r);
             let i = &mut self.info[k as usize];
             (i.dim, i.value) = (dim, value);
         }
@@ -450,8 +442,9 @@ impl TreeIndex {
         self.kd.turn(id, h);
     }
 
-    /// Near: the ids `v` with `(pos[v] − q)² ≤ r2` (the scan's test), ascending.
-    pub fn near(&self, pos: &[DVec3], q: DVec3, r2: f64, out: &mut Vec<u32>) {
+    /// Near: the ids `v` of the vertices filed with `(pos[v] − q)² ≤ r2` (the scan's
+    /// test), ascending.
+    pub fn near(&self, q: DVec3, r2: f64, out: &mut Vec<u32>) {
         out.clear();
         if self.is_empty() {
             return;
@@ -470,7 +463,7 @@ impl TreeIndex {
                         continue;
                     }
                     for &v in &self.cells[k as usize] {
-                        if (pos[v as usize] - q).length_squared() <= r2 {
+                        if (self.pos[v as usize] - q).length_squared() <= r2 {
                             out.push(v);
                         }
                     }

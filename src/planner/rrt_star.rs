@@ -478,7 +478,7 @@ impl EntryPlanner {
         let n = self.tree.len() as f64;
         let radius = (world.gamma * (n.ln() / n).cbrt()).min(world.planner.eta);
         let r2 = radius * radius;
-        self.index.near(&self.tree.pos, new_pos, r2, &mut self.near);
+        self.index.near(new_pos, r2, &mut self.near);
         self.parent_cands.clear();
         for i in 0..self.near.len() {
             let v = self.near[i];

@@ -105,19 +105,6 @@ impl Tree {
         self.parent[v as usize] = new_parent;
     }
 
-    /// True when `a` is `v` or one of its ancestors.
-    pub fn is_ancestor_or_self(&self, a: VertexId, mut v: VertexId) -> bool {
-        loop {
-            if v == a {
-                return true;
-            }
-            if v == 0 {
-                return false;
-            }
-            v = self.parent[v as usize];
-        }
-    }
-
     /// The edges from the root to `v`, in path order.
     pub fn path_to(&self, mut v: VertexId) -> Vec<Arc> {
         let mut arcs = Vec::new();
@@ -127,16 +114,5 @@ impl Tree {
         }
         arcs.reverse();
         arcs
-    }
-
-    /// Appends `v`'s descendants (not `v`) to `out` in depth-first pre-order, so every
-    /// vertex comes after its parent. `stack` is scratch space.
-    pub fn descendants(&self, v: VertexId, out: &mut Vec<VertexId>, stack: &mut Vec<VertexId>) {
-        stack.clear();
-        stack.extend(self.children[v as usize].iter().rev());
-        while let Some(u) = stack.pop() {
-            out.push(u);
-            stack.extend(self.children[u as usize].iter().rev());
-        }
     }
 }
