@@ -450,7 +450,6 @@ pub fn edt_ft(mask: &[bool], grid: &Grid) -> Result<(Vec<f32>, Vec<u32>)> {
                 )
             },
             |(s, block, fblock, live), (k, ((slice, fslice), mslice))| {
-                s.ensure(ny);
                 for (j, ((row, frow), mrow)) in slice
                     .chunks_mut(nx)
                     .zip(fslice.chunks_mut(nx))
@@ -460,35 +459,9 @@ pub fn edt_ft(mask: &[bool], grid: &Grid) -> Result<(Vec<f32>, Vec<u32>)> {
                     binary_row_ft(w[0], mrow, row, frow, (nx * (j + ny * k)) as u32);
                 }
                 if ny > 1 {
-                    let st = block_stride(ny);
-                    block.resize(nx * st, 0.0);
-                    fblock.resize(nx * st, 0);
-                    live.clear();
-                    live.resize(nx, false);
-                    for (j, (row, frow)) in slice.chunks(nx).zip(fslice.chunks(nx)).enumerate() {
-                        for (i, (&x, &f)) in row.iter().zip(frow).enumerate() {
-                            block[i * st + j] = x;
-                            fblock[i * st + j] = f;
-                            live[i] |= x < EMPTY;
-                        }
-                    }
-                    for ((line, fline), &l) in block
-                        .chunks_mut(st)
-                        .zip(fblock.chunks_mut(st))
-                        .zip(live.iter())
-                    {
-                        if l {
-                            s.run_ft(w[1], &mut line[..ny], &mut fline[..ny]);
-                        }
-                    }
-                    for (j, (row, frow)) in
-                        slice.chunks_mut(nx).zip(fslice.chunks_mut(nx)).enumerate()
-                    {
-                        for (i, (x, f)) in row.iter_mut().zip(frow.iter_mut()).enumerate() {
-                            *x = finish(block[i * st + j], last_xy);
-                            *f = fblock[i * st + j];
-                        }
-                    }
+                    let mut rows: Vec<(&mut [f32], &mut [u32])> =
+                        slice.chunks_mut(nx).zip(fslice.chunks_mut(nx)).collect();
+                    columns_ft(&mut rows, w[1], last_xy, s, block, fblock, live);
                 } else if last_xy != Finish::SquaredRaw {
                     slice.iter_mut().for_each(|x| *x = finish(*x, last_xy));
                 }
@@ -518,36 +491,56 @@ fn z_pass_ft(data: &mut [f32], feat: &mut [u32], dims: [usize; 3], w: f32, how: 
             )
         },
         |(s, block, fblock, live), mut rows| {
-            s.ensure(nz);
-            let st = block_stride(nz);
-            block.resize(nx * st, 0.0);
-            fblock.resize(nx * st, 0);
-            live.clear();
-            live.resize(nx, false);
-            for (k, (row, frow)) in rows.iter().enumerate() {
-                for (i, (&x, &f)) in row.iter().zip(frow.iter()).enumerate() {
-                    block[i * st + k] = x;
-                    fblock[i * st + k] = f;
-                    live[i] |= x < EMPTY;
-                }
-            }
-            for ((line, fline), &l) in block
-                .chunks_mut(st)
-                .zip(fblock.chunks_mut(st))
-                .zip(live.iter())
-            {
-                if l {
-                    s.run_ft(w, &mut line[..nz], &mut fline[..nz]);
-                }
-            }
-            for (k, (row, frow)) in rows.iter_mut().enumerate() {
-                for (i, (x, f)) in row.iter_mut().zip(frow.iter_mut()).enumerate() {
-                    *x = finish(block[i * st + k], how);
-                    *f = fblock[i * st + k];
-                }
-            }
+            columns_ft(&mut rows, w, how, s, block, fblock, live);
         },
     );
+}
+
+/// One feature-carrying pass across `rows` (rows of equal length, the line direction
+/// running from row to row): the rows are transposed into `block` and `fblock`, each
+/// line that holds a site is transformed with weight `w`, and the results are written
+/// back with `how` applied.
+fn columns_ft(
+    rows: &mut [(&mut [f32], &mut [u32])],
+    w: f32,
+    how: Finish,
+    s: &mut Scratch,
+    block: &mut Vec<f32>,
+    fblock: &mut Vec<u32>,
+    live: &mut Vec<bool>,
+) {
+    let n = rows.len();
+    let Some(nx) = rows.first().map(|r| r.0.len()) else {
+        return;
+    };
+    s.ensure(n);
+    let st = block_stride(n);
+    block.resize(nx * st, 0.0);
+    fblock.resize(nx * st, 0);
+    live.clear();
+    live.resize(nx, false);
+    for (k, (row, frow)) in rows.iter().enumerate() {
+        for (i, (&x, &f)) in row.iter().zip(frow.iter()).enumerate() {
+            block[i * st + k] = x;
+            fblock[i * st + k] = f;
+            live[i] |= x < EMPTY;
+        }
+    }
+    for ((line, fline), &l) in block
+        .chunks_mut(st)
+        .zip(fblock.chunks_mut(st))
+        .zip(live.iter())
+    {
+        if l {
+            s.run_ft(w, &mut line[..n], &mut fline[..n]);
+        }
+    }
+    for (k, (row, frow)) in rows.iter_mut().enumerate() {
+        for (i, (x, f)) in row.iter_mut().zip(frow.iter_mut()).enumerate() {
+            *x = finish(block[i * st + k], how);
+            *f = fblock[i * st + k];
+        }
+    }
 }
 
 /// Squared distance (mm²) from every voxel centre to the nearest feature voxel centre,
