@@ -9,7 +9,7 @@
 
 use glam::{DVec3, Vec3};
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::render::Mesh;
 use crate::sweep::results::{EntryRow, ResultsFile};
 
@@ -32,64 +32,6 @@ pub struct CortexMap {
     pub arrays: Vec<VertexArray>,
 }
 
-/// For each point of `verts`, the index of the nearest of `entries` within `radius`
-/// (ties: the later entry, as Fig. 7), or None.
-pub fn nearest_entries(
-    verts: &[Vec3],
-    entries: &[Vec3],
-    radius: f32,
-) -> Result<Vec<Option<usize>>> {
-    if entries.is_empty() {
-        return Ok(vec![None; verts.len()]);
-    }
-    let lo = entries
-        .iter()
-        .fold(Vec3::splat(f32::INFINITY), |a, p| a.min(*p));
-    let hi = entries
-        .iter()
-        .fold(Vec3::splat(f32::NEG_INFINITY), |a, p| a.max(*p));
-    let dims = ((hi - lo) / radius).floor().as_ivec3() + 1;
-    if !(lo.is_finite() && hi.is_finite())
-        || dims.min_element() <= 0
-        || (dims.x as i64 * dims.y as i64 * dims.z as i64) > 50_000_000
-    {
-        return Err(Error::Input(
-            "entry positions are not finite or too spread out".into(),
-        ));
-    }
-    let cell_of = |p: Vec3| ((p - lo) / radius).floor().as_ivec3();
-    let key = |c: glam::IVec3| (c.x + dims.x * (c.y + dims.y * c.z)) as usize;
-    let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); (dims.x * dims.y * dims.z) as usize];
-    for (i, p) in entries.iter().enumerate() {
-        buckets[key(cell_of(*p))].push(i as u32);
-    }
-    let r2 = radius * radius;
-    Ok(verts
-        .iter()
-        .map(|v| {
-            let c = cell_of(*v);
-            let mut best: (f32, Option<usize>) = (r2, None);
-            for dz in -1..=1 {
-                for dy in -1..=1 {
-                    for dx in -1..=1 {
-                        let n = c + glam::IVec3::new(dx, dy, dz);
-                        if n.min_element() < 0 || n.x >= dims.x || n.y >= dims.y || n.z >= dims.z {
-                            continue;
-                        }
-                        for &e in &buckets[key(n)] {
-                            let d2 = entries[e as usize].distance_squared(*v);
-                            if d2 <= best.0 {
-                                best = (d2, Some(e as usize));
-                            }
-                        }
-                    }
-                }
-            }
-            best.1
-        })
-        .collect())
-}
-
 /// The status code of an entry, as in `map_feasible.nii.gz`: 3 straight path feasible,
 /// 2 only a curved path, 1 no path.
 pub fn status_code(r: &EntryRow) -> f32 {
@@ -110,7 +52,7 @@ pub fn cortex_map(cortex: &Mesh, res: &ResultsFile) -> Result<CortexMap> {
         .iter()
         .map(|r| DVec3::from_array(r.position).as_vec3())
         .collect();
-    let near = nearest_entries(&cortex.positions, &pts, PATCH_RADIUS_MM)?;
+    let near = crate::render::figures::nearest_entries(&cortex.positions, &pts, PATCH_RADIUS_MM)?;
     let of = |f: &dyn Fn(&EntryRow) -> Option<f64>| -> Vec<f32> {
         near.iter()
             .map(|n| {

@@ -126,63 +126,73 @@ pub fn color_cortex(
     if entries.is_empty() || radius_mm.is_nan() || radius_mm <= 0.0 {
         return Ok(out);
     }
-    // Uniform buckets of side `radius_mm` over the entries.
     let pts: Vec<Vec3> = entries.iter().map(|p| p.as_vec3()).collect();
-    let lo = pts
+    let near = nearest_entries(&out.positions, &pts, radius_mm)?;
+    for (color, n) in out.colors.iter_mut().zip(near) {
+        if let Some(e) = n {
+            *color = rgba_f32(colors[e], 1.0);
+        }
+    }
+    Ok(out)
+}
+
+/// For each point of `verts`, the index of the nearest of `entries` within `radius`
+/// (ties: the later entry), or None: the patch rule of Fig. 7 and of the cortex map
+/// export. Entries are bucketed in uniform cells of side `radius`.
+pub fn nearest_entries(
+    verts: &[Vec3],
+    entries: &[Vec3],
+    radius: f32,
+) -> Result<Vec<Option<usize>>> {
+    if entries.is_empty() {
+        return Ok(vec![None; verts.len()]);
+    }
+    let lo = entries
         .iter()
         .fold(Vec3::splat(f32::INFINITY), |a, p| a.min(*p));
-    let hi = pts
+    let hi = entries
         .iter()
         .fold(Vec3::splat(f32::NEG_INFINITY), |a, p| a.max(*p));
-    let cell = radius_mm;
-    let dims = ((hi - lo) / cell).floor().as_ivec3() + 1;
-    if dims.min_element() <= 0 || (dims.x as i64 * dims.y as i64 * dims.z as i64) > 50_000_000 {
+    let dims = ((hi - lo) / radius).floor().as_ivec3() + 1;
+    if !(lo.is_finite() && hi.is_finite())
+        || dims.min_element() <= 0
+        || (dims.x as i64 * dims.y as i64 * dims.z as i64) > 50_000_000
+    {
         return Err(Error::Input(
             "entry positions are not finite or too spread out".into(),
         ));
     }
+    let cell_of = |p: Vec3| ((p - lo) / radius).floor().as_ivec3();
     let key = |c: glam::IVec3| (c.x + dims.x * (c.y + dims.y * c.z)) as usize;
-    let mut start = vec![0u32; (dims.x * dims.y * dims.z) as usize + 1];
-    let cell_of = |p: Vec3| ((p - lo) / cell).floor().as_ivec3();
-    for p in &pts {
-        start[key(cell_of(*p)) + 1] += 1;
+    let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); (dims.x * dims.y * dims.z) as usize];
+    for (i, p) in entries.iter().enumerate() {
+        buckets[key(cell_of(*p))].push(i as u32);
     }
-    for i in 1..start.len() {
-        start[i] += start[i - 1];
-    }
-    let mut fill = start.clone();
-    let mut items = vec![0u32; pts.len()];
-    for (i, p) in pts.iter().enumerate() {
-        let k = key(cell_of(*p));
-        items[fill[k] as usize] = i as u32;
-        fill[k] += 1;
-    }
-    let r2 = radius_mm * radius_mm;
-    for (v, color) in out.positions.iter().zip(out.colors.iter_mut()) {
-        let c = cell_of(*v);
-        let mut best = (r2, usize::MAX);
-        for dz in -1..=1 {
-            for dy in -1..=1 {
-                for dx in -1..=1 {
-                    let n = c + glam::IVec3::new(dx, dy, dz);
-                    if n.min_element() < 0 || n.x >= dims.x || n.y >= dims.y || n.z >= dims.z {
-                        continue;
-                    }
-                    let k = key(n);
-                    for &e in &items[start[k] as usize..start[k + 1] as usize] {
-                        let d2 = pts[e as usize].distance_squared(*v);
-                        if d2 <= best.0 {
-                            best = (d2, e as usize);
+    let r2 = radius * radius;
+    Ok(verts
+        .iter()
+        .map(|v| {
+            let c = cell_of(*v);
+            let mut best: (f32, Option<usize>) = (r2, None);
+            for dz in -1..=1 {
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        let n = c + glam::IVec3::new(dx, dy, dz);
+                        if n.min_element() < 0 || n.x >= dims.x || n.y >= dims.y || n.z >= dims.z {
+                            continue;
+                        }
+                        for &e in &buckets[key(n)] {
+                            let d2 = entries[e as usize].distance_squared(*v);
+                            if d2 <= best.0 {
+                                best = (d2, Some(e as usize));
+                            }
                         }
                     }
                 }
             }
-        }
-        if best.1 != usize::MAX {
-            *color = rgba_f32(colors[best.1], 1.0);
-        }
-    }
-    Ok(out)
+            best.1
+        })
+        .collect())
 }
 
 fn font_px(height: u32) -> f32 {
