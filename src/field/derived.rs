@@ -57,14 +57,7 @@ pub fn sulcal_depth(
     closing_radius_mm: f64,
     gpu: Option<&GpuContext>,
 ) -> Result<Vec<f32>> {
-    check_len("brain mask", brain.len(), grid)?;
-    grid.validate()?;
-    if !(closing_radius_mm.is_finite() && (0.0..=1e3).contains(&closing_radius_mm)) {
-        return Err(Error::Param {
-            name: "closing_radius_mm",
-            msg: format!("{closing_radius_mm} is outside [0, 1000]"),
-        });
-    }
+    check_closing(brain, grid, closing_radius_mm)?;
     let pipeline = gpu.map(EdtPipeline::new).transpose()?;
     let gpu = gpu.zip(pipeline.as_ref());
     let sp = grid.spacing();
@@ -127,6 +120,20 @@ fn outside_hull_padded(
     Ok(outside_hull)
 }
 
+/// The inputs of a closing: a brain mask of the grid's size, a valid grid and a ball
+/// radius in [0, 1000] mm.
+fn check_closing(brain: &[bool], grid: &Grid, closing_radius_mm: f64) -> Result<()> {
+    check_len("brain mask", brain.len(), grid)?;
+    grid.validate()?;
+    if !(closing_radius_mm.is_finite() && (0.0..=1e3).contains(&closing_radius_mm)) {
+        return Err(Error::Param {
+            name: "closing_radius_mm",
+            msg: format!("{closing_radius_mm} is outside [0, 1000]"),
+        });
+    }
+    Ok(())
+}
+
 /// Padding (voxels per side) and padded dims for a closing of radius `closing_radius_mm`,
 /// checked against the size limit.
 fn padding(grid: &Grid, closing_radius_mm: f64) -> Result<([usize; 3], [usize; 3], usize)> {
@@ -168,14 +175,7 @@ pub struct ClosedHull {
 impl ClosedHull {
     /// The closed hull of `brain` on `grid` with a ball of `closing_radius_mm`; on the CPU.
     pub fn new(brain: &[bool], grid: &Grid, closing_radius_mm: f64) -> Result<ClosedHull> {
-        check_len("brain mask", brain.len(), grid)?;
-        grid.validate()?;
-        if !(closing_radius_mm.is_finite() && (0.0..=1e3).contains(&closing_radius_mm)) {
-            return Err(Error::Param {
-                name: "closing_radius_mm",
-                msg: format!("{closing_radius_mm} is outside [0, 1000]"),
-            });
-        }
+        check_closing(brain, grid, closing_radius_mm)?;
         let (pad, pd, padded_len) = padding(grid, closing_radius_mm)?;
         let sp = grid.spacing();
         let spacing = [sp.x, sp.y, sp.z];
