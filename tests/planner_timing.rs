@@ -112,6 +112,7 @@ fn timing_mni_stn_left_2mm() {
                 Method::Line => o.line.is_some(),
                 Method::Curve => o.curve.is_some(),
                 Method::RrtStar => o.rrt.is_some(),
+                Method::Map => o.map.is_some(),
             })
             .count()
     };

@@ -9,6 +9,7 @@ pub mod curve;
 pub mod export;
 pub mod index;
 pub mod linear;
+pub mod map;
 pub mod multigrid;
 pub mod rrt_star;
 pub mod tree;
@@ -34,6 +35,8 @@ pub enum Method {
     Curve,
     /// RRTStarPath: a G1 chain of arcs.
     RrtStar,
+    /// The map search (D17): a G1 chain of motion primitives and goal connections.
+    Map,
 }
 
 impl Method {
@@ -43,6 +46,7 @@ impl Method {
             Method::Line => "line",
             Method::Curve => "curve",
             Method::RrtStar => "rrt_star",
+            Method::Map => "map",
         }
     }
 }
@@ -70,6 +74,8 @@ pub struct PlanOutcome {
     pub line: Option<PathResult>,
     pub curve: Option<PathResult>,
     pub rrt: Option<PathResult>,
+    /// The map search's path (D17), when it ran and found one.
+    pub map: Option<PathResult>,
     /// MinimumCost over the feasible paths (ties: line, then curve, then RRT*).
     pub best: Option<Method>,
     /// 1-based iteration after which RRT* first had a solution.
@@ -110,6 +116,7 @@ impl PlanOutcome {
             Method::Line => self.line.as_ref(),
             Method::Curve => self.curve.as_ref(),
             Method::RrtStar => self.rrt.as_ref(),
+            Method::Map => self.map.as_ref(),
         }
     }
 }

@@ -256,6 +256,7 @@ impl EntryPlanner {
             line,
             curve,
             rrt,
+            map: None,
             best: best.map(|b| b.0),
             rrt_first_iteration: self.first_iteration,
             iterations: self.iteration,

@@ -168,6 +168,7 @@ fn method_name(m: Method) -> &'static str {
         Method::Line => "line",
         Method::Curve => "curve",
         Method::RrtStar => "rrt",
+        Method::Map => "map",
     }
 }
 
@@ -264,6 +265,7 @@ pub fn best_path(o: &PlanOutcome) -> Option<&PathResult> {
         Method::Line => o.line.as_ref(),
         Method::Curve => o.curve.as_ref(),
         Method::RrtStar => o.rrt.as_ref(),
+        Method::Map => o.map.as_ref(),
     }
 }
 

@@ -1,0 +1,897 @@
+//! The map search (D17): one cost-to-go field per target, shared by every entry, and a
+//! best-first search over needle motion primitives per entry that it guides.
+//!
+//! A path costs (1/L_min)·∫(a1 + a2·ḡ(s)) ds (D5): only L_min depends on the entry.
+//! So one field serves the whole map:
+//!
+//! 1. **Cost-to-go** ([`CostToGo`], once per target): a Dijkstra search backward from
+//!    the goal voxels over the free voxels (26 neighbours); a step between two voxel
+//!    centres costs its length times the smaller of their densities a1 + a2·ḡ (ḡ at the
+//!    centre). Centres within r_c − r_cell of an obstacle (r_cell = half the voxel
+//!    diagonal) have no clear point in their cell and are closed. The field ignores the
+//!    heading and is an *estimate*, not a bound: measured on the real 2 mm STN case, a
+//!    scaled-down admissible version (26-neighbour metric ratio, densities at d + r_cell)
+//!    guided the search to worse paths in the same time, so the rules below make no
+//!    optimality claim; how good the answers are is measured (README, D17).
+//! 2. **Primitive search** ([`MapPlanner`], per entry): best-first (A*) over poses
+//!    (position, heading, arc length) from the entry's pose. A pose's children are the
+//!    straight arc and the arcs at κ_max bent toward n directions around the heading, all
+//!    of length ℓ, plus *goal connections*: the single arcs `Curve(q, t)` (D3) to the
+//!    nearest goal points t that they reach within κ_max (this covers the one- and
+//!    two-arc paths of a resolution-complete planner). A child whose arc enters the goal
+//!    is cut where it enters. Children are lazy: queued on g(parent) + (a1 + a2)·ℓ/L_min
+//!    + h(child), their edge is evaluated (exactly, in a batch: D9) only when taken from
+//!    the queue. Poses are merged per (cell, heading bin): a pose is dropped when its
+//!    cell and bin already hold a cheaper one. Every walked point of every arc must be
+//!    free (inside the brain, not an obstacle voxel).
+//! 3. **Ending.** The search of an entry stops when its best path costs at most (1 + δ)
+//!    × the smallest estimate still queued (*settled*); when, with a path, the last W
+//!    edges brought no fall of the best cost by more than δ (*no gain*; W = the window
+//!    × (best cost / root estimate)², at most `settle_growth` times the window: an entry
+//!    whose path costs far more than the estimate promised searches longer); when the
+//!    queue runs dry without a path (the lattice is *exhausted*: ℓ and n are refined to
+//!    ℓ/2 and 2n, up to `max_level`, and the search restarts); or at `max_edges` edges
+//!    (*budget*, a cap on the time of one entry).
+//!
+//! Every edge of a returned path was evaluated by the exact evaluator at its own arc
+//! length from the entry (`s0`), so its cost is the forward evaluation of D5: the same
+//! number the other methods report. Paths are G1 by construction (every child starts
+//! along its parent's end heading) with κ ≤ κ_max on every arc. The search has no
+//! randomness: heap ties go to the earlier child, so results depend only on the entry's
+//! pose, never on threads, groups or entry order.
+
+use std::cmp::Ordering;
+use std::collections::{BinaryHeap, HashMap};
+use std::hash::{BuildHasherDefault, Hasher};
+
+use glam::{DMat3, DMat4, DVec3};
+
+use super::{Method, PathResult, World};
+use crate::cost::{EdgeEval, EdgeQuery, MAX_CLASSES};
+use crate::field::FAR;
+use crate::geometry::Arc;
+
+/// Parameters of the map search.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MapParams {
+    /// Primitive arc length ℓ (mm) at level 0.
+    pub step_mm: f64,
+    /// Bending directions n at level 0.
+    pub directions: usize,
+    /// Resolution levels after the first (each halves ℓ and doubles n).
+    pub max_level: u32,
+    /// Convergence tolerance δ: stop once the best cost ≤ (1 + δ) × the smallest bound.
+    pub tolerance: f64,
+    /// Edge evaluations per entry over all levels (the budget).
+    pub max_edges: u64,
+    /// Edges one planner sends to the evaluator per round.
+    pub batch: usize,
+    /// Goal connections tried from each expanded pose.
+    pub goal_connections: usize,
+    /// Goal points the connections aim at (the goal's boundary voxels, thinned).
+    pub goal_points: usize,
+    /// Settling: once a path exists, stop after this many edge evaluations without a
+    /// fall of the best cost by more than `tolerance` (relative).
+    pub settle_edges: u64,
+    /// Primitives at κ_max/2 beside those at κ_max.
+    pub half_curvature: bool,
+    /// Largest factor by which the settling window grows on an entry whose best cost
+    /// exceeds the root's estimate (factor (best/estimate)², capped here).
+    pub settle_growth: f64,
+}
+
+impl MapParams {
+    /// The defaults for a world: ℓ = η, 8 directions at κ_max, two refinements, δ = 1 %,
+    /// a settling window of 600 edges (growing up to 16×), 40000 edges at most.
+    /// (Measured on the real 2 mm STN case, see the README's D17.)
+    pub fn for_world(world: &World) -> MapParams {
+        MapParams {
+            step_mm: world.planner.eta,
+            directions: 8,
+            max_level: 2,
+            tolerance: 0.01,
+            max_edges: 40_000,
+            batch: 16,
+            goal_connections: 3,
+            goal_points: 64,
+            settle_edges: 600,
+            half_curvature: false,
+            settle_growth: 16.0,
+        }
+    }
+}
+
+/// How the map search of one entry ended.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SearchEnd {
+    /// The entry lies within r_c of an obstacle voxel centre: no path can start there.
+    BlockedAtEntry,
+    /// The best cost is within the tolerance of the smallest estimate still queued.
+    Settled,
+    /// The best cost fell by no more than the tolerance over the last `edges` edges.
+    NoGain { edges: u64 },
+    /// The queue ran dry at the finest level without a path: no lattice path exists at
+    /// primitive length `step_mm`.
+    Exhausted { step_mm: f64 },
+    /// The edge budget ran out (a path may still have been found).
+    Budget,
+}
+
+impl SearchEnd {
+    /// A short label for tables: `blocked at entry`, `settled`, `no gain`,
+    /// `exhausted at 2 mm`, `budget`.
+    pub fn label(&self) -> String {
+        match self {
+            SearchEnd::BlockedAtEntry => "blocked at entry".into(),
+            SearchEnd::Settled => "settled".into(),
+            SearchEnd::NoGain { .. } => "no gain".into(),
+            SearchEnd::Exhausted { step_mm } => format!("exhausted at {step_mm} mm"),
+            SearchEnd::Budget => "budget".into(),
+        }
+    }
+}
+
+/// What the map search gives for one entry.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MapOutcome {
+    pub path: Option<PathResult>,
+    pub end: SearchEnd,
+    /// Resolution level at which the search ended.
+    pub level: u32,
+    /// Edges sent to the evaluator.
+    pub edges_evaluated: u64,
+    /// Poses expanded.
+    pub expansions: u64,
+    /// (edges evaluated, best cost) at every fall of the best cost.
+    pub trace: Vec<(u64, f64)>,
+}
+
+// ---------------------------------------------------------------------------------
+// Cost-to-go field
+
+/// The cost-to-go estimate of a target (module docs, step 1): per working-grid voxel,
+/// ∫(a1 + a2·ḡ) ds (mm, before the division by L_min) along the cheapest 26-neighbour
+/// chain of free voxel centres to the goal, with ḡ taken at the voxel centres.
+#[derive(Clone, Debug)]
+pub struct CostToGo {
+    dims: [usize; 3],
+    voxel_from_world: DMat4,
+    /// Per voxel; `f32::INFINITY` where the goal cannot be reached.
+    pub values: Vec<f32>,
+    /// The goal voxels' cells' bounding box (world mm): no point outside it is in the goal.
+    pub goal_box: (DVec3, DVec3),
+}
+
+/// The 26 neighbour offsets.
+fn offsets() -> Vec<[i64; 3]> {
+    let mut v = Vec::with_capacity(26);
+    for k in -1..=1i64 {
+        for j in -1..=1i64 {
+            for i in -1..=1i64 {
+                if (i, j, k) != (0, 0, 0) {
+                    v.push([i, j, k]);
+                }
+            }
+        }
+    }
+    v
+}
+
+/// An `f32` ≥ 0 ordered by its bits (min-heap through `Reverse`).
+#[derive(Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+struct Key32(u32);
+
+impl CostToGo {
+    /// Builds the estimate of `world`'s goal. Deterministic (Dijkstra with ties by
+    /// voxel index).
+    pub fn build(world: &World) -> CostToGo {
+        let g = &world.fields.grid;
+        let dims = g.dims;
+        let n = g.len();
+        let r_cell = 0.5 * g.spacing().length();
+        let c = &world.cost;
+        let n_o = world.fields.classes();
+        let w3 = DMat3::from_mat4(g.world_from_voxel);
+        // Density a1 + a2·ḡ at each free voxel centre. A centre within r_c − r_cell of an
+        // obstacle has no clear point in its cell: closed. Centres nearer than r_c but
+        // open take g at r_c + 0.1 mm (finite, large).
+        let density: Vec<f32> = (0..n)
+            .map(|i| {
+                if !world.free[i] {
+                    return f32::INFINITY;
+                }
+                let mut sum = 0.0;
+                for f in &world.fields.fields {
+                    let d = f[i] as f64;
+                    if d <= c.r_c - r_cell {
+                        return f32::INFINITY;
+                    }
+                    let den = d.max(c.r_c + 0.1).min(c.epsilon_d) - c.r_c;
+                    sum += (c.epsilon_d - c.r_c) / den;
+                }
+                (c.a1 + c.a2 * sum / n_o as f64) as f32
+            })
+            .collect();
+        let offs = offsets();
+        let steps: Vec<(i64, f32)> = offs
+            .iter()
+            .map(|o| {
+                let di = o[0] + dims[0] as i64 * (o[1] + dims[1] as i64 * o[2]);
+                let l = (w3 * DVec3::new(o[0] as f64, o[1] as f64, o[2] as f64)).length();
+                (di, l as f32)
+            })
+            .collect();
+        let mut values = vec![f32::INFINITY; n];
+        let mut heap: BinaryHeap<std::cmp::Reverse<(Key32, u32)>> = BinaryHeap::new();
+        for &gv in &world.goal_voxels {
+            if density[gv as usize].is_finite() {
+                values[gv as usize] = 0.0;
+                heap.push(std::cmp::Reverse((Key32(0), gv)));
+            }
+        }
+        while let Some(std::cmp::Reverse((Key32(bits), i))) = heap.pop() {
+            let vi = f32::from_bits(bits);
+            let i = i as usize;
+            if vi > values[i] {
+                continue;
+            }
+            let [x, y, z] = g.ijk(i);
+            let rho_i = density[i];
+            for (k, o) in offs.iter().enumerate() {
+                let (xx, yy, zz) = (x as i64 + o[0], y as i64 + o[1], z as i64 + o[2]);
+                if xx < 0
+                    || yy < 0
+                    || zz < 0
+                    || xx >= dims[0] as i64
+                    || yy >= dims[1] as i64
+                    || zz >= dims[2] as i64
+                {
+                    continue;
+                }
+                let j = (i as i64 + steps[k].0) as usize;
+                if !density[j].is_finite() {
+                    continue;
+                }
+                // The step costs its length times the smaller of its ends' densities.
+                let nv = vi + steps[k].1 * density[j].min(rho_i);
+                if nv < values[j] {
+                    values[j] = nv;
+                    heap.push(std::cmp::Reverse((Key32(nv.to_bits()), j as u32)));
+                }
+            }
+        }
+        let half = DVec3::new(
+            0.5 * (w3.x_axis.x.abs() + w3.y_axis.x.abs() + w3.z_axis.x.abs()),
+            0.5 * (w3.x_axis.y.abs() + w3.y_axis.y.abs() + w3.z_axis.y.abs()),
+            0.5 * (w3.x_axis.z.abs() + w3.y_axis.z.abs() + w3.z_axis.z.abs()),
+        );
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for &gv in &world.goal_voxels {
+            let p = g.world(g.ijk(gv as usize));
+            lo = lo.min(p - half);
+            hi = hi.max(p + half);
+        }
+        CostToGo {
+            dims,
+            voxel_from_world: g.voxel_from_world(),
+            values,
+            goal_box: (lo, hi),
+        }
+    }
+
+    /// The estimate (mm, before the division by L_min) at a point: the value at its
+    /// nearest voxel; infinite outside the grid or where the goal cannot be reached.
+    #[inline]
+    pub fn at(&self, p: DVec3) -> f64 {
+        let v = self.voxel_from_world.transform_point3(p).round();
+        let d = self.dims;
+        if !(v.x >= 0.0 && v.y >= 0.0 && v.z >= 0.0) {
+            return f64::INFINITY;
+        }
+        let (i, j, k) = (v.x as usize, v.y as usize, v.z as usize);
+        if i >= d[0] || j >= d[1] || k >= d[2] {
+            return f64::INFINITY;
+        }
+        self.values[i + d[0] * (j + d[1] * k)] as f64
+    }
+}
+
+// ---------------------------------------------------------------------------------
+// Primitive search
+
+/// A fast, deterministic hasher for the packed (cell, heading bin) keys.
+#[derive(Default)]
+struct MulHasher(u64);
+
+impl Hasher for MulHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 ^ b as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        }
+    }
+    fn write_u64(&mut self, x: u64) {
+        let z = (self.0 ^ x).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        self.0 = z ^ (z >> 29);
+    }
+}
+
+type KeyMap = HashMap<u64, f64, BuildHasherDefault<MulHasher>>;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum State {
+    /// Queued on a lower bound; its edge is not evaluated yet.
+    Lazy,
+    /// Evaluated and clear: queued on g + h, to be expanded.
+    Ready,
+    /// Evaluated and ends in the goal: a solution.
+    Solution,
+    /// Collides, or dropped as a duplicate.
+    Dead,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Node {
+    parent: u32,
+    /// The edge from the parent (the root holds a zero-length arc).
+    arc: Arc,
+    pos: DVec3,
+    head: DVec3,
+    /// Arc length from the entry (mm).
+    s: f64,
+    /// Cost from the entry (exact once evaluated; the parent's before).
+    g: f64,
+    key: u64,
+    goal: bool,
+    state: State,
+    min_dist: [f32; MAX_CLASSES],
+}
+
+/// A queue item: smaller `f` first, then the earlier node.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Item {
+    f: f64,
+    id: u32,
+}
+
+impl Eq for Item {}
+
+impl Ord for Item {
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.f.total_cmp(&self.f).then(o.id.cmp(&self.id))
+    }
+}
+
+impl PartialOrd for Item {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+
+/// Goal points and per-world constants the planners of one target share.
+#[derive(Clone, Debug)]
+pub struct MapShared {
+    pub params: MapParams,
+    pub ctg: CostToGo,
+    /// The points goal connections aim at (world mm).
+    pub goal_points: Vec<DVec3>,
+    /// Spacing (mm) of the free/goal walk along arcs near the goal.
+    walk: f64,
+    /// Spacing (mm) of the free walk far from the goal.
+    coarse_walk: f64,
+    voxel_from_world: DMat4,
+}
+
+impl MapShared {
+    /// Builds the field and the goal points of `world` (deterministic).
+    pub fn new(world: &World, params: MapParams) -> MapShared {
+        let ctg = CostToGo::build(world);
+        let g = &world.fields.grid;
+        let d = g.dims;
+        // Boundary goal voxels (a 6-neighbour outside the goal), in world order.
+        let boundary: Vec<u32> = world
+            .goal_voxels
+            .iter()
+            .copied()
+            .filter(|&i| {
+                let [x, y, z] = g.ijk(i as usize);
+                let c = [x as i64, y as i64, z as i64];
+                (0..3).any(|a| {
+                    [-1i64, 1].iter().any(|&s| {
+                        let mut q = c;
+                        q[a] += s;
+                        q[a] < 0
+                            || q[a] >= d[a] as i64
+                            || !world.goal[g.index(q[0] as usize, q[1] as usize, q[2] as usize)]
+                    })
+                })
+            })
+            .filter(|&i| ctg.values[i as usize].is_finite())
+            .collect();
+        let pool = if boundary.is_empty() {
+            world.goal_voxels.clone()
+        } else {
+            boundary
+        };
+        let stride = pool.len().div_ceil(params.goal_points.max(1)).max(1);
+        let goal_points = pool
+            .iter()
+            .step_by(stride)
+            .map(|&i| g.world(g.ijk(i as usize)))
+            .collect();
+        MapShared {
+            params,
+            ctg,
+            goal_points,
+            walk: world.element_spacing,
+            coarse_walk: world.fields.grid.spacing().min_element().max(world.element_spacing),
+            voxel_from_world: g.voxel_from_world(),
+        }
+    }
+}
+
+/// The heading frame of a direction: two unit vectors perpendicular to `h` and each
+/// other, from the world axis least aligned with `h` (a fixed rule: deterministic).
+fn frame(h: DVec3) -> (DVec3, DVec3) {
+    let a = h.abs();
+    let axis = if a.x <= a.y && a.x <= a.z {
+        DVec3::X
+    } else if a.y <= a.z {
+        DVec3::Y
+    } else {
+        DVec3::Z
+    };
+    let u = (axis - axis.dot(h) * h).normalize();
+    (u, h.cross(u))
+}
+
+/// The per-entry primitive search (module docs), steppable so that many entries run in
+/// lockstep: [`MapPlanner::propose`] gathers a batch of edges, [`MapPlanner::accept`]
+/// takes their evaluations.
+#[derive(Debug)]
+pub struct MapPlanner {
+    entry: DVec3,
+    heading: DVec3,
+    l_min: f64,
+    level: u32,
+    nodes: Vec<Node>,
+    heap: BinaryHeap<Item>,
+    /// Cheapest evaluated cost per (cell, heading bin).
+    best_key: KeyMap,
+    /// The cheapest solution node and its cost.
+    best: Option<(u32, f64)>,
+    pending: Vec<u32>,
+    edges: u64,
+    expansions: u64,
+    end: Option<SearchEnd>,
+    trace: Vec<(u64, f64)>,
+    /// The estimate at the root (cost units).
+    h_root: f64,
+    /// Edges evaluated when the best cost last fell by more than the tolerance.
+    settled_from: u64,
+    /// Scratch: goal connection candidates (length, point index).
+    conn: Vec<(f64, usize)>,
+}
+
+impl MapPlanner {
+    /// A planner for `entry` with start `heading` (a zero heading points at the goal).
+    pub fn new(world: &World, shared: &MapShared, entry: DVec3, heading: DVec3) -> MapPlanner {
+        let heading = heading
+            .try_normalize()
+            .or_else(|| (world.goal_point - entry).try_normalize())
+            .unwrap_or(DVec3::Z);
+        let mut p = MapPlanner {
+            entry,
+            heading,
+            l_min: world.l_min(entry),
+            level: 0,
+            nodes: Vec::new(),
+            heap: BinaryHeap::new(),
+            best_key: KeyMap::default(),
+            best: None,
+            pending: Vec::new(),
+            edges: 0,
+            expansions: 0,
+            end: None,
+            trace: Vec::new(),
+            h_root: shared.ctg.at(entry) / world.l_min(entry),
+            settled_from: 0,
+            conn: Vec::new(),
+        };
+        if world.obstacle_within(entry, world.cost.r_c).is_some() {
+            p.end = Some(SearchEnd::BlockedAtEntry);
+        } else {
+            p.restart(world, shared);
+        }
+        p
+    }
+
+    fn step(&self, shared: &MapShared) -> f64 {
+        shared.params.step_mm / f64::from(1u32 << self.level)
+    }
+
+    /// Starts (or restarts, one level finer) from the root.
+    fn restart(&mut self, world: &World, shared: &MapShared) {
+        self.nodes.clear();
+        self.heap.clear();
+        self.best_key.clear();
+        let root = Node {
+            parent: 0,
+            arc: Arc::line(self.entry, self.entry),
+            pos: self.entry,
+            head: self.heading,
+            s: 0.0,
+            g: 0.0,
+            key: u64::MAX,
+            goal: false,
+            state: State::Ready,
+            min_dist: [FAR; MAX_CLASSES],
+        };
+        self.nodes.push(root);
+        let h = shared.ctg.at(self.entry) / self.l_min;
+        if h.is_finite() || world.in_goal(self.entry) {
+            self.heap.push(Item { f: h, id: 0 });
+        }
+    }
+
+    /// The (cell, heading bin) key of a pose at the current level.
+    fn key(&self, shared: &MapShared, p: DVec3, h: DVec3) -> u64 {
+        let scale = f64::from(1u32 << self.level);
+        let v = shared.voxel_from_world.transform_point3(p) * scale;
+        let cell = |x: f64| ((x.floor() as i64 + 32768).clamp(0, 65535)) as u64;
+        let m = 16.0 * scale;
+        let a = h.abs();
+        let (face, u, w) = if a.x >= a.y && a.x >= a.z {
+            (u64::from(h.x < 0.0), h.y / a.x, h.z / a.x)
+        } else if a.y >= a.z {
+            (2 + u64::from(h.y < 0.0), h.x / a.y, h.z / a.y)
+        } else {
+            (4 + u64::from(h.z < 0.0), h.x / a.z, h.y / a.z)
+        };
+        let bin = |t: f64| (((t + 1.0) * 0.5 * m).floor().clamp(0.0, m - 1.0)) as u64;
+        cell(v.x)
+            | cell(v.y) << 16
+            | cell(v.z) << 32
+            | face << 48
+            | bin(u) << 51
+            | bin(w) << 57
+    }
+
+    /// Walks `arc` at the walk spacing: `None` when a point is not free before the goal
+    /// is reached; else the arc length at which it first enters the goal (if it does).
+    fn walk(world: &World, shared: &MapShared, arc: &Arc) -> Option<Option<f64>> {
+        // Points outside the goal cells' box cannot be in the goal: far from it, a walk
+        // at the voxel spacing checks that the points are free.
+        let (lo, hi) = shared.ctg.goal_box;
+        let gap = (lo - arc.start).max(arc.start - hi).max(DVec3::ZERO).length();
+        let spacing = if gap > arc.length { shared.coarse_walk } else { shared.walk };
+        let n = (arc.length / spacing).ceil().max(1.0) as usize;
+        for k in 1..=n {
+            let s = arc.length * k as f64 / n as f64;
+            let p = arc.point_at(s);
+            let Some(i) = world.voxel_index(p) else {
+                return None;
+            };
+            if world.goal[i] && world.free[i] {
+                return Some(Some(s));
+            }
+            if !world.free[i] {
+                return None;
+            }
+        }
+        Some(None)
+    }
+
+    /// Queues a lazy child along `arc` from `parent` (cut where it enters the goal).
+    fn push_child(&mut self, world: &World, shared: &MapShared, parent: u32, arc: Arc) {
+        let Some(entered) = Self::walk(world, shared, &arc) else {
+            return;
+        };
+        let arc = match entered {
+            Some(s) if s < arc.length => arc.split_at(s).0,
+            _ => arc,
+        };
+        let goal = entered.is_some();
+        let pn = self.nodes[parent as usize];
+        let c = &world.cost;
+        let lb_edge = (c.a1 + c.a2) * arc.length / self.l_min;
+        let pos = arc.end();
+        let head = arc.end_heading();
+        let (key, h) = if goal {
+            (u64::MAX, 0.0)
+        } else {
+            let key = self.key(shared, pos, head);
+            let h = shared.ctg.at(pos) / self.l_min;
+            if !h.is_finite() {
+                return;
+            }
+            if self.best_key.get(&key).is_some_and(|&b| b <= pn.g + lb_edge) {
+                return;
+            }
+            (key, h)
+        };
+        let lb = pn.g + lb_edge + h;
+        if self.best.is_some_and(|(_, b)| lb >= b) {
+            return;
+        }
+        let f = lb;
+        let id = self.nodes.len() as u32;
+        self.nodes.push(Node {
+            parent,
+            arc,
+            pos,
+            head,
+            s: pn.s + arc.length,
+            g: pn.g,
+            key,
+            goal,
+            state: State::Lazy,
+            min_dist: [FAR; MAX_CLASSES],
+        });
+        self.heap.push(Item { f, id });
+    }
+
+    /// Expands a ready pose: its primitives and goal connections.
+    fn expand(&mut self, world: &World, shared: &MapShared, id: u32) {
+        self.expansions += 1;
+        let q = self.nodes[id as usize];
+        let l = self.step(shared);
+        let kmax = world.needle.kappa_max;
+        let n = shared.params.directions << self.level;
+        let (u, v) = frame(q.head);
+        let straight = Arc {
+            start: q.pos,
+            head: q.head,
+            kappa: 0.0,
+            length: l,
+            normal: DVec3::ZERO,
+        };
+        self.push_child(world, shared, id, straight);
+        let kfs: &[f64] = if shared.params.half_curvature { &[0.5, 1.0] } else { &[1.0] };
+        for &kf in kfs {
+            for k in 0..n {
+                let psi = std::f64::consts::TAU * k as f64 / n as f64
+                    + if kf < 1.0 { std::f64::consts::PI / n as f64 } else { 0.0 };
+                let normal = u * psi.cos() + v * psi.sin();
+                let arc = Arc {
+                    start: q.pos,
+                    head: q.head,
+                    kappa: kmax * kf,
+                    length: l,
+                    normal,
+                };
+                self.push_child(world, shared, id, arc);
+            }
+        }
+        // Goal connections: the shortest single arcs to goal points within κ_max.
+        self.conn.clear();
+        for (i, &t) in shared.goal_points.iter().enumerate() {
+            if let Some(a) = Arc::curve(q.pos, q.head, t) {
+                if a.kappa <= kmax {
+                    self.conn.push((a.length, i));
+                }
+            }
+        }
+        self.conn
+            .sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let take = self.conn.len().min(shared.params.goal_connections);
+        for c in 0..take {
+            let t = shared.goal_points[self.conn[c].1];
+            if let Some(a) = Arc::curve(q.pos, q.head, t) {
+                self.push_child(world, shared, id, a);
+            }
+        }
+    }
+
+    /// True once the search has ended.
+    pub fn done(&self) -> bool {
+        self.end.is_some()
+    }
+
+    /// Gathers the next batch of edges into `out`; false when the search has ended.
+    pub fn propose(&mut self, world: &World, shared: &MapShared, out: &mut Vec<EdgeQuery>) -> bool {
+        if self.end.is_some() {
+            return false;
+        }
+        let prm = &shared.params;
+        self.pending.clear();
+        let window = self.best.map(|(_, b)| {
+            let r = (b / self.h_root.max(1e-9)).powi(2).clamp(1.0, prm.settle_growth);
+            (prm.settle_edges as f64 * r) as u64
+        });
+        if window.is_some_and(|w| self.edges - self.settled_from >= w) {
+            self.end = Some(SearchEnd::NoGain {
+                edges: window.unwrap_or(0),
+            });
+            return false;
+        }
+        loop {
+            if self.edges + self.pending.len() as u64 >= prm.max_edges {
+                if self.pending.is_empty() {
+                    self.end = Some(SearchEnd::Budget);
+                    return false;
+                }
+                break;
+            }
+            let Some(top) = self.heap.peek().copied() else {
+                if !self.pending.is_empty() {
+                    break;
+                }
+                if self.best.is_some() {
+                    self.end = Some(SearchEnd::Settled);
+                    return false;
+                }
+                if self.level < prm.max_level {
+                    self.level += 1;
+                    self.restart(world, shared);
+                    continue;
+                }
+                self.end = Some(SearchEnd::Exhausted {
+                    step_mm: self.step(shared),
+                });
+                return false;
+            };
+            if let Some((_, b)) = self.best {
+                if b <= (1.0 + prm.tolerance) * top.f {
+                    if !self.pending.is_empty() {
+                        break;
+                    }
+                    self.end = Some(SearchEnd::Settled);
+                    return false;
+                }
+            }
+            self.heap.pop();
+            let node = self.nodes[top.id as usize];
+            match node.state {
+                State::Ready => {
+                    // Skip a pose that a cheaper one of its key has overtaken.
+                    if node.key != u64::MAX
+                        && self.best_key.get(&node.key).is_some_and(|&b| b < node.g)
+                    {
+                        continue;
+                    }
+                    self.expand(world, shared, top.id);
+                }
+                State::Lazy => {
+                    self.pending.push(top.id);
+                    if self.pending.len() >= prm.batch {
+                        break;
+                    }
+                }
+                State::Solution | State::Dead => {}
+            }
+        }
+        for &id in &self.pending {
+            let n = &self.nodes[id as usize];
+            let parent_s = n.s - n.arc.length;
+            out.push(EdgeQuery {
+                arc: n.arc,
+                s0: parent_s,
+                l_min: self.l_min,
+            });
+        }
+        true
+    }
+
+    /// Takes the evaluations of the edges of the last [`MapPlanner::propose`], in order.
+    pub fn accept(&mut self, world: &World, shared: &MapShared, evals: &[EdgeEval]) {
+        self.edges += evals.len() as u64;
+        for (k, r) in evals.iter().enumerate() {
+            let id = self.pending[k];
+            let parent = self.nodes[id as usize].parent;
+            let pg = self.nodes[parent as usize].g;
+            let n = &mut self.nodes[id as usize];
+            if r.collides || !r.cost.is_finite() {
+                n.state = State::Dead;
+                continue;
+            }
+            n.g = pg + r.cost;
+            n.min_dist = r.min_dist;
+            if n.goal {
+                n.state = State::Solution;
+                if self.best.is_none_or(|(_, b)| n.g < b) {
+                    let big = self
+                        .best
+                        .is_none_or(|(_, b)| n.g < b * (1.0 - shared.params.tolerance));
+                    if big {
+                        self.settled_from = self.edges;
+                    }
+                    self.best = Some((id, n.g));
+                    self.trace.push((self.edges, n.g));
+                }
+                continue;
+            }
+            let g = n.g;
+            let key = n.key;
+            if self.best_key.get(&key).is_some_and(|&b| b <= g) {
+                self.nodes[id as usize].state = State::Dead;
+                continue;
+            }
+            self.best_key.insert(key, g);
+            let h = shared.ctg.at(self.nodes[id as usize].pos) / self.l_min;
+            self.nodes[id as usize].state = State::Ready;
+            let f = g + h;
+            if self.best.is_none_or(|(_, b)| f < b) {
+                self.heap.push(Item { f, id });
+            }
+        }
+        let _ = world;
+    }
+
+    /// The outcome: the cheapest solution's path and how the search ended.
+    pub fn finish(&self, world: &World) -> MapOutcome {
+        let n_o = world.fields.classes();
+        let path = self.best.map(|(id, cost)| {
+            let mut arcs = Vec::new();
+            let mut md = vec![f64::INFINITY; n_o];
+            let mut u = id;
+            while u != 0 {
+                let n = &self.nodes[u as usize];
+                arcs.push(n.arc);
+                for (c, m) in md.iter_mut().enumerate() {
+                    *m = m.min(n.min_dist[c] as f64);
+                }
+                u = n.parent;
+            }
+            arcs.reverse();
+            PathResult {
+                method: Method::Map,
+                length: arcs.iter().map(|a| a.length).sum(),
+                arcs,
+                cost,
+                min_dist: md,
+            }
+        });
+        MapOutcome {
+            path,
+            end: self.end.unwrap_or(SearchEnd::Budget),
+            level: self.level,
+            edges_evaluated: self.edges,
+            expansions: self.expansions,
+            trace: self.trace.clone(),
+        }
+    }
+}
+
+/// Runs the map search for many entries, `group` at a time in lockstep (one batch of
+/// edges per round for the whole group). Results equal a one-at-a-time run.
+pub fn search_lockstep(
+    world: &World,
+    shared: &MapShared,
+    eval: &dyn crate::cost::EdgeEvaluator,
+    entries: &[(DVec3, DVec3)],
+    group: usize,
+) -> crate::error::Result<Vec<MapOutcome>> {
+    let group = group.max(1);
+    let mut out = Vec::with_capacity(entries.len());
+    let mut queries: Vec<EdgeQuery> = Vec::new();
+    let mut results: Vec<EdgeEval> = Vec::new();
+    let mut ranges: Vec<(usize, usize, usize)> = Vec::new();
+    for chunk in entries.chunks(group) {
+        let mut planners: Vec<MapPlanner> = chunk
+            .iter()
+            .map(|&(e, h)| MapPlanner::new(world, shared, e, h))
+            .collect();
+        loop {
+            queries.clear();
+            ranges.clear();
+            for (i, p) in planners.iter_mut().enumerate() {
+                let start = queries.len();
+                if p.propose(world, shared, &mut queries) {
+                    ranges.push((i, start, queries.len()));
+                }
+            }
+            if ranges.is_empty() {
+                break;
+            }
+            eval.evaluate(&queries, &mut results)?;
+            for &(i, a, b) in &ranges {
+                planners[i].accept(world, shared, &results[a..b]);
+            }
+        }
+        out.extend(planners.iter().map(|p| p.finish(world)));
+    }
+    Ok(out)
+}
