@@ -1,0 +1,185 @@
+//! The map search (D17, issue 21) on the synthetic world: every path it returns is
+//! feasible by brute force (κ, G1, start pose, clearance to every obstacle voxel centre,
+//! end in the goal), its cost is the forward evaluation of its edges, results do not
+//! depend on entry order or grouping, and the search ends as documented.
+
+mod common;
+
+use common::*;
+use glam::DVec3;
+use needleplan::cost::{CpuEvaluator, EdgeEvaluator, EdgeQuery};
+use needleplan::planner::map::{search_lockstep, CostToGo, MapParams, MapShared, SearchEnd};
+use needleplan::planner::{PathResult, World};
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64Mcg;
+
+/// Every promise of the module docs for one returned path, checked independently.
+fn check_path(
+    world: &World,
+    eval: &CpuEvaluator,
+    p: &PathResult,
+    pts: &[Vec<DVec3>],
+    entry: DVec3,
+    heading: DVec3,
+) {
+    let first = p.arcs.first().expect("a path has edges");
+    assert!((first.start - entry).length() < 1e-9, "starts at the entry");
+    assert!(first.head.angle_between(heading) < 1e-6, "leaves along the heading");
+    let mut s0 = 0.0;
+    let mut cost = 0.0;
+    let l_min = world.l_min(entry);
+    let mut out = Vec::new();
+    for (i, a) in p.arcs.iter().enumerate() {
+        assert!(a.kappa <= world.needle.kappa_max * (1.0 + 1e-12), "κ {} on arc {i}", a.kappa);
+        if let Some(b) = p.arcs.get(i + 1) {
+            assert!((a.end() - b.start).length() < 1e-9, "continuous at vertex {i}");
+            let ang = a.end_heading().angle_between(b.head);
+            assert!(ang < 1e-6, "G1 broken at vertex {i}: {ang} rad");
+        }
+        // Brute force over every obstacle voxel centre, every 0.1 mm.
+        let n = (a.length / 0.1).ceil().max(1.0) as usize;
+        for k in 0..=n {
+            let q = a.point_at(a.length * k as f64 / n as f64);
+            for class in pts {
+                let d = exact_dist(q, class);
+                assert!(d > world.cost.r_c, "arc {i} passes {d} mm from an obstacle centre");
+            }
+        }
+        eval.evaluate(&[EdgeQuery { arc: *a, s0, l_min }], &mut out).unwrap();
+        assert!(!out[0].collides);
+        cost += out[0].cost;
+        s0 += a.length;
+    }
+    assert!((s0 - p.length).abs() < 1e-9 * s0.max(1.0), "length is the arcs' sum");
+    assert!(
+        (cost - p.cost).abs() < 1e-12 * cost,
+        "cost {} is not the forward evaluation {cost}",
+        p.cost
+    );
+    assert!(world.in_goal(p.arcs.last().unwrap().end()), "ends inside the target");
+}
+
+#[test]
+fn map_paths_are_feasible_by_brute_force_and_cost_their_forward_evaluation() {
+    let scn = synthetic_scenario();
+    let (world, s, pts) = synthetic_world(&scn);
+    let eval = CpuEvaluator::new(&world.fields, &scn.cost).unwrap();
+    let shared = MapShared::new(&world, MapParams::for_world(&world));
+    // The entry above the ventricle: straight down is blocked, the needle must bend.
+    let down = DVec3::new(0.0, 0.0, -1.0);
+    let out = search_lockstep(&world, &shared, &eval, &[(s.entry, down)], 1).unwrap();
+    let p = out[0].path.as_ref().expect("a curved path around the ventricle");
+    check_path(&world, &eval, p, &pts, s.entry, down);
+    assert!(p.arcs.iter().any(|a| a.kappa > 0.0), "the path bends");
+    // Random entries on a shell around the target, with random headings toward it.
+    let mut rng = Pcg64Mcg::seed_from_u64(21);
+    let mut tasks = Vec::new();
+    while tasks.len() < 24 {
+        let e = s.target + rand_unit(&mut rng) * rng.random_range(30.0..45.0);
+        if !world.is_free(e) {
+            continue;
+        }
+        let h = ((s.target - e).normalize() + 0.6 * rand_unit(&mut rng)).normalize();
+        tasks.push((e, h));
+    }
+    let outs = search_lockstep(&world, &shared, &eval, &tasks, 5).unwrap();
+    let mut found = 0;
+    for (o, &(e, h)) in outs.iter().zip(&tasks) {
+        match (&o.path, o.end) {
+            (Some(p), SearchEnd::Settled | SearchEnd::NoGain { .. } | SearchEnd::Budget) => {
+                check_path(&world, &eval, p, &pts, e, h);
+                found += 1;
+            }
+            (None, SearchEnd::Exhausted { .. } | SearchEnd::Budget | SearchEnd::BlockedAtEntry) => {}
+            (p, end) => panic!("path {:?} with end {end:?}", p.is_some()),
+        }
+        assert!(o.edges_evaluated <= shared.params.max_edges);
+    }
+    assert!(found >= 18, "paths for {found} of 24 entries");
+}
+
+#[test]
+fn results_do_not_depend_on_entry_order_or_grouping() {
+    let scn = synthetic_scenario();
+    let (world, s, _) = synthetic_world(&scn);
+    let eval = CpuEvaluator::new(&world.fields, &scn.cost).unwrap();
+    let shared = MapShared::new(&world, MapParams::for_world(&world));
+    let mut rng = Pcg64Mcg::seed_from_u64(7);
+    let mut tasks = Vec::new();
+    while tasks.len() < 10 {
+        let e = s.target + rand_unit(&mut rng) * 38.0;
+        if world.is_free(e) {
+            tasks.push((e, (s.target - e).normalize()));
+        }
+    }
+    let one = search_lockstep(&world, &shared, &eval, &tasks, 1).unwrap();
+    let grouped = search_lockstep(&world, &shared, &eval, &tasks, 4).unwrap();
+    let mut rev = tasks.clone();
+    rev.reverse();
+    let mut reversed = search_lockstep(&world, &shared, &eval, &rev, 3).unwrap();
+    reversed.reverse();
+    assert_eq!(one, grouped);
+    assert_eq!(one, reversed);
+    // A second field built from the same world is the same field.
+    let again = MapShared::new(&world, MapParams::for_world(&world));
+    assert_eq!(shared.ctg.values, again.ctg.values);
+}
+
+#[test]
+fn an_entry_within_r_c_of_an_obstacle_is_settled_without_search() {
+    let scn = synthetic_scenario();
+    let (world, _, pts) = synthetic_world(&scn);
+    let eval = CpuEvaluator::new(&world.fields, &scn.cost).unwrap();
+    let shared = MapShared::new(&world, MapParams::for_world(&world));
+    // 1 mm beside a ventricle voxel centre.
+    let e = pts[world.fields.names.iter().position(|n| n == "ventricles").unwrap()][0]
+        + DVec3::new(1.0, 0.0, 0.0);
+    let o = &search_lockstep(&world, &shared, &eval, &[(e, DVec3::Z)], 1).unwrap()[0];
+    assert_eq!(o.end, SearchEnd::BlockedAtEntry);
+    assert!(o.path.is_none());
+    assert_eq!(o.edges_evaluated, 0);
+}
+
+#[test]
+fn a_needle_that_cannot_turn_back_exhausts_the_lattice() {
+    let mut scn = synthetic_scenario();
+    scn.needle.kappa_max = 0.002; // r_min = 500 mm: it cannot turn within the brain
+    let (world, s, _) = synthetic_world(&scn);
+    let eval = CpuEvaluator::new(&world.fields, &scn.cost).unwrap();
+    let shared = MapShared::new(&world, MapParams::for_world(&world));
+    let up = DVec3::new(0.0, 0.0, 1.0); // away from the target, out of the brain
+    let o = &search_lockstep(&world, &shared, &eval, &[(s.entry, up)], 1).unwrap()[0];
+    assert!(o.path.is_none());
+    let finest = shared.params.step_mm / f64::from(1u32 << shared.params.max_level);
+    assert_eq!(o.end, SearchEnd::Exhausted { step_mm: finest });
+    assert_eq!(o.level, shared.params.max_level);
+}
+
+#[test]
+fn the_cost_to_go_is_zero_in_the_goal_and_at_least_the_straight_cost_elsewhere() {
+    let scn = synthetic_scenario();
+    let (world, _, _) = synthetic_world(&scn);
+    let ctg = CostToGo::build(&world);
+    let g = &world.fields.grid;
+    let goal: Vec<DVec3> = world.goal_voxels.iter().map(|&i| g.world(g.ijk(i as usize))).collect();
+    let w = scn.cost.a1 + scn.cost.a2;
+    let mut finite = 0;
+    for i in 0..g.len() {
+        let v = ctg.values[i] as f64;
+        if world.goal[i] {
+            assert_eq!(v, 0.0);
+        }
+        if !world.free[i] {
+            assert!(v.is_infinite(), "no value outside free space");
+        }
+        if v.is_finite() {
+            finite += 1;
+            // A chain of centres is at least as long as the straight line, and every
+            // density is at least a1 + a2.
+            let p = g.world(g.ijk(i));
+            let d = goal.iter().map(|q| (*q - p).length()).fold(f64::INFINITY, f64::min);
+            assert!(v >= w * d * (1.0 - 1e-5) - 1e-4, "value {v} below {}", w * d);
+        }
+    }
+    assert!(finite > world.free_voxels.len() / 2, "the goal reaches most free voxels");
+}
