@@ -46,7 +46,7 @@ use std::hash::{BuildHasherDefault, Hasher};
 
 use glam::{DMat3, DMat4, DVec3};
 
-use super::{Method, PathResult, World};
+use super::{FailureEvidence, Method, PathResult, World};
 use crate::cost::{EdgeEval, EdgeQuery, MAX_CLASSES};
 use crate::field::FAR;
 use crate::geometry::Arc;
@@ -75,6 +75,9 @@ pub struct MapParams {
     pub settle_edges: u64,
     /// Primitives at κ_max/2 beside those at κ_max.
     pub half_curvature: bool,
+    /// Without a path, move one level finer after each level's share of `max_edges`
+    /// (else only when a level's queue runs dry).
+    pub refine_on_budget: bool,
     /// Largest factor by which the settling window grows on an entry whose best cost
     /// exceeds the root's estimate (factor (best/estimate)², capped here).
     pub settle_growth: f64,
@@ -96,6 +99,7 @@ impl MapParams {
             goal_points: 64,
             settle_edges: 600,
             half_curvature: false,
+            refine_on_budget: true,
             settle_growth: 16.0,
         }
     }
@@ -144,6 +148,8 @@ pub struct MapOutcome {
     pub expansions: u64,
     /// (edges evaluated, best cost) at every fall of the best cost.
     pub trace: Vec<(u64, f64)>,
+    /// Why there is no path (over the poses of the last level); `None` with a path.
+    pub failure: Option<FailureEvidence>,
 }
 
 // ---------------------------------------------------------------------------------
@@ -469,6 +475,8 @@ pub struct MapPlanner {
     trace: Vec<(u64, f64)>,
     /// The estimate at the root (cost units).
     h_root: f64,
+    /// Edges evaluated when the current level started.
+    level_start: u64,
     /// Edges evaluated when the best cost last fell by more than the tolerance.
     settled_from: u64,
     /// Scratch: goal connection candidates (length, point index).
@@ -497,6 +505,7 @@ impl MapPlanner {
             end: None,
             trace: Vec::new(),
             h_root: shared.ctg.at(entry) / world.l_min(entry),
+            level_start: 0,
             settled_from: 0,
             conn: Vec::new(),
         };
@@ -514,6 +523,7 @@ impl MapPlanner {
 
     /// Starts (or restarts, one level finer) from the root.
     fn restart(&mut self, world: &World, shared: &MapShared) {
+        self.level_start = self.edges;
         self.nodes.clear();
         self.heap.clear();
         self.best_key.clear();
@@ -708,6 +718,21 @@ impl MapPlanner {
             return false;
         }
         loop {
+            // Without a path, each level but the finest gets an equal share of the
+            // budget before the search moves one level finer.
+            let share = prm.max_edges / (u64::from(prm.max_level) + 1);
+            if self.best.is_none()
+                && prm.refine_on_budget
+                && self.level < prm.max_level
+                && self.edges + self.pending.len() as u64 >= self.level_start + share
+            {
+                if !self.pending.is_empty() {
+                    break;
+                }
+                self.level += 1;
+                self.restart(world, shared);
+                continue;
+            }
             if self.edges + self.pending.len() as u64 >= prm.max_edges {
                 if self.pending.is_empty() {
                     self.end = Some(SearchEnd::Budget);
@@ -844,13 +869,51 @@ impl MapPlanner {
                 min_dist: md,
             }
         });
+        let failure = path.is_none().then(|| self.failure_evidence(world));
         MapOutcome {
+            failure,
             path,
             end: self.end.unwrap_or(SearchEnd::Budget),
             level: self.level,
             edges_evaluated: self.edges,
             expansions: self.expansions,
             trace: self.trace.clone(),
+        }
+    }
+}
+
+impl MapPlanner {
+    /// Why the search found no path: closest approach of its clear poses to a goal voxel
+    /// centre, their extent from the entry, and the blocked flags.
+    fn failure_evidence(&self, world: &World) -> FailureEvidence {
+        let g = &world.fields.grid;
+        let goal: Vec<DVec3> = world
+            .goal_voxels
+            .iter()
+            .map(|&i| g.world(g.ijk(i as usize)))
+            .collect();
+        let clear: Vec<DVec3> = self
+            .nodes
+            .iter()
+            .filter(|n| matches!(n.state, State::Ready | State::Solution))
+            .map(|n| n.pos)
+            .collect();
+        let clear = if clear.is_empty() { vec![self.entry] } else { clear };
+        let mut closest2 = f64::INFINITY;
+        let mut extent2: f64 = 0.0;
+        for &p in &clear {
+            extent2 = extent2.max((p - self.entry).length_squared());
+            for &c in &goal {
+                closest2 = closest2.min((c - p).length_squared());
+            }
+        }
+        let blocked = self.end == Some(SearchEnd::BlockedAtEntry);
+        FailureEvidence {
+            closest_goal_mm: closest2.sqrt(),
+            tree_extent_mm: extent2.sqrt(),
+            tree_vertices: clear.len(),
+            start_blocked: blocked,
+            heading_blocked: !blocked && clear.len() <= 1,
         }
     }
 }

@@ -11,6 +11,7 @@ pub mod index;
 pub mod linear;
 pub mod map;
 pub mod multigrid;
+pub mod policy;
 pub mod rrt_star;
 pub mod tree;
 
@@ -76,7 +77,10 @@ pub struct PlanOutcome {
     pub rrt: Option<PathResult>,
     /// The map search's path (D17), when it ran and found one.
     pub map: Option<PathResult>,
-    /// MinimumCost over the feasible paths (ties: line, then curve, then RRT*).
+    /// How the map search ended; `None` when it did not run (`--method paper`).
+    pub map_end: Option<map::SearchEnd>,
+    /// MinimumCost over the feasible paths (ties: line, then curve, then RRT*, then
+    /// the map search).
     pub best: Option<Method>,
     /// 1-based iteration after which RRT* first had a solution.
     pub rrt_first_iteration: Option<usize>,
@@ -107,6 +111,18 @@ pub struct FailureEvidence {
     /// No edge from the entry was collision-free (the tree holds only the root): every
     /// sample that the entry could reach along its heading within κ_max was blocked.
     pub heading_blocked: bool,
+}
+
+/// MinimumCost (Alg. 1): the method of the cheapest feasible path of `o` (ties: line,
+/// curve, RRT*, map).
+pub fn minimum_cost(o: &PlanOutcome) -> Option<Method> {
+    let mut best: Option<(Method, f64)> = None;
+    for p in [&o.line, &o.curve, &o.rrt, &o.map].into_iter().flatten() {
+        if best.is_none_or(|(_, c)| p.cost < c) {
+            best = Some((p.method, p.cost));
+        }
+    }
+    best.map(|b| b.0)
 }
 
 impl PlanOutcome {

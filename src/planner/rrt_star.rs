@@ -257,6 +257,7 @@ impl EntryPlanner {
             curve,
             rrt,
             map: None,
+            map_end: None,
             best: best.map(|b| b.0),
             rrt_first_iteration: self.first_iteration,
             iterations: self.iteration,

@@ -1,0 +1,126 @@
+//! The default policy (D17): per entry LinearPath, CurvePath and the map search, then
+//! RRT* (Alg. 1 with the D14 budget) only where it can still change an answer, then
+//! MinimumCost.
+//!
+//! * An entry within r_c of an obstacle voxel centre is settled at once (`blocked at
+//!   entry`): no edge can leave it, so nothing is searched.
+//! * RRT* runs for an entry only when the map search stopped by its budget without a
+//!   path. Where the map search found a path, RRT* from the same pose was measured not
+//!   to beat it (README, D17); where its lattice was exhausted at the finest
+//!   resolution, RRT* at up to 10000 iterations was measured to find nothing either.
+
+use glam::DVec3;
+
+use super::map::{self, MapShared, SearchEnd};
+use super::{curve, linear, multigrid, plan_lockstep, Method, PathResult, PlanOutcome, World};
+use crate::cost::{EdgeEval, EdgeEvaluator, EdgeQuery};
+use crate::error::Result;
+
+/// A feasible single-edge path from its evaluation.
+fn single(world: &World, method: Method, q: &EdgeQuery, r: &EdgeEval) -> Option<PathResult> {
+    (!r.collides).then(|| PathResult {
+        method,
+        arcs: vec![q.arc],
+        cost: r.cost,
+        length: q.arc.length,
+        min_dist: r.min_dist[..world.fields.classes()]
+            .iter()
+            .map(|&d| d as f64)
+            .collect(),
+    })
+}
+
+/// Plans `entries` (position, heading, seed) by the default policy, `group` at a time
+/// in lockstep (D9). Results do not depend on `group`, threads or entry order.
+pub fn plan_default_lockstep(
+    world: &World,
+    shared: &MapShared,
+    eval: &dyn EdgeEvaluator,
+    entries: &[(DVec3, DVec3, u64)],
+    group: usize,
+) -> Result<Vec<PlanOutcome>> {
+    let poses: Vec<(DVec3, DVec3)> = entries.iter().map(|&(e, h, _)| (e, h)).collect();
+    let maps = map::search_lockstep(world, shared, eval, &poses, group)?;
+    // LinearPath and CurvePath of every entry that is not blocked, in one batch.
+    let mut queries: Vec<EdgeQuery> = Vec::new();
+    let mut slots: Vec<(usize, Method)> = Vec::new();
+    for (i, (&(e, h, _), m)) in entries.iter().zip(&maps).enumerate() {
+        if m.end == SearchEnd::BlockedAtEntry {
+            continue;
+        }
+        queries.push(linear::query(world, e));
+        slots.push((i, Method::Line));
+        if let Some(q) = curve::query(world, e, h) {
+            queries.push(q);
+            slots.push((i, Method::Curve));
+        }
+    }
+    let mut evals = Vec::new();
+    eval.evaluate(&queries, &mut evals)?;
+    let mut outs: Vec<PlanOutcome> = maps
+        .iter()
+        .map(|m| PlanOutcome {
+            line: None,
+            curve: None,
+            rrt: None,
+            map: m.path.clone(),
+            map_end: Some(m.end),
+            best: None,
+            rrt_first_iteration: None,
+            iterations: 0,
+            best_cost_per_iteration: Vec::new(),
+            edges_evaluated: m.edges_evaluated,
+            failure: m.failure,
+        })
+        .collect();
+    for ((i, method), (q, r)) in slots.iter().zip(queries.iter().zip(&evals)) {
+        let o = &mut outs[*i];
+        o.edges_evaluated += 1;
+        let p = single(world, *method, q, r);
+        match method {
+            Method::Line => o.line = p,
+            _ => o.curve = p,
+        }
+    }
+    // RRT* where the map search ran out of budget without a path.
+    let rerun: Vec<usize> = (0..entries.len())
+        .filter(|&i| maps[i].path.is_none() && maps[i].end == SearchEnd::Budget)
+        .collect();
+    if !rerun.is_empty() {
+        let tasks: Vec<(DVec3, DVec3, u64)> = rerun.iter().map(|&i| entries[i]).collect();
+        let rrts = plan_lockstep(world, eval, &tasks, group)?;
+        for (&i, r) in rerun.iter().zip(rrts) {
+            let o = &mut outs[i];
+            o.rrt = r.rrt;
+            o.rrt_first_iteration = r.rrt_first_iteration;
+            o.iterations = r.iterations;
+            o.best_cost_per_iteration = r.best_cost_per_iteration;
+            o.edges_evaluated += r.edges_evaluated;
+            if o.rrt.is_some() {
+                o.failure = None;
+            } else if let (Some(a), Some(b)) = (o.failure.as_mut(), r.failure) {
+                // Keep the closer approach of the two searches.
+                if b.closest_goal_mm < a.closest_goal_mm {
+                    *a = b;
+                }
+            }
+        }
+    }
+    // Exact clearance (D2) over every path that RRT*'s run did not already measure.
+    let exact = match world.cost.clearance {
+        crate::scenario::Clearance::Exact => Some(multigrid::clearance_evaluators(world)?),
+        crate::scenario::Clearance::Bound => None,
+    };
+    for o in &mut outs {
+        if let Some(ev) = &exact {
+            for p in [&mut o.line, &mut o.curve, &mut o.map].into_iter().flatten() {
+                p.min_dist = multigrid::path_min_dist(ev, &p.arcs)?;
+            }
+        }
+        o.best = super::minimum_cost(o);
+        if o.best.is_some() {
+            o.failure = None;
+        }
+    }
+    Ok(outs)
+}
