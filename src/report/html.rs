@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 
 use serde_json::{json, Value};
 
-use crate::sweep::entries::FilterReport;
+use crate::sweep::manifest::RunInfo;
 use crate::sweep::results::{PathRecord, ResultsFile, Summary};
 use crate::sweep::Manifest;
 
@@ -31,18 +31,6 @@ pub struct Figure {
     pub file: String,
     pub caption: String,
     pub png: Vec<u8>,
-}
-
-/// Where and on what a run (or each shard of it) ran.
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct RunInfo {
-    /// Host name, CPU model and logical cores.
-    pub machine: String,
-    pub filters: Option<FilterReport>,
-    pub wall_seconds: Option<f64>,
-    /// For a merged run: one line per shard (`shard k/n: machine, wall time`).
-    #[serde(default)]
-    pub shards: Vec<String>,
 }
 
 /// Everything the report shows.
@@ -399,6 +387,7 @@ pub fn render(inp: &ReportInput) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sweep::entries::FilterReport;
 
     #[test]
     fn base64_matches_rfc4648_vectors() {

@@ -17,7 +17,12 @@ use crate::render::Mesh;
 use crate::sweep::results::{self, write_atomic, PathRecord, ResultsFile};
 use crate::sweep::Manifest;
 
-pub use html::{CortexView, Figure, ReportInput, RunInfo};
+// Provenance (`run_info.json`) is written by the sweep, so it lives in
+// `sweep::manifest`; re-exported here at its former path.
+pub use crate::sweep::manifest::{
+    machine, merged_run_info, read_run_info, write_run_info, RunInfo, RUN_INFO,
+};
+pub use html::{CortexView, Figure, ReportInput};
 
 /// The report's file name.
 pub const REPORT: &str = "report.html";
@@ -27,73 +32,6 @@ pub const MESH_VTK: &str = "cortex_map.vtk";
 pub const MESH_PLY: &str = "cortex_map.ply";
 /// Every best path as 3D Slicer curves.
 pub const MARKUPS: &str = "best_paths.mrk.json";
-/// Machine, entry filters and wall time of the run that wrote a folder.
-pub const RUN_INFO: &str = "run_info.json";
-
-/// Host name, CPU model and logical cores of this machine.
-pub fn machine() -> String {
-    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
-        .or_else(|_| std::fs::read_to_string("/etc/hostname"))
-        .map(|s| s.trim().to_string())
-        .unwrap_or_else(|_| "unknown host".into());
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split_once(':'))
-                .map(|(_, v)| v.trim().to_string())
-        })
-        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    format!(
-        "{host}: {cpu}, {cores} logical cores, {}",
-        std::env::consts::OS
-    )
-}
-
-/// Writes `run_info.json`.
-pub fn write_run_info(dir: &Path, info: &RunInfo) -> Result<()> {
-    write_atomic(&dir.join(RUN_INFO), results::pretty(info).as_bytes())
-}
-
-/// Reads `run_info.json`, if there is one.
-pub fn read_run_info(dir: &Path) -> Result<Option<RunInfo>> {
-    let p = dir.join(RUN_INFO);
-    if !p.exists() {
-        return Ok(None);
-    }
-    let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
-    serde_json::from_str(&text)
-        .map(Some)
-        .map_err(|e| Error::Input(format!("{}: {e}", p.display())))
-}
-
-/// The run info of a merge: the first shard's filters (all shards share the entries),
-/// and one line per shard.
-pub fn merged_run_info(shards: &[(PathBuf, Manifest)]) -> Result<RunInfo> {
-    let mut out = RunInfo {
-        machine: machine(),
-        ..RunInfo::default()
-    };
-    for (d, m) in shards {
-        let info = read_run_info(d)?;
-        let k = m.shard.map_or("?".to_string(), |[k, n]| format!("{k}/{n}"));
-        let wall = m
-            .wall_seconds
-            .map_or("–".to_string(), |w| format!("{w:.2} s"));
-        let mach = info
-            .as_ref()
-            .map_or("machine not recorded", |i| i.machine.as_str());
-        out.shards
-            .push(format!("shard {k}: {wall} on {mach}, {}", m.compute_device));
-        if out.filters.is_none() {
-            out.filters = info.and_then(|i| i.filters);
-        }
-    }
-    Ok(out)
-}
-
 /// Reads `paths.json`: the chosen path of each feasible entry.
 pub fn read_paths(dir: &Path) -> Result<Vec<(usize, PathRecord)>> {
     #[derive(serde::Deserialize)]

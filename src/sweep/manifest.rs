@@ -1,5 +1,7 @@
-//! Output-directory manifests (traceability) and the lock that keeps two runs from
-//! writing into one directory at once.
+//! Provenance of an output folder: its manifest (what produced it, enough to reproduce
+//! it), the run info of a sweep (`run_info.json`: machine, entry filters, wall time)
+//! and the lock that keeps two runs from writing into one folder at once. The sweep
+//! writes all three; `report` only reads them.
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -9,6 +11,8 @@ use sha2::{Digest, Sha256};
 
 use crate::error::{Error, Result};
 use crate::scenario::Scenario;
+use crate::sweep::entries::FilterReport;
+use crate::sweep::results::{self, write_atomic};
 
 /// An input file and its checksum.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -315,4 +319,83 @@ impl Drop for DirLock {
     fn drop(&mut self) {
         let _ = std::fs::remove_file(&self.path);
     }
+}
+
+/// Where and on what a run (or each shard of it) ran.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RunInfo {
+    /// Host name, CPU model and logical cores.
+    pub machine: String,
+    pub filters: Option<FilterReport>,
+    pub wall_seconds: Option<f64>,
+    /// For a merged run: one line per shard (`shard k/n: machine, wall time`).
+    #[serde(default)]
+    pub shards: Vec<String>,
+}
+
+/// Machine, entry filters and wall time of the run that wrote a folder.
+pub const RUN_INFO: &str = "run_info.json";
+
+/// Host name, CPU model and logical cores of this machine.
+pub fn machine() -> String {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .or_else(|_| std::fs::read_to_string("/etc/hostname"))
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|_| "unknown host".into());
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    format!(
+        "{host}: {cpu}, {cores} logical cores, {}",
+        std::env::consts::OS
+    )
+}
+
+/// Writes `run_info.json`.
+pub fn write_run_info(dir: &Path, info: &RunInfo) -> Result<()> {
+    write_atomic(&dir.join(RUN_INFO), results::pretty(info).as_bytes())
+}
+
+/// Reads `run_info.json`, if there is one.
+pub fn read_run_info(dir: &Path) -> Result<Option<RunInfo>> {
+    let p = dir.join(RUN_INFO);
+    if !p.exists() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| Error::Input(format!("{}: {e}", p.display())))
+}
+
+/// The run info of a merge: the first shard's filters (all shards share the entries),
+/// and one line per shard.
+pub fn merged_run_info(shards: &[(PathBuf, Manifest)]) -> Result<RunInfo> {
+    let mut out = RunInfo {
+        machine: machine(),
+        ..RunInfo::default()
+    };
+    for (d, m) in shards {
+        let info = read_run_info(d)?;
+        let k = m.shard.map_or("?".to_string(), |[k, n]| format!("{k}/{n}"));
+        let wall = m
+            .wall_seconds
+            .map_or("–".to_string(), |w| format!("{w:.2} s"));
+        let mach = info
+            .as_ref()
+            .map_or("machine not recorded", |i| i.machine.as_str());
+        out.shards
+            .push(format!("shard {k}: {wall} on {mach}, {}", m.compute_device));
+        if out.filters.is_none() {
+            out.filters = info.and_then(|i| i.filters);
+        }
+    }
+    Ok(out)
 }

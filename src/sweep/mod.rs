@@ -497,10 +497,10 @@ pub fn run_sweep_prepared(
         manifest.finished_utc = Some(manifest::now_utc());
         manifest.wall_seconds = Some(t0.elapsed().as_secs_f64());
         manifest.write(&opts.out)?;
-        crate::report::write_run_info(
+        manifest::write_run_info(
             &opts.out,
-            &crate::report::RunInfo {
-                machine: crate::report::machine(),
+            &manifest::RunInfo {
+                machine: manifest::machine(),
                 filters: Some(prep.filters.clone()),
                 wall_seconds: manifest.wall_seconds,
                 shards: Vec::new(),
@@ -689,6 +689,6 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary> {
     m.finished_utc = Some(manifest::now_utc());
     m.wall_seconds = None;
     m.write(out)?;
-    crate::report::write_run_info(out, &crate::report::merged_run_info(&manifests)?)?;
+    manifest::write_run_info(out, &manifest::merged_run_info(&manifests)?)?;
     Ok(summary)
 }
