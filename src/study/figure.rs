@@ -7,10 +7,11 @@ use image::RgbaImage;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-use super::{as_table, StudyRow, Vary};
+use super::{StudyRow, Vary};
 use crate::error::{Error, Result};
 use crate::render::annotate::INK;
 use crate::render::text::{draw_text, Align, FONT_BYTES};
+use crate::scenario::keys::as_table;
 use crate::scenario::Scenario;
 
 /// One line of the figure.

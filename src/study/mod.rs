@@ -22,13 +22,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::gpu::{Backend, GpuContext};
+use crate::scenario::keys::{key_kind, set_key, KeyKind, DERIVED};
 use crate::scenario::Scenario;
 use crate::sweep::{manifest, results, Manifest, Summary, SweepOptions};
 
 pub use reuse::{Recomputed, Reuse, ReuseStats};
-
-/// Keys that follow another key and may not be varied themselves.
-const DERIVED: [(&str, &str); 1] = [("cost.a2", "cost.a1")];
 
 /// One varied key and its values.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -116,7 +114,7 @@ impl Vary {
         if values.is_empty() {
             return Err(bad(format!("{key}: no values")));
         }
-        let integer = kind == Kind::Integer;
+        let integer = kind == KeyKind::Integer;
         if integer {
             if let Some(v) = values.iter().find(|v| v.fract() != 0.0) {
                 return Err(bad(format!("{key} takes whole numbers, got {v}")));
@@ -158,84 +156,6 @@ fn round_sig(v: f64, digits: usize) -> f64 {
         return 0.0;
     }
     format!("{v:.*e}", digits - 1).parse().unwrap_or(v)
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Kind {
-    Integer,
-    Float,
-    /// An optional key that is unset (e.g. `planner.gamma`): integer or float by its type.
-    Unset,
-}
-
-/// The scenario as a TOML table.
-fn as_table(scn: &Scenario) -> toml::Table {
-    toml::Table::try_from(scn).expect("scenario serialises")
-}
-
-/// Whether `key` is a numeric key of `scn` (set or unset).
-fn key_kind(scn: &Scenario, key: &str) -> Result<Kind> {
-    let bad = |msg: String| Error::Param {
-        name: "--vary",
-        msg,
-    };
-    let doc = as_table(scn);
-    let parts: Vec<&str> = key.split('.').collect();
-    let (last, path) = parts.split_last().expect("split gives one part");
-    let mut t = &doc;
-    for p in path {
-        t = match t.get(*p) {
-            Some(toml::Value::Table(x)) => x,
-            _ => return Err(bad(format!("{key} is not a key of the scenario"))),
-        };
-    }
-    match t.get(*last) {
-        Some(toml::Value::Integer(_)) => Ok(Kind::Integer),
-        Some(toml::Value::Float(_)) => Ok(Kind::Float),
-        Some(_) => Err(bad(format!("{key} is not a numeric key"))),
-        None => {
-            // Unset optional keys are valid when the scenario takes them.
-            if set_key(scn, key, 1.0, false).is_ok() || set_key(scn, key, 1.0, true).is_ok() {
-                Ok(Kind::Unset)
-            } else {
-                Err(bad(format!("{key} is not a key of the scenario")))
-            }
-        }
-    }
-}
-
-/// `scn` with the dotted `key` set to `v`; unvalidated (parsing checks types and names).
-fn set_key(scn: &Scenario, key: &str, v: f64, integer: bool) -> Result<Scenario> {
-    let mut doc = as_table(scn);
-    let parts: Vec<&str> = key.split('.').collect();
-    let (last, path) = parts.split_last().expect("split gives one part");
-    let mut t = &mut doc;
-    for p in path {
-        t = match t.get_mut(*p) {
-            Some(toml::Value::Table(x)) => x,
-            _ => {
-                return Err(Error::Param {
-                    name: "--vary",
-                    msg: format!("{key} is not a key of the scenario"),
-                })
-            }
-        };
-    }
-    let value = match t.get(*last) {
-        Some(toml::Value::Integer(_)) => toml::Value::Integer(v as i64),
-        Some(toml::Value::Float(_)) => toml::Value::Float(v),
-        _ if integer => toml::Value::Integer(v as i64),
-        _ => toml::Value::Float(v),
-    };
-    t.insert(last.to_string(), value);
-    let mut s: Scenario = toml::Value::Table(doc)
-        .try_into()
-        .map_err(|e: toml::de::Error| Error::Param {
-            name: "--vary",
-            msg: format!("{key}: {}", e.message()),
-        })?;
-    s.base_dir.clone_from(&scn.base_dir);
-    Ok(s)
 }
 
 /// One grid point: the value of every varied key, its scenario and its folder.

@@ -220,3 +220,87 @@ pub fn compose(scn: &Scenario) -> Result<(Scenario, LabelVolume, Vec<Option<Clas
         own,
     ))
 }
+
+/// Loading a scenario's volumes: the scenario itself is data ([`crate::scenario`]
+/// reads no volume); these methods sit here, beside the composition they call.
+impl Scenario {
+    /// The planning model on the working grid: the scenario the pipeline runs with and
+    /// its label volume. For a single label volume that is this scenario and its
+    /// volume; with separate inputs, a volume composed on the working grid whose labels
+    /// are role flags, and this scenario with its label roles rewritten to them (see
+    /// the module docs).
+    pub fn load_model(&self) -> Result<(Scenario, LabelVolume)> {
+        let (s, v, _) = self.load_model_grids()?;
+        Ok((s, v))
+    }
+
+    /// [`Scenario::load_model`] and, per obstacle class, its own grid and mask when it
+    /// does not lie on the working grid (see [`crate::planner::multigrid`]).
+    pub fn load_model_grids(&self) -> Result<(Scenario, LabelVolume, Vec<Option<ClassGrid>>)> {
+        if self.has_separate_inputs() {
+            compose(self)
+        } else {
+            let n = self.labels.obstacles.len();
+            Ok((self.clone(), self.load_volume()?, vec![None; n]))
+        }
+    }
+
+    /// Loads (or generates) the label volume and checks the scenario's labels against it.
+    pub fn load_volume(&self) -> Result<LabelVolume> {
+        let vol = if self.uses_phantom() {
+            phantom::generate(self.volume.phantom_resolution_mm)
+        } else {
+            nifti_io::read_labels(&self.resolve(&self.volume.path))?
+        };
+        self.check_labels(&vol)?;
+        Ok(vol)
+    }
+
+    /// Every label the scenario names must occur in the volume.
+    pub fn check_labels(&self, vol: &LabelVolume) -> Result<()> {
+        let mut present = vec![false; 1 << 16];
+        let mut big = std::collections::BTreeSet::new();
+        for &v in &vol.data {
+            if (v as usize) < present.len() {
+                present[v as usize] = true;
+            } else {
+                big.insert(v);
+            }
+        }
+        let has = |l: u32| {
+            if (l as usize) < present.len() {
+                present[l as usize]
+            } else {
+                big.contains(&l)
+            }
+        };
+        let what = if self.uses_phantom() {
+            "the built-in phantom".to_string()
+        } else {
+            self.volume.path.clone()
+        };
+        if self.targets.is_empty() && self.target.mask.is_none() && !has(self.target.label) {
+            return Err(Error::Scenario(format!(
+                "target label {} does not occur in {what}",
+                self.target.label
+            )));
+        }
+        for t in &self.targets {
+            if !has(t.label) {
+                return Err(Error::Scenario(format!(
+                    "targets {:?}: label {} does not occur in {what}",
+                    t.name, t.label
+                )));
+            }
+        }
+        for o in &self.labels.obstacles {
+            if o.masks.is_empty() && !o.labels.iter().any(|&l| has(l)) {
+                return Err(Error::Scenario(format!(
+                    "obstacle class {:?}: none of its labels {:?} occurs in {what}",
+                    o.name, o.labels
+                )));
+            }
+        }
+        Ok(())
+    }
+}
