@@ -1,5 +1,19 @@
-//! Command-line interface types (clap derive). `main.rs` turns these into checked
-//! configurations before any work starts.
+//! The command line: the clap derive types here, and one file per command, each the
+//! thin layer from its arguments to library calls (`run(args)`), with the steps they
+//! share in [`common`]. The library knows nothing of this module.
+
+pub mod bench;
+pub mod common;
+pub mod fields;
+pub mod figures;
+pub mod merge;
+pub mod phantom;
+pub mod plan;
+pub mod report;
+pub mod scenario;
+pub mod score;
+pub mod study;
+pub mod sweep;
 
 use std::path::PathBuf;
 

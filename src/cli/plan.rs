@@ -1,0 +1,145 @@
+//! `needleplan plan`: line, arc and RRT* from one entry, with why when nothing is found.
+
+use anyhow::{bail, Context, Result};
+
+use super::common::{
+    finish_output, one_target, out_or_default, scenario_with, start_output, Overrides,
+};
+use super::PlanArgs;
+
+pub fn run(a: PlanArgs) -> Result<()> {
+    use glam::DVec3;
+    use needleplan::planner::{self, export};
+    use std::time::Instant;
+
+    let scn = scenario_with(
+        &a.scenario,
+        Overrides::new(a.clearance, a.iterations, a.max_iterations, a.seed),
+    )?;
+    let out_dir = out_or_default(a.out, &scn, "plan")?;
+    one_target(&scn, "plan")?;
+    let given = scn.clone();
+    let (scn, vol, own) = given.load_model_grids()?;
+    if vol.grid.nearest_voxel(DVec3::from_array(a.entry)).is_none() {
+        bail!(
+            "--entry {:?} mm lies outside the volume of scenario {:?}",
+            a.entry,
+            scn.name
+        );
+    }
+    let t_run = Instant::now();
+    let (_lock, manifest) = start_output(
+        &out_dir,
+        "plan",
+        &given,
+        needleplan::gpu::Backend::Cpu,
+        &format!("CPU ({} threads)", rayon::current_num_threads()),
+    )?;
+    let t = Instant::now();
+    let fields = needleplan::field::compute_fields(&scn, &vol, None)?;
+    let mut world = planner::build_world(&scn, &vol, fields, None)?;
+    planner::multigrid::attach_own_grids(&mut world, &own, None)?;
+    eprintln!(
+        "distance fields and world: {:.2} s",
+        t.elapsed().as_secs_f64()
+    );
+    let entry = DVec3::from_array(a.entry);
+    // Say why nothing can be found when the entry itself is too close to an obstacle.
+    let v = world.fields.grid.voxel_from_world().transform_point3(entry);
+    for (c, name) in world.fields.names.iter().enumerate() {
+        let d = world.fields.sample_voxel(c, v.to_array()) as f64;
+        if d <= world.cost.r_c {
+            eprintln!(
+                "warning: the entry is {d:.2} mm from {name}, within r_c = {} mm: no path can start there",
+                world.cost.r_c
+            );
+        }
+    }
+    let heading = match a.heading {
+        Some(h) => DVec3::from_array(h)
+            .try_normalize()
+            .context("--heading must not be the zero vector")?,
+        None => (world.goal_point - entry)
+            .try_normalize()
+            .context("the entry coincides with the target point")?,
+    };
+    let eval = planner::multigrid::evaluator(&world)?;
+    // Line + curve alone, for their timing.
+    let t = Instant::now();
+    let mut qs = vec![planner::linear::query(&world, entry)];
+    qs.extend(planner::curve::query(&world, entry, heading));
+    let mut tmp = Vec::new();
+    eval.evaluate(&qs, &mut tmp)?;
+    let t_lc = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let out = planner::plan_one(&world, &*eval, entry, heading, scn.planner.seed)?;
+    let t_all = t.elapsed().as_secs_f64();
+    println!(
+        "entry {entry:?} heading {heading:?} target point {:?}",
+        world.goal_point
+    );
+    for (name, p, secs) in [
+        ("line", &out.line, t_lc),
+        ("curve", &out.curve, t_lc),
+        ("rrt_star", &out.rrt, t_all),
+    ] {
+        match p {
+            Some(p) => {
+                let md: Vec<String> = world
+                    .fields
+                    .names
+                    .iter()
+                    .zip(&p.min_dist)
+                    .map(|(n, d)| format!("{n} {d:.2} mm"))
+                    .collect();
+                println!(
+                    "{name:9} feasible  cost {:.4}  length {:.1} mm  min dist {}  time {:.1} ms",
+                    p.cost,
+                    p.length,
+                    md.join(", "),
+                    secs * 1e3
+                );
+            }
+            None => println!("{name:9} infeasible  time {:.1} ms", secs * 1e3),
+        }
+    }
+    match out.rrt_first_iteration {
+        Some(i) => println!(
+            "rrt_star first solution after {i} iterations; {} iterations run (N = {}, max {})",
+            out.iterations, scn.planner.iterations, scn.planner.max_iterations
+        ),
+        None => println!(
+            "rrt_star no solution in {} iterations (N = {}, max {})",
+            out.iterations, scn.planner.iterations, scn.planner.max_iterations
+        ),
+    }
+    if let (None, Some(f)) = (out.best, out.failure) {
+        println!(
+            "why: the tree came within {:.1} mm of the target and grew {:.1} mm from the entry ({} vertices); start within r_c of an obstacle: {}; heading cone blocked: {}",
+            f.closest_goal_mm,
+            f.tree_extent_mm,
+            f.tree_vertices,
+            if f.start_blocked { "yes" } else { "no" },
+            if f.heading_blocked { "yes" } else { "no" },
+        );
+    }
+    match out.best {
+        Some(m) => println!("best: {}", m.name()),
+        None => println!("best: none (no feasible path)"),
+    }
+    let pj = out_dir.join("path.json");
+    let doc = export::outcome_json(entry, heading, &out, &world.fields);
+    needleplan::sweep::results::write_atomic(&pj, serde_json::to_string_pretty(&doc)?.as_bytes())?;
+    if let Some(best) = out.best_path() {
+        let mj = out_dir.join("path.mrk.json");
+        let doc = export::slicer_markups(best, best.method.name());
+        needleplan::sweep::results::write_atomic(
+            &mj,
+            serde_json::to_string_pretty(&doc)?.as_bytes(),
+        )?;
+        eprintln!("wrote {} and {}", pj.display(), mj.display());
+    } else {
+        eprintln!("wrote {} (no feasible path, no markups)", pj.display());
+    }
+    finish_output(&out_dir, manifest, t_run)
+}
