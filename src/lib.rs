@@ -15,11 +15,13 @@ pub mod planner;
 pub mod render;
 pub mod report;
 pub mod scenario;
-pub mod scenario_figures;
 pub mod score;
 pub mod study;
 pub mod sweep;
 pub mod volume;
+
+/// The glue from sweep results to the figure painters, at its former path.
+pub use render::figures::from_sweep as scenario_figures;
 
 pub use error::{Error, Result};
 pub use scenario::Scenario;

@@ -17,7 +17,8 @@ pub(super) fn stage_figures(
         return Ok(json!({"skipped": "no GPU adapter"}));
     };
     // The cortex exactly as `figures` builds it.
-    let (cortex, t_mesh) = secs(|| crate::scenario_figures::cortex_mesh(scn, &prep.vol))?;
+    let (cortex, t_mesh) =
+        secs(|| crate::render::figures::from_sweep::cortex_mesh(scn, &prep.vol))?;
     let (renderer, t_init) = secs(|| Renderer::new(ctx))?;
     let pos: Vec<DVec3> = prep.entries.iter().map(|e| e.pos).collect();
     let data = figures::EntryMap {

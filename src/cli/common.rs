@@ -162,7 +162,7 @@ pub fn given_and_from(
     Ok((given, from))
 }
 
-pub fn report_written(w: &[needleplan::scenario_figures::Written]) {
+pub fn report_written(w: &[needleplan::render::figures::from_sweep::Written]) {
     for f in w {
         eprintln!("wrote {} ({:.2} s)", f.path.display(), f.seconds);
         if let Some(n) = &f.note {

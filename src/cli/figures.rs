@@ -8,7 +8,7 @@ use super::FiguresArgs;
 use needleplan::Scenario;
 
 pub fn run(a: FiguresArgs) -> Result<()> {
-    use needleplan::scenario_figures as from_sweep;
+    use needleplan::render::figures::from_sweep;
     use needleplan::sweep::manifest::{check_provenance, scenario_of_run};
     let (given, from) = given_and_from(&a.scenario, &a.from)?;
     let has_results = from.join("results.json").exists();

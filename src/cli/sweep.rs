@@ -132,11 +132,11 @@ fn sweep_targets(
 pub fn after_sweep(scn: &Scenario, dir: &std::path::Path, figures: bool) -> Result<()> {
     let res = needleplan::sweep::results::read_results(dir)?;
     let (eff, vol) = scn.load_model()?;
-    let cortex = needleplan::scenario_figures::cortex_mesh(&eff, &vol)?;
+    let cortex = needleplan::render::figures::from_sweep::cortex_mesh(&eff, &vol)?;
     if figures {
-        match needleplan::scenario_figures::Painter::new() {
+        match needleplan::render::figures::from_sweep::Painter::new() {
             Ok(painter) => {
-                let w = needleplan::scenario_figures::sweep_figures(
+                let w = needleplan::render::figures::from_sweep::sweep_figures(
                     &painter,
                     scn,
                     &cortex,

@@ -4,15 +4,16 @@
 //! paths per obstacle class. Drawn with plotters like Fig. 6.
 
 use image::RgbaImage;
-use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use super::{StudyRow, Vary};
 use crate::error::{Error, Result};
-use crate::render::annotate::INK;
-use crate::render::text::{draw_text, Align, FONT_BYTES};
+use crate::render::plot::{self, chart_on, draw_axes, register_font, trim_number as trim, Chart};
 use crate::scenario::keys::as_table;
 use crate::scenario::Scenario;
+
+/// The figure's name in errors.
+const WHAT: &str = "study figure";
 
 /// One line of the figure.
 #[derive(Clone, Debug, PartialEq)]
@@ -232,28 +233,6 @@ fn font_px(height: u32) -> u32 {
     (height as f32 * 0.026).clamp(12.0, 44.0) as u32
 }
 
-/// A number without trailing zeros (at most three decimals).
-fn trim(v: f64) -> String {
-    if !v.is_finite() {
-        return "∞".into();
-    }
-    let s = format!("{v:.3}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    if s == "-0" {
-        "0".into()
-    } else {
-        s.into()
-    }
-}
-
-fn register_font() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        // Fails only for a malformed font, which the text tests would catch.
-        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT_BYTES);
-    });
-}
-
 /// A legend in its own area: a line sample (dashed or solid) and the name per line.
 fn legend<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
@@ -288,11 +267,8 @@ fn legend<DB: DrawingBackend>(
 }
 
 fn plot_err(e: &dyn std::fmt::Display) -> Error {
-    Error::Input(format!("study figure: plotting failed: {e}"))
+    plot::plot_err(WHAT, e)
 }
-
-type Chart<'a, 'b> =
-    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// Draws lines (split at NaN gaps, so a missing value is not bridged) with markers.
 fn draw_lines(chart: &mut Chart<'_, '_>, lines: &[Line]) -> Result<()> {
@@ -413,11 +389,7 @@ pub fn study_figure(p: &StudyPlot) -> Result<RgbaImage> {
         let (upper, upper_legend) = upper.split_horizontally(w - legend_w);
         let (lower, lower_legend) = lower.split_horizontally(w - legend_w);
         let font = ("sans-serif", fpx);
-        let grid_line = RGBColor(235, 235, 235);
-        let mut top = ChartBuilder::on(&upper);
-        top.margin(fpx)
-            .x_label_area_size(fpx * 3)
-            .y_label_area_size(fpx * 5);
+        let mut top = chart_on(&upper, fpx);
         if p.bend_radius_axis {
             // Room for the bend-radius axis, drawn by hand below (a label area on
             // top would repeat the κ labels there).
@@ -426,17 +398,13 @@ pub fn study_figure(p: &StudyPlot) -> Result<RgbaImage> {
         let mut chart = top
             .build_cartesian_2d(x_lo..x_hi, 0.0..105.0)
             .map_err(|e| plot_err(&e))?;
-        chart
-            .configure_mesh()
-            .x_desc(p.x_label.as_str())
-            .y_desc("entries with a feasible path (%)")
-            .x_label_formatter(&|v| trim(*v))
-            .y_label_formatter(&|v| trim(*v))
-            .label_style(font)
-            .axis_desc_style(font)
-            .light_line_style(grid_line)
-            .draw()
-            .map_err(|e| plot_err(&e))?;
+        draw_axes(
+            &mut chart,
+            &p.x_label,
+            "entries with a feasible path (%)",
+            fpx,
+            WHAT,
+        )?;
         if p.bend_radius_axis {
             // Ticks at round radii r, at x = 1/r (the radius axis is not linear).
             let (x0, top_y) = chart.backend_coord(&(x_lo, 105.0));
@@ -488,41 +456,16 @@ pub fn study_figure(p: &StudyPlot) -> Result<RgbaImage> {
         draw_lines(&mut chart, &p.feasibility)?;
         draw_mark(&mut chart, p, 105.0, fpx, true)?;
         legend(&upper_legend, &p.feasibility, fpx)?;
-        let mut low = ChartBuilder::on(&lower)
-            .margin(fpx)
-            .x_label_area_size(fpx * 3)
-            .y_label_area_size(fpx * 5)
+        let mut low = chart_on(&lower, fpx)
             .build_cartesian_2d(x_lo..x_hi, 0.0..c_hi)
             .map_err(|e| plot_err(&e))?;
-        low.configure_mesh()
-            .x_desc(p.x_label.as_str())
-            .y_desc("median clearance (mm)")
-            .x_label_formatter(&|v| trim(*v))
-            .y_label_formatter(&|v| trim(*v))
-            .label_style(font)
-            .axis_desc_style(font)
-            .light_line_style(grid_line)
-            .draw()
-            .map_err(|e| plot_err(&e))?;
+        draw_axes(&mut low, &p.x_label, "median clearance (mm)", fpx, WHAT)?;
         draw_lines(&mut low, &p.clearance)?;
         draw_mark(&mut low, p, c_hi, fpx, false)?;
         legend(&lower_legend, &p.clearance, fpx)?;
         root.present().map_err(|e| plot_err(&e))?;
     }
-    let rgb = image::RgbImage::from_raw(w, h, buf)
-        .ok_or_else(|| Error::Input("study figure: buffer size".into()))?;
-    let mut img = image::DynamicImage::ImageRgb8(rgb).to_rgba8();
-    let title_px = fpx as f32 * 1.3;
-    draw_text(
-        &mut img,
-        &p.title,
-        w as f32 / 2.0,
-        title_px * 0.45,
-        title_px,
-        INK,
-        Align::Center,
-    );
-    Ok(img)
+    plot::finish(buf, w, h, &p.title, fpx as f32 * 1.3, WHAT)
 }
 
 #[cfg(test)]

@@ -1,6 +1,9 @@
 //! Fig. 6: RRT* best cost (mean and spread band) and success rate against iterations.
 #[allow(unused_imports)]
 use super::*;
+use crate::render::plot::{
+    chart_on, draw_axes, draw_legend, finish, line_mark, plot_err, register_font,
+};
 
 /// How the spread band of Fig. 6 is computed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -97,18 +100,6 @@ impl ConvergenceSeries {
     }
 }
 
-fn register_plot_font() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        // Fails only for a malformed font, which the text tests would catch.
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            plotters::style::FontStyle::Normal,
-            FONT_BYTES,
-        );
-    });
-}
-
 /// Fig. 6: mean best cost with its spread band (top) and success rate (bottom)
 /// against iterations, one curve per series; `cost_label` names the cost and unit.
 pub fn fig6(
@@ -123,10 +114,10 @@ pub fn fig6(
         return Err(Error::Input("fig6: no series".into()));
     }
     let (w, h) = (width.max(300), height.max(300));
-    register_plot_font();
+    register_font();
     let fpx = font_px(h) as u32;
     let mut buf = vec![255u8; (w * h * 3) as usize];
-    let plot_err = |e: &dyn std::fmt::Display| Error::Input(format!("fig6: plotting failed: {e}"));
+    let plot_err = |e: &dyn std::fmt::Display| plot_err("fig6", e);
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| plot_err(&e))?;
@@ -164,23 +155,10 @@ pub fn fig6(
         }
         let pad = ((y_hi - y_lo) * 0.08).max(1e-6);
         let rgb = |c: [u8; 3]| RGBColor(c[0], c[1], c[2]);
-        let label_font = ("sans-serif", fpx);
-        let mut cost = ChartBuilder::on(&upper)
-            .margin(fpx)
-            .x_label_area_size(fpx * 3)
-            .y_label_area_size(fpx * 5)
+        let mut cost = chart_on(&upper, fpx)
             .build_cartesian_2d(x_min..x_max, (y_lo - pad)..(y_hi + pad))
             .map_err(|e| plot_err(&e))?;
-        cost.configure_mesh()
-            .x_desc("iterations")
-            .y_desc(cost_label)
-            .x_label_formatter(&|v| trim_number(*v))
-            .y_label_formatter(&|v| trim_number(*v))
-            .label_style(label_font)
-            .axis_desc_style(label_font)
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(|e| plot_err(&e))?;
+        draw_axes(&mut cost, "iterations", cost_label, fpx, "fig6")?;
         for s in series {
             let c = rgb(s.color);
             let pts = |v: &[f64]| -> Vec<(f64, f64)> {
@@ -207,33 +185,13 @@ pub fn fig6(
                         Band::Percentile10To90 => "10–90 %",
                     }
                 ))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3))
-                });
+                .legend(line_mark(c));
         }
-        cost.configure_series_labels()
-            .label_font(label_font)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(|e| plot_err(&e))?;
-        let mut rate = ChartBuilder::on(&lower)
-            .margin(fpx)
-            .x_label_area_size(fpx * 3)
-            .y_label_area_size(fpx * 5)
+        draw_legend(&mut cost, SeriesLabelPosition::UpperRight, fpx, "fig6")?;
+        let mut rate = chart_on(&lower, fpx)
             .build_cartesian_2d(x_min..x_max, 0.0..105.0)
             .map_err(|e| plot_err(&e))?;
-        rate.configure_mesh()
-            .x_desc("iterations")
-            .y_desc("success rate (%)")
-            .x_label_formatter(&|v| trim_number(*v))
-            .y_label_formatter(&|v| trim_number(*v))
-            .label_style(label_font)
-            .axis_desc_style(label_font)
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(|e| plot_err(&e))?;
+        draw_axes(&mut rate, "iterations", "success rate (%)", fpx, "fig6")?;
         for s in series {
             let c = rgb(s.color);
             let pts: Vec<(f64, f64)> = s
@@ -246,42 +204,10 @@ pub fn fig6(
             rate.draw_series(LineSeries::new(pts, c.stroke_width(3)))
                 .map_err(|e| plot_err(&e))?
                 .label(s.name.clone())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3))
-                });
+                .legend(line_mark(c));
         }
-        rate.configure_series_labels()
-            .label_font(label_font)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::LowerRight)
-            .draw()
-            .map_err(|e| plot_err(&e))?;
+        draw_legend(&mut rate, SeriesLabelPosition::LowerRight, fpx, "fig6")?;
         root.present().map_err(|e| plot_err(&e))?;
     }
-    let rgb = image::RgbImage::from_raw(w, h, buf)
-        .ok_or_else(|| Error::Input("fig6: buffer size".into()))?;
-    let mut img = image::DynamicImage::ImageRgb8(rgb).to_rgba8();
-    let title_px = fpx as f32 * 1.35;
-    draw_text(
-        &mut img,
-        title,
-        w as f32 / 2.0,
-        title_px * 0.45,
-        title_px,
-        INK,
-        Align::Center,
-    );
-    Ok(img)
-}
-
-/// An axis number without trailing zeros (at most three decimals).
-fn trim_number(v: f64) -> String {
-    let s = format!("{v:.3}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    if s == "-0" {
-        "0".into()
-    } else {
-        s.into()
-    }
+    finish(buf, w, h, title, fpx as f32 * 1.35, "fig6")
 }

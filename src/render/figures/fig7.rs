@@ -36,10 +36,14 @@ pub fn entry_map_panel_views(
             data.values.len()
         )));
     }
-    let bounds = data
-        .cortex
-        .bounds()
-        .ok_or_else(|| Error::Input(format!("{}: empty cortex mesh", data.title)))?;
+    let CortexCanvas {
+        mut img,
+        bounds,
+        w,
+        h,
+        fpx,
+        title_px,
+    } = cortex_canvas(data.cortex, &data.title, opts)?;
     let map = match data.range {
         Some((lo, hi)) => ScalarMap::new(lo, hi),
         None => ScalarMap::fit(data.values),
@@ -49,10 +53,6 @@ pub fn entry_map_panel_views(
     let mut scene = Scene::default();
     scene.add(colored, 1.0);
 
-    let (w, h) = (opts.width.max(200), opts.height.max(150));
-    let fpx = font_px(h);
-    let mut img = RgbaImage::from_pixel(w, h, WHITE);
-    let title_px = fpx * 1.35;
     let top = (title_px * 1.6 + fpx * 1.4) as u32;
     let bottom = (fpx * 6.6) as u32;
     let view_h = h.saturating_sub(top + bottom).max(10);
@@ -67,15 +67,6 @@ pub fn entry_map_panel_views(
         .iter()
         .filter(|v| v.is_some_and(f64::is_finite))
         .count();
-    draw_text(
-        &mut img,
-        &data.title,
-        w as f32 / 2.0,
-        title_px * 0.35,
-        title_px,
-        INK,
-        Align::Center,
-    );
     for (i, pv) in placed.iter().enumerate() {
         draw_text(
             &mut img,

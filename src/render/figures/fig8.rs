@@ -33,27 +33,18 @@ pub fn fig8_views(
             data.straight.len()
         )));
     }
-    let bounds = data
-        .cortex
-        .bounds()
-        .ok_or_else(|| Error::Input(format!("{}: empty cortex mesh", data.title)))?;
-    let (w, h) = (opts.width.max(200), opts.height.max(150));
-    let fpx = font_px(h);
-    let title_px = fpx * 1.35;
-    let mut img = RgbaImage::from_pixel(w, h, WHITE);
+    let CortexCanvas {
+        mut img,
+        bounds,
+        w,
+        h,
+        fpx,
+        title_px,
+    } = cortex_canvas(data.cortex, &data.title, opts)?;
     let top = (title_px * 1.6 + fpx * 1.6) as u32;
     let bottom = (fpx * 2.6) as u32;
     let half = w / 2;
     let view_h = (h.saturating_sub(top + bottom) / 2).max(10);
-    draw_text(
-        &mut img,
-        &data.title,
-        w as f32 / 2.0,
-        title_px * 0.35,
-        title_px,
-        INK,
-        Align::Center,
-    );
     let mut placed = Vec::new();
     for (col, (flags, what)) in [
         (data.curved, "Curved paths"),

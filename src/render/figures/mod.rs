@@ -16,12 +16,14 @@ use super::annotate::{
 use super::colormap::{rgba_f32, ScalarMap, CORTEX_NEUTRAL, NO_PATH_GREY};
 use super::mesh::{self, Mesh};
 use super::renderer::{Camera, Projection, Renderer, Scene, View};
-use super::text::{draw_text, text_size, Align, FONT_BYTES};
+use super::text::{draw_text, text_size, Align};
 use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
 use crate::volume::{FloatVolume, Grid};
 
 const WHITE: Rgba<u8> = Rgba([255, 255, 255, 255]);
+
+pub mod from_sweep;
 
 mod fig5;
 mod fig6;
@@ -197,6 +199,48 @@ pub fn nearest_entries(
 
 fn font_px(height: u32) -> f32 {
     (height as f32 * 0.028).clamp(12.0, 48.0)
+}
+
+/// The canvas a cortex figure (a Fig. 7 panel, Fig. 8) starts from.
+struct CortexCanvas {
+    img: RgbaImage,
+    /// The cortex's bounding box (world mm), which every view frames.
+    bounds: (Vec3, Vec3),
+    w: u32,
+    h: u32,
+    /// Font size and title size (px).
+    fpx: f32,
+    title_px: f32,
+}
+
+/// Sets up a cortex figure: the bounds of `cortex` (an error naming `title` when it has
+/// no vertices), a white canvas of the options' size (at least 200 × 150) and `title`
+/// centred in its top band.
+fn cortex_canvas(cortex: &Mesh, title: &str, opts: &CortexFigureOptions) -> Result<CortexCanvas> {
+    let bounds = cortex
+        .bounds()
+        .ok_or_else(|| Error::Input(format!("{title}: empty cortex mesh")))?;
+    let (w, h) = (opts.width.max(200), opts.height.max(150));
+    let fpx = font_px(h);
+    let title_px = fpx * 1.35;
+    let mut img = RgbaImage::from_pixel(w, h, WHITE);
+    draw_text(
+        &mut img,
+        title,
+        w as f32 / 2.0,
+        title_px * 0.35,
+        title_px,
+        INK,
+        Align::Center,
+    );
+    Ok(CortexCanvas {
+        img,
+        bounds,
+        w,
+        h,
+        fpx,
+        title_px,
+    })
 }
 
 /// Renders `scene` from each view into the given rectangles of `img`, framing `bounds`.

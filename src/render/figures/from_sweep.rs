@@ -1,7 +1,8 @@
-//! The paper's figures for a scenario (D11), from its sweep: the glue between sweep
-//! results and the painters in [`crate::render::figures`]: Fig. 7 and 8 from a finished sweep's
-//! results, Fig. 5 and 6 by re-planning one entry of it (its paths in 3-D, and the
-//! convergence of RRT* over many seeded trials).
+//! From sweep results to the figure painters (D11): the one file of [`crate::render`]
+//! that reads a sweep. Fig. 7 and 8 from a finished sweep's results, Fig. 5 and 6 by
+//! re-planning one entry of it (its paths in 3-D, and the convergence of RRT* over many
+//! seeded trials); the painters beside it take plain data only.
+//! (Formerly `needleplan::render::figures::from_sweep`, still re-exported under that name.)
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
