@@ -1,0 +1,340 @@
+//! One sweep run as named stages, in the order they run:
+//!
+//! 1. **open**: check the options, lock the output folder, start its manifest and, with
+//!    `--resume`, refuse a folder of another run ([`open`]);
+//! 2. prepare the world (or take the caller's) and keep this shard's entries;
+//! 3. **journal**: record the entry counts, open `journal.jsonl` and find what is left
+//!    ([`open_journal`]);
+//! 4. **evaluators**: edges on the GPU when one was handed over and takes the fields,
+//!    else on the CPU ([`gpu_evaluator`]);
+//! 5. **plan**: the entries left, chunk by chunk, each chunk appended to the journal
+//!    ([`plan`]);
+//! 6. **write** and **maps**, once every entry of the run is done: `results.*`,
+//!    `paths.json`, `summary.json` ([`results::write_final`]) and the NIfTI maps
+//!    ([`write_maps_from`]);
+//! 7. **finish**: the manifest's end time and `run_info.json` ([`finish`]).
+//!
+//! The figures that follow a finished sweep are drawn above this layer (the CLI's
+//! `sweep`, from [`crate::render::figures::from_sweep`]); the library's sweep renders
+//! nothing.
+
+use std::collections::BTreeSet;
+use std::time::Instant;
+
+use super::maps::write_maps_from;
+use super::{
+    manifest, plan_entries, prepare, results, Entry, JournalLine, Manifest, Prepared, Scenario,
+    SweepOptions, SweepReport,
+};
+use crate::cost::{EdgeEvaluator, GpuEvaluator};
+use crate::error::{Error, Result};
+use crate::gpu::GpuContext;
+use crate::planner;
+
+/// Entries per lockstep group when edges are evaluated on the GPU (one large batch per
+/// round keeps the device busy).
+const GPU_GROUP: usize = 512;
+
+/// Runs a sweep into `opts.out`.
+pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
+    check_shard(opts.shard)?;
+    let gpu = crate::gpu::select_compute(opts.backend)?;
+    run_sweep_prepared(scn, opts, gpu.as_ref(), None)
+}
+
+fn check_shard(shard: Option<(usize, usize)>) -> Result<()> {
+    match shard {
+        Some((k, n)) if n == 0 || k >= n => Err(Error::Param {
+            name: "--shard",
+            msg: format!("{k}/{n}: need 0 ≤ K < N"),
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// Runs a sweep into `opts.out` on compute `gpu` (as [`crate::gpu::select_compute`]
+/// chose it for `opts.backend`), with the volume, fields, world and entries of `prep`
+/// when given (prepared for exactly `scn`: see [`Prepared::matches`]), else prepared
+/// here. The files written are the same either way; a caller that plans many
+/// scenarios on one volume (a study, several targets) prepares once and reuses.
+pub fn run_sweep_prepared(
+    scn: &Scenario,
+    opts: &SweepOptions,
+    gpu: Option<&GpuContext>,
+    prep: Option<&Prepared>,
+) -> Result<SweepReport> {
+    let t0 = Instant::now();
+    let mut run = open(scn, opts, gpu, prep)?;
+    let owned;
+    let prep = match prep {
+        Some(p) => p,
+        None => {
+            owned = prepare(scn, gpu)?;
+            &owned
+        }
+    };
+    let mine = shard_entries(&prep.entries, opts.shard);
+    let (mut journal, done_lines, todo) =
+        open_journal(&mut run.manifest, opts, prep.entries.len(), &mine)?;
+    let resumed = mine.len() - todo.len();
+    let cpu_eval = planner::multigrid::evaluator(&prep.world)?;
+    let gpu_eval = gpu_evaluator(gpu, prep, scn, &mut run.manifest, opts)?;
+    let eval: &(dyn EdgeEvaluator + Sync) = match &gpu_eval {
+        Some(g) => g,
+        None => &*cpu_eval,
+    };
+    let tp = Instant::now();
+    let step = Step {
+        prep,
+        eval,
+        gpu,
+        on_gpu: gpu_eval.is_some(),
+        seed: scn.planner.seed,
+    };
+    let (lines, edges) = plan(&step, opts, &todo, mine.len(), resumed, &mut journal)?;
+    let planning_seconds = tp.elapsed().as_secs_f64();
+    let planned_now = lines.len();
+    let mut all_lines = done_lines;
+    all_lines.extend(lines);
+    let summary = if all_lines.len() == mine.len() {
+        let (summary, res) = results::write_final(&opts.out, all_lines, &prep.classes)?;
+        write_maps_from(&opts.out, &prep.vol, &res)?;
+        finish(&mut run.manifest, opts, prep, t0)?;
+        Some(summary)
+    } else {
+        None
+    };
+    Ok(SweepReport {
+        summary,
+        planned_now,
+        resumed,
+        entries_in_run: mine.len(),
+        wall_seconds: t0.elapsed().as_secs_f64(),
+        planning_seconds,
+        edges_evaluated: edges,
+        compute_device: run.compute_device,
+        filters: prep.filters.clone(),
+        fields_seconds: prep.fields_seconds,
+    })
+}
+
+/// An open run: its folder locked (until this is dropped) and its manifest started.
+struct Run {
+    _lock: manifest::DirLock,
+    manifest: Manifest,
+    compute_device: String,
+}
+
+/// Stage **open**: checks the options and `prep`, locks `opts.out`, starts the manifest
+/// and, with `--resume`, refuses a folder that holds another run.
+fn open(
+    scn: &Scenario,
+    opts: &SweepOptions,
+    gpu: Option<&GpuContext>,
+    prep: Option<&Prepared>,
+) -> Result<Run> {
+    let started = manifest::now_utc();
+    check_shard(opts.shard)?;
+    if let Some(p) = prep {
+        if !p.matches(scn) {
+            return Err(Error::Input(format!(
+                "internal: the prepared world is not that of scenario {:?}",
+                scn.name
+            )));
+        }
+    }
+    std::fs::create_dir_all(&opts.out).map_err(|e| Error::io(&opts.out, e))?;
+    let lock = manifest::DirLock::acquire(&opts.out)?;
+    let compute_device = gpu
+        .as_ref()
+        .map(|g| g.describe())
+        .unwrap_or_else(|| format!("CPU ({} threads)", rayon::current_num_threads()));
+    let mut manifest = Manifest::start(
+        "sweep",
+        scn,
+        opts.backend,
+        &compute_device,
+        opts.command_line.clone(),
+    )?;
+    manifest.started_utc = started;
+    if opts.resume {
+        if let Ok(old) = Manifest::read(&opts.out) {
+            if old.fingerprint != manifest.fingerprint
+                || old.shard != opts.shard.map(|(k, n)| [k, n])
+            {
+                return Err(Error::Input(format!(
+                    "--resume: {} holds a run of another scenario, input, version or shard (fingerprint {} vs {}); use another --out",
+                    opts.out.display(),
+                    old.fingerprint,
+                    manifest.fingerprint
+                )));
+            }
+        }
+    }
+    Ok(Run {
+        _lock: lock,
+        manifest,
+        compute_device,
+    })
+}
+
+/// The entries of shard `(k, n)` (ids ≡ k mod n), or all of them.
+fn shard_entries(entries: &[Entry], shard: Option<(usize, usize)>) -> Vec<Entry> {
+    match shard {
+        Some((k, n)) => entries.iter().filter(|e| e.id % n == k).cloned().collect(),
+        None => entries.to_vec(),
+    }
+}
+
+/// Stage **journal**: writes the run's entry counts into the manifest, opens the
+/// journal (keeping its lines with `--resume`) and returns it, its lines and the
+/// entries of `mine` still to plan.
+fn open_journal(
+    manifest: &mut Manifest,
+    opts: &SweepOptions,
+    total: usize,
+    mine: &[Entry],
+) -> Result<(results::Journal, Vec<JournalLine>, Vec<Entry>)> {
+    manifest.shard = opts.shard.map(|(k, n)| [k, n]);
+    manifest.entries_total = total;
+    manifest.entries_planned = mine.len();
+    manifest.write(&opts.out)?;
+    let (journal, done_lines) = results::Journal::open(&opts.out, opts.resume)?;
+    let done: BTreeSet<usize> = done_lines.iter().map(|l| l.row.id).collect();
+    let todo = mine
+        .iter()
+        .filter(|e| !done.contains(&e.id))
+        .cloned()
+        .collect();
+    Ok((journal, done_lines, todo))
+}
+
+/// Stage **evaluators**: the GPU edge evaluator when `gpu` was handed over (`auto`
+/// hands one over only for a real GPU, D8; `gpu` always does) and its storage binding
+/// takes the fields; `None` (edges on the CPU) otherwise. Obstacle classes on their own
+/// grids are evaluated on the CPU only. When the fields ran on the GPU but the edges
+/// fall back to the CPU, the manifest says so.
+fn gpu_evaluator<'a>(
+    gpu: Option<&'a GpuContext>,
+    prep: &'a Prepared,
+    scn: &Scenario,
+    manifest: &mut Manifest,
+    opts: &SweepOptions,
+) -> Result<Option<GpuEvaluator<'a>>> {
+    let eval = match gpu {
+        Some(_) if prep.world.has_own_grids() => {
+            eprintln!("warning: obstacle classes on their own grids: evaluating edges on the CPU");
+            None
+        }
+        Some(ctx) => match GpuEvaluator::new(ctx, &prep.world.fields, &scn.cost) {
+            Ok(e) => Some(e),
+            Err(e) => {
+                eprintln!("warning: {e}; evaluating edges on the CPU");
+                None
+            }
+        },
+        None => None,
+    };
+    if let (Some(ctx), None) = (gpu, eval.as_ref()) {
+        manifest.compute_device = format!(
+            "{} (distance fields); CPU, {} threads (edge evaluation)",
+            ctx.describe(),
+            rayon::current_num_threads()
+        );
+        manifest.write(&opts.out)?;
+    }
+    Ok(eval)
+}
+
+/// What planning needs: the world, the evaluator chosen and where it runs.
+struct Step<'a> {
+    prep: &'a Prepared,
+    eval: &'a (dyn EdgeEvaluator + Sync),
+    gpu: Option<&'a GpuContext>,
+    /// True when edges are evaluated on the GPU.
+    on_gpu: bool,
+    seed: u64,
+}
+
+/// Stage **plan**: plans `todo` chunk by chunk (stopping early for `--stop-after`),
+/// appending each chunk to the journal; returns the lines planned and the edges
+/// evaluated. `of` and `resumed` set the progress bar.
+fn plan(
+    step: &Step,
+    opts: &SweepOptions,
+    todo: &[Entry],
+    of: usize,
+    resumed: usize,
+    journal: &mut results::Journal,
+) -> Result<(Vec<JournalLine>, u64)> {
+    let bar = progress_bar(opts.progress, of, resumed);
+    let mut planned = Vec::new();
+    let mut edges = 0u64;
+    // One GPU dispatch and readback per lockstep round costs far more than a CPU batch,
+    // so GPU rounds gather more entries (results do not depend on either size).
+    let (group, chunk) = if step.on_gpu {
+        let g = opts.group.max(GPU_GROUP);
+        (g, opts.chunk.max(2 * g))
+    } else {
+        (opts.group, opts.chunk.max(1))
+    };
+    for c in todo.chunks(chunk) {
+        let c = match opts.stop_after {
+            Some(s) if planned.len() >= s => break,
+            Some(s) => &c[..c.len().min(s - planned.len())],
+            None => c,
+        };
+        let lines = plan_entries(&step.prep.world, step.eval, c, step.seed, group, true)?;
+        if let Some(ctx) = step.gpu {
+            // A device lost or faulted mid-run is an error, never silently bad results;
+            // the journal keeps what was done, so `--resume` continues.
+            ctx.check_errors()?;
+        }
+        edges += lines.iter().map(|l| l.row.edges_evaluated).sum::<u64>();
+        journal.append(&lines)?;
+        bar.inc(lines.len() as u64);
+        planned.extend(lines);
+    }
+    bar.finish_and_clear();
+    Ok((planned, edges))
+}
+
+/// The planning progress bar over `len` entries, `done` of them already finished
+/// (hidden without `progress`).
+fn progress_bar(progress: bool, len: usize, done: usize) -> indicatif::ProgressBar {
+    let bar = if progress {
+        indicatif::ProgressBar::new(len as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} planning [{bar:40}] {pos}/{len} entries, {per_sec}, eta {eta}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_position(done as u64);
+    bar
+}
+
+/// Stage **finish**: the manifest's end time and wall time, and `run_info.json`.
+fn finish(
+    manifest: &mut Manifest,
+    opts: &SweepOptions,
+    prep: &Prepared,
+    t0: Instant,
+) -> Result<()> {
+    manifest.finished_utc = Some(manifest::now_utc());
+    manifest.wall_seconds = Some(t0.elapsed().as_secs_f64());
+    manifest.write(&opts.out)?;
+    manifest::write_run_info(
+        &opts.out,
+        &manifest::RunInfo {
+            machine: manifest::machine(),
+            filters: Some(prep.filters.clone()),
+            wall_seconds: manifest.wall_seconds,
+            shards: Vec::new(),
+        },
+    )
+}
