@@ -1,6 +1,8 @@
 //! needleplan: curved-path planning for flexible, steerable needles in deep brain
 //! stimulation, after Hong et al., "3D path planning for flexible needle steering in
-//! neurosurgery". See `DESIGN.md` in the shared folder for the decisions D1–D13.
+//! neurosurgery". See `DESIGN.md` in the shared folder for the decisions D1–D16, and
+//! `ARCHITECTURE.md` at the repository root for the layers, the data flow of a sweep,
+//! the invariants and where to add things.
 //!
 //! Data flow: label volume → [`scenario::Scenario`] → distance fields ([`field`]) →
 //! entry points → planners → results → figures.
