@@ -5,7 +5,7 @@
 use anyhow::{bail, Context, Result};
 
 use super::ScenarioOpt;
-use needleplan::scenario::Clearance;
+use needleplan::scenario::{Clearance, PlanMethod};
 use needleplan::Scenario;
 
 /// Loads the scenario named by `--scenario`, or the built-in default.
@@ -24,6 +24,7 @@ pub struct Overrides {
     iterations: Option<usize>,
     max_iterations: Option<usize>,
     seed: Option<u64>,
+    method: Option<PlanMethod>,
 }
 
 impl Overrides {
@@ -39,7 +40,14 @@ impl Overrides {
             iterations,
             max_iterations,
             seed,
+            method: None,
         }
+    }
+
+    /// With `--method` (`map` or `paper`) when given.
+    pub fn method(mut self, method: Option<PlanMethod>) -> Self {
+        self.method = method;
+        self
     }
 }
 
@@ -58,6 +66,9 @@ pub fn scenario_with(opt: &ScenarioOpt, o: Overrides) -> Result<Scenario> {
     }
     if let Some(s) = o.seed {
         scn.planner.seed = s;
+    }
+    if let Some(m) = o.method {
+        scn.planner.method = m;
     }
     scn.validate()?;
     Ok(scn)

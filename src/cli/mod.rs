@@ -236,6 +236,10 @@ pub struct PlanArgs {
     /// scenario's). `--iterations N --max-iterations N` is the paper's fixed budget.
     #[arg(long, value_name = "M")]
     pub max_iterations: Option<usize>,
+    /// Planning method (overrides the scenario's `planner.method`): `map`, the map
+    /// search of D17 (the default), or `paper`, Alg. 1 with RRT* per entry.
+    #[arg(long, value_name = "map|paper", value_parser = parse_method)]
+    pub method: Option<needleplan::scenario::PlanMethod>,
     /// Seed of the RRT* sampler (default: the scenario's).
     #[arg(long, value_name = "K")]
     pub seed: Option<u64>,
@@ -279,6 +283,10 @@ pub struct SweepArgs {
     /// scenario). `--iterations N --max-iterations N` is the paper's fixed budget.
     #[arg(long, value_name = "M")]
     pub max_iterations: Option<usize>,
+    /// Planning method (overrides the scenario's `planner.method`): `map`, the map
+    /// search of D17 (the default), or `paper`, Alg. 1 with RRT* per entry.
+    #[arg(long, value_name = "map|paper", value_parser = parse_method)]
+    pub method: Option<needleplan::scenario::PlanMethod>,
     /// Global seed (overrides the scenario).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -320,6 +328,11 @@ pub struct MergeArgs {
 }
 
 /// Parses `exact` or `bound`.
+fn parse_method(s: &str) -> Result<needleplan::scenario::PlanMethod, String> {
+    needleplan::scenario::PlanMethod::parse(s)
+        .ok_or_else(|| format!("{s:?} is not a planning method (map or paper)"))
+}
+
 fn parse_clearance(s: &str) -> Result<needleplan::scenario::Clearance, String> {
     needleplan::scenario::Clearance::parse(s)
         .ok_or_else(|| format!("{s:?} is not a clearance model (exact or bound)"))

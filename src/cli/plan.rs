@@ -1,4 +1,5 @@
-//! `needleplan plan`: line, arc and RRT* from one entry, with why when nothing is found.
+//! `needleplan plan`: line, arc and the map search (D17) or RRT* from one entry, with why
+//! when nothing is found.
 
 use anyhow::{bail, Context, Result};
 
@@ -14,7 +15,7 @@ pub fn run(a: PlanArgs) -> Result<()> {
 
     let scn = scenario_with(
         &a.scenario,
-        Overrides::new(a.clearance, a.iterations, a.max_iterations, a.seed),
+        Overrides::new(a.clearance, a.iterations, a.max_iterations, a.seed).method(a.method),
     )?;
     let out_dir = out_or_default(a.out, &scn, "plan")?;
     one_target(&scn, "plan")?;
@@ -72,7 +73,9 @@ pub fn run(a: PlanArgs) -> Result<()> {
     eval.evaluate(&qs, &mut tmp)?;
     let t_lc = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let out = planner::plan_one(&world, &*eval, entry, heading, scn.planner.seed)?;
+    let out = planner::plan_by_method(&world, &*eval, &[(entry, heading, scn.planner.seed)], 1)?
+        .pop()
+        .expect("one outcome per entry");
     let t_all = t.elapsed().as_secs_f64();
     println!(
         "entry {entry:?} heading {heading:?} target point {:?}",
@@ -82,6 +85,7 @@ pub fn run(a: PlanArgs) -> Result<()> {
         ("line", &out.line, t_lc),
         ("curve", &out.curve, t_lc),
         ("rrt_star", &out.rrt, t_all),
+        ("map", &out.map, t_all),
     ] {
         match p {
             Some(p) => {
@@ -103,7 +107,17 @@ pub fn run(a: PlanArgs) -> Result<()> {
             None => println!("{name:9} infeasible  time {:.1} ms", secs * 1e3),
         }
     }
+    if let Some(e) = out.map_end {
+        println!(
+            "map search: {} ({} edges evaluated)",
+            e.label(),
+            out.edges_evaluated
+        );
+    }
     match out.rrt_first_iteration {
+        _ if out.map_end.is_some() && out.iterations == 0 => {
+            println!("rrt_star not run (the map search settled this entry)")
+        }
         Some(i) => println!(
             "rrt_star first solution after {i} iterations; {} iterations run (N = {}, max {})",
             out.iterations, scn.planner.iterations, scn.planner.max_iterations
@@ -115,7 +129,7 @@ pub fn run(a: PlanArgs) -> Result<()> {
     }
     if let (None, Some(f)) = (out.best, out.failure) {
         println!(
-            "why: the tree came within {:.1} mm of the target and grew {:.1} mm from the entry ({} vertices); start within r_c of an obstacle: {}; heading cone blocked: {}",
+            "why: the search came within {:.1} mm of the target and grew {:.1} mm from the entry ({} vertices); start within r_c of an obstacle: {}; heading cone blocked: {}",
             f.closest_goal_mm,
             f.tree_extent_mm,
             f.tree_vertices,

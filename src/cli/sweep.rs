@@ -11,7 +11,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
     set_threads(a.threads)?;
     let scn = scenario_with(
         &a.scenario,
-        Overrides::new(a.clearance, a.iterations, a.max_iterations, a.seed),
+        Overrides::new(a.clearance, a.iterations, a.max_iterations, a.seed).method(a.method),
     )?;
     let out = match a.out {
         Some(o) => o,

@@ -58,6 +58,7 @@ pub fn outcome_json(
         "best": out.best.map(|m| m.name()),
         "rrt_first_iteration": out.rrt_first_iteration,
         "iterations_used": out.iterations,
+        "search_end": out.map_end.map(|e| e.label()),
         "edges_evaluated": out.edges_evaluated,
         "failure": out.failure.filter(|_| out.best.is_none()).map(|f| json!({
             "closest_goal_mm": f.closest_goal_mm,
@@ -69,6 +70,7 @@ pub fn outcome_json(
             "line": opt(&out.line),
             "curve": opt(&out.curve),
             "rrt_star": opt(&out.rrt),
+            "map": opt(&out.map),
         },
     })
 }

@@ -84,23 +84,22 @@ pub struct MapParams {
 }
 
 impl MapParams {
-    /// The defaults for a world: ℓ = η, 8 directions at κ_max, two refinements, δ = 1 %,
-    /// a settling window of 600 edges (growing up to 16×), 40000 edges at most.
-    /// (Measured on the real 2 mm STN case, see the README's D17.)
+    /// The parameters of a world's scenario (`planner.map_*`; ℓ = η when unset).
     pub fn for_world(world: &World) -> MapParams {
+        let p = &world.planner;
         MapParams {
-            step_mm: world.planner.eta,
-            directions: 8,
-            max_level: 2,
-            tolerance: 0.01,
-            max_edges: 40_000,
+            step_mm: p.map_step_mm.unwrap_or(p.eta),
+            directions: p.map_directions,
+            max_level: p.map_levels,
+            tolerance: p.map_tolerance,
+            max_edges: p.map_max_edges,
             batch: 16,
             goal_connections: 3,
             goal_points: 64,
-            settle_edges: 600,
+            settle_edges: p.map_settle_edges,
             half_curvature: false,
             refine_on_budget: true,
-            settle_growth: 16.0,
+            settle_growth: p.map_settle_growth,
         }
     }
 }
@@ -322,9 +321,13 @@ impl Hasher for MulHasher {
         let z = (self.0 ^ x).wrapping_mul(0x9E37_79B9_7F4A_7C15);
         self.0 = z ^ (z >> 29);
     }
+    fn write_u128(&mut self, x: u128) {
+        self.write_u64(x as u64);
+        self.write_u64((x >> 64) as u64);
+    }
 }
 
-type KeyMap = HashMap<u64, f64, BuildHasherDefault<MulHasher>>;
+type KeyMap = HashMap<u128, f64, BuildHasherDefault<MulHasher>>;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum State {
@@ -349,7 +352,7 @@ struct Node {
     s: f64,
     /// Cost from the entry (exact once evaluated; the parent's before).
     g: f64,
-    key: u64,
+    key: u128,
     goal: bool,
     state: State,
     min_dist: [f32; MAX_CLASSES],
@@ -432,7 +435,12 @@ impl MapShared {
             ctg,
             goal_points,
             walk: world.element_spacing,
-            coarse_walk: world.fields.grid.spacing().min_element().max(world.element_spacing),
+            coarse_walk: world
+                .fields
+                .grid
+                .spacing()
+                .min_element()
+                .max(world.element_spacing),
             voxel_from_world: g.voxel_from_world(),
         }
     }
@@ -534,7 +542,7 @@ impl MapPlanner {
             head: self.heading,
             s: 0.0,
             g: 0.0,
-            key: u64::MAX,
+            key: u128::MAX,
             goal: false,
             state: State::Ready,
             min_dist: [FAR; MAX_CLASSES],
@@ -547,26 +555,22 @@ impl MapPlanner {
     }
 
     /// The (cell, heading bin) key of a pose at the current level.
-    fn key(&self, shared: &MapShared, p: DVec3, h: DVec3) -> u64 {
+    fn key(&self, shared: &MapShared, p: DVec3, h: DVec3) -> u128 {
         let scale = f64::from(1u32 << self.level);
         let v = shared.voxel_from_world.transform_point3(p) * scale;
-        let cell = |x: f64| ((x.floor() as i64 + 32768).clamp(0, 65535)) as u64;
+        let cell = |x: f64| ((x.floor() as i64 + (1 << 23)).clamp(0, (1 << 24) - 1)) as u128;
         let m = 16.0 * scale;
         let a = h.abs();
         let (face, u, w) = if a.x >= a.y && a.x >= a.z {
-            (u64::from(h.x < 0.0), h.y / a.x, h.z / a.x)
+            (u128::from(h.x < 0.0), h.y / a.x, h.z / a.x)
         } else if a.y >= a.z {
-            (2 + u64::from(h.y < 0.0), h.x / a.y, h.z / a.y)
+            (2 + u128::from(h.y < 0.0), h.x / a.y, h.z / a.y)
         } else {
-            (4 + u64::from(h.z < 0.0), h.x / a.z, h.y / a.z)
+            (4 + u128::from(h.z < 0.0), h.x / a.z, h.y / a.z)
         };
-        let bin = |t: f64| (((t + 1.0) * 0.5 * m).floor().clamp(0.0, m - 1.0)) as u64;
-        cell(v.x)
-            | cell(v.y) << 16
-            | cell(v.z) << 32
-            | face << 48
-            | bin(u) << 51
-            | bin(w) << 57
+        let bin = |t: f64| (((t + 1.0) * 0.5 * m).floor().clamp(0.0, m - 1.0)) as u128;
+        // 24 bits per cell coordinate, 3 for the cube face, 16 per face bin.
+        cell(v.x) | cell(v.y) << 24 | cell(v.z) << 48 | face << 72 | bin(u) << 75 | bin(w) << 91
     }
 
     /// Walks `arc` at the walk spacing: `None` when a point is not free before the goal
@@ -575,8 +579,15 @@ impl MapPlanner {
         // Points outside the goal cells' box cannot be in the goal: far from it, a walk
         // at the voxel spacing checks that the points are free.
         let (lo, hi) = shared.ctg.goal_box;
-        let gap = (lo - arc.start).max(arc.start - hi).max(DVec3::ZERO).length();
-        let spacing = if gap > arc.length { shared.coarse_walk } else { shared.walk };
+        let gap = (lo - arc.start)
+            .max(arc.start - hi)
+            .max(DVec3::ZERO)
+            .length();
+        let spacing = if gap > arc.length {
+            shared.coarse_walk
+        } else {
+            shared.walk
+        };
         let n = (arc.length / spacing).ceil().max(1.0) as usize;
         for k in 1..=n {
             let s = arc.length * k as f64 / n as f64;
@@ -610,14 +621,18 @@ impl MapPlanner {
         let pos = arc.end();
         let head = arc.end_heading();
         let (key, h) = if goal {
-            (u64::MAX, 0.0)
+            (u128::MAX, 0.0)
         } else {
             let key = self.key(shared, pos, head);
             let h = shared.ctg.at(pos) / self.l_min;
             if !h.is_finite() {
                 return;
             }
-            if self.best_key.get(&key).is_some_and(|&b| b <= pn.g + lb_edge) {
+            if self
+                .best_key
+                .get(&key)
+                .is_some_and(|&b| b <= pn.g + lb_edge)
+            {
                 return;
             }
             (key, h)
@@ -659,11 +674,19 @@ impl MapPlanner {
             normal: DVec3::ZERO,
         };
         self.push_child(world, shared, id, straight);
-        let kfs: &[f64] = if shared.params.half_curvature { &[0.5, 1.0] } else { &[1.0] };
+        let kfs: &[f64] = if shared.params.half_curvature {
+            &[0.5, 1.0]
+        } else {
+            &[1.0]
+        };
         for &kf in kfs {
             for k in 0..n {
                 let psi = std::f64::consts::TAU * k as f64 / n as f64
-                    + if kf < 1.0 { std::f64::consts::PI / n as f64 } else { 0.0 };
+                    + if kf < 1.0 {
+                        std::f64::consts::PI / n as f64
+                    } else {
+                        0.0
+                    };
                 let normal = u * psi.cos() + v * psi.sin();
                 let arc = Arc {
                     start: q.pos,
@@ -708,7 +731,9 @@ impl MapPlanner {
         let prm = &shared.params;
         self.pending.clear();
         let window = self.best.map(|(_, b)| {
-            let r = (b / self.h_root.max(1e-9)).powi(2).clamp(1.0, prm.settle_growth);
+            let r = (b / self.h_root.max(1e-9))
+                .powi(2)
+                .clamp(1.0, prm.settle_growth);
             (prm.settle_edges as f64 * r) as u64
         });
         if window.is_some_and(|w| self.edges - self.settled_from >= w) {
@@ -772,7 +797,7 @@ impl MapPlanner {
             match node.state {
                 State::Ready => {
                     // Skip a pose that a cheaper one of its key has overtaken.
-                    if node.key != u64::MAX
+                    if node.key != u128::MAX
                         && self.best_key.get(&node.key).is_some_and(|&b| b < node.g)
                     {
                         continue;
@@ -898,7 +923,11 @@ impl MapPlanner {
             .filter(|n| matches!(n.state, State::Ready | State::Solution))
             .map(|n| n.pos)
             .collect();
-        let clear = if clear.is_empty() { vec![self.entry] } else { clear };
+        let clear = if clear.is_empty() {
+            vec![self.entry]
+        } else {
+            clear
+        };
         let mut closest2 = f64::INFINITY;
         let mut extent2: f64 = 0.0;
         for &p in &clear {

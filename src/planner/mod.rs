@@ -176,6 +176,8 @@ pub struct World {
     /// grid by nearest neighbour) only selects.
     pub class_fields: Vec<DistanceFields>,
     voxel_from_world: DMat4,
+    /// The map search's shared part (D17), built on first use ([`World::map_shared`]).
+    map_shared: std::sync::OnceLock<std::sync::Arc<map::MapShared>>,
 }
 
 /// Sorts voxel indices by their centres' world position (µm, lexicographic x, y, z).
@@ -284,6 +286,7 @@ impl World {
             hi = hi.max(p);
         }
         let mut w = World {
+            map_shared: std::sync::OnceLock::new(),
             jitter_axes: jitter_axes(&grid.world_from_voxel),
             bounds: (lo, hi),
             goal_point: goal_centroid,
@@ -375,6 +378,14 @@ impl World {
         best
     }
 
+    /// The cost-to-go field and goal points of the map search (D17), built once per
+    /// world on first use (deterministic, so any thread may build it).
+    pub fn map_shared(&self) -> &map::MapShared {
+        self.map_shared.get_or_init(|| {
+            std::sync::Arc::new(map::MapShared::new(self, map::MapParams::for_world(self)))
+        })
+    }
+
     /// True when some obstacle class lies on its own grid (see `class_fields`).
     pub fn has_own_grids(&self) -> bool {
         !self.class_fields.is_empty()
@@ -453,6 +464,22 @@ pub fn target_goal_mask(
                 .collect();
             crate::field::shell_mask(&target, &free, g, sh.min_mm, sh.max_mm, gpu)
         }
+    }
+}
+
+/// Plans entries by the world's method (`planner.method`): the default policy (D17,
+/// [`policy::plan_default_lockstep`]) or the paper's Alg. 1 ([`plan_lockstep`]).
+pub fn plan_by_method(
+    world: &World,
+    eval: &dyn EdgeEvaluator,
+    entries: &[(DVec3, DVec3, u64)],
+    group: usize,
+) -> Result<Vec<PlanOutcome>> {
+    match world.planner.method {
+        crate::scenario::PlanMethod::Map => {
+            policy::plan_default_lockstep(world, world.map_shared(), eval, entries, group)
+        }
+        crate::scenario::PlanMethod::Paper => plan_lockstep(world, eval, entries, group),
     }
 }
 

@@ -113,7 +113,10 @@ pub fn plan_default_lockstep(
     };
     for o in &mut outs {
         if let Some(ev) = &exact {
-            for p in [&mut o.line, &mut o.curve, &mut o.map].into_iter().flatten() {
+            for p in [&mut o.line, &mut o.curve, &mut o.map]
+                .into_iter()
+                .flatten()
+            {
                 p.min_dist = multigrid::path_min_dist(ev, &p.arcs)?;
             }
         }

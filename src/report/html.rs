@@ -169,6 +169,7 @@ fn summary_html(inp: &ReportInput, s: &Summary, o: &mut String) {
         ("feasible, straight", s.feasible_straight),
         ("feasible, single arc", s.feasible_curve),
         ("feasible, RRT*", s.feasible_rrt),
+        ("feasible, map search", s.feasible_map),
         ("feasible, any path", s.feasible_any),
     ] {
         let sub = if label == "entries" {
@@ -430,6 +431,9 @@ mod tests {
             curve_cost: cost,
             rrt_feasible: false,
             rrt_cost: None,
+            map_feasible: false,
+            map_cost: None,
+            search_end: None,
             method: cost.map(|_| "curve".into()),
             cost,
             length_mm: cost.map(|_| 60.0),

@@ -155,6 +155,14 @@ impl Default for PlannerParams {
             goal_bias: 0.05,
             gamma: None,
             seed: 0,
+            method: PlanMethod::Map,
+            map_step_mm: None,
+            map_directions: 8,
+            map_levels: 2,
+            map_tolerance: 0.01,
+            map_settle_edges: 300,
+            map_settle_growth: 8.0,
+            map_max_edges: 12_000,
         }
     }
 }

@@ -384,7 +384,38 @@ impl Clearance {
     }
 }
 
-/// RRT* parameters (Alg. 1, eq. 5, D6).
+/// Which search plans each entry ([`PlannerParams::method`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PlanMethod {
+    /// LinearPath, CurvePath and the map search (D17); RRT* only where the map search
+    /// ran out of budget without a path.
+    #[default]
+    Map,
+    /// The paper's Alg. 1: LinearPath, CurvePath and RRT* per entry (D14 budget).
+    Paper,
+}
+
+impl PlanMethod {
+    /// The scenario / CLI spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlanMethod::Map => "map",
+            PlanMethod::Paper => "paper",
+        }
+    }
+
+    /// Parses `map` or `paper`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "map" => Some(PlanMethod::Map),
+            "paper" => Some(PlanMethod::Paper),
+            _ => None,
+        }
+    }
+}
+
+/// Planner parameters: RRT* (Alg. 1, eq. 5, D6) and the map search (D17).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlannerParams {
@@ -417,6 +448,25 @@ pub struct PlannerParams {
     pub gamma: Option<f64>,
     /// Global seed; each entry's seed derives from it and the entry's position (mm).
     pub seed: u64,
+    /// `"map"` (the default, D17) or `"paper"` (Alg. 1 per entry).
+    pub method: PlanMethod,
+    /// Map search: primitive arc length ℓ (mm) at the first level; η when absent.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub map_step_mm: Option<f64>,
+    /// Map search: bending directions at the first level.
+    pub map_directions: usize,
+    /// Map search: finer levels after the first (each halves ℓ, doubles the
+    /// directions and the heading and position resolution).
+    pub map_levels: u32,
+    /// Map search: relative tolerance δ of its two settling rules.
+    pub map_tolerance: f64,
+    /// Map search: edges without a fall of the best cost by more than δ after which an
+    /// entry with a path stops (grown by (best / estimate)², see `map_settle_growth`).
+    pub map_settle_edges: u64,
+    /// Map search: largest growth factor of the settling window.
+    pub map_settle_growth: f64,
+    /// Map search: most edges evaluated for one entry (its time cap).
+    pub map_max_edges: u64,
 }
 
 impl Scenario {

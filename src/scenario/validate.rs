@@ -54,6 +54,29 @@ impl Scenario {
         finite_in("planner.refine_fraction", p.refine_fraction, 0.0, 100.0)?;
         finite_in("planner.refine_path_bias", p.refine_path_bias, 0.0, 1.0)?;
         finite_in("planner.refine_tube_mm", p.refine_tube_mm, 1e-3, 1e3)?;
+        if let Some(l) = p.map_step_mm {
+            finite_in("planner.map_step_mm", l, 1e-2, 1e3)?;
+        }
+        finite_in("planner.map_tolerance", p.map_tolerance, 0.0, 1.0)?;
+        finite_in("planner.map_settle_growth", p.map_settle_growth, 1.0, 1e4)?;
+        let int_in = |name: &'static str, v: u64, lo: u64, hi: u64| {
+            if v < lo || v > hi {
+                return Err(Error::Param {
+                    name,
+                    msg: format!("{v} must be between {lo} and {hi}"),
+                });
+            }
+            Ok(())
+        };
+        int_in("planner.map_directions", p.map_directions as u64, 1, 256)?;
+        int_in("planner.map_levels", u64::from(p.map_levels), 0, 4)?;
+        int_in(
+            "planner.map_settle_edges",
+            p.map_settle_edges,
+            1,
+            1_000_000_000,
+        )?;
+        int_in("planner.map_max_edges", p.map_max_edges, 1, 1_000_000_000)?;
         if p.iterations == 0 || p.iterations > 10_000_000 {
             return Err(Error::Param {
                 name: "planner.iterations",

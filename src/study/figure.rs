@@ -483,6 +483,7 @@ mod tests {
                 feasible_straight: straight,
                 feasible_curve: any / 2,
                 feasible_rrt: any,
+                feasible_map: 0,
                 feasible_any: any,
                 best_cost: Some(1.0),
                 median_cost: Some(1.2),

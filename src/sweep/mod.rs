@@ -223,6 +223,9 @@ fn entry_line(e: &Entry, outs: &[PlanOutcome], classes: usize) -> JournalLine {
         curve_cost: o.curve.as_ref().map(|p| p.cost),
         rrt_feasible: o.rrt.is_some(),
         rrt_cost: o.rrt.as_ref().map(|p| p.cost),
+        map_feasible: o.map.is_some(),
+        map_cost: o.map.as_ref().map(|p| p.cost),
+        search_end: o.map_end.map(|e| e.label()),
         method: best.map(|p| method_name(p.method).to_string()),
         cost: best.map(|p| p.cost),
         length_mm: best.map(|p| p.length),
@@ -294,7 +297,7 @@ pub fn plan_entries(
     let outs: Vec<PlanOutcome> = if parallel {
         let parts: Vec<Result<Vec<PlanOutcome>>> = tasks
             .par_chunks(group)
-            .map(|c| planner::plan_lockstep(world, eval, c, group))
+            .map(|c| planner::plan_by_method(world, eval, c, group))
             .collect();
         let mut v = Vec::with_capacity(tasks.len());
         for p in parts {
@@ -302,7 +305,7 @@ pub fn plan_entries(
         }
         v
     } else {
-        planner::plan_lockstep(world, eval, &tasks, group)?
+        planner::plan_by_method(world, eval, &tasks, group)?
     };
     let classes = world.fields.classes();
     let mut lines = Vec::with_capacity(entries.len());

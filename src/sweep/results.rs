@@ -47,7 +47,16 @@ pub struct EntryRow {
     pub curve_cost: Option<f64>,
     pub rrt_feasible: bool,
     pub rrt_cost: Option<f64>,
-    /// `line`, `curve`, `rrt`, or None when no path is feasible.
+    /// The map search (D17) found a path (false where it did not run).
+    #[serde(default)]
+    pub map_feasible: bool,
+    #[serde(default)]
+    pub map_cost: Option<f64>,
+    /// How the map search ended (`settled`, `no gain`, `exhausted at ℓ mm`, `budget`,
+    /// `blocked at entry`); absent where it did not run (`--method paper`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub search_end: Option<String>,
+    /// `line`, `curve`, `rrt`, `map`, or None when no path is feasible.
     pub method: Option<String>,
     pub cost: Option<f64>,
     pub length_mm: Option<f64>,
@@ -191,15 +200,15 @@ fn opt(v: Option<f64>) -> String {
 /// The CSV text of the rows (sorted by id by the caller).
 pub fn to_csv(rows: &[EntryRow], classes: &[String]) -> String {
     let mut s = String::from(
-        "id,x_mm,y_mm,z_mm,heading_x,heading_y,heading_z,sulcal_depth_mm,line_feasible,line_cost,curve_feasible,curve_cost,rrt_feasible,rrt_cost,method,cost,length_mm",
+        "id,x_mm,y_mm,z_mm,heading_x,heading_y,heading_z,sulcal_depth_mm,line_feasible,line_cost,curve_feasible,curve_cost,rrt_feasible,rrt_cost,map_feasible,map_cost,method,cost,length_mm",
     );
     for c in classes {
         s.push_str(&format!(",min_dist_{c}_mm"));
     }
-    s.push_str(",rrt_first_iteration,iterations_used,edges_evaluated,closest_goal_mm,tree_extent_mm,start_blocked,heading_blocked\n");
+    s.push_str(",rrt_first_iteration,iterations_used,edges_evaluated,closest_goal_mm,tree_extent_mm,start_blocked,heading_blocked,search_end\n");
     for r in rows {
         s.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.id,
             r.position[0],
             r.position[1],
@@ -214,6 +223,8 @@ pub fn to_csv(rows: &[EntryRow], classes: &[String]) -> String {
             opt(r.curve_cost),
             r.rrt_feasible,
             opt(r.rrt_cost),
+            r.map_feasible,
+            opt(r.map_cost),
             r.method.as_deref().unwrap_or(""),
             opt(r.cost),
             opt(r.length_mm),
@@ -231,11 +242,12 @@ pub fn to_csv(rows: &[EntryRow], classes: &[String]) -> String {
         ));
         match &r.failure {
             Some(f) => s.push_str(&format!(
-                ",{},{},{},{}\n",
+                ",{},{},{},{}",
                 f.closest_goal_mm, f.tree_extent_mm, f.start_blocked, f.heading_blocked
             )),
-            None => s.push_str(",,,,\n"),
+            None => s.push_str(",,,,"),
         }
+        s.push_str(&format!(",{}\n", r.search_end.as_deref().unwrap_or("")));
     }
     s
 }
@@ -247,6 +259,9 @@ pub struct Summary {
     pub feasible_straight: usize,
     pub feasible_curve: usize,
     pub feasible_rrt: usize,
+    /// Entries with a map-search path (D17).
+    #[serde(default)]
+    pub feasible_map: usize,
     pub feasible_any: usize,
     pub best_cost: Option<f64>,
     pub median_cost: Option<f64>,
@@ -288,11 +303,12 @@ impl Summary {
             feasible_straight: rows.iter().filter(|r| r.line_feasible).count(),
             feasible_curve: rows.iter().filter(|r| r.curve_feasible).count(),
             feasible_rrt: rows.iter().filter(|r| r.rrt_feasible).count(),
+            feasible_map: rows.iter().filter(|r| r.map_feasible).count(),
             feasible_any: rows.iter().filter(|r| r.feasible()).count(),
             best_cost: costs.first().copied(),
             median_cost: median,
             min_clearance_mm,
-            chosen: ["line", "curve", "rrt"]
+            chosen: ["line", "curve", "rrt", "map"]
                 .iter()
                 .map(|m| (m.to_string(), count(m)))
                 .collect(),
