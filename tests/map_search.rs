@@ -24,15 +24,25 @@ fn check_path(
 ) {
     let first = p.arcs.first().expect("a path has edges");
     assert!((first.start - entry).length() < 1e-9, "starts at the entry");
-    assert!(first.head.angle_between(heading) < 1e-6, "leaves along the heading");
+    assert!(
+        first.head.angle_between(heading) < 1e-6,
+        "leaves along the heading"
+    );
     let mut s0 = 0.0;
     let mut cost = 0.0;
     let l_min = world.l_min(entry);
     let mut out = Vec::new();
     for (i, a) in p.arcs.iter().enumerate() {
-        assert!(a.kappa <= world.needle.kappa_max * (1.0 + 1e-12), "κ {} on arc {i}", a.kappa);
+        assert!(
+            a.kappa <= world.needle.kappa_max * (1.0 + 1e-12),
+            "κ {} on arc {i}",
+            a.kappa
+        );
         if let Some(b) = p.arcs.get(i + 1) {
-            assert!((a.end() - b.start).length() < 1e-9, "continuous at vertex {i}");
+            assert!(
+                (a.end() - b.start).length() < 1e-9,
+                "continuous at vertex {i}"
+            );
             let ang = a.end_heading().angle_between(b.head);
             assert!(ang < 1e-6, "G1 broken at vertex {i}: {ang} rad");
         }
@@ -42,21 +52,31 @@ fn check_path(
             let q = a.point_at(a.length * k as f64 / n as f64);
             for class in pts {
                 let d = exact_dist(q, class);
-                assert!(d > world.cost.r_c, "arc {i} passes {d} mm from an obstacle centre");
+                assert!(
+                    d > world.cost.r_c,
+                    "arc {i} passes {d} mm from an obstacle centre"
+                );
             }
         }
-        eval.evaluate(&[EdgeQuery { arc: *a, s0, l_min }], &mut out).unwrap();
+        eval.evaluate(&[EdgeQuery { arc: *a, s0, l_min }], &mut out)
+            .unwrap();
         assert!(!out[0].collides);
         cost += out[0].cost;
         s0 += a.length;
     }
-    assert!((s0 - p.length).abs() < 1e-9 * s0.max(1.0), "length is the arcs' sum");
+    assert!(
+        (s0 - p.length).abs() < 1e-9 * s0.max(1.0),
+        "length is the arcs' sum"
+    );
     assert!(
         (cost - p.cost).abs() < 1e-12 * cost,
         "cost {} is not the forward evaluation {cost}",
         p.cost
     );
-    assert!(world.in_goal(p.arcs.last().unwrap().end()), "ends inside the target");
+    assert!(
+        world.in_goal(p.arcs.last().unwrap().end()),
+        "ends inside the target"
+    );
 }
 
 #[test]
@@ -68,7 +88,10 @@ fn map_paths_are_feasible_by_brute_force_and_cost_their_forward_evaluation() {
     // The entry above the ventricle: straight down is blocked, the needle must bend.
     let down = DVec3::new(0.0, 0.0, -1.0);
     let out = search_lockstep(&world, &shared, &eval, &[(s.entry, down)], 1).unwrap();
-    let p = out[0].path.as_ref().expect("a curved path around the ventricle");
+    let p = out[0]
+        .path
+        .as_ref()
+        .expect("a curved path around the ventricle");
     check_path(&world, &eval, p, &pts, s.entry, down);
     assert!(p.arcs.iter().any(|a| a.kappa > 0.0), "the path bends");
     // Random entries on a shell around the target, with random headings toward it.
@@ -90,7 +113,8 @@ fn map_paths_are_feasible_by_brute_force_and_cost_their_forward_evaluation() {
                 check_path(&world, &eval, p, &pts, e, h);
                 found += 1;
             }
-            (None, SearchEnd::Exhausted { .. } | SearchEnd::Budget | SearchEnd::BlockedAtEntry) => {}
+            (None, SearchEnd::Exhausted { .. } | SearchEnd::Budget | SearchEnd::BlockedAtEntry) => {
+            }
             (p, end) => panic!("path {:?} with end {end:?}", p.is_some()),
         }
         assert!(o.edges_evaluated <= shared.params.max_edges);
@@ -132,7 +156,12 @@ fn an_entry_within_r_c_of_an_obstacle_is_settled_without_search() {
     let eval = CpuEvaluator::new(&world.fields, &scn.cost).unwrap();
     let shared = MapShared::new(&world, MapParams::for_world(&world));
     // 1 mm beside a ventricle voxel centre.
-    let e = pts[world.fields.names.iter().position(|n| n == "ventricles").unwrap()][0]
+    let e = pts[world
+        .fields
+        .names
+        .iter()
+        .position(|n| n == "ventricles")
+        .unwrap()][0]
         + DVec3::new(1.0, 0.0, 0.0);
     let o = &search_lockstep(&world, &shared, &eval, &[(e, DVec3::Z)], 1).unwrap()[0];
     assert_eq!(o.end, SearchEnd::BlockedAtEntry);
@@ -161,7 +190,11 @@ fn the_cost_to_go_is_zero_in_the_goal_and_at_least_the_straight_cost_elsewhere()
     let (world, _, _) = synthetic_world(&scn);
     let ctg = CostToGo::build(&world);
     let g = &world.fields.grid;
-    let goal: Vec<DVec3> = world.goal_voxels.iter().map(|&i| g.world(g.ijk(i as usize))).collect();
+    let goal: Vec<DVec3> = world
+        .goal_voxels
+        .iter()
+        .map(|&i| g.world(g.ijk(i as usize)))
+        .collect();
     let w = scn.cost.a1 + scn.cost.a2;
     let mut finite = 0;
     for i in 0..g.len() {
@@ -177,9 +210,19 @@ fn the_cost_to_go_is_zero_in_the_goal_and_at_least_the_straight_cost_elsewhere()
             // A chain of centres is at least as long as the straight line, and every
             // density is at least a1 + a2.
             let p = g.world(g.ijk(i));
-            let d = goal.iter().map(|q| (*q - p).length()).fold(f64::INFINITY, f64::min);
-            assert!(v >= w * d * (1.0 - 1e-5) - 1e-4, "value {v} below {}", w * d);
+            let d = goal
+                .iter()
+                .map(|q| (*q - p).length())
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                v >= w * d * (1.0 - 1e-5) - 1e-4,
+                "value {v} below {}",
+                w * d
+            );
         }
     }
-    assert!(finite > world.free_voxels.len() / 2, "the goal reaches most free voxels");
+    assert!(
+        finite > world.free_voxels.len() / 2,
+        "the goal reaches most free voxels"
+    );
 }

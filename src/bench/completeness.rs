@@ -1,10 +1,14 @@
-//! Completeness stage (D14): on a fixed subset of the real 2 mm STN case, the feasible
-//! count, median best cost and wall time at fixed budgets N = 1000, 3000, 10000 and with
-//! the default budget policy, in one run, and how the default compares with the fixed
-//! N = 10000 search (feasible set contained, cost ratio, time against fixed N = 1000).
+//! Completeness stage (D14, D17): on a fixed subset of the real 2 mm STN case, the
+//! feasible count, median best cost and wall time of the paper's method (Alg. 1) at
+//! fixed budgets N = 1000, 3000, 10000 and with the D14 budget policy, and of the
+//! default map search (D17) with its stages (cost-to-go field, per-entry search, line
+//! and arc, RRT* where the search ran out of budget), in one run; and how the default
+//! compares with the fixed N = 10000 search (feasible set contained, cost ratio, time
+//! against fixed N = 1000).
 
 #[allow(unused_imports)]
 use super::*;
+use rayon::prelude::*;
 
 /// Every `STRIDE`-th entry of the real case (the issue's `entry.stride = 4` subset).
 const STRIDE: usize = 4;
@@ -26,6 +30,7 @@ fn real_case(scn: &Scenario) -> Result<Scenario> {
 /// One budget's run over the subset.
 struct Run {
     label: String,
+    method: PlanMethod,
     n: usize,
     m: usize,
     seconds: f64,
@@ -82,11 +87,13 @@ pub(super) fn stage_completeness(
     };
     let scale = if opts.quick { 10 } else { 1 };
     let default_m = real.planner.max_iterations / scale;
-    let budgets: Vec<(String, usize, usize)> = vec![
-        ("fixed".into(), 1000 / scale, 1000 / scale),
-        ("fixed".into(), 3000 / scale, 3000 / scale),
-        ("fixed".into(), 10000 / scale, 10000 / scale),
-        ("default policy".into(), 1000 / scale, default_m),
+    let paper = PlanMethod::Paper;
+    let budgets: Vec<(String, PlanMethod, usize, usize)> = vec![
+        ("paper, fixed".into(), paper, 1000 / scale, 1000 / scale),
+        ("paper, fixed".into(), paper, 3000 / scale, 3000 / scale),
+        ("paper, fixed".into(), paper, 10000 / scale, 10000 / scale),
+        ("paper, D14 budget".into(), paper, 1000 / scale, default_m),
+        ("default (map search)".into(), PlanMethod::Map, 1000 / scale, default_m),
     ];
     let p = pool(opts.sweep_threads)?;
     let eval = CpuEvaluator::new(&prep.world.fields, &prep.world.cost)?;
@@ -97,14 +104,15 @@ pub(super) fn stage_completeness(
     let repeats = if opts.quick { 1 } else { REPEATS };
     let mut runs: Vec<Run> = Vec::new();
     for round in 0..repeats {
-        for (i, (label, n, m)) in budgets.iter().enumerate() {
-            let timed = i == 0 || i == 3;
+        for (i, (label, method, n, m)) in budgets.iter().enumerate() {
+            let timed = i == 0 || i == 4;
             if round > 0 && !timed {
                 continue;
             }
             let mut w = prep.world.clone();
             w.planner.iterations = *n;
             w.planner.max_iterations = *m;
+            w.planner.method = *method;
             let (lines, t) = p.install(|| {
                 secs(|| sweep::plan_entries(&w, &eval, &entries, real.planner.seed, 32, true))
             })?;
@@ -120,6 +128,7 @@ pub(super) fn stage_completeness(
             };
             runs.push(Run {
                 label,
+                method: *method,
                 n: *n,
                 m: *m,
                 seconds: t,
@@ -136,8 +145,15 @@ pub(super) fn stage_completeness(
         rep.row(
             "completeness",
             format!(
-                "{}, N = {}, max = {} ({} entries, {} threads)",
-                r.label, r.n, r.m, k, opts.sweep_threads
+                "{}{} ({} entries, {} threads)",
+                r.label,
+                if r.method == PlanMethod::Paper {
+                    format!(", N = {}, max = {}", r.n, r.m)
+                } else {
+                    String::new()
+                },
+                k,
+                opts.sweep_threads
             ),
             format!(
                 "{} feasible, median best cost {}, {:.2} s ({} per entry), {:.0} iterations per entry",
@@ -149,12 +165,13 @@ pub(super) fn stage_completeness(
             ),
         );
         by_run.push(
-            json!({"policy": r.label, "iterations": r.n, "max_iterations": r.m,
+            json!({"policy": r.label, "method": r.method.name(), "iterations": r.n, "max_iterations": r.m,
             "entries": k, "feasible": r.feasible(), "median_best_cost": r.median_cost(),
             "seconds": r.seconds, "seconds_per_entry": per, "mean_iterations": mean_it}),
         );
     }
-    let (f1, f10, def) = (&runs[0], &runs[2], &runs[3]);
+    let (f1, f10, def) = (&runs[0], &runs[2], &runs[4]);
+    let stages = map_stages(rep, &prep.world, &eval, &entries, real.planner.seed, &p)?;
     // The default against the fixed N = 10000 search.
     let reach: Vec<usize> = (0..k).filter(|&i| f10.cost[i].is_some()).collect();
     let kept = reach.iter().filter(|&&i| def.cost[i].is_some()).count();
@@ -175,7 +192,7 @@ pub(super) fn stage_completeness(
         "completeness",
         format!("default vs fixed N = {}: feasible set contained", f10.n),
         format!(
-            "{:.1} % ({kept} of {}; target ≥ 99 %)",
+            "{:.1} % ({kept} of {}; target ≥ 99.5 %)",
             100.0 * contained,
             reach.len()
         ),
@@ -184,7 +201,7 @@ pub(super) fn stage_completeness(
         "completeness",
         format!("default / fixed N = {}: best-cost ratio", f10.n),
         format!(
-            "median {}, p90 {} over {} entries feasible in both (target median ≤ 1.01)",
+            "median {}, p90 {} over {} entries feasible in both (target median ≤ 1.00, p90 ≤ 1.02)",
             med.map_or("-".into(), |x| format!("{x:.4}")),
             p90.map_or("-".into(), |x| format!("{x:.4}")),
             ratios.len()
@@ -193,7 +210,7 @@ pub(super) fn stage_completeness(
     rep.row(
         "completeness",
         format!("wall time, default / fixed N = {}", f1.n),
-        format!("{time_ratio:.2}× (target ≤ 3×)"),
+        format!("{time_ratio:.2}× (target ≤ 0.5×)"),
     );
     rep.row(
         "completeness",
@@ -208,6 +225,78 @@ pub(super) fn stage_completeness(
             "entries_compared": ratios.len()},
         "time_ratio_default_vs_fixed_1000": time_ratio,
         "time_ratio_fixed_10000_vs_1000": t10,
+        "map_stages": stages,
         "peak_rss_mib": peak_mib()}),
     )
+}
+
+/// The map search's stages on the subset, each timed alone: the cost-to-go field and
+/// goal points (once per target), the per-entry search, line and arc, and RRT* where
+/// the search ran out of budget without a path.
+fn map_stages(
+    rep: &mut BenchReport,
+    world: &World,
+    eval: &CpuEvaluator,
+    entries: &[Entry],
+    seed: u64,
+    pool: &rayon::ThreadPool,
+) -> Result<Value> {
+    use crate::planner::map::{search_lockstep, MapParams, MapShared, SearchEnd};
+    let mut w = world.clone();
+    w.planner.method = PlanMethod::Map;
+    let (shared, t_prep) = secs(|| Ok(MapShared::new(&w, MapParams::for_world(&w))))?;
+    let poses: Vec<(DVec3, DVec3)> = entries.iter().map(|e| (e.pos, e.headings[0])).collect();
+    let (outs, t_search) = pool.install(|| {
+        secs(|| {
+            let parts: Vec<Result<Vec<_>>> = poses
+                .par_chunks(32)
+                .map(|c| search_lockstep(&w, &shared, eval, c, 32))
+                .collect();
+            let mut v = Vec::new();
+            for p in parts {
+                v.extend(p?);
+            }
+            Ok(v)
+        })
+    })?;
+    let (_, t_lc) = secs(|| {
+        let mut qs = Vec::new();
+        for &(e, h) in &poses {
+            qs.push(crate::planner::linear::query(&w, e));
+            qs.extend(crate::planner::curve::query(&w, e, h));
+        }
+        let mut r = Vec::new();
+        eval.evaluate(&qs, &mut r)?;
+        Ok(r.len())
+    })?;
+    let rerun: Vec<(DVec3, DVec3, u64)> = entries
+        .iter()
+        .zip(&outs)
+        .filter(|(_, o)| o.path.is_none() && o.end == SearchEnd::Budget)
+        .map(|(e, _)| (e.pos, e.headings[0], crate::sweep::entry_seed(seed, e.pos, 0)))
+        .collect();
+    let mut wp = w.clone();
+    wp.planner.method = PlanMethod::Paper;
+    let (_, t_rrt) = pool.install(|| {
+        secs(|| crate::planner::plan_lockstep(&wp, eval, &rerun, 32).map(|v| v.len()))
+    })?;
+    let edges: u64 = outs.iter().map(|o| o.edges_evaluated).sum();
+    let k = entries.len().max(1);
+    rep.row(
+        "completeness",
+        "map search stages".to_string(),
+        format!(
+            "cost-to-go field {:.3} s (once), search {:.2} s ({} per entry, {:.0} edges per entry), line + arc {:.3} s, RRT* on {} entries out of budget {:.2} s",
+            t_prep,
+            t_search,
+            ms(t_search / k as f64),
+            edges as f64 / k as f64,
+            t_lc,
+            rerun.len(),
+            t_rrt
+        ),
+    );
+    Ok(json!({"cost_to_go_seconds": t_prep, "search_seconds": t_search,
+        "edges_per_entry": edges as f64 / k as f64, "line_arc_seconds": t_lc,
+        "rrt_entries": rerun.len(), "rrt_seconds": t_rrt}))
 }

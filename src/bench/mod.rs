@@ -29,7 +29,7 @@ use crate::field::{self, cpu, EdtPipeline};
 use crate::gpu::GpuContext;
 #[allow(unused_imports)] // the stage files glob-import these
 use crate::planner::{self, World};
-use crate::scenario::{Clearance, Scenario};
+use crate::scenario::{Clearance, PlanMethod, Scenario};
 use crate::sweep::{self, Entry};
 use crate::volume::Grid;
 

@@ -21,8 +21,9 @@
 //!    two-arc paths of a resolution-complete planner). A child whose arc enters the goal
 //!    is cut where it enters. Children are lazy: queued on g(parent) + (a1 + a2)·ℓ/L_min
 //!    + h(child), their edge is evaluated (exactly, in a batch: D9) only when taken from
-//!    the queue. Poses are merged per (cell, heading bin): a pose is dropped when its
-//!    cell and bin already hold a cheaper one. Every walked point of every arc must be
+//!    the queue. Poses are merged per (cell, heading bin) — cubes of ℓ/4 mm in world
+//!    space (the same lattice on any voxel grid) and 16·2^level bins per face of the
+//!    heading cube — : a pose is dropped when its cell and bin already hold a cheaper one. Every walked point of every arc must be
 //!    free (inside the brain, not an obstacle voxel).
 //! 3. **Ending.** The search of an entry stops when its best path costs at most (1 + δ)
 //!    × the smallest estimate still queued (*settled*); when, with a path, the last W
@@ -390,7 +391,6 @@ pub struct MapShared {
     walk: f64,
     /// Spacing (mm) of the free walk far from the goal.
     coarse_walk: f64,
-    voxel_from_world: DMat4,
 }
 
 impl MapShared {
@@ -441,7 +441,6 @@ impl MapShared {
                 .spacing()
                 .min_element()
                 .max(world.element_spacing),
-            voxel_from_world: g.voxel_from_world(),
         }
     }
 }
@@ -556,8 +555,10 @@ impl MapPlanner {
 
     /// The (cell, heading bin) key of a pose at the current level.
     fn key(&self, shared: &MapShared, p: DVec3, h: DVec3) -> u128 {
+        // Cells of ℓ/4 (world mm, the same lattice on any voxel grid) and 16·2^level
+        // heading bins per cube face.
         let scale = f64::from(1u32 << self.level);
-        let v = shared.voxel_from_world.transform_point3(p) * scale;
+        let v = p / (0.25 * self.step(shared));
         let cell = |x: f64| ((x.floor() as i64 + (1 << 23)).clamp(0, (1 << 24) - 1)) as u128;
         let m = 16.0 * scale;
         let a = h.abs();

@@ -242,6 +242,9 @@ pub fn planning_figures(
     let seed = sweep::entry_seed(scn.planner.seed, entry.pos, 0);
     let t = Instant::now();
     let out1 = planner::plan_one(world, &*eval, entry.pos, heading, seed)?;
+    let map = planner::map::search_lockstep(world, world.map_shared(), &*eval, &[(entry.pos, heading)], 1)?
+        .pop()
+        .and_then(|o| o.path);
     let named = |p: &Option<PathResult>, ok: &str, blocked: &str, fallback: Option<Vec<Arc>>| match (
         p, fallback,
     ) {
@@ -252,7 +255,7 @@ pub fn planning_figures(
     let straight = Arc::line(entry.pos, world.goal_point);
     let arc = Arc::curve(entry.pos, heading, world.goal_point);
     let mut paths = Vec::new();
-    let colors = [[230, 150, 20], [30, 170, 90], [200, 30, 30]];
+    let colors = [[230, 150, 20], [30, 170, 90], [200, 30, 30], [40, 90, 220]];
     for (i, item) in [
         named(
             &out1.line,
@@ -267,16 +270,16 @@ pub fn planning_figures(
             arc.map(|a| vec![a]),
         ),
         named(&out1.rrt, "RRT*", "", None),
+        named(&map, "map search", "", None),
     ]
     .into_iter()
     .enumerate()
     {
         if let Some((name, points)) = item {
-            let name = match (i, &out1.line, &out1.curve, &out1.rrt) {
-                (0, Some(pr), _, _) | (1, _, Some(pr), _) | (2, _, _, Some(pr)) => {
-                    format!("{name}, c = {:.3}", pr.cost)
-                }
-                _ => name,
+            let cost = [&out1.line, &out1.curve, &out1.rrt, &map][i].as_ref().map(|p| p.cost);
+            let name = match cost {
+                Some(c) => format!("{name}, c = {c:.3}"),
+                None => name,
             };
             paths.push(Fig5Path {
                 name,
