@@ -1,7 +1,8 @@
 //! `ARCHITECTURE.md` must match the code (issue 24): every path it names in backticks
 //! (`src/...`, `tests/...`, `shaders/...`, `benches/...`, `assets/...`) exists, every
-//! module of `src/lib.rs` is named there, and the library's top-level modules import
-//! each other without a cycle (the layers it describes).
+//! module of `src/lib.rs` is named there, the library's top-level modules import each
+//! other without a cycle (the layers it describes), and a file under `src/` longer than
+//! 700 lines is listed under "Long files" with its reason.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -154,6 +155,35 @@ fn library_modules_import_each_other_without_a_cycle() {
                 panic!("import cycle among src/ modules: {}", c.join(" → "));
             }
         }
+    }
+}
+
+/// Lines a file under `src/` may have unless `ARCHITECTURE.md` lists it under "Long
+/// files" with its reason.
+const MAX_LINES: usize = 700;
+
+#[test]
+fn long_files_are_listed_in_architecture_md() {
+    let text = architecture();
+    let section = text
+        .split("## Long files")
+        .nth(1)
+        .expect("ARCHITECTURE.md has a section \"Long files\"");
+    let section = section.split("\n## ").next().unwrap();
+    let listed: BTreeSet<String> = named_paths(section).into_iter().collect();
+    let mut files = Vec::new();
+    rust_files(&root().join("src"), &mut files);
+    for f in files {
+        let n = std::fs::read_to_string(&f).unwrap().lines().count();
+        let rel = f
+            .strip_prefix(root())
+            .unwrap()
+            .to_string_lossy()
+            .replace('\\', "/");
+        assert!(
+            n <= MAX_LINES || listed.contains(&rel),
+            "{rel} has {n} lines (more than {MAX_LINES}): split it, or list it under \"Long files\" in ARCHITECTURE.md with the reason"
+        );
     }
 }
 
