@@ -36,14 +36,7 @@ pub fn entry_map_panel_views(
             data.values.len()
         )));
     }
-    let CortexCanvas {
-        mut img,
-        bounds,
-        w,
-        h,
-        fpx,
-        title_px,
-    } = cortex_canvas(data.cortex, &data.title, opts)?;
+    let (mut img, bounds, (w, h), (fpx, title_px)) = cortex_canvas(data.cortex, &data.title, opts)?;
     let map = match data.range {
         Some((lo, hi)) => ScalarMap::new(lo, hi),
         None => ScalarMap::fit(data.values),

@@ -33,14 +33,7 @@ pub fn fig8_views(
             data.straight.len()
         )));
     }
-    let CortexCanvas {
-        mut img,
-        bounds,
-        w,
-        h,
-        fpx,
-        title_px,
-    } = cortex_canvas(data.cortex, &data.title, opts)?;
+    let (mut img, bounds, (w, h), (fpx, title_px)) = cortex_canvas(data.cortex, &data.title, opts)?;
     let top = (title_px * 1.6 + fpx * 1.6) as u32;
     let bottom = (fpx * 2.6) as u32;
     let half = w / 2;

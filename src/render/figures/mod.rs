@@ -202,20 +202,12 @@ fn font_px(height: u32) -> f32 {
 }
 
 /// The canvas a cortex figure (a Fig. 7 panel, Fig. 8) starts from.
-struct CortexCanvas {
-    img: RgbaImage,
-    /// The cortex's bounding box (world mm), which every view frames.
-    bounds: (Vec3, Vec3),
-    w: u32,
-    h: u32,
-    /// Font size and title size (px).
-    fpx: f32,
-    title_px: f32,
-}
+type CortexCanvas = (RgbaImage, (Vec3, Vec3), (u32, u32), (f32, f32));
 
-/// Sets up a cortex figure: the bounds of `cortex` (an error naming `title` when it has
-/// no vertices), a white canvas of the options' size (at least 200 × 150) and `title`
-/// centred in its top band.
+/// Sets up a cortex figure: a white canvas of the options' size (at least 200 × 150)
+/// with `title` centred in its top band, the bounding box of `cortex` (world mm, which
+/// every view frames; an error naming `title` when the mesh has no vertices), the
+/// canvas size `(w, h)` and the font and title sizes `(fpx, title_px)` in px.
 fn cortex_canvas(cortex: &Mesh, title: &str, opts: &CortexFigureOptions) -> Result<CortexCanvas> {
     let bounds = cortex
         .bounds()
@@ -233,14 +225,7 @@ fn cortex_canvas(cortex: &Mesh, title: &str, opts: &CortexFigureOptions) -> Resu
         INK,
         Align::Center,
     );
-    Ok(CortexCanvas {
-        img,
-        bounds,
-        w,
-        h,
-        fpx,
-        title_px,
-    })
+    Ok((img, bounds, (w, h), (fpx, title_px)))
 }
 
 /// Renders `scene` from each view into the given rectangles of `img`, framing `bounds`.
