@@ -8,6 +8,7 @@ use std::collections::HashMap;
 use glam::{DMat4, DVec3};
 use needleplan::cost::CpuEvaluator;
 use needleplan::planner::{plan_one, EntryPlanner};
+use needleplan::scenario::PlanMethod;
 use needleplan::sweep::{self, Entry};
 use needleplan::volume::{nifti_io, phantom, Grid, Volume};
 use needleplan::Scenario;
@@ -72,8 +73,9 @@ fn the_same_anatomy_stored_flipped_along_x_gives_identical_results() {
     let b_path = dir.path().join("b.nii.gz");
     nifti_io::write_labels(&a_path, &vol).unwrap();
     nifti_io::write_labels(&b_path, &flipped).unwrap();
-    let run = |path: &std::path::Path| {
+    let run = |path: &std::path::Path, method: PlanMethod| {
         let mut scn = Scenario::default();
+        scn.planner.method = method;
         scn.volume.path = path.display().to_string();
         scn.planner.iterations = 120;
         scn.planner.max_iterations = 360;
@@ -86,8 +88,41 @@ fn the_same_anatomy_stored_flipped_along_x_gives_identical_results() {
             .map(|l| (key(l.row.position), l))
             .collect::<HashMap<_, _>>()
     };
-    let a = run(&a_path);
-    let b = run(&b_path);
+    // The map search (D17) too: cells and heading bins live in world space, and points
+    // halfway between voxel centres go to the same one. Its decisions are the same;
+    // its costs agree to 1e-3, not 1e-9: f_D takes the nearest of the feature-transform
+    // features of the voxels around a point, and a voxel with two equidistant nearest
+    // obstacle voxels keeps the first in storage order, so a flipped volume can offer
+    // another candidate (found on a 75 mm arc: 3.43860 vs 3.43819), and the feasible set,
+    // the method and (to 1e-3) the cost must not change.
+    let a = run(&a_path, PlanMethod::Map);
+    let b = run(&b_path, PlanMethod::Map);
+    assert_eq!(a.len(), b.len(), "the same entries");
+    let (mut map, mut same_search) = (0, 0);
+    for (k, la) in &a {
+        let (ra, rb) = (
+            &la.row,
+            &b.get(k).expect("entry found in both storages").row,
+        );
+        assert_eq!(ra.method, rb.method, "method at {k:?}");
+        same_search += usize::from(ra.edges_evaluated == rb.edges_evaluated);
+        match (ra.map_cost, rb.map_cost) {
+            (Some(x), Some(y)) => assert!((x - y).abs() <= 1e-3 * x, "cost {x} vs {y} at {k:?}"),
+            (None, None) => {}
+            _ => panic!("map feasibility differs at {k:?}"),
+        }
+        map += usize::from(ra.map_feasible);
+    }
+    assert!(map >= 10, "only {map} map paths compared");
+    // Those candidates can move a search across one of its ending thresholds; most
+    // searches are the same edge for edge.
+    assert!(
+        same_search * 10 >= a.len() * 9,
+        "{same_search} of {} searches the same",
+        a.len()
+    );
+    let a = run(&a_path, PlanMethod::Paper);
+    let b = run(&b_path, PlanMethod::Paper);
     assert!(a.len() >= 20, "only {} entries compared", a.len());
     assert_eq!(a.len(), b.len(), "the same entries");
     let mut rrt = 0;
@@ -118,6 +153,7 @@ fn the_same_anatomy_stored_flipped_along_x_gives_identical_results() {
 
 fn phantom_prep(n: usize, m: usize) -> sweep::Prepared {
     let mut scn = Scenario::default();
+    scn.planner.method = PlanMethod::Paper; // the D14 budget is RRT*'s
     scn.planner.iterations = n;
     scn.planner.max_iterations = m;
     sweep::prepare(&scn, None).unwrap()

@@ -226,3 +226,49 @@ fn the_cost_to_go_is_zero_in_the_goal_and_at_least_the_straight_cost_elsewhere()
         "the goal reaches most free voxels"
     );
 }
+
+#[test]
+fn the_default_policy_takes_the_cheapest_method_and_settles_blocked_entries_at_once() {
+    use needleplan::planner::{plan_by_method, Method};
+    let scn = synthetic_scenario();
+    assert_eq!(scn.planner.method, needleplan::scenario::PlanMethod::Map);
+    let (world, s, pts) = synthetic_world(&scn);
+    let eval = CpuEvaluator::new(&world.fields, &scn.cost).unwrap();
+    let ventricle = pts[world
+        .fields
+        .names
+        .iter()
+        .position(|n| n == "ventricles")
+        .unwrap()][0];
+    let side = DVec3::new(-40.0, -5.0, 2.0);
+    let tasks = vec![
+        (s.entry, DVec3::new(0.0, 0.0, -1.0), 1),
+        (side, (s.target - side).normalize(), 2),
+        (ventricle + DVec3::new(1.0, 0.0, 0.0), DVec3::Z, 3),
+    ];
+    let outs = plan_by_method(&world, &eval, &tasks, 2).unwrap();
+    for (o, &(e, h, _)) in outs.iter().zip(&tasks) {
+        let paths: Vec<_> = [&o.line, &o.curve, &o.rrt, &o.map]
+            .into_iter()
+            .flatten()
+            .collect();
+        if let Some(b) = o.best_path() {
+            assert!(paths.iter().all(|p| b.cost <= p.cost), "MinimumCost");
+            assert!(o.failure.is_none());
+        }
+        if let Some(m) = &o.map {
+            check_path(&world, &eval, m, &pts, e, h);
+            assert_eq!(m.method, Method::Map);
+        }
+    }
+    assert!(
+        outs[0].map.is_some() && outs[0].line.is_none(),
+        "around the ventricle"
+    );
+    assert!(outs[1].line.is_some(), "the side entry sees the target");
+    let blocked = &outs[2];
+    assert_eq!(blocked.map_end, Some(SearchEnd::BlockedAtEntry));
+    assert!(blocked.best.is_none() && blocked.line.is_none() && blocked.rrt.is_none());
+    assert_eq!(blocked.edges_evaluated, 0, "nothing searched");
+    assert!(blocked.failure.is_some_and(|f| f.start_blocked));
+}

@@ -93,7 +93,12 @@ pub(super) fn stage_completeness(
         ("paper, fixed".into(), paper, 3000 / scale, 3000 / scale),
         ("paper, fixed".into(), paper, 10000 / scale, 10000 / scale),
         ("paper, D14 budget".into(), paper, 1000 / scale, default_m),
-        ("default (map search)".into(), PlanMethod::Map, 1000 / scale, default_m),
+        (
+            "default (map search)".into(),
+            PlanMethod::Map,
+            1000 / scale,
+            default_m,
+        ),
     ];
     let p = pool(opts.sweep_threads)?;
     let eval = CpuEvaluator::new(&prep.world.fields, &prep.world.cost)?;
@@ -273,7 +278,13 @@ fn map_stages(
         .iter()
         .zip(&outs)
         .filter(|(_, o)| o.path.is_none() && o.end == SearchEnd::Budget)
-        .map(|(e, _)| (e.pos, e.headings[0], crate::sweep::entry_seed(seed, e.pos, 0)))
+        .map(|(e, _)| {
+            (
+                e.pos,
+                e.headings[0],
+                crate::sweep::entry_seed(seed, e.pos, 0),
+            )
+        })
         .collect();
     let mut wp = w.clone();
     wp.planner.method = PlanMethod::Paper;
@@ -296,7 +307,9 @@ fn map_stages(
             t_rrt
         ),
     );
-    Ok(json!({"cost_to_go_seconds": t_prep, "search_seconds": t_search,
+    Ok(
+        json!({"cost_to_go_seconds": t_prep, "search_seconds": t_search,
         "edges_per_entry": edges as f64 / k as f64, "line_arc_seconds": t_lc,
-        "rrt_entries": rerun.len(), "rrt_seconds": t_rrt}))
+        "rrt_entries": rerun.len(), "rrt_seconds": t_rrt}),
+    )
 }

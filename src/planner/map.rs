@@ -45,8 +45,9 @@ use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
 use std::hash::{BuildHasherDefault, Hasher};
 
-use glam::{DMat3, DMat4, DVec3};
+use glam::DVec3;
 
+pub use super::cost_to_go::CostToGo;
 use super::{FailureEvidence, Method, PathResult, World};
 use crate::cost::{EdgeEval, EdgeQuery, MAX_CLASSES};
 use crate::field::FAR;
@@ -153,156 +154,6 @@ pub struct MapOutcome {
 }
 
 // ---------------------------------------------------------------------------------
-// Cost-to-go field
-
-/// The cost-to-go estimate of a target (module docs, step 1): per working-grid voxel,
-/// ∫(a1 + a2·ḡ) ds (mm, before the division by L_min) along the cheapest 26-neighbour
-/// chain of free voxel centres to the goal, with ḡ taken at the voxel centres.
-#[derive(Clone, Debug)]
-pub struct CostToGo {
-    dims: [usize; 3],
-    voxel_from_world: DMat4,
-    /// Per voxel; `f32::INFINITY` where the goal cannot be reached.
-    pub values: Vec<f32>,
-    /// The goal voxels' cells' bounding box (world mm): no point outside it is in the goal.
-    pub goal_box: (DVec3, DVec3),
-}
-
-/// The 26 neighbour offsets.
-fn offsets() -> Vec<[i64; 3]> {
-    let mut v = Vec::with_capacity(26);
-    for k in -1..=1i64 {
-        for j in -1..=1i64 {
-            for i in -1..=1i64 {
-                if (i, j, k) != (0, 0, 0) {
-                    v.push([i, j, k]);
-                }
-            }
-        }
-    }
-    v
-}
-
-/// An `f32` ≥ 0 ordered by its bits (min-heap through `Reverse`).
-#[derive(Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-struct Key32(u32);
-
-impl CostToGo {
-    /// Builds the estimate of `world`'s goal. Deterministic (Dijkstra with ties by
-    /// voxel index).
-    pub fn build(world: &World) -> CostToGo {
-        let g = &world.fields.grid;
-        let dims = g.dims;
-        let n = g.len();
-        let r_cell = 0.5 * g.spacing().length();
-        let c = &world.cost;
-        let n_o = world.fields.classes();
-        let w3 = DMat3::from_mat4(g.world_from_voxel);
-        // Density a1 + a2·ḡ at each free voxel centre. A centre within r_c − r_cell of an
-        // obstacle has no clear point in its cell: closed. Centres nearer than r_c but
-        // open take g at r_c + 0.1 mm (finite, large).
-        let density: Vec<f32> = (0..n)
-            .map(|i| {
-                if !world.free[i] {
-                    return f32::INFINITY;
-                }
-                let mut sum = 0.0;
-                for f in &world.fields.fields {
-                    let d = f[i] as f64;
-                    if d <= c.r_c - r_cell {
-                        return f32::INFINITY;
-                    }
-                    let den = d.max(c.r_c + 0.1).min(c.epsilon_d) - c.r_c;
-                    sum += (c.epsilon_d - c.r_c) / den;
-                }
-                (c.a1 + c.a2 * sum / n_o as f64) as f32
-            })
-            .collect();
-        let offs = offsets();
-        let steps: Vec<(i64, f32)> = offs
-            .iter()
-            .map(|o| {
-                let di = o[0] + dims[0] as i64 * (o[1] + dims[1] as i64 * o[2]);
-                let l = (w3 * DVec3::new(o[0] as f64, o[1] as f64, o[2] as f64)).length();
-                (di, l as f32)
-            })
-            .collect();
-        let mut values = vec![f32::INFINITY; n];
-        let mut heap: BinaryHeap<std::cmp::Reverse<(Key32, u32)>> = BinaryHeap::new();
-        for &gv in &world.goal_voxels {
-            if density[gv as usize].is_finite() {
-                values[gv as usize] = 0.0;
-                heap.push(std::cmp::Reverse((Key32(0), gv)));
-            }
-        }
-        while let Some(std::cmp::Reverse((Key32(bits), i))) = heap.pop() {
-            let vi = f32::from_bits(bits);
-            let i = i as usize;
-            if vi > values[i] {
-                continue;
-            }
-            let [x, y, z] = g.ijk(i);
-            let rho_i = density[i];
-            for (k, o) in offs.iter().enumerate() {
-                let (xx, yy, zz) = (x as i64 + o[0], y as i64 + o[1], z as i64 + o[2]);
-                if xx < 0
-                    || yy < 0
-                    || zz < 0
-                    || xx >= dims[0] as i64
-                    || yy >= dims[1] as i64
-                    || zz >= dims[2] as i64
-                {
-                    continue;
-                }
-                let j = (i as i64 + steps[k].0) as usize;
-                if !density[j].is_finite() {
-                    continue;
-                }
-                // The step costs its length times the smaller of its ends' densities.
-                let nv = vi + steps[k].1 * density[j].min(rho_i);
-                if nv < values[j] {
-                    values[j] = nv;
-                    heap.push(std::cmp::Reverse((Key32(nv.to_bits()), j as u32)));
-                }
-            }
-        }
-        let half = DVec3::new(
-            0.5 * (w3.x_axis.x.abs() + w3.y_axis.x.abs() + w3.z_axis.x.abs()),
-            0.5 * (w3.x_axis.y.abs() + w3.y_axis.y.abs() + w3.z_axis.y.abs()),
-            0.5 * (w3.x_axis.z.abs() + w3.y_axis.z.abs() + w3.z_axis.z.abs()),
-        );
-        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-        for &gv in &world.goal_voxels {
-            let p = g.world(g.ijk(gv as usize));
-            lo = lo.min(p - half);
-            hi = hi.max(p + half);
-        }
-        CostToGo {
-            dims,
-            voxel_from_world: g.voxel_from_world(),
-            values,
-            goal_box: (lo, hi),
-        }
-    }
-
-    /// The estimate (mm, before the division by L_min) at a point: the value at its
-    /// nearest voxel; infinite outside the grid or where the goal cannot be reached.
-    #[inline]
-    pub fn at(&self, p: DVec3) -> f64 {
-        let v = self.voxel_from_world.transform_point3(p).round();
-        let d = self.dims;
-        if !(v.x >= 0.0 && v.y >= 0.0 && v.z >= 0.0) {
-            return f64::INFINITY;
-        }
-        let (i, j, k) = (v.x as usize, v.y as usize, v.z as usize);
-        if i >= d[0] || j >= d[1] || k >= d[2] {
-            return f64::INFINITY;
-        }
-        self.values[i + d[0] * (j + d[1] * k)] as f64
-    }
-}
-
-// ---------------------------------------------------------------------------------
 // Primitive search
 
 /// A fast, deterministic hasher for the packed (cell, heading bin) keys.
@@ -359,18 +210,33 @@ struct Node {
     min_dist: [f32; MAX_CLASSES],
 }
 
-/// A queue item: smaller `f` first, then the earlier node.
+/// A queue item: smaller `f` first, then the earlier node. The order compares `f`
+/// rounded to 1e-9 (`rank`), so that values equal but for the last bits of floating
+/// point (an anatomy stored flipped interpolates with other rounding) tie, and the tie
+/// goes to the earlier child, whose order does not depend on the storage.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Item {
     f: f64,
+    rank: u64,
     id: u32,
+}
+
+impl Item {
+    fn new(f: f64, id: u32) -> Item {
+        let rank = if f.is_finite() {
+            (f.max(0.0) * 1e9).round() as u64
+        } else {
+            u64::MAX
+        };
+        Item { f, rank, id }
+    }
 }
 
 impl Eq for Item {}
 
 impl Ord for Item {
     fn cmp(&self, o: &Self) -> Ordering {
-        o.f.total_cmp(&self.f).then(o.id.cmp(&self.id))
+        o.rank.cmp(&self.rank).then(o.id.cmp(&self.id))
     }
 }
 
@@ -549,7 +415,7 @@ impl MapPlanner {
         self.nodes.push(root);
         let h = shared.ctg.at(self.entry) / self.l_min;
         if h.is_finite() || world.in_goal(self.entry) {
-            self.heap.push(Item { f: h, id: 0 });
+            self.heap.push(Item::new(h, 0));
         }
     }
 
@@ -656,7 +522,7 @@ impl MapPlanner {
             state: State::Lazy,
             min_dist: [FAR; MAX_CLASSES],
         });
-        self.heap.push(Item { f, id });
+        self.heap.push(Item::new(f, id));
     }
 
     /// Expands a ready pose: its primitives and goal connections.
@@ -865,7 +731,7 @@ impl MapPlanner {
             self.nodes[id as usize].state = State::Ready;
             let f = g + h;
             if self.best.is_none_or(|(_, b)| f < b) {
-                self.heap.push(Item { f, id });
+                self.heap.push(Item::new(f, id));
             }
         }
         let _ = world;

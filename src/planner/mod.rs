@@ -5,6 +5,7 @@
 //! centroid when its nearest voxel is a goal voxel, else the goal voxel centre nearest
 //! to the centroid (so non-convex goals such as shells still get a point inside).
 
+pub mod cost_to_go;
 pub mod curve;
 pub mod export;
 pub mod index;
@@ -26,6 +27,10 @@ use crate::geometry::Arc;
 use crate::gpu::GpuContext;
 use crate::scenario::{CostParams, Needle, PlannerParams, Scenario};
 use crate::volume::LabelVolume;
+
+/// World offset (mm) that breaks ties between equidistant voxel centres the same way
+/// for any storage of the volume ([`World::voxel_index`]).
+pub const TIE_NUDGE_MM: f64 = 1e-7;
 
 /// Which planner produced a path.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -322,7 +327,12 @@ impl World {
     /// Linear index of the voxel nearest to `p`, or `None` outside the grid.
     #[inline]
     pub fn voxel_index(&self, p: DVec3) -> Option<usize> {
-        let v = self.voxel_from_world.transform_point3(p).round();
+        // A point halfway between two centres goes to the one on the world's +x/+y/+z
+        // side, whatever the voxel order (rounding in voxel space would not).
+        let v = self
+            .voxel_from_world
+            .transform_point3(p + DVec3::splat(TIE_NUDGE_MM))
+            .round();
         let d = self.fields.grid.dims;
         if !(v.x >= 0.0 && v.y >= 0.0 && v.z >= 0.0) {
             return None;

@@ -242,9 +242,15 @@ pub fn planning_figures(
     let seed = sweep::entry_seed(scn.planner.seed, entry.pos, 0);
     let t = Instant::now();
     let out1 = planner::plan_one(world, &*eval, entry.pos, heading, seed)?;
-    let map = planner::map::search_lockstep(world, world.map_shared(), &*eval, &[(entry.pos, heading)], 1)?
-        .pop()
-        .and_then(|o| o.path);
+    let map = planner::map::search_lockstep(
+        world,
+        world.map_shared(),
+        &*eval,
+        &[(entry.pos, heading)],
+        1,
+    )?
+    .pop()
+    .and_then(|o| o.path);
     let named = |p: &Option<PathResult>, ok: &str, blocked: &str, fallback: Option<Vec<Arc>>| match (
         p, fallback,
     ) {
@@ -276,7 +282,9 @@ pub fn planning_figures(
     .enumerate()
     {
         if let Some((name, points)) = item {
-            let cost = [&out1.line, &out1.curve, &out1.rrt, &map][i].as_ref().map(|p| p.cost);
+            let cost = [&out1.line, &out1.curve, &out1.rrt, &map][i]
+                .as_ref()
+                .map(|p| p.cost);
             let name = match cost {
                 Some(c) => format!("{name}, c = {c:.3}"),
                 None => name,
