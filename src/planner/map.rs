@@ -565,13 +565,14 @@ impl MapPlanner {
                 self.push_child(world, shared, id, arc);
             }
         }
-        // Goal connections: the shortest single arcs to goal points within κ_max.
+        // Goal connections: single arcs to the nearest goal points (by chord) ahead and
+        // within κ_max (eq. 4, κ = 2‖c × h‖/‖c‖², tested before any arc is built).
         self.conn.clear();
         for (i, &t) in shared.goal_points.iter().enumerate() {
-            if let Some(a) = Arc::curve(q.pos, q.head, t) {
-                if a.kappa <= kmax {
-                    self.conn.push((a.length, i));
-                }
+            let c = t - q.pos;
+            let c2 = c.length_squared();
+            if c.dot(q.head) > 0.0 && 2.0 * c.cross(q.head).length() <= kmax * c2 {
+                self.conn.push((c2, i));
             }
         }
         self.conn
@@ -579,7 +580,7 @@ impl MapPlanner {
         let take = self.conn.len().min(shared.params.goal_connections);
         for c in 0..take {
             let t = shared.goal_points[self.conn[c].1];
-            if let Some(a) = Arc::curve(q.pos, q.head, t) {
+            if let Some(a) = Arc::curve(q.pos, q.head, t).filter(|a| a.kappa <= kmax) {
                 self.push_child(world, shared, id, a);
             }
         }
@@ -672,6 +673,15 @@ impl MapPlanner {
                     self.expand(world, shared, top.id);
                 }
                 State::Lazy => {
+                    // A cheaper pose of its key may have been evaluated since it was
+                    // queued: then it cannot be kept, so it is not evaluated.
+                    if node.key != u128::MAX {
+                        let c = &world.cost;
+                        let lb = node.g + (c.a1 + c.a2) * node.arc.length / self.l_min;
+                        if self.best_key.get(&node.key).is_some_and(|&b| b <= lb) {
+                            continue;
+                        }
+                    }
                     self.pending.push(top.id);
                     if self.pending.len() >= prm.batch {
                         break;

@@ -162,7 +162,7 @@ impl Default for PlannerParams {
             map_tolerance: 0.01,
             map_settle_edges: 300,
             map_settle_growth: 8.0,
-            map_max_edges: 12_000,
+            map_max_edges: 6_000,
         }
     }
 }

@@ -276,7 +276,10 @@ fn plan(
         let g = opts.group.max(GPU_GROUP);
         (g, opts.chunk.max(2 * g))
     } else {
-        (opts.group, opts.chunk.max(1))
+        // Several groups per thread in each chunk, so that one slow entry does not leave
+        // the other threads idle until the chunk's journal append.
+        let g = opts.group.max(1);
+        (g, opts.chunk.max(4 * g * rayon::current_num_threads()))
     };
     for c in todo.chunks(chunk) {
         let c = match opts.stop_after {
