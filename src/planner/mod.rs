@@ -182,7 +182,28 @@ pub struct World {
     pub class_fields: Vec<DistanceFields>,
     voxel_from_world: DMat4,
     /// The map search's shared part (D17), built on first use ([`World::map_shared`]).
-    map_shared: std::sync::OnceLock<std::sync::Arc<map::MapShared>>,
+    map_shared: MapCache,
+}
+
+/// The lazily built [`map::MapShared`] of a world. A clone starts empty, so that a
+/// world cloned and then given other parameters never uses a field built for the old.
+#[derive(Default)]
+struct MapCache(std::sync::OnceLock<std::sync::Arc<map::MapShared>>);
+
+impl Clone for MapCache {
+    fn clone(&self) -> Self {
+        MapCache::default()
+    }
+}
+
+impl std::fmt::Debug for MapCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.get().is_some() {
+            "MapCache(built)"
+        } else {
+            "MapCache(empty)"
+        })
+    }
 }
 
 /// Sorts voxel indices by their centres' world position (µm, lexicographic x, y, z).
@@ -291,7 +312,7 @@ impl World {
             hi = hi.max(p);
         }
         let mut w = World {
-            map_shared: std::sync::OnceLock::new(),
+            map_shared: MapCache::default(),
             jitter_axes: jitter_axes(&grid.world_from_voxel),
             bounds: (lo, hi),
             goal_point: goal_centroid,
@@ -389,9 +410,10 @@ impl World {
     }
 
     /// The cost-to-go field and goal points of the map search (D17), built once per
-    /// world on first use (deterministic, so any thread may build it).
+    /// world on first use (deterministic, so any thread may build it; a clone of the
+    /// world builds its own).
     pub fn map_shared(&self) -> &map::MapShared {
-        self.map_shared.get_or_init(|| {
+        self.map_shared.0.get_or_init(|| {
             std::sync::Arc::new(map::MapShared::new(self, map::MapParams::for_world(self)))
         })
     }
