@@ -703,7 +703,7 @@ impl MapPlanner {
     }
 
     /// Takes the evaluations of the edges of the last [`MapPlanner::propose`], in order.
-    pub fn accept(&mut self, world: &World, shared: &MapShared, evals: &[EdgeEval]) {
+    pub fn accept(&mut self, _world: &World, shared: &MapShared, evals: &[EdgeEval]) {
         self.edges += evals.len() as u64;
         for (k, r) in evals.iter().enumerate() {
             let id = self.pending[k];
@@ -744,7 +744,6 @@ impl MapPlanner {
                 self.heap.push(Item::new(f, id));
             }
         }
-        let _ = world;
     }
 
     /// The outcome: the cheapest solution's path and how the search ended.

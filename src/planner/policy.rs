@@ -5,9 +5,11 @@
 //! * An entry within r_c of an obstacle voxel centre is settled at once (`blocked at
 //!   entry`): no edge can leave it, so nothing is searched.
 //! * RRT* runs for an entry only when the map search stopped by its budget without a
-//!   path. Where the map search found a path, RRT* from the same pose was measured not
-//!   to beat it (README, D17); where its lattice was exhausted at the finest
-//!   resolution, RRT* at up to 10000 iterations was measured to find nothing either.
+//!   path. Measured on the shipped scenarios (`docs/map-search.md`): where the lattice
+//!   was exhausted at the finest resolution, RRT* at fixed N = 10000 found no path
+//!   either; where the map search found a path, RRT* at N = 10000 was more than 5 %
+//!   cheaper on 1 of 849 entries (real 2 mm STN), 19 of 881 (fornix) and 3 of 1344
+//!   (1 mm), at 31× the time of N = 1000 for every entry.
 
 use glam::DVec3;
 
