@@ -13,7 +13,8 @@ use needleplan::planner::{PathResult, World};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
-/// Every promise of the module docs for one returned path, checked independently.
+/// Every promise of the module docs for one returned path, checked independently: the
+/// geometry ([`check_g1_path`]) and its cost, the forward evaluation of its arcs.
 fn check_path(
     world: &World,
     eval: &CpuEvaluator,
@@ -22,42 +23,11 @@ fn check_path(
     entry: DVec3,
     heading: DVec3,
 ) {
-    let first = p.arcs.first().expect("a path has edges");
-    assert!((first.start - entry).length() < 1e-9, "starts at the entry");
-    assert!(
-        first.head.angle_between(heading) < 1e-6,
-        "leaves along the heading"
-    );
-    let mut s0 = 0.0;
-    let mut cost = 0.0;
+    check_g1_path(world, &p.arcs, p.length, pts, entry, Some(heading));
+    let (mut s0, mut cost) = (0.0, 0.0);
     let l_min = world.l_min(entry);
     let mut out = Vec::new();
-    for (i, a) in p.arcs.iter().enumerate() {
-        assert!(
-            a.kappa <= world.needle.kappa_max * (1.0 + 1e-12),
-            "κ {} on arc {i}",
-            a.kappa
-        );
-        if let Some(b) = p.arcs.get(i + 1) {
-            assert!(
-                (a.end() - b.start).length() < 1e-9,
-                "continuous at vertex {i}"
-            );
-            let ang = a.end_heading().angle_between(b.head);
-            assert!(ang < 1e-6, "G1 broken at vertex {i}: {ang} rad");
-        }
-        // Brute force over every obstacle voxel centre, every 0.1 mm.
-        let n = (a.length / 0.1).ceil().max(1.0) as usize;
-        for k in 0..=n {
-            let q = a.point_at(a.length * k as f64 / n as f64);
-            for class in pts {
-                let d = exact_dist(q, class);
-                assert!(
-                    d > world.cost.r_c,
-                    "arc {i} passes {d} mm from an obstacle centre"
-                );
-            }
-        }
+    for a in &p.arcs {
         eval.evaluate(&[EdgeQuery { arc: *a, s0, l_min }], &mut out)
             .unwrap();
         assert!(!out[0].collides);
@@ -65,17 +35,9 @@ fn check_path(
         s0 += a.length;
     }
     assert!(
-        (s0 - p.length).abs() < 1e-9 * s0.max(1.0),
-        "length is the arcs' sum"
-    );
-    assert!(
         (cost - p.cost).abs() < 1e-12 * cost,
         "cost {} is not the forward evaluation {cost}",
         p.cost
-    );
-    assert!(
-        world.in_goal(p.arcs.last().unwrap().end()),
-        "ends inside the target"
     );
 }
 
@@ -190,11 +152,7 @@ fn the_cost_to_go_is_zero_in_the_goal_and_at_least_the_straight_cost_elsewhere()
     let (world, _, _) = synthetic_world(&scn);
     let ctg = CostToGo::build(&world);
     let g = &world.fields.grid;
-    let goal: Vec<DVec3> = world
-        .goal_voxels
-        .iter()
-        .map(|&i| g.world(g.ijk(i as usize)))
-        .collect();
+    let goal = centres(&world.goal, g);
     let w = scn.cost.a1 + scn.cost.a2;
     let mut finite = 0;
     for i in 0..g.len() {

@@ -17,47 +17,7 @@ fn check_path(
     entry: DVec3,
     heading: Option<DVec3>,
 ) {
-    let first = p.arcs.first().expect("a path has edges");
-    assert!((first.start - entry).length() < 1e-9, "starts at the entry");
-    if let Some(h) = heading {
-        assert!(
-            first.head.angle_between(h) < 1e-6,
-            "leaves along the entry heading"
-        );
-    }
-    let mut len = 0.0;
-    for (i, a) in p.arcs.iter().enumerate() {
-        assert!(
-            a.kappa <= world.needle.kappa_max + 1e-12,
-            "κ = {} on edge {i}",
-            a.kappa
-        );
-        len += a.length;
-        if let Some(b) = p.arcs.get(i + 1) {
-            assert!(
-                (a.end() - b.start).length() < 1e-9,
-                "continuous at vertex {i}"
-            );
-            let ang = a.end_heading().angle_between(b.head);
-            assert!(ang < 1e-6, "G1 broken at vertex {i}: {ang} rad");
-        }
-        let n = (a.length / 0.1).ceil().max(1.0) as usize;
-        for k in 0..=n {
-            let q = a.point_at(a.length * k as f64 / n as f64);
-            for class in pts {
-                let d = exact_dist(q, class);
-                assert!(
-                    d > world.cost.r_c,
-                    "edge {i} passes {d} mm from an obstacle centre"
-                );
-            }
-        }
-    }
-    assert!((len - p.length).abs() < 1e-6 * len.max(1.0));
-    assert!(
-        world.in_goal(p.arcs.last().unwrap().end()),
-        "ends inside the target"
-    );
+    check_g1_path(world, &p.arcs, p.length, pts, entry, heading);
 }
 
 fn heading_down() -> DVec3 {

@@ -787,12 +787,6 @@ impl MapPlanner {
     /// Why the search found no path: closest approach of its clear poses to a goal voxel
     /// centre, their extent from the entry, and the blocked flags.
     fn failure_evidence(&self, world: &World) -> FailureEvidence {
-        let g = &world.fields.grid;
-        let goal: Vec<DVec3> = world
-            .goal_voxels
-            .iter()
-            .map(|&i| g.world(g.ijk(i as usize)))
-            .collect();
         let clear: Vec<DVec3> = self
             .nodes
             .iter()
@@ -804,18 +798,11 @@ impl MapPlanner {
         } else {
             clear
         };
-        let mut closest2 = f64::INFINITY;
-        let mut extent2: f64 = 0.0;
-        for &p in &clear {
-            extent2 = extent2.max((p - self.entry).length_squared());
-            for &c in &goal {
-                closest2 = closest2.min((c - p).length_squared());
-            }
-        }
+        let (closest_goal_mm, tree_extent_mm) = super::approach(world, self.entry, &clear);
         let blocked = self.end == Some(SearchEnd::BlockedAtEntry);
         FailureEvidence {
-            closest_goal_mm: closest2.sqrt(),
-            tree_extent_mm: extent2.sqrt(),
+            closest_goal_mm,
+            tree_extent_mm,
             tree_vertices: clear.len(),
             start_blocked: blocked,
             heading_blocked: !blocked && clear.len() <= 1,

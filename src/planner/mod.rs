@@ -118,6 +118,36 @@ pub struct FailureEvidence {
     pub heading_blocked: bool,
 }
 
+/// The failure evidence of a search's positions `pts` (D14): the smallest distance (mm)
+/// from one of them to a goal voxel centre, and the largest from `entry` to one of them.
+fn approach(world: &World, entry: DVec3, pts: &[DVec3]) -> (f64, f64) {
+    let g = &world.fields.grid;
+    let goal: Vec<DVec3> = world
+        .goal_voxels
+        .iter()
+        .map(|&i| g.world(g.ijk(i as usize)))
+        .collect();
+    let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+    for &p in &goal {
+        lo = lo.min(p);
+        hi = hi.max(p);
+    }
+    let mut closest2 = f64::INFINITY;
+    let mut extent2: f64 = 0.0;
+    for &p in pts {
+        extent2 = extent2.max((p - entry).length_squared());
+        // The goal's bounding box bounds the distance from below.
+        let gap = (lo - p).max(p - hi).max(DVec3::ZERO);
+        if gap.length_squared() >= closest2 {
+            continue;
+        }
+        for &c in &goal {
+            closest2 = closest2.min((c - p).length_squared());
+        }
+    }
+    (closest2.sqrt(), extent2.sqrt())
+}
+
 /// MinimumCost (Alg. 1): the method of the cheapest feasible path of `o` (ties: line,
 /// curve, RRT*, map).
 pub fn minimum_cost(o: &PlanOutcome) -> Option<Method> {

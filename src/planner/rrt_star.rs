@@ -270,33 +270,10 @@ impl EntryPlanner {
     /// Why RRT* found no path (see [`FailureEvidence`]).
     fn failure_evidence(&self, world: &World) -> FailureEvidence {
         let t = &self.tree;
-        let g = &world.fields.grid;
-        let goal: Vec<DVec3> = world
-            .goal_voxels
-            .iter()
-            .map(|&i| g.world(g.ijk(i as usize)))
-            .collect();
-        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-        for &p in &goal {
-            lo = lo.min(p);
-            hi = hi.max(p);
-        }
-        let mut closest2 = f64::INFINITY;
-        let mut extent2: f64 = 0.0;
-        for &p in &t.pos {
-            extent2 = extent2.max((p - self.entry).length_squared());
-            // The goal's bounding box bounds the distance from below.
-            let gap = (lo - p).max(p - hi).max(DVec3::ZERO);
-            if gap.length_squared() >= closest2 {
-                continue;
-            }
-            for &c in &goal {
-                closest2 = closest2.min((c - p).length_squared());
-            }
-        }
+        let (closest_goal_mm, tree_extent_mm) = super::approach(world, self.entry, &t.pos);
         FailureEvidence {
-            closest_goal_mm: closest2.sqrt(),
-            tree_extent_mm: extent2.sqrt(),
+            closest_goal_mm,
+            tree_extent_mm,
             tree_vertices: t.len(),
             start_blocked: world.obstacle_within(self.entry, world.cost.r_c).is_some(),
             heading_blocked: t.len() == 1,

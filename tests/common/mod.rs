@@ -157,3 +157,58 @@ pub fn mni_dir() -> Option<PathBuf> {
     eprintln!("skipping: ../shared/data/mni-dbs not found beside the crate");
     None
 }
+
+/// Every geometric promise of a returned path (D3, D4, D2), checked independently: it
+/// starts at the entry (along `heading` when given), κ ≤ κ_max on every arc, continuous
+/// and G1 at every vertex, every point (each 0.1 mm) farther than r_c from every obstacle
+/// voxel centre of `pts`, `length` the arcs' sum, and it ends inside the target.
+pub fn check_g1_path(
+    world: &World,
+    arcs: &[needleplan::geometry::Arc],
+    length: f64,
+    pts: &[Vec<DVec3>],
+    entry: DVec3,
+    heading: Option<DVec3>,
+) {
+    let first = arcs.first().expect("a path has edges");
+    assert!((first.start - entry).length() < 1e-9, "starts at the entry");
+    if let Some(h) = heading {
+        assert!(
+            first.head.angle_between(h) < 1e-6,
+            "leaves along the entry heading"
+        );
+    }
+    let mut len = 0.0;
+    for (i, a) in arcs.iter().enumerate() {
+        assert!(
+            a.kappa <= world.needle.kappa_max + 1e-12,
+            "κ = {} on edge {i}",
+            a.kappa
+        );
+        len += a.length;
+        if let Some(b) = arcs.get(i + 1) {
+            assert!(
+                (a.end() - b.start).length() < 1e-9,
+                "continuous at vertex {i}"
+            );
+            let ang = a.end_heading().angle_between(b.head);
+            assert!(ang < 1e-6, "G1 broken at vertex {i}: {ang} rad");
+        }
+        let n = (a.length / 0.1).ceil().max(1.0) as usize;
+        for k in 0..=n {
+            let q = a.point_at(a.length * k as f64 / n as f64);
+            for class in pts {
+                let d = exact_dist(q, class);
+                assert!(
+                    d > world.cost.r_c,
+                    "edge {i} passes {d} mm from an obstacle centre"
+                );
+            }
+        }
+    }
+    assert!((len - length).abs() < 1e-6 * len.max(1.0));
+    assert!(
+        world.in_goal(arcs.last().unwrap().end()),
+        "ends inside the target"
+    );
+}
