@@ -104,6 +104,10 @@ pub fn run(a: PlanArgs) -> Result<()> {
                     secs * 1e3
                 );
             }
+            None if name == "rrt_star" && out.map_end.is_some() && out.iterations == 0 => {
+                println!("{name:9} not run")
+            }
+            None if name == "map" && out.map_end.is_none() => println!("{name:9} not run"),
             None => println!("{name:9} infeasible  time {:.1} ms", secs * 1e3),
         }
     }
@@ -116,7 +120,7 @@ pub fn run(a: PlanArgs) -> Result<()> {
     }
     match out.rrt_first_iteration {
         _ if out.map_end.is_some() && out.iterations == 0 => {
-            println!("rrt_star not run (the map search settled this entry)")
+            println!("rrt_star not run: it runs only where the map search ran out of budget")
         }
         Some(i) => println!(
             "rrt_star first solution after {i} iterations; {} iterations run (N = {}, max {})",
