@@ -11,8 +11,9 @@
 //!    diagonal) have no clear point in their cell and are closed. The field ignores the
 //!    heading and is an *estimate*, not a bound: measured on the real 2 mm STN case, a
 //!    scaled-down admissible version (26-neighbour metric ratio, densities at d + r_cell)
-//!    guided the search to worse paths in the same time, so the rules below make no
-//!    optimality claim; how good the answers are is measured (README, D17).
+//!    needed 2.7× the time for the same settling window, and in about the same time left
+//!    185 entries more than 5 % above a long search's cost against 57. So the rules below
+//!    make no optimality claim; how good the answers are is measured (README, D17).
 //! 2. **Primitive search** ([`MapPlanner`], per entry): best-first (A*) over poses
 //!    (position, heading, arc length) from the entry's pose. A pose's children are the
 //!    straight arc and the arcs at κ_max bent toward n directions around the heading, all
