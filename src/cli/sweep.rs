@@ -130,9 +130,11 @@ fn sweep_targets(
 /// GPU adapter only skips them with a warning), then the cortex map meshes, the
 /// best-path markups and `report.html`.
 pub fn after_sweep(scn: &Scenario, dir: &std::path::Path, figures: bool) -> Result<()> {
+    let t = std::time::Instant::now();
     let res = needleplan::sweep::results::read_results(dir)?;
     let (eff, vol) = scn.load_model()?;
     let cortex = needleplan::render::figures::from_sweep::cortex_mesh(&eff, &vol)?;
+    log::info!("results read back, volume and cortex mesh in {:.2} s", t.elapsed().as_secs_f64());
     if figures {
         match needleplan::render::figures::from_sweep::Painter::new() {
             Ok(painter) => {
@@ -162,8 +164,12 @@ fn write_report_files(
     use needleplan::report;
     let t = std::time::Instant::now();
     let paths = report::read_paths(dir)?;
-    let files = report::write_exports(dir, &scn.name, cortex, res, &paths)?;
-    let page = report::write_report(dir, Some(cortex))?;
+    // The exports and the page read the same inputs and write different files.
+    let (files, page) = rayon::join(
+        || report::write_exports(dir, &scn.name, cortex, res, &paths),
+        || report::write_report(dir, Some(cortex)),
+    );
+    let (files, page) = (files?, page?);
     for f in files.iter().chain(std::iter::once(&page)) {
         eprintln!("wrote {}", f.display());
     }
