@@ -134,7 +134,10 @@ pub fn after_sweep(scn: &Scenario, dir: &std::path::Path, figures: bool) -> Resu
     let res = needleplan::sweep::results::read_results(dir)?;
     let (eff, vol) = scn.load_model()?;
     let cortex = needleplan::render::figures::from_sweep::cortex_mesh(&eff, &vol)?;
-    log::info!("results read back, volume and cortex mesh in {:.2} s", t.elapsed().as_secs_f64());
+    log::info!(
+        "results read back, volume and cortex mesh in {:.2} s",
+        t.elapsed().as_secs_f64()
+    );
     if figures {
         match needleplan::render::figures::from_sweep::Painter::new() {
             Ok(painter) => {

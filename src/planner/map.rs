@@ -20,12 +20,13 @@
 //!    of length ℓ, plus *goal connections*: the single arcs `Curve(q, t)` (D3) to the
 //!    nearest goal points t that they reach within κ_max (this covers the one- and
 //!    two-arc paths of a resolution-complete planner). A child whose arc enters the goal
-//!    is cut where it enters. Children are lazy: queued on g(parent) + (a1 + a2)·ℓ/L_min
-//!    + h(child), their edge is evaluated (exactly, in a batch: D9) only when taken from
-//!    the queue. Poses are merged per (cell, heading bin) — cubes of ℓ/4 mm in world
-//!    space (the same lattice on any voxel grid) and 16·2^level bins per face of the
-//!    heading cube — : a pose is dropped when its cell and bin already hold a cheaper one. Every walked point of every arc must be
-//!    free (inside the brain, not an obstacle voxel).
+//!    is cut where it enters. Children are lazy: queued on g(parent) plus
+//!    (a1 + a2)·ℓ/L_min plus h(child), their edge is evaluated (exactly, in a batch: D9)
+//!    only when taken from the queue. Poses are merged per (cell, heading bin), cells
+//!    being cubes of ℓ/4 mm in world space (the same lattice on any voxel grid) and bins
+//!    16·2^level per face of the heading cube: a pose is dropped when its cell and bin
+//!    already hold a cheaper one. Every walked point of every arc must be free (inside
+//!    the brain, not an obstacle voxel).
 //! 3. **Ending.** The search of an entry stops when its best path costs at most (1 + δ)
 //!    × the smallest estimate still queued (*settled*); when, with a path, the last W
 //!    edges brought no fall of the best cost by more than δ (*no gain*; W = the window
@@ -460,9 +461,7 @@ impl MapPlanner {
         for k in 1..=n {
             let s = arc.length * k as f64 / n as f64;
             let p = arc.point_at(s);
-            let Some(i) = world.voxel_index(p) else {
-                return None;
-            };
+            let i = world.voxel_index(p)?;
             if world.goal[i] && world.free[i] {
                 return Some(Some(s));
             }
