@@ -17,13 +17,15 @@
   var aside = document.getElementById('np-detail');
   var count = document.getElementById('np-count');
   var filterSel = document.getElementById('np-filter');
-  var METHOD = { line: 'straight line', curve: 'single arc', rrt: 'RRT*' };
-  var SHORT = { line: 'line', curve: 'arc', rrt: 'RRT*' };
+  var METHOD = { line: 'straight line', curve: 'single arc', rrt: 'RRT*', map: 'map search' };
+  var SHORT = { line: 'line', curve: 'arc', rrt: 'RRT*', map: 'map' };
   var LABELS = {
     id: 'entry id', position: 'entry point (mm, RAS)', heading: 'initial heading (unit)',
     sulcal_depth_mm: 'sulcal depth (mm)', line_feasible: 'straight line feasible',
     line_cost: 'straight line cost', curve_feasible: 'single arc feasible',
     curve_cost: 'single arc cost', rrt_feasible: 'RRT* feasible', rrt_cost: 'RRT* cost',
+    map_feasible: 'map search feasible', map_cost: 'map search cost',
+    search_end: 'how the map search ended',
     method: 'chosen method', cost: 'cost of the best path',
     length_mm: 'length of the best path (mm)', min_dist_mm: 'minimum distance (mm)',
     rrt_first_iteration: 'RRT* first solution (iteration)', edges_evaluated: 'edges evaluated',
@@ -52,16 +54,16 @@
     for (var i = 0; i < n; i++) { var v = f(rows[i]); a[i] = (v === null || v === undefined) ? NaN : v; }
     keys[name] = a;
   }
-  var MRANK = { line: 0, curve: 1, rrt: 2 };
+  var MRANK = { line: 0, curve: 1, rrt: 2, map: 3 };
   key('id', function (r) { return r.id; });
-  key('method', function (r) { return r.method ? MRANK[r.method] : 3; });
+  key('method', function (r) { return r.method ? MRANK[r.method] : 4; });
   key('cost', function (r) { return r.cost; });
   key('clearance', minClear);
   classes.forEach(function (c, k) { key('d' + k, function (r) { return (r.min_dist_mm || [])[k]; }); });
   key('length', function (r) { return r.length_mm; });
   key('first', function (r) { return r.rrt_first_iteration; });
   key('depth', function (r) { return r.sulcal_depth_mm; });
-  key('lar', function (r) { return (r.line_feasible ? 4 : 0) + (r.curve_feasible ? 2 : 0) + (r.rrt_feasible ? 1 : 0); });
+  key('lar', function (r) { return (r.line_feasible ? 8 : 0) + (r.curve_feasible ? 4 : 0) + (r.rrt_feasible ? 2 : 0) + (r.map_feasible ? 1 : 0); });
   function yes(b) { return b ? '<span class="y">✓</span>' : '<span class="n">✗</span>'; }
   // One pass: every row as a string, one innerHTML assignment.
   var parts = new Array(n);
@@ -74,7 +76,7 @@
     s += '<td class="num">' + fmt(r.length_mm, 1) + '</td><td class="num">' +
       (r.rrt_first_iteration === null || r.rrt_first_iteration === undefined ? '–' : r.rrt_first_iteration) +
       '</td><td class="num">' + fmt(r.sulcal_depth_mm, 1) + '</td><td class="lar">' +
-      yes(r.line_feasible) + yes(r.curve_feasible) + yes(r.rrt_feasible) + '</td></tr>';
+      yes(r.line_feasible) + yes(r.curve_feasible) + yes(r.rrt_feasible) + yes(r.map_feasible) + '</td></tr>';
     parts[i] = s;
   }
   tbody.innerHTML = parts.join('');
@@ -164,10 +166,11 @@
     s += '<p>at (' + r.position.map(function (x) { return fmt(x, 1); }).join(', ') + ') mm RAS</p>';
     s += '<table class="kv"><tr><th>path</th><td>feasible</td><td>cost</td></tr>';
     [['straight line', r.line_feasible, r.line_cost], ['single arc', r.curve_feasible, r.curve_cost],
-      ['RRT*', r.rrt_feasible, r.rrt_cost]].forEach(function (m) {
+      ['RRT*', r.rrt_feasible, r.rrt_cost], ['map search', r.map_feasible, r.map_cost]].forEach(function (m) {
       s += '<tr><th>' + m[0] + '</th><td>' + yes(m[1]) + '</td><td class="num">' + fmt(m[2], 6) + '</td></tr>';
     });
     s += '</table>';
+    if (r.search_end) s += '<p>map search: ' + esc(r.search_end) + '</p>';
     if (p) {
       s += '<h4>Best path: ' + esc(METHOD[p.method] || p.method) + ', cost ' + fmt(p.cost, 6) +
         ', length ' + fmt(p.length_mm, 2) + ' mm, ' + p.arcs.length + ' arc' + (p.arcs.length === 1 ? '' : 's') + '</h4>';

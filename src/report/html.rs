@@ -315,7 +315,7 @@ pub fn render(inp: &ReportInput) -> String {
         ("length".into(), "length (mm)".into()),
         ("first".into(), "RRT* first solution (iteration)".into()),
         ("depth".into(), "sulcal depth (mm)".into()),
-        ("lar".into(), "feasible: line / arc / RRT*".into()),
+        ("lar".into(), "feasible: line / arc / RRT* / map".into()),
     ]);
     for (k, label) in &cols {
         let _ = write!(
