@@ -167,12 +167,9 @@ fn write_report_files(
     use needleplan::report;
     let t = std::time::Instant::now();
     let paths = report::read_paths(dir)?;
-    // The exports and the page read the same inputs and write different files.
-    let (files, page) = rayon::join(
-        || report::write_exports(dir, &scn.name, cortex, res, &paths),
-        || report::write_report(dir, Some(cortex)),
-    );
-    let (files, page) = (files?, page?);
+    // The page lists the folder's files, so the exports are written first.
+    let files = report::write_exports(dir, &scn.name, cortex, res, &paths)?;
+    let page = report::write_report(dir, Some(cortex))?;
     for f in files.iter().chain(std::iter::once(&page)) {
         eprintln!("wrote {}", f.display());
     }
