@@ -77,11 +77,6 @@ pub struct MapParams {
     /// Settling: once a path exists, stop after this many edge evaluations without a
     /// fall of the best cost by more than `tolerance` (relative).
     pub settle_edges: u64,
-    /// Primitives at κ_max/2 beside those at κ_max.
-    pub half_curvature: bool,
-    /// Without a path, move one level finer after each level's share of `max_edges`
-    /// (else only when a level's queue runs dry).
-    pub refine_on_budget: bool,
     /// Largest factor by which the settling window grows on an entry whose best cost
     /// exceeds the root's estimate (factor (best/estimate)², capped here).
     pub settle_growth: f64,
@@ -101,8 +96,6 @@ impl MapParams {
             goal_connections: 3,
             goal_points: 64,
             settle_edges: p.map_settle_edges,
-            half_curvature: false,
-            refine_on_budget: true,
             settle_growth: p.map_settle_growth,
         }
     }
@@ -149,8 +142,6 @@ pub struct MapOutcome {
     pub edges_evaluated: u64,
     /// Poses expanded.
     pub expansions: u64,
-    /// (edges evaluated, best cost) at every fall of the best cost.
-    pub trace: Vec<(u64, f64)>,
     /// Why there is no path (over the poses of the last level); `None` with a path.
     pub failure: Option<FailureEvidence>,
 }
@@ -347,7 +338,6 @@ pub struct MapPlanner {
     edges: u64,
     expansions: u64,
     end: Option<SearchEnd>,
-    trace: Vec<(u64, f64)>,
     /// The estimate at the root (cost units).
     h_root: f64,
     /// Edges evaluated when the current level started.
@@ -378,7 +368,6 @@ impl MapPlanner {
             edges: 0,
             expansions: 0,
             end: None,
-            trace: Vec::new(),
             h_root: shared.ctg.at(entry) / world.l_min(entry),
             level_start: 0,
             settled_from: 0,
@@ -541,29 +530,16 @@ impl MapPlanner {
             normal: DVec3::ZERO,
         };
         self.push_child(world, shared, id, straight);
-        let kfs: &[f64] = if shared.params.half_curvature {
-            &[0.5, 1.0]
-        } else {
-            &[1.0]
-        };
-        for &kf in kfs {
-            for k in 0..n {
-                let psi = std::f64::consts::TAU * k as f64 / n as f64
-                    + if kf < 1.0 {
-                        std::f64::consts::PI / n as f64
-                    } else {
-                        0.0
-                    };
-                let normal = u * psi.cos() + v * psi.sin();
-                let arc = Arc {
-                    start: q.pos,
-                    head: q.head,
-                    kappa: kmax * kf,
-                    length: l,
-                    normal,
-                };
-                self.push_child(world, shared, id, arc);
-            }
+        for k in 0..n {
+            let psi = std::f64::consts::TAU * k as f64 / n as f64;
+            let arc = Arc {
+                start: q.pos,
+                head: q.head,
+                kappa: kmax,
+                length: l,
+                normal: u * psi.cos() + v * psi.sin(),
+            };
+            self.push_child(world, shared, id, arc);
         }
         // Goal connections: single arcs to the nearest goal points (by chord) ahead and
         // within κ_max (eq. 4, κ = 2‖c × h‖/‖c‖², tested before any arc is built).
@@ -615,7 +591,6 @@ impl MapPlanner {
             // budget before the search moves one level finer.
             let share = prm.max_edges / (u64::from(prm.max_level) + 1);
             if self.best.is_none()
-                && prm.refine_on_budget
                 && self.level < prm.max_level
                 && self.edges + self.pending.len() as u64 >= self.level_start + share
             {
@@ -726,7 +701,6 @@ impl MapPlanner {
                         self.settled_from = self.edges;
                     }
                     self.best = Some((id, n.g));
-                    self.trace.push((self.edges, n.g));
                 }
                 continue;
             }
@@ -778,7 +752,6 @@ impl MapPlanner {
             level: self.level,
             edges_evaluated: self.edges,
             expansions: self.expansions,
-            trace: self.trace.clone(),
         }
     }
 }
@@ -821,31 +794,18 @@ pub fn search_lockstep(
 ) -> crate::error::Result<Vec<MapOutcome>> {
     let group = group.max(1);
     let mut out = Vec::with_capacity(entries.len());
-    let mut queries: Vec<EdgeQuery> = Vec::new();
-    let mut results: Vec<EdgeEval> = Vec::new();
-    let mut ranges: Vec<(usize, usize, usize)> = Vec::new();
+    let mut batch = super::Batch::default();
     for chunk in entries.chunks(group) {
         let mut planners: Vec<MapPlanner> = chunk
             .iter()
             .map(|&(e, h)| MapPlanner::new(world, shared, e, h))
             .collect();
-        loop {
-            queries.clear();
-            ranges.clear();
-            for (i, p) in planners.iter_mut().enumerate() {
-                let start = queries.len();
-                if p.propose(world, shared, &mut queries) {
-                    ranges.push((i, start, queries.len()));
-                }
-            }
-            if ranges.is_empty() {
-                break;
-            }
-            eval.evaluate(&queries, &mut results)?;
-            for &(i, a, b) in &ranges {
-                planners[i].accept(world, shared, &results[a..b]);
-            }
-        }
+        batch.run(
+            &mut planners,
+            eval,
+            |p, q| p.propose(world, shared, q),
+            |p, r| p.accept(world, shared, r),
+        )?;
         out.extend(planners.iter().map(|p| p.finish(world)));
     }
     Ok(out)

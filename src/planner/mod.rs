@@ -557,6 +557,90 @@ pub fn plan_one(
     Ok(v.pop().expect("one outcome per entry"))
 }
 
+/// The exact clearance evaluators of a world (D2), or `None` for the bound-only model.
+pub(crate) fn exact_evaluators(
+    world: &World,
+) -> Result<Option<Vec<crate::cost::CpuEvaluator<'_>>>> {
+    Ok(match world.cost.clearance {
+        crate::scenario::Clearance::Exact => Some(multigrid::clearance_evaluators(world)?),
+        crate::scenario::Clearance::Bound => None,
+    })
+}
+
+/// A feasible single-edge path (LinearPath, CurvePath) from its evaluation; `None`
+/// when the edge collides.
+pub(crate) fn single_path(
+    world: &World,
+    method: Method,
+    arc: Arc,
+    r: &EdgeEval,
+) -> Option<PathResult> {
+    (!r.collides).then(|| PathResult {
+        method,
+        arcs: vec![arc],
+        cost: r.cost,
+        length: arc.length,
+        min_dist: r.min_dist[..world.fields.classes()]
+            .iter()
+            .map(|&d| d as f64)
+            .collect(),
+    })
+}
+
+/// The buffers of lockstep planning (D9): per round, every planner still proposing adds
+/// its edges to one batch, the batch goes to the evaluator, and each planner takes back
+/// its slice of the results. A planner that proposes nothing is done.
+#[derive(Default)]
+pub(crate) struct Batch {
+    queries: Vec<EdgeQuery>,
+    results: Vec<EdgeEval>,
+    ranges: Vec<(usize, usize, usize)>,
+    active: Vec<bool>,
+}
+
+impl Batch {
+    /// Steps `planners` until none proposes an edge.
+    pub(crate) fn run<P>(
+        &mut self,
+        planners: &mut [P],
+        eval: &dyn EdgeEvaluator,
+        mut propose: impl FnMut(&mut P, &mut Vec<EdgeQuery>) -> bool,
+        mut accept: impl FnMut(&mut P, &[EdgeEval]),
+    ) -> Result<()> {
+        self.active.clear();
+        self.active.resize(planners.len(), true);
+        loop {
+            self.queries.clear();
+            self.ranges.clear();
+            for (i, p) in planners.iter_mut().enumerate() {
+                if !self.active[i] {
+                    continue;
+                }
+                let start = self.queries.len();
+                if propose(p, &mut self.queries) {
+                    self.ranges.push((i, start, self.queries.len()));
+                } else {
+                    self.active[i] = false;
+                }
+            }
+            if self.ranges.is_empty() {
+                return Ok(());
+            }
+            eval.evaluate(&self.queries, &mut self.results)?;
+            if self.results.len() != self.queries.len() {
+                return Err(Error::Input(format!(
+                    "edge evaluator returned {} results for {} edges",
+                    self.results.len(),
+                    self.queries.len()
+                )));
+            }
+            for &(i, a, b) in &self.ranges {
+                accept(&mut planners[i], &self.results[a..b]);
+            }
+        }
+    }
+}
+
 /// Plans many entries, `group` at a time in lockstep: per round the edges of every
 /// active planner of the group go to `eval` in one batch. Results equal [`plan_one`]'s
 /// for every entry.
@@ -569,49 +653,20 @@ pub fn plan_lockstep(
     let group = group.max(1);
     // Reported clearances are exact (D2): re-measured over each returned path.
     // (Per class on its own grid when the world has such classes, see `multigrid`.)
-    let exact = match world.cost.clearance {
-        crate::scenario::Clearance::Exact => Some(multigrid::clearance_evaluators(world)?),
-        crate::scenario::Clearance::Bound => None,
-    };
+    let exact = exact_evaluators(world)?;
     let mut outcomes = Vec::with_capacity(entries.len());
-    let mut queries: Vec<EdgeQuery> = Vec::new();
-    let mut results: Vec<EdgeEval> = Vec::new();
-    let mut ranges: Vec<(usize, usize, usize)> = Vec::new();
+    let mut batch = Batch::default();
     for chunk in entries.chunks(group) {
         let mut planners: Vec<EntryPlanner> = chunk
             .iter()
             .map(|&(e, h, s)| EntryPlanner::new(world, e, h, s))
             .collect();
-        let mut active: Vec<bool> = vec![true; planners.len()];
-        loop {
-            queries.clear();
-            ranges.clear();
-            for (i, p) in planners.iter_mut().enumerate() {
-                if !active[i] {
-                    continue;
-                }
-                let start = queries.len();
-                if p.propose(world, &mut queries) {
-                    ranges.push((i, start, queries.len()));
-                } else {
-                    active[i] = false;
-                }
-            }
-            if ranges.is_empty() {
-                break;
-            }
-            eval.evaluate(&queries, &mut results)?;
-            if results.len() != queries.len() {
-                return Err(Error::Input(format!(
-                    "edge evaluator returned {} results for {} edges",
-                    results.len(),
-                    queries.len()
-                )));
-            }
-            for &(i, a, b) in &ranges {
-                planners[i].accept(world, &results[a..b]);
-            }
-        }
+        batch.run(
+            &mut planners,
+            eval,
+            |p, q| p.propose(world, q),
+            |p, r| p.accept(world, r),
+        )?;
         for p in planners {
             let mut o = p.finish(world);
             if let Some(ev) = &exact {

@@ -14,23 +14,9 @@
 use glam::DVec3;
 
 use super::map::{self, MapShared, SearchEnd};
-use super::{curve, linear, multigrid, plan_lockstep, Method, PathResult, PlanOutcome, World};
-use crate::cost::{EdgeEval, EdgeEvaluator, EdgeQuery};
+use super::{curve, linear, multigrid, plan_lockstep, Method, PlanOutcome, World};
+use crate::cost::{EdgeEvaluator, EdgeQuery};
 use crate::error::Result;
-
-/// A feasible single-edge path from its evaluation.
-fn single(world: &World, method: Method, q: &EdgeQuery, r: &EdgeEval) -> Option<PathResult> {
-    (!r.collides).then(|| PathResult {
-        method,
-        arcs: vec![q.arc],
-        cost: r.cost,
-        length: q.arc.length,
-        min_dist: r.min_dist[..world.fields.classes()]
-            .iter()
-            .map(|&d| d as f64)
-            .collect(),
-    })
-}
 
 /// Plans `entries` (position, heading, seed) by the default policy, `group` at a time
 /// in lockstep (D9). Results do not depend on `group`, threads or entry order.
@@ -78,7 +64,7 @@ pub fn plan_default_lockstep(
     for ((i, method), (q, r)) in slots.iter().zip(queries.iter().zip(&evals)) {
         let o = &mut outs[*i];
         o.edges_evaluated += 1;
-        let p = single(world, *method, q, r);
+        let p = super::single_path(world, *method, q.arc, r);
         match method {
             Method::Line => o.line = p,
             _ => o.curve = p,
@@ -109,10 +95,7 @@ pub fn plan_default_lockstep(
         }
     }
     // Exact clearance (D2) over every path that RRT*'s run did not already measure.
-    let exact = match world.cost.clearance {
-        crate::scenario::Clearance::Exact => Some(multigrid::clearance_evaluators(world)?),
-        crate::scenario::Clearance::Bound => None,
-    };
+    let exact = super::exact_evaluators(world)?;
     for o in &mut outs {
         if let Some(ev) = &exact {
             for p in [&mut o.line, &mut o.curve, &mut o.map]

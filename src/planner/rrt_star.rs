@@ -216,18 +216,12 @@ impl EntryPlanner {
     /// The results: line, curve, the best RRT* path, MinimumCost and the convergence record.
     pub fn finish(self, world: &World) -> PlanOutcome {
         let n_o = world.fields.classes();
-        let single = |method: Method, arc: Arc, r: &EdgeEval| PathResult {
-            method,
-            arcs: vec![arc],
-            cost: r.cost,
-            length: arc.length,
-            min_dist: r.min_dist[..n_o].iter().map(|&d| d as f64).collect(),
+        let single = |m: Method, e: &Option<(Arc, EdgeEval)>| {
+            e.as_ref()
+                .and_then(|(a, r)| super::single_path(world, m, *a, r))
         };
-        let line = self.line.as_ref().map(|(a, r)| single(Method::Line, *a, r));
-        let curve = self
-            .curve
-            .as_ref()
-            .map(|(a, r)| single(Method::Curve, *a, r));
+        let line = single(Method::Line, &self.line);
+        let curve = single(Method::Curve, &self.curve);
         let rrt = self.best_goal_vertex().map(|v| {
             let mut md = vec![f64::INFINITY; n_o];
             let mut u = v;
