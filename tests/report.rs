@@ -172,6 +172,10 @@ fn assert_page_ok(pc: &PageCheck, n: usize, feasible: usize) {
     );
     assert_eq!(r["cost_ascending"], true, "{r}");
     assert_eq!(r["costs_checked"], feasible as u64, "{r}");
+    assert_eq!(
+        r["tolerance_top_row"], r["tolerance_max"],
+        "sorting by placement tolerance, largest first, puts the largest on top: {r}"
+    );
     assert_eq!(r["feasible_shown"], feasible as u64, "{r}");
     assert_eq!(r["infeasible_shown"], (n - feasible) as u64, "{r}");
     assert_eq!(r["detail_ok"], true, "{r}");
@@ -411,6 +415,7 @@ fn meshes_read_by_vtk_and_meshio_match_results_csv() {
             "cost".to_string(),
             "entry_id".into(),
             "status".into(),
+            "placement_tolerance_mm".into(),
             "sulcal_depth_mm".into(),
         ];
         for c in &res.obstacle_classes {
@@ -536,6 +541,7 @@ fn ten_thousand_entries_in_headless_chromium() {
             cost,
             length_mm: feasible.then_some(70.0),
             min_dist_mm: vec![feasible.then_some(4.5), feasible.then_some(6.0)],
+            placement_tolerance_mm: feasible.then_some((id % 17) as f64 * 0.5),
             rrt_first_iteration: feasible.then_some(id % 300),
             iterations_used: 0,
             failure: None,

@@ -451,3 +451,168 @@ fn entry_maps_read_back_with_the_input_grid_and_entry_values() {
         }
     }
 }
+
+/// Placement tolerance (issue 23) against an independent walk: the brain surface
+/// recomputed here from the labels, distances relaxed Bellman–Ford style over a dense
+/// voxel index until nothing changes, from every entry without a path; and never below
+/// the straight distance to the nearest such entry (brute force over all of them).
+#[test]
+fn placement_tolerance_matches_a_brute_force_surface_walk() {
+    let dir = baseline();
+    let prep = sweep::prepare(&scenario(), None).expect("prepare");
+    let (grid, d) = (&prep.vol.grid, prep.vol.grid.dims);
+    let res = results::read_results(dir).expect("results");
+    let brain: Vec<bool> = prep
+        .vol
+        .data
+        .iter()
+        .map(|l| !prep.scn.labels.outside.contains(l))
+        .collect();
+    let inside = |i: i64, j: i64, k: i64| {
+        i >= 0
+            && j >= 0
+            && k >= 0
+            && (i as usize) < d[0]
+            && (j as usize) < d[1]
+            && (k as usize) < d[2]
+    };
+    let lin = |i: i64, j: i64, k: i64| i as usize + d[0] * (j as usize + d[1] * k as usize);
+    // Dense node number per voxel (usize::MAX: not on the surface).
+    let mut node = vec![usize::MAX; brain.len()];
+    let mut pos = Vec::new();
+    let mut ijk = Vec::new();
+    for k in 0..d[2] as i64 {
+        for j in 0..d[1] as i64 {
+            for i in 0..d[0] as i64 {
+                if !brain[lin(i, j, k)] {
+                    continue;
+                }
+                let six = [
+                    (1, 0, 0),
+                    (-1, 0, 0),
+                    (0, 1, 0),
+                    (0, -1, 0),
+                    (0, 0, 1),
+                    (0, 0, -1),
+                ];
+                let surface = six.iter().any(|&(a, b, c)| {
+                    !inside(i + a, j + b, k + c) || !brain[lin(i + a, j + b, k + c)]
+                });
+                if surface {
+                    node[lin(i, j, k)] = pos.len();
+                    pos.push(grid.world([i as usize, j as usize, k as usize]));
+                    ijk.push((i, j, k));
+                }
+            }
+        }
+    }
+    let node_of = |r: &results::EntryRow| {
+        let v = grid
+            .nearest_voxel(DVec3::from_array(r.position))
+            .expect("on the grid");
+        let n = node[grid.index(v[0], v[1], v[2])];
+        assert_ne!(n, usize::MAX, "entry {} is not a surface voxel", r.id);
+        n
+    };
+    let mut dist = vec![f64::INFINITY; pos.len()];
+    let infeasible: Vec<DVec3> = res
+        .entries
+        .iter()
+        .filter(|r| !r.feasible())
+        .map(|r| {
+            dist[node_of(r)] = 0.0;
+            DVec3::from_array(r.position)
+        })
+        .collect();
+    assert!(
+        !infeasible.is_empty(),
+        "the test needs entries without a path"
+    );
+    let mut changed = true;
+    let mut sweeps = 0;
+    while changed {
+        changed = false;
+        sweeps += 1;
+        for a in 0..pos.len() {
+            let (i, j, k) = ijk[a];
+            for c in -1..=1 {
+                for b in -1..=1 {
+                    for e in -1..=1 {
+                        if !inside(i + e, j + b, k + c) {
+                            continue;
+                        }
+                        let n = node[lin(i + e, j + b, k + c)];
+                        if n == usize::MAX || n == a {
+                            continue;
+                        }
+                        let via = dist[n] + pos[n].distance(pos[a]);
+                        if via < dist[a] {
+                            dist[a] = via;
+                            changed = true;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let mut checked = 0;
+    let mut beyond_one_step = 0;
+    for r in &res.entries {
+        if !r.feasible() {
+            assert_eq!(r.placement_tolerance_mm, None, "entry {} has no path", r.id);
+            continue;
+        }
+        let want = dist[node_of(r)];
+        match r.placement_tolerance_mm {
+            None => assert!(want.is_infinite(), "entry {}: expected {want} mm", r.id),
+            Some(t) => {
+                assert!(
+                    (t - want).abs() < 1e-9,
+                    "entry {}: {t} vs brute force {want}",
+                    r.id
+                );
+                let p = DVec3::from_array(r.position);
+                let straight = infeasible
+                    .iter()
+                    .map(|q| q.distance(p))
+                    .fold(f64::INFINITY, f64::min);
+                assert!(
+                    t >= straight - 1e-9,
+                    "entry {}: {t} below the straight {straight}",
+                    r.id
+                );
+                checked += 1;
+                beyond_one_step += usize::from(t > 2.0 * grid.spacing().max_element());
+            }
+        }
+    }
+    assert!(
+        checked > 20,
+        "only {checked} feasible entries with a tolerance"
+    );
+    assert!(
+        beyond_one_step > 0,
+        "every tolerance is a single voxel step"
+    );
+    assert!(
+        sweeps > 2,
+        "the relaxation converged at once ({sweeps} sweeps)"
+    );
+    // The CSV carries the same values.
+    let csv = String::from_utf8(read(dir, "results.csv")).unwrap();
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = head
+        .iter()
+        .position(|h| *h == "placement_tolerance_mm")
+        .expect("column");
+    for (line, r) in lines.zip(&res.entries) {
+        let cell = line.split(',').nth(col).unwrap();
+        assert_eq!(
+            cell,
+            r.placement_tolerance_mm
+                .map(|t| t.to_string())
+                .unwrap_or_default()
+        );
+    }
+}

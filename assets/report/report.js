@@ -28,6 +28,7 @@
     search_end: 'how the map search ended',
     method: 'chosen method', cost: 'cost of the best path',
     length_mm: 'length of the best path (mm)', min_dist_mm: 'minimum distance (mm)',
+    placement_tolerance_mm: 'placement tolerance (mm along the cortex to the nearest entry without a path)',
     rrt_first_iteration: 'RRT* first solution (iteration)', edges_evaluated: 'edges evaluated',
     iterations_used: 'RRT* iterations run', failure: 'why no path',
     closest_goal_mm: 'closest approach to the target (mm)',
@@ -62,6 +63,7 @@
   classes.forEach(function (c, k) { key('d' + k, function (r) { return (r.min_dist_mm || [])[k]; }); });
   key('length', function (r) { return r.length_mm; });
   key('first', function (r) { return r.rrt_first_iteration; });
+  key('tolerance', function (r) { return r.placement_tolerance_mm; });
   key('depth', function (r) { return r.sulcal_depth_mm; });
   key('lar', function (r) { return (r.line_feasible ? 8 : 0) + (r.curve_feasible ? 4 : 0) + (r.rrt_feasible ? 2 : 0) + (r.map_feasible ? 1 : 0); });
   function yes(b) { return b ? '<span class="y">✓</span>' : '<span class="n">✗</span>'; }
@@ -75,6 +77,7 @@
     for (var k = 0; k < classes.length; k++) s += '<td class="num">' + fmt((r.min_dist_mm || [])[k], 2) + '</td>';
     s += '<td class="num">' + fmt(r.length_mm, 1) + '</td><td class="num">' +
       (r.rrt_first_iteration === null || r.rrt_first_iteration === undefined ? '–' : r.rrt_first_iteration) +
+      '</td><td class="num">' + fmt(r.placement_tolerance_mm, 1) +
       '</td><td class="num">' + fmt(r.sulcal_depth_mm, 1) + '</td><td class="lar">' +
       yes(r.line_feasible) + yes(r.curve_feasible) + yes(r.rrt_feasible) + yes(r.map_feasible) + '</td></tr>';
     parts[i] = s;
@@ -232,7 +235,7 @@
       }
       legend = '<span style="color:#219e5c">●</span> straight path feasible <span style="color:#3973e6">●</span> only curved <span style="color:#999">●</span> no path';
     } else {
-      var f = { cost: function (r) { return r.cost; }, clearance: minClear, depth: function (r) { return r.sulcal_depth_mm; } }[m];
+      var f = { cost: function (r) { return r.cost; }, clearance: minClear, tolerance: function (r) { return r.placement_tolerance_mm; }, depth: function (r) { return r.sulcal_depth_mm; } }[m];
       var lo = Infinity, hi = -Infinity, v = new Array(n);
       for (var j = 0; j < n; j++) {
         v[j] = f(rows[j]);
@@ -431,6 +434,13 @@
     });
     out.cost_ascending = asc;
     out.costs_checked = finite;
+    // Sorted by tolerance, largest first: the top row holds the largest tolerance.
+    sortBy('tolerance', -1);
+    var tolMax = null;
+    rows.forEach(function (r) { var t = r.placement_tolerance_mm; if (t !== null && t !== undefined && (tolMax === null || t > tolMax)) tolMax = t; });
+    var top = n > 0 ? rows[+tbody.rows[0].dataset.i].placement_tolerance_mm : null;
+    out.tolerance_max = tolMax;
+    out.tolerance_top_row = top === undefined ? null : top;
     out.feasible_expected = rows.filter(function (r) { return !!r.method; }).length;
     applyFilter('feasible');
     out.feasible_shown = tbody.querySelectorAll('tr:not([hidden])').length;

@@ -314,6 +314,7 @@ pub fn render(inp: &ReportInput) -> String {
     cols.extend([
         ("length".into(), "length (mm)".into()),
         ("first".into(), "RRT* first solution (iteration)".into()),
+        ("tolerance".into(), "placement tolerance (mm)".into()),
         ("depth".into(), "sulcal depth (mm)".into()),
         ("lar".into(), "feasible: line / arc / RRT* / map".into()),
     ]);
@@ -332,7 +333,7 @@ pub fn render(inp: &ReportInput) -> String {
 <aside id=\"np-detail\"><p class=\"hint\">Select an entry to see its paths, why it failed, and the files to load in 3D Slicer.</p></aside></div></section>"
     );
     o.push_str("<section id=\"view3d\"><h2>3-D cortex map</h2><div class=\"controls\"><label>colour by <select id=\"np-3d-metric\">\
-<option value=\"status\">feasibility</option><option value=\"cost\">cost</option><option value=\"clearance\">min clearance</option>\
+<option value=\"status\">feasibility</option><option value=\"cost\">cost</option><option value=\"clearance\">min clearance</option><option value=\"tolerance\">placement tolerance</option>\
 <option value=\"depth\">sulcal depth</option></select></label> <span id=\"np-3d-legend\"></span> <span class=\"hint\">drag to turn, wheel to zoom; the entry selected in the table is ringed</span></div>\
 <div id=\"np-3d\"></div></section>");
     o.push_str("<section id=\"figures\"><h2>Figures</h2>");
@@ -438,6 +439,7 @@ mod tests {
             cost,
             length_mm: cost.map(|_| 60.0),
             min_dist_mm: vec![cost.map(|_| 3.25)],
+            placement_tolerance_mm: None,
             rrt_first_iteration: None,
             iterations_used: 0,
             failure: None,

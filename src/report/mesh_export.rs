@@ -45,7 +45,7 @@ pub fn status_code(r: &EntryRow) -> f32 {
 }
 
 /// The cortex map of a sweep: `entry_id`, `status`, `cost`, `min_dist_<class>_mm`,
-/// `sulcal_depth_mm` per vertex (see the module comment).
+/// `placement_tolerance_mm`, `sulcal_depth_mm` per vertex (see the module comment).
 pub fn cortex_map(cortex: &Mesh, res: &ResultsFile) -> Result<CortexMap> {
     let pts: Vec<Vec3> = res
         .entries
@@ -87,6 +87,10 @@ pub fn cortex_map(cortex: &Mesh, res: &ResultsFile) -> Result<CortexMap> {
             values: of(&|r| r.min_dist_mm.get(c).copied().flatten()),
         });
     }
+    arrays.push(VertexArray {
+        name: "placement_tolerance_mm".into(),
+        values: of(&|r| r.placement_tolerance_mm),
+    });
     arrays.push(VertexArray {
         name: "sulcal_depth_mm".into(),
         values: of(&|r| Some(r.sulcal_depth_mm)),
@@ -246,6 +250,7 @@ mod tests {
             cost,
             length_mm: cost.map(|_| 50.0),
             min_dist_mm: vec![cost.map(|c| c * 10.0)],
+            placement_tolerance_mm: None,
             rrt_first_iteration: Some(3),
             iterations_used: 0,
             failure: None,

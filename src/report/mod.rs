@@ -78,8 +78,10 @@ fn figure_list(classes: &[String]) -> Vec<(&'static str, String)> {
             format!(
                 "Fig. 7. Entry-point maps on the cortex, seen from the left and from above: \
                  (a) sulcal depth of the feasible entries; then the minimum distance of each \
-                 entry's best path to {}; last, the total cost of the best path. Grey: no \
-                 feasible path. The single panels are fig7a.png, fig7b.png, …",
+                 entry's best path to {}; the total cost of the best path; last, the \
+                 placement tolerance, the distance along the cortex to the nearest entry \
+                 without a path. Grey: no feasible path. The single panels are fig7a.png, \
+                 fig7b.png, …",
                 classes.join(", ")
             ),
         ),
@@ -113,7 +115,7 @@ fn file_list(dir: &Path, classes: &[String]) -> Vec<(String, String)> {
         ),
         (
             MESH_VTK.into(),
-            "cortex surface (VTK PolyData, RAS mm) with per-vertex entry_id, status, cost, min_dist_<class>_mm, sulcal_depth_mm of the nearest entry within 4 mm (NaN where none): 3D Slicer, ParaView".into(),
+            "cortex surface (VTK PolyData, RAS mm) with per-vertex entry_id, status, cost, min_dist_<class>_mm, placement_tolerance_mm, sulcal_depth_mm of the nearest entry within 4 mm (NaN where none): 3D Slicer, ParaView".into(),
         ),
         (
             MESH_PLY.into(),
@@ -135,6 +137,10 @@ fn file_list(dir: &Path, classes: &[String]) -> Vec<(String, String)> {
         ));
     }
     v.extend([
+        (
+            "map_placement_tolerance.nii.gz".to_string(),
+            "placement tolerance at each feasible entry voxel: mm along the cortex to the nearest entry without a path (−1 none)".to_string(),
+        ),
         ("results.csv".to_string(), "one row per entry".to_string()),
         (
             "paths.json".into(),

@@ -329,6 +329,7 @@ mod tests {
             cost,
             length_mm: cost.map(|_| 70.0),
             min_dist_mm: vec![],
+            placement_tolerance_mm: None,
             rrt_first_iteration: None,
             iterations_used: 0,
             failure: None,

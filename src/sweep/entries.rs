@@ -152,30 +152,17 @@ pub fn cone(axis: DVec3, alpha: f64, n: usize) -> Vec<DVec3> {
     out
 }
 
-/// Finds the entry candidates of a scenario.
-///
-/// `sulcal_depth` is the field of `field::sulcal_depth` on the volume's grid;
-/// `target_point` is the goal centroid (for `heading = "target"`).
-pub fn find_entries(
-    scn: &Scenario,
-    vol: &LabelVolume,
-    sulcal_depth: &[f32],
-    target_point: DVec3,
-) -> Result<(Vec<Entry>, FilterReport)> {
-    let grid = &vol.grid;
-    let brain: Vec<bool> = vol
-        .data
+/// The brain mask: every voxel whose label is not one of `labels.outside`.
+pub fn brain_mask(scn: &Scenario, vol: &LabelVolume) -> Vec<bool> {
+    vol.data
         .iter()
         .map(|l| !scn.labels.outside.contains(l))
-        .collect();
-    let obstacle = vol.mask_of(&scn.obstacle_labels());
-    let mut no_entry = vol.mask_of(&scn.labels.no_entry);
-    if let Some(spec) = &scn.entry.no_entry_mask {
-        let m = load_mask(scn, spec, grid, "entry.no_entry_mask")?;
-        for (a, b) in no_entry.iter_mut().zip(m) {
-            *a |= b;
-        }
-    }
+        .collect()
+}
+
+/// The brain-surface voxels, in scan order (i fastest): brain voxels with a 6-neighbour
+/// outside the brain or on the grid's edge. Entry candidates are drawn from these (D7).
+pub fn surface_voxels(grid: &Grid, brain: &[bool]) -> Vec<[usize; 3]> {
     let d = grid.dims;
     let mut surface = Vec::new();
     for k in 0..d[2] {
@@ -200,6 +187,30 @@ pub fn find_entries(
             }
         }
     }
+    surface
+}
+
+/// Finds the entry candidates of a scenario.
+///
+/// `sulcal_depth` is the field of `field::sulcal_depth` on the volume's grid;
+/// `target_point` is the goal centroid (for `heading = "target"`).
+pub fn find_entries(
+    scn: &Scenario,
+    vol: &LabelVolume,
+    sulcal_depth: &[f32],
+    target_point: DVec3,
+) -> Result<(Vec<Entry>, FilterReport)> {
+    let grid = &vol.grid;
+    let brain = brain_mask(scn, vol);
+    let obstacle = vol.mask_of(&scn.obstacle_labels());
+    let mut no_entry = vol.mask_of(&scn.labels.no_entry);
+    if let Some(spec) = &scn.entry.no_entry_mask {
+        let m = load_mask(scn, spec, grid, "entry.no_entry_mask")?;
+        for (a, b) in no_entry.iter_mut().zip(m) {
+            *a |= b;
+        }
+    }
+    let surface = surface_voxels(grid, &brain);
     let mut report = FilterReport {
         surface_voxels: surface.len(),
         ..Default::default()

@@ -9,12 +9,14 @@ use crate::error::Result;
 use crate::volume::LabelVolume;
 
 /// Writes the per-entry metrics of `res` as NIfTI maps on `vol`'s grid into `dir`
-/// (value at each entry voxel, 0 elsewhere; infeasible entries −1), for overlay in
+/// (value at each entry voxel, 0 elsewhere; infeasible entries −1, and −1 in
+/// `map_placement_tolerance` also where an entry has no tolerance), for overlay in
 /// 3D Slicer.
 pub fn write_maps_from(dir: &Path, vol: &LabelVolume, res: &results::ResultsFile) -> Result<()> {
     let grid = &vol.grid;
     let mut cost = crate::volume::Volume::filled(grid.clone(), 0.0f32);
     let mut status = crate::volume::Volume::filled(grid.clone(), 0u32);
+    let mut tolerance = crate::volume::Volume::filled(grid.clone(), 0.0f32);
     let mut dist: Vec<_> = res
         .obstacle_classes
         .iter()
@@ -33,6 +35,7 @@ pub fn write_maps_from(dir: &Path, vol: &LabelVolume, res: &results::ResultsFile
         } else {
             1
         };
+        tolerance.data[idx] = r.placement_tolerance_mm.map(|x| x as f32).unwrap_or(-1.0);
         for (c, d) in dist.iter_mut().enumerate() {
             d.data[idx] = r.min_dist_mm[c].map(|x| x as f32).unwrap_or(-1.0);
         }
@@ -44,6 +47,11 @@ pub fn write_maps_from(dir: &Path, vol: &LabelVolume, res: &results::ResultsFile
         "needleplan best path cost",
     )?;
     nifti_io::write_labels(&dir.join("map_feasible.nii.gz"), &status)?;
+    nifti_io::write_float(
+        &dir.join("map_placement_tolerance.nii.gz"),
+        &tolerance,
+        "needleplan placement tolerance mm",
+    )?;
     for (c, d) in dist.iter().enumerate() {
         let name = &res.obstacle_classes[c];
         nifti_io::write_float(

@@ -116,8 +116,9 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary> {
         .iter()
         .map(|o| o.name.clone())
         .collect();
-    let (summary, res) = results::write_final(out, lines, &classes)?;
-    let (_, vol) = scn.load_model()?;
+    let (model, vol) = scn.load_model()?;
+    let surface = super::tolerance::SurfaceGraph::new(&model, &vol);
+    let (summary, res) = results::write_final(out, lines, &classes, Some(&surface))?;
     write_maps_from(out, &vol, &res)?;
     let mut m = m0.clone();
     m.shard = None;

@@ -8,6 +8,7 @@ mod maps;
 mod merge;
 pub mod results;
 mod run;
+pub mod tolerance;
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -232,6 +233,7 @@ fn entry_line(e: &Entry, outs: &[PlanOutcome], classes: usize) -> JournalLine {
         min_dist_mm: (0..classes)
             .map(|c| best.and_then(|p| p.min_dist.get(c).copied()))
             .collect(),
+        placement_tolerance_mm: None,
         rrt_first_iteration: o.rrt_first_iteration,
         iterations_used: outs.iter().map(|o| o.iterations).sum(),
         edges_evaluated: outs.iter().map(|o| o.edges_evaluated).sum(),

@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use super::tolerance::SurfaceGraph;
 use crate::error::{Error, Result};
 
 /// One arc of a reported path (world mm).
@@ -62,6 +63,12 @@ pub struct EntryRow {
     pub length_mm: Option<f64>,
     /// Minimum distance (mm) along the chosen path, per obstacle class (scenario order).
     pub min_dist_mm: Vec<Option<f64>>,
+    /// Placement tolerance (mm): the distance along the cortex to the nearest entry
+    /// candidate without a path (`tolerance` module). Computed from all rows when the
+    /// final files are written; `None` in the journal, in a shard's own files, for
+    /// entries without a path and where no candidate of the entry's patch lacks one.
+    #[serde(default)]
+    pub placement_tolerance_mm: Option<f64>,
     pub rrt_first_iteration: Option<usize>,
     /// RRT* iterations this entry used (D14; summed over its headings).
     #[serde(default)]
@@ -205,7 +212,7 @@ pub fn to_csv(rows: &[EntryRow], classes: &[String]) -> String {
     for c in classes {
         s.push_str(&format!(",min_dist_{c}_mm"));
     }
-    s.push_str(",rrt_first_iteration,iterations_used,edges_evaluated,closest_goal_mm,tree_extent_mm,start_blocked,heading_blocked,search_end\n");
+    s.push_str(",placement_tolerance_mm,rrt_first_iteration,iterations_used,edges_evaluated,closest_goal_mm,tree_extent_mm,start_blocked,heading_blocked,search_end\n");
     for r in rows {
         s.push_str(&format!(
             "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
@@ -232,6 +239,7 @@ pub fn to_csv(rows: &[EntryRow], classes: &[String]) -> String {
         for d in &r.min_dist_mm {
             s.push_str(&format!(",{}", opt(*d)));
         }
+        s.push_str(&format!(",{}", opt(r.placement_tolerance_mm)));
         s.push_str(&format!(
             ",{},{},{}",
             r.rrt_first_iteration
@@ -371,14 +379,23 @@ impl std::fmt::Display for Summary {
 
 /// Writes `results.csv`, `results.json`, `paths.json` and `summary.json` into `dir`
 /// from journal lines (sorted by id here); returns the summary and the results as
-/// written.
+/// written. With `surface` (the brain surface the entries lie on), `lines` must be
+/// every entry of the sweep and each row gets its placement tolerance
+/// ([`super::tolerance`]); a shard passes `None` and leaves it to the merge.
 pub fn write_final(
     dir: &Path,
     mut lines: Vec<JournalLine>,
     classes: &[String],
+    surface: Option<&SurfaceGraph>,
 ) -> Result<(Summary, ResultsFile)> {
     lines.sort_by_key(|l| l.row.id);
-    let rows: Vec<EntryRow> = lines.iter().map(|l| l.row.clone()).collect();
+    let mut rows: Vec<EntryRow> = lines.iter().map(|l| l.row.clone()).collect();
+    if let Some(surface) = surface {
+        let t = surface.placement_tolerance(&rows);
+        for (r, t) in rows.iter_mut().zip(t) {
+            r.placement_tolerance_mm = t;
+        }
+    }
     let summary = Summary::of(&rows, classes);
     write_atomic(&dir.join("results.csv"), to_csv(&rows, classes).as_bytes())?;
     let results = ResultsFile {

@@ -97,7 +97,13 @@ pub fn run_sweep_prepared(
     let mut all_lines = done_lines;
     all_lines.extend(lines);
     let summary = if all_lines.len() == mine.len() {
-        let (summary, res) = results::write_final(&opts.out, all_lines, &prep.classes)?;
+        // A shard holds only some entries, so its placement tolerances wait for the merge.
+        let surface = opts
+            .shard
+            .is_none()
+            .then(|| super::tolerance::SurfaceGraph::new(&prep.scn, &prep.vol));
+        let (summary, res) =
+            results::write_final(&opts.out, all_lines, &prep.classes, surface.as_ref())?;
         write_maps_from(&opts.out, &prep.vol, &res)?;
         finish(&mut run.manifest, opts, prep, t0)?;
         Some(summary)

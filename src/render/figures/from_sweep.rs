@@ -134,6 +134,14 @@ pub fn sweep_figures(
         "cost c (dimensionless)".into(),
         res.entries.iter().map(|r| r.cost).collect(),
     ));
+    values.push((
+        "Placement tolerance of the entry".into(),
+        "mm along the cortex to the nearest entry without a path".into(),
+        res.entries
+            .iter()
+            .map(|r| r.placement_tolerance_mm)
+            .collect(),
+    ));
     let mut written = Vec::new();
     let mut panels = Vec::new();
     for (i, (title, label, v)) in values.iter().enumerate() {
