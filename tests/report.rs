@@ -191,6 +191,56 @@ fn assert_page_ok(pc: &PageCheck, n: usize, feasible: usize) {
     }
 }
 
+/// Asserts the needle's-eye viewer's self-check (on the feasible entry whose best path
+/// passes closest to an obstacle, every 0.5 mm of depth): the needle's own voxel is
+/// free space, no obstacle voxel centre drawn inside the r_c circle lies within r_c of
+/// the needle point, the slider redraws the slice, and the canvas is not blank.
+fn assert_needle_view_ok(pc: &PageCheck, res: &needleplan::sweep::results::ResultsFile) {
+    let r = &pc.result["needle"];
+    let tight = res
+        .entries
+        .iter()
+        .filter(|e| e.feasible())
+        .min_by(|a, b| {
+            let m = |e: &needleplan::sweep::EntryRow| {
+                e.min_dist_mm
+                    .iter()
+                    .flatten()
+                    .copied()
+                    .fold(f64::INFINITY, f64::min)
+            };
+            m(a).total_cmp(&m(b))
+        })
+        .expect("a feasible entry");
+    assert_eq!(
+        r["entry"], tight.id as u64,
+        "the viewer checks the tightest path: {r}"
+    );
+    let len = tight.length_mm.unwrap();
+    assert_eq!(
+        r["slices"],
+        (len / 0.5).floor() as u64 + 1,
+        "a slice every 0.5 mm: {r}"
+    );
+    assert_eq!(
+        r["centre_not_free"], 0,
+        "the needle's pixel is free space: {r}"
+    );
+    assert_eq!(
+        r["obstacle_centres_within_rc"], 0,
+        "an obstacle voxel within r_c of the needle: {r}"
+    );
+    assert_eq!(r["slider_moves"], true, "{r}");
+    assert!(
+        r["colours"].as_u64().unwrap() > 8,
+        "canvas nearly blank: {r}"
+    );
+    assert!(
+        r["lit_fraction"].as_f64().unwrap() > 0.2,
+        "canvas mostly dark: {r}"
+    );
+}
+
 /// Screenshot of the page; asserts it is not blank (many colours, over 1 % of the
 /// pixels off the background; a blank page has one colour).
 fn screenshot(browser: &Path, report: &Path, out: &Path, size: (u32, u32), hash: &str) {
@@ -459,6 +509,7 @@ fn report_works_in_headless_chromium() {
     let report = out.join("report.html");
     let pc = self_check(&browser, &report);
     assert_page_ok(&pc, res.entries.len(), feasible);
+    assert_needle_view_ok(&pc, &res);
     eprintln!(
         "phantom report: {} entries, {} bytes, ready after {} ms from navigation start, chromium {:.2} s, 3-D view {} {}",
         res.entries.len(),
@@ -506,6 +557,56 @@ fn report_works_in_headless_chromium() {
 }
 
 /// 10⁴ synthetic entries (no figures): every row present, sorting and filters right.
+/// The needle's-eye viewer on real anatomy with its T1 (the 2 mm STN scenario from
+/// `../shared`), and the page's added size.
+#[test]
+fn needle_view_on_real_anatomy_in_headless_chromium() {
+    let Some(browser) = chromium() else {
+        return missing("chromium");
+    };
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let scn = root.join("scenarios/mni-stn-left-2mm.toml");
+    if !root.join("../shared/data/mni-dbs/t1_2mm.nii.gz").exists() {
+        return missing("../shared/data/mni-dbs beside the crate");
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let o = run_in(
+        tmp.path(),
+        &[
+            "sweep",
+            "-s",
+            scn.to_str().unwrap(),
+            "--backend",
+            "cpu",
+            "--no-figures",
+            "--out",
+            "out",
+        ],
+        &[],
+    );
+    assert!(o.status.success(), "sweep failed:\n{}", stderr(&o));
+    let out = tmp.path().join("out");
+    let res = needleplan::sweep::results::read_results(&out).unwrap();
+    let feasible = res.entries.iter().filter(|r| r.feasible()).count();
+    let pc = self_check(&browser, &out.join("report.html"));
+    assert_page_ok(&pc, res.entries.len(), feasible);
+    assert_needle_view_ok(&pc, &res);
+    assert_eq!(
+        pc.result["needle"]["t1"], true,
+        "the scenario has a T1: {}",
+        pc.result
+    );
+    let page = std::fs::read_to_string(out.join("report.html")).unwrap();
+    let a = page.find("id=\"np-data\">").unwrap();
+    let data: Value =
+        serde_json::from_str(&page[a + 13..a + page[a..].find("</script>").unwrap()]).unwrap();
+    eprintln!(
+        "2 mm report: {} bytes, viewer volumes {} bytes",
+        page.len(),
+        data["slices"].to_string().len()
+    );
+}
+
 #[test]
 fn ten_thousand_entries_in_headless_chromium() {
     use needleplan::report::html;
@@ -579,6 +680,7 @@ fn ten_thousand_entries_in_headless_chromium() {
         files: &[],
         generated_utc: "test".into(),
         cortex: None,
+        slices: None,
     });
     let dir = tempfile::tempdir().unwrap();
     let report = dir.path().join("report.html");

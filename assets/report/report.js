@@ -160,6 +160,194 @@
     });
     return s;
   }
+  // ---- Needle's-eye view: cross-sections perpendicular to the best path, cut from the
+  // embedded label volume (run-length codes: 0 outside, 1 brain, 2 target, 3 + c
+  // obstacle class c) and T1, each looked up at the nearest voxel centre. ----
+  var needle = (function () {
+    var S = D.slices;
+    if (!S) return null;
+    var PX = 241, HALF = 15; // canvas pixels (odd: the centre pixel is centred on the needle), half-width in mm
+    var COLS = [[214, 39, 40], [31, 119, 180], [255, 127, 14], [148, 103, 189], [140, 86, 75], [227, 119, 194]];
+    var TARGET = [44, 160, 44];
+    var vols = null, cur = null;
+    function sub(a, b) { return [a[0] - b[0], a[1] - b[1], a[2] - b[2]]; }
+    function add(a, b) { return [a[0] + b[0], a[1] + b[1], a[2] + b[2]]; }
+    function sc(a, k) { return [a[0] * k, a[1] * k, a[2] * k]; }
+    function dot(a, b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+    function cross(a, b) { return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]; }
+    function unit(a) { var l = Math.sqrt(dot(a, a)); return l > 0 ? sc(a, 1 / l) : a; }
+    // Inverse of a column-major affine 4×4 (rotation-scale block R, translation t).
+    function inverse(m) {
+      var a = m[0], b = m[4], c = m[8], d = m[1], e = m[5], f = m[9], g = m[2], h = m[6], k = m[10];
+      var A = e * k - f * h, B = -(d * k - f * g), C = d * h - e * g, det = a * A + b * B + c * C;
+      var r = [A, -(b * k - c * h), b * f - c * e, B, a * k - c * g, -(a * f - c * d), C, -(a * h - b * g), a * e - b * d].map(function (x) { return x / det; });
+      var t = [m[12], m[13], m[14]];
+      return { r: r, t: [-(r[0] * t[0] + r[1] * t[1] + r[2] * t[2]), -(r[3] * t[0] + r[4] * t[1] + r[5] * t[2]), -(r[6] * t[0] + r[7] * t[1] + r[8] * t[2])] };
+    }
+    function volume(c, rle) {
+      var d = c.dims, len = d[0] * d[1] * d[2], raw = b64(c.data, Uint8Array), data;
+      if (rle) {
+        data = new Uint8Array(len);
+        for (var i = 0, o = 0; i < raw.length; i += 2) { data.fill(raw[i], o, o + raw[i + 1]); o += raw[i + 1]; }
+      } else data = raw;
+      return { d: d, data: data, inv: inverse(c.affine), m: c.affine };
+    }
+    // Index of the voxel nearest to world point p, or −1 outside the copy.
+    function at(v, p) {
+      var r = v.inv.r, t = v.inv.t;
+      var i = Math.round(r[0] * p[0] + r[1] * p[1] + r[2] * p[2] + t[0]);
+      var j = Math.round(r[3] * p[0] + r[4] * p[1] + r[5] * p[2] + t[1]);
+      var k = Math.round(r[6] * p[0] + r[7] * p[1] + r[8] * p[2] + t[2]);
+      if (i < 0 || j < 0 || k < 0 || i >= v.d[0] || j >= v.d[1] || k >= v.d[2]) return -1;
+      return i + v.d[0] * (j + v.d[1] * k);
+    }
+    // Trilinear value of a byte volume at world point p (0 outside the copy).
+    function smooth(v, p) {
+      var r = v.inv.r, t = v.inv.t, d = v.d;
+      var x = r[0] * p[0] + r[1] * p[1] + r[2] * p[2] + t[0];
+      var y = r[3] * p[0] + r[4] * p[1] + r[5] * p[2] + t[1];
+      var z = r[6] * p[0] + r[7] * p[1] + r[8] * p[2] + t[2];
+      var i = Math.floor(x), j = Math.floor(y), k = Math.floor(z), fx = x - i, fy = y - j, fz = z - k, s = 0;
+      for (var c = 0; c < 8; c++) {
+        var ii = i + (c & 1), jj = j + ((c >> 1) & 1), kk = k + (c >> 2);
+        if (ii < 0 || jj < 0 || kk < 0 || ii >= d[0] || jj >= d[1] || kk >= d[2]) continue;
+        s += v.data[ii + d[0] * (jj + d[1] * kk)] * ((c & 1) ? fx : 1 - fx) * (((c >> 1) & 1) ? fy : 1 - fy) * ((c >> 2) ? fz : 1 - fz);
+      }
+      return Math.round(s);
+    }
+    function centre(v, idx) {
+      var i = idx % v.d[0], j = Math.floor(idx / v.d[0]) % v.d[1], k = Math.floor(idx / (v.d[0] * v.d[1])), m = v.m;
+      return [m[0] * i + m[4] * j + m[8] * k + m[12], m[1] * i + m[5] * j + m[9] * k + m[13], m[2] * i + m[6] * j + m[10] * k + m[14]];
+    }
+    // The path as arcs: start, initial heading, the unit normal towards the centre
+    // (from the chord to the next arc's start), curvature, length.
+    function walker(p) {
+      var arcs = [], off = 0;
+      p.arcs.forEach(function (a, j) {
+        var g = p.geom[j], s0 = [g[0], g[1], g[2]], h = [g[3], g[4], g[5]];
+        var e = j + 1 < p.geom.length ? p.geom[j + 1].slice(0, 3) : p.end;
+        var ch = sub(e, s0), n = sub(ch, sc(h, dot(ch, h)));
+        arcs.push({ s0: s0, h: h, n: dot(n, n) > 1e-18 ? unit(n) : [0, 0, 0], k: a[0], L: a[1], off: off });
+        off += a[1];
+      });
+      function pose(s) {
+        s = Math.min(Math.max(s, 0), off);
+        var a = arcs[arcs.length - 1];
+        for (var j = 0; j < arcs.length; j++) if (s <= arcs[j].off + arcs[j].L) { a = arcs[j]; break; }
+        var t = s - a.off, kt = a.k * t;
+        if (Math.abs(kt) < 1e-9) return { p: add(a.s0, sc(a.h, t)), t: a.h };
+        return {
+          p: add(add(a.s0, sc(a.h, Math.sin(kt) / a.k)), sc(a.n, (1 - Math.cos(kt)) / a.k)),
+          t: unit(add(sc(a.h, Math.cos(kt)), sc(a.n, Math.sin(kt))))
+        };
+      }
+      // A rotation-minimising frame (double reflection), carried from the entry in
+      // 0.25 mm steps; its "up" starts as the projection of superior (+z, else +y).
+      var STEP = 0.25, frames = [], q = pose(0), up = [0, 0, 1];
+      if (Math.abs(dot(up, q.t)) > 0.95) up = [0, 1, 0];
+      var r = unit(sub(up, sc(q.t, dot(up, q.t))));
+      frames.push({ p: q.p, t: q.t, r: r });
+      function carry(f, nq) {
+        var v1 = sub(nq.p, f.p), c1 = dot(v1, v1);
+        if (c1 < 1e-24) return { p: nq.p, t: nq.t, r: f.r };
+        var rL = sub(f.r, sc(v1, 2 * dot(v1, f.r) / c1)), tL = sub(f.t, sc(v1, 2 * dot(v1, f.t) / c1));
+        var v2 = sub(nq.t, tL), c2 = dot(v2, v2);
+        var rn = c2 < 1e-24 ? rL : sub(rL, sc(v2, 2 * dot(v2, rL) / c2));
+        rn = unit(sub(rn, sc(nq.t, dot(rn, nq.t))));
+        return { p: nq.p, t: nq.t, r: rn };
+      }
+      for (var s = STEP; s < off + STEP / 2; s += STEP) frames.push(carry(frames[frames.length - 1], pose(Math.min(s, off))));
+      return {
+        length: off,
+        frame: function (s) {
+          s = Math.min(Math.max(s, 0), off);
+          var j = Math.min(frames.length - 1, Math.floor(s / STEP)), f = frames[j];
+          return Math.abs(s - j * STEP) < 1e-12 ? f : carry(f, pose(s));
+        }
+      };
+    }
+    function html(p) {
+      var legend = S.classes.map(function (c, k) {
+        var col = COLS[k % COLS.length];
+        return '<span style="color:rgb(' + col.join(',') + ')">■</span> ' + esc(c);
+      }).join(' ') + ' <span style="color:rgb(' + TARGET.join(',') + ')">■</span> target ' +
+        '<span style="color:#e6c619">○</span> r<sub>c</sub> = ' + fmt(S.r_c, 2) + ' mm around the needle (●)';
+      return '<h4>Needle\'s-eye view</h4><p class="hint">Cross-section perpendicular to the path at the chosen depth, ' +
+        (2 * HALF) + ' mm across, seen along the needle (up: superior carried along the path). ' +
+        (S.t1 ? 'T1 (trilinear) under' : 'Brain grey, outside black, under') + ' the labels (each voxel drawn as its cell).</p>' +
+        '<canvas id="np-needle" width="' + PX + '" height="' + PX + '" style="border:1px solid #ccc;display:block"></canvas>' +
+        '<label>depth <input type="range" id="np-depth" min="0" max="' + p.length_mm + '" step="0.5" value="0" style="width:190px"></label> ' +
+        '<span id="np-depth-val"></span><p class="hint">' + legend + '</p>';
+    }
+    function render(depth) {
+      var cv = document.getElementById('np-needle');
+      if (!cv || !cur) return null;
+      var f = cur.frame(depth), u = cross(f.t, f.r), v = f.r; // right, up; looking along t
+      var mm = 2 * HALF / PX, codes = new Uint8Array(PX * PX), grey = new Uint8Array(PX * PX);
+      for (var y = 0; y < PX; y++) for (var x = 0; x < PX; x++) {
+        var a = (x + 0.5) * mm - HALF, b = HALF - (y + 0.5) * mm;
+        var q = [f.p[0] + a * u[0] + b * v[0], f.p[1] + a * u[1] + b * v[1], f.p[2] + a * u[2] + b * v[2]];
+        var li = at(vols.labels, q), c = li < 0 ? 0 : vols.labels.data[li];
+        codes[y * PX + x] = c;
+        if (vols.t1) grey[y * PX + x] = smooth(vols.t1, q); else grey[y * PX + x] = c === 0 ? 25 : 185;
+      }
+      var ctx = cv.getContext('2d'), img = ctx.createImageData(PX, PX), px = img.data;
+      for (var i = 0; i < PX * PX; i++) {
+        var c = codes[i], g = grey[i], rgb = [g, g, g];
+        if (c >= 2) {
+          var col = c === 2 ? TARGET : COLS[(c - 3) % COLS.length];
+          var xx = i % PX, yy = (i - xx) / PX;
+          var edge = (xx > 0 && codes[i - 1] !== c) || (xx < PX - 1 && codes[i + 1] !== c) ||
+            (yy > 0 && codes[i - PX] !== c) || (yy < PX - 1 && codes[i + PX] !== c);
+          var w = edge ? 1 : 0.4;
+          rgb = [0, 1, 2].map(function (k) { return Math.round((1 - w) * g + w * col[k]); });
+        }
+        px[4 * i] = rgb[0]; px[4 * i + 1] = rgb[1]; px[4 * i + 2] = rgb[2]; px[4 * i + 3] = 255;
+      }
+      ctx.putImageData(img, 0, 0);
+      var cx = PX / 2, k = PX / (2 * HALF);
+      ctx.strokeStyle = '#e6c619'; ctx.lineWidth = 1.5;
+      ctx.beginPath(); ctx.arc(cx, cx, S.r_c * k, 0, 2 * Math.PI); ctx.stroke();
+      ctx.fillStyle = '#fff'; ctx.strokeStyle = '#000'; ctx.lineWidth = 1;
+      ctx.beginPath(); ctx.arc(cx, cx, 2.5, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
+      // Scale bar (5 mm) and depth, on dark boxes so they read over a bright T1.
+      ctx.fillStyle = 'rgba(0,0,0,0.6)';
+      ctx.fillRect(4, PX - 34, 5 * k + 12, 30); ctx.fillRect(4, 4, 112, 17);
+      ctx.fillStyle = '#fff'; ctx.fillRect(10, PX - 13, 5 * k, 3);
+      ctx.font = '11px sans-serif'; ctx.fillText('5 mm', 10, PX - 18);
+      ctx.fillText('depth ' + depth.toFixed(1) + ' mm', 9, 16);
+      // What the self-check reads: the needle's own voxel, and every obstacle pixel
+      // inside the r_c circle whose voxel centre lies within r_c of the needle point
+      // (none may: the planner keeps r_c from every obstacle voxel centre, D2).
+      var mid = (PX - 1) / 2, inside = 0, closer = 0, hash = 0;
+      for (var yy2 = 0; yy2 < PX; yy2++) for (var xx2 = 0; xx2 < PX; xx2++) {
+        var j2 = yy2 * PX + xx2, c2 = codes[j2];
+        hash = (hash * 31 + c2 * 7 + grey[j2]) >>> 0;
+        if (c2 < 3) continue;
+        var a2 = (xx2 + 0.5) * mm - HALF, b2 = HALF - (yy2 + 0.5) * mm;
+        if (a2 * a2 + b2 * b2 >= S.r_c * S.r_c) continue;
+        inside++;
+        var q2 = [f.p[0] + a2 * u[0] + b2 * v[0], f.p[1] + a2 * u[1] + b2 * v[1], f.p[2] + a2 * u[2] + b2 * v[2]];
+        var cc = centre(vols.labels, at(vols.labels, q2)), dd = sub(cc, f.p);
+        if (Math.sqrt(dot(dd, dd)) < S.r_c - 1e-4) closer++; // 1e-4 mm: the page's arcs are rounded to 1e-7
+      }
+      var st = { depth: depth, centre_code: codes[mid * PX + mid], obstacle_px_in_circle: inside, obstacle_centres_within_rc: closer, hash: hash };
+      var lab = document.getElementById('np-depth-val');
+      if (lab) lab.textContent = depth.toFixed(1) + ' of ' + cur.length.toFixed(1) + ' mm';
+      needle.last = st;
+      return st;
+    }
+    function open(p) {
+      if (!vols) vols = { labels: volume(S.labels, true), t1: S.t1 ? volume(S.t1, false) : null };
+      cur = walker(p);
+      var sl = document.getElementById('np-depth');
+      if (!sl) return;
+      sl.addEventListener('input', function () { render(+sl.value); });
+      render(0);
+    }
+    return { html: html, open: open, render: render, last: null };
+  })();
+
   var selected = null;
   function detail(i) {
     var r = rows[i];
@@ -183,6 +371,7 @@
           (a[0] > 0 ? fmt(1 / a[0], 1) : '∞') + '</td><td class="num">' + fmt(a[1], 2) + '</td></tr>';
       });
       s += '</table>';
+      if (needle) s += needle.html(p);
     }
     s += '<h4>Why</h4><p>';
     if (!r.method) {
@@ -204,6 +393,7 @@
       ' --entry=' + r.position.join(',') + ' --heading=' + r.heading.join(',') +
       '</code> writes <code>path.json</code> and <code>path.mrk.json</code> (its RRT* uses the scenario seed, not this entry\'s, so its tree may differ)</li></ul>';
     aside.innerHTML = s;
+    if (needle) needle.open(p);
     if (selected !== null) trs[selected].classList.remove('sel');
     trs[i].classList.add('sel');
     selected = i;
@@ -405,7 +595,8 @@
   try { buildView(); } catch (e) { view.status = 'failed: ' + e; errs.push('3-D view: ' + e); }
   var T4 = performance.now();
 
-  // URL hash parameters: #sort=KEY[&desc], #entry=ID (opens its detail), #selfcheck.
+  // URL hash parameters: #sort=KEY[&desc], #entry=ID (opens its detail) [&depth=MM (its
+  // needle's-eye view at that depth)], #selfcheck.
   var params = {};
   location.hash.slice(1).split('&').forEach(function (kv) {
     if (!kv) return;
@@ -418,8 +609,40 @@
   if (params.entry !== undefined && byId[+params.entry] !== undefined) {
     var at = byId[+params.entry], wrap = tbody.closest('.tablewrap');
     detail(at);
+    var sl = document.getElementById('np-depth');
+    if (sl && params.depth !== undefined) { sl.value = String(+params.depth); sl.dispatchEvent(new Event('input')); sl.scrollIntoView({ block: 'center' }); }
     // Bring the selected row into the table's view (not the page's).
     wrap.scrollTop = Math.max(0, trs[at].offsetTop - wrap.clientHeight / 3);
+  }
+  // The viewer on the feasible entry whose best path passes closest to an obstacle:
+  // every 0.5 mm the needle's voxel is free, no obstacle voxel centre lies within r_c
+  // of the needle, and the slider redraws the slice.
+  function needleCheck() {
+    var best = -1, bc = Infinity;
+    for (var i = 0; i < n; i++) { var c = minClear(rows[i]); if (rows[i].method && c !== null && c < bc) { bc = c; best = i; } }
+    if (best < 0) return { entry: null };
+    detail(best);
+    var sl = document.getElementById('np-depth'), cv = document.getElementById('np-needle');
+    var res = { entry: rows[best].id, clearance: bc, t1: !!D.slices.t1, slices: 0, centre_not_free: 0, obstacle_centres_within_rc: 0, obstacle_px_in_circle: 0 };
+    var L = +sl.max;
+    for (var d = 0; d <= L + 1e-9; d += 0.5) {
+      var st = needle.render(d);
+      res.slices++;
+      if (st.centre_code !== 1 && st.centre_code !== 2) res.centre_not_free++;
+      res.obstacle_centres_within_rc += st.obstacle_centres_within_rc;
+      res.obstacle_px_in_circle += st.obstacle_px_in_circle;
+    }
+    // The slider: two depths, two different slices, and the label follows.
+    sl.value = '0'; sl.dispatchEvent(new Event('input'));
+    var h0 = needle.last.hash, l0 = document.getElementById('np-depth-val').textContent;
+    sl.value = String(Math.round(L)); sl.dispatchEvent(new Event('input'));
+    res.slider_moves = needle.last.hash !== h0 && document.getElementById('np-depth-val').textContent !== l0 && needle.last.depth > 0;
+    // Not blank: many colours, and most pixels off the background.
+    var px = cv.getContext('2d').getImageData(0, 0, cv.width, cv.height).data, seen = {}, lit = 0;
+    for (var k = 0; k < px.length; k += 4) { seen[px[k] + ',' + px[k + 1] + ',' + px[k + 2]] = 1; if (px[k] + px[k + 1] + px[k + 2] > 60) lit++; }
+    res.colours = Object.keys(seen).length;
+    res.lit_fraction = +(lit / (px.length / 4)).toFixed(3);
+    return res;
   }
   if (params.selfcheck) {
     var out = { entries: n, tr_in_table: tbody.querySelectorAll('tr').length };
@@ -453,6 +676,7 @@
       out.detail_ok = aside.textContent.indexOf('Entry ' + rows[+tbody.rows[0].dataset.i].id) >= 0;
     }
     sortBy('id', 1);
+    if (needle) out.needle = needleCheck();
     out.view3d = view.status;
     out.view3d_ms = view.ms;
     if (view.read) out.view3d_nonblank = +view.read().toFixed(3);

@@ -154,7 +154,7 @@ pub fn after_sweep(scn: &Scenario, dir: &std::path::Path, figures: bool) -> Resu
             Err(e) => eprintln!("warning: Fig. 7 and 8 skipped: {e}"),
         }
     }
-    write_report_files(scn, dir, &cortex, &res)
+    write_report_files(scn, dir, &cortex, &res, &eff, &vol)
 }
 
 /// Writes the 3-D exports and `report.html` of the sweep in `dir`.
@@ -163,13 +163,20 @@ fn write_report_files(
     dir: &std::path::Path,
     cortex: &needleplan::render::Mesh,
     res: &needleplan::sweep::results::ResultsFile,
+    eff: &Scenario,
+    vol: &needleplan::volume::LabelVolume,
 ) -> Result<()> {
     use needleplan::report;
     let t = std::time::Instant::now();
     let paths = report::read_paths(dir)?;
     // The page lists the folder's files, so the exports are written first.
     let files = report::write_exports(dir, &scn.name, cortex, res, &paths)?;
-    let page = report::write_report(dir, Some(cortex))?;
+    let t1 = match &eff.volume.t1 {
+        Some(p) => Some(needleplan::volume::nifti_io::read_float(&eff.resolve(p))?),
+        None => None,
+    };
+    let slices = report::slices::slice_volume(eff, vol, t1.as_ref(), &paths)?;
+    let page = report::write_report(dir, Some(cortex), slices.as_ref())?;
     for f in files.iter().chain(std::iter::once(&page)) {
         eprintln!("wrote {}", f.display());
     }

@@ -7,6 +7,7 @@ use std::fmt::Write as _;
 
 use serde_json::{json, Value};
 
+use super::slices::{Compact, SliceVolume};
 use crate::sweep::manifest::RunInfo;
 use crate::sweep::results::{PathRecord, ResultsFile, Summary};
 use crate::sweep::Manifest;
@@ -48,6 +49,8 @@ pub struct ReportInput<'a> {
     pub generated_utc: String,
     /// The cortex for the 3-D view; without it the view shows the entries alone.
     pub cortex: Option<&'a CortexView>,
+    /// The needle's-eye viewer's volumes; without them the entry detail has no viewer.
+    pub slices: Option<&'a SliceVolume>,
 }
 
 /// Escapes text for HTML element content and attribute values.
@@ -117,6 +120,13 @@ pub fn page_data(inp: &ReportInput) -> Value {
                     "cost": p.cost,
                     "length_mm": p.length_mm,
                     "arcs": p.arcs.iter().map(|a| json!([a.curvature, a.length])).collect::<Vec<_>>(),
+                    // Each arc's start and initial heading: with the next arc's start
+                    // (or `end`) they fix its plane, so the page can walk the path.
+                    // (rounded to 1e-7: the page's path moves by < 1e-5 mm at 100 mm).
+                    "geom": p.arcs.iter().map(|a| {
+                        let r = |x: f64| (x * 1e7).round() / 1e7;
+                        json!([r(a.start[0]), r(a.start[1]), r(a.start[2]), r(a.heading[0]), r(a.heading[1]), r(a.heading[2])])
+                    }).collect::<Vec<_>>(),
                     "end": p.polyline.last(),
                 }),
             )
@@ -133,8 +143,18 @@ pub fn page_data(inp: &ReportInput) -> Value {
         let idx: Vec<u8> = c.triangles.iter().flat_map(|v| v.to_le_bytes()).collect();
         json!({"pos": base64(&pos), "idx": base64(&idx)})
     });
+    let compact = |c: &Compact| json!({"dims": c.dims, "affine": c.world_from_voxel, "data": base64(&c.bytes)});
+    let slices = inp.slices.map(|s| {
+        json!({
+            "labels": compact(&s.labels),
+            "t1": s.t1.as_ref().map(compact),
+            "classes": s.classes,
+            "r_c": s.r_c,
+        })
+    });
     json!({
         "mesh": mesh,
+        "slices": slices,
         "classes": inp.results.obstacle_classes,
         "rows": inp.results.entries,
         "paths": paths,
@@ -473,6 +493,7 @@ mod tests {
             files: &[],
             generated_utc: "now".into(),
             cortex: None,
+            slices: None,
         });
         assert!(page.starts_with("<!DOCTYPE html>"));
         assert!(page.contains(&format!(

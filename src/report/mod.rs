@@ -8,6 +8,7 @@
 pub mod html;
 pub mod markups;
 pub mod mesh_export;
+pub mod slices;
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -160,8 +161,12 @@ fn file_list(dir: &Path, classes: &[String]) -> Vec<(String, String)> {
 pub const VIEW_CELL_MM: f32 = 3.0;
 
 /// Reads a finished sweep folder and writes its `report.html` (with `cortex` in its 3-D
-/// view, coarsened); returns its path.
-pub fn write_report(dir: &Path, cortex: Option<&Mesh>) -> Result<PathBuf> {
+/// view, coarsened, and `slices` in the needle's-eye viewer); returns its path.
+pub fn write_report(
+    dir: &Path,
+    cortex: Option<&Mesh>,
+    slices: Option<&slices::SliceVolume>,
+) -> Result<PathBuf> {
     let res = results::read_results(dir)?;
     let paths = read_paths(dir)?;
     let manifest = Manifest::read(dir).ok();
@@ -195,6 +200,7 @@ pub fn write_report(dir: &Path, cortex: Option<&Mesh>) -> Result<PathBuf> {
         files: &files,
         generated_utc: crate::sweep::manifest::now_utc(),
         cortex: view.as_ref(),
+        slices,
     };
     let page = html::render(&inp);
     let out = dir.join(REPORT);
