@@ -31,6 +31,10 @@ pub enum Error {
     /// Anything else the planner cannot do with the given input.
     #[error("{0}")]
     Input(String),
+    /// A run was stopped through its [`crate::sweep::Control`] before it finished
+    /// (what it had finished is kept, as after a kill).
+    #[error("cancelled")]
+    Cancelled,
 }
 
 impl Error {

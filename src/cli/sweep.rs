@@ -128,51 +128,15 @@ fn sweep_targets(
 
 /// After a finished sweep (or merge) in `dir`: Fig. 7 and 8 (with `figures`; a missing
 /// GPU adapter only skips them with a warning), then the cortex map meshes, the
-/// best-path markups and `report.html`.
+/// best-path markups and `report.html` ([`needleplan::report::after_sweep`]).
 pub fn after_sweep(scn: &Scenario, dir: &std::path::Path, figures: bool) -> Result<()> {
-    let t = std::time::Instant::now();
-    let res = needleplan::sweep::results::read_results(dir)?;
-    let (eff, vol) = scn.load_model()?;
-    let cortex = needleplan::render::figures::from_sweep::cortex_mesh(&eff, &vol)?;
-    log::info!(
-        "results read back, volume and cortex mesh in {:.2} s",
-        t.elapsed().as_secs_f64()
-    );
-    if figures {
-        match needleplan::render::figures::from_sweep::Painter::new() {
-            Ok(painter) => {
-                let w = needleplan::render::figures::from_sweep::sweep_figures(
-                    &painter,
-                    scn,
-                    &cortex,
-                    &res,
-                    dir,
-                    (1600, 1200),
-                )?;
-                report_written(&w);
-            }
-            Err(e) => eprintln!("warning: Fig. 7 and 8 skipped: {e}"),
-        }
+    let done = needleplan::report::after_sweep(scn, dir, figures)?;
+    report_written(&done.figures);
+    if let Some(e) = &done.figures_skipped {
+        eprintln!("warning: Fig. 7 and 8 skipped: {e}");
     }
-    write_report_files(scn, dir, &cortex, &res)
-}
-
-/// Writes the 3-D exports and `report.html` of the sweep in `dir`.
-fn write_report_files(
-    scn: &Scenario,
-    dir: &std::path::Path,
-    cortex: &needleplan::render::Mesh,
-    res: &needleplan::sweep::results::ResultsFile,
-) -> Result<()> {
-    use needleplan::report;
-    let t = std::time::Instant::now();
-    let paths = report::read_paths(dir)?;
-    // The page lists the folder's files, so the exports are written first.
-    let files = report::write_exports(dir, &scn.name, cortex, res, &paths)?;
-    let page = report::write_report(dir, Some(cortex))?;
-    for f in files.iter().chain(std::iter::once(&page)) {
+    for f in &done.files {
         eprintln!("wrote {}", f.display());
     }
-    log::info!("report and exports in {:.2} s", t.elapsed().as_secs_f64());
     Ok(())
 }

@@ -195,3 +195,46 @@ pub fn write_report(dir: &Path, cortex: Option<&Mesh>) -> Result<PathBuf> {
     write_atomic(&out, page.as_bytes())?;
     Ok(out)
 }
+
+/// What [`after_sweep`] wrote.
+#[derive(Debug, Default)]
+pub struct AfterSweep {
+    /// Fig. 7 and 8, in the order drawn.
+    pub figures: Vec<crate::render::figures::from_sweep::Written>,
+    /// Why the figures were skipped (no GPU adapter), when they were.
+    pub figures_skipped: Option<String>,
+    /// The 3-D exports, then `report.html`.
+    pub files: Vec<PathBuf>,
+}
+
+/// What follows a finished sweep (or merge) in `dir`, as `needleplan sweep` does it:
+/// Fig. 7 and 8 (with `figures`; a missing GPU adapter only skips them, saying why),
+/// then the cortex map meshes, the best-path markups and `report.html`.
+pub fn after_sweep(scn: &crate::Scenario, dir: &Path, figures: bool) -> Result<AfterSweep> {
+    use crate::render::figures::from_sweep;
+    let t = std::time::Instant::now();
+    let res = results::read_results(dir)?;
+    let (eff, vol) = scn.load_model()?;
+    let cortex = from_sweep::cortex_mesh(&eff, &vol)?;
+    log::info!(
+        "results read back, volume and cortex mesh in {:.2} s",
+        t.elapsed().as_secs_f64()
+    );
+    let mut done = AfterSweep::default();
+    if figures {
+        match from_sweep::Painter::new() {
+            Ok(painter) => {
+                done.figures =
+                    from_sweep::sweep_figures(&painter, scn, &cortex, &res, dir, (1600, 1200))?;
+            }
+            Err(e) => done.figures_skipped = Some(e.to_string()),
+        }
+    }
+    let t = std::time::Instant::now();
+    let paths = read_paths(dir)?;
+    // The page lists the folder's files, so the exports are written first.
+    done.files = write_exports(dir, &scn.name, &cortex, &res, &paths)?;
+    done.files.push(write_report(dir, Some(&cortex))?);
+    log::info!("report and exports in {:.2} s", t.elapsed().as_secs_f64());
+    Ok(done)
+}

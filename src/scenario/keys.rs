@@ -94,3 +94,43 @@ pub fn set_key(scn: &Scenario, key: &str, v: f64, integer: bool) -> Result<Scena
     s.base_dir.clone_from(&scn.base_dir);
     Ok(s)
 }
+
+impl Scenario {
+    /// This scenario with the dotted `key` (any key of `--print-default`, or an optional
+    /// key it leaves unset) set to `value`, or reset to its default for `None`; parsed
+    /// and validated as a scenario file with that value would be, with the same
+    /// messages (an unknown key names the table it is not a field of).
+    pub fn with_key(&self, key: &str, value: Option<toml::Value>) -> Result<Scenario> {
+        let bad = |msg: String| Error::Scenario(format!("{key}: {msg}"));
+        let mut doc = as_table(self);
+        let parts: Vec<&str> = key.split('.').collect();
+        if parts.iter().any(|p| p.is_empty()) {
+            return Err(bad("not a dotted key (like needle.kappa_max)".into()));
+        }
+        let (last, path) = parts.split_last().expect("split gives one part");
+        let mut t = &mut doc;
+        for p in path {
+            let next = t
+                .entry(p.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            t = match next {
+                toml::Value::Table(x) => x,
+                _ => return Err(bad(format!("{p} is not a table"))),
+            };
+        }
+        match value {
+            Some(v) => {
+                t.insert(last.to_string(), v);
+            }
+            None => {
+                t.remove(*last);
+            }
+        }
+        let mut s: Scenario = toml::Value::Table(doc)
+            .try_into()
+            .map_err(|e: toml::de::Error| bad(e.message().to_string()))?;
+        s.base_dir.clone_from(&self.base_dir);
+        s.validate()?;
+        Ok(s)
+    }
+}

@@ -10,13 +10,15 @@ pub mod results;
 mod run;
 
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::cost::EdgeEvaluator;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::field::{self, DistanceFields};
 use crate::gpu::{Backend, GpuContext};
 use crate::planner::{self, Method, PathResult, PlanOutcome, World};
@@ -62,11 +64,23 @@ impl Prepared {
 
 /// Loads the volume, computes the fields, builds the world and finds the entries.
 pub fn prepare(scn: &Scenario, gpu: Option<&GpuContext>) -> Result<Prepared> {
+    prepare_with(scn, gpu, &Control::default())
+}
+
+/// [`prepare`], stopping with [`Error::Cancelled`] between its stages once `control`
+/// is cancelled.
+pub fn prepare_with(
+    scn: &Scenario,
+    gpu: Option<&GpuContext>,
+    control: &Control,
+) -> Result<Prepared> {
     let given = scn.clone();
     let (eff, vol, own) = scn.load_model_grids()?;
+    control.check()?;
     let scn = &eff;
     let t = Instant::now();
     let fields: DistanceFields = field::compute_fields(scn, &vol, gpu)?;
+    control.check()?;
     let brain: Vec<bool> = vol
         .data
         .iter()
@@ -79,6 +93,7 @@ pub fn prepare(scn: &Scenario, gpu: Option<&GpuContext>) -> Result<Prepared> {
         gpu,
     )?;
     let fields_seconds = t.elapsed().as_secs_f64();
+    control.check()?;
     let goal = planner::target_goal_mask(scn, &vol, gpu)?;
     let classes = fields.names.clone();
     let mut world = planner::build_world(scn, &vol, fields, Some(goal))?;
@@ -113,6 +128,60 @@ pub struct SweepOptions {
     pub stop_after: Option<usize>,
     pub progress: bool,
     pub command_line: Vec<String>,
+    /// Cancellation and progress, for a caller on another thread (the Python module);
+    /// the default is never cancelled and read by no one.
+    pub control: Control,
+}
+
+/// Stops a running sweep from another thread and reports its progress. Clones share
+/// one state. A sweep checks it between its preparation stages and before each
+/// lockstep group, and stops with [`Error::Cancelled`]: the groups in flight are
+/// dropped, every chunk journaled before stays (so `--resume` continues), and no
+/// output file is left half written.
+#[derive(Clone, Debug, Default)]
+pub struct Control {
+    cancelled: Arc<AtomicBool>,
+    done: Arc<AtomicUsize>,
+    total: Arc<AtomicUsize>,
+}
+
+impl Control {
+    /// Asks the sweep to stop at its next check.
+    pub fn cancel(&self) {
+        self.cancelled.store(true, Ordering::SeqCst);
+    }
+
+    /// True once [`Control::cancel`] was called.
+    pub fn is_cancelled(&self) -> bool {
+        self.cancelled.load(Ordering::SeqCst)
+    }
+
+    /// `Err(Error::Cancelled)` once cancelled.
+    pub fn check(&self) -> Result<()> {
+        if self.is_cancelled() {
+            Err(Error::Cancelled)
+        } else {
+            Ok(())
+        }
+    }
+
+    /// Entries finished (resumed ones included) and entries of the run; `(0, 0)` until
+    /// planning starts.
+    pub fn progress(&self) -> (usize, usize) {
+        (
+            self.done.load(Ordering::SeqCst),
+            self.total.load(Ordering::SeqCst),
+        )
+    }
+
+    pub(crate) fn set_progress(&self, done: usize, total: usize) {
+        self.total.store(total, Ordering::SeqCst);
+        self.done.store(done, Ordering::SeqCst);
+    }
+
+    pub(crate) fn add_done(&self, n: usize) {
+        self.done.fetch_add(n, Ordering::SeqCst);
+    }
 }
 
 impl Default for SweepOptions {
@@ -127,6 +196,7 @@ impl Default for SweepOptions {
             stop_after: None,
             progress: true,
             command_line: Vec::new(),
+            control: Control::default(),
         }
     }
 }
@@ -284,6 +354,28 @@ pub fn plan_entries(
     group: usize,
     parallel: bool,
 ) -> Result<Vec<JournalLine>> {
+    plan_entries_with(
+        world,
+        eval,
+        entries,
+        seed,
+        group,
+        parallel,
+        &Control::default(),
+    )
+}
+
+/// [`plan_entries`], checking `control` before each lockstep group when `parallel`
+/// (else once) — a cancelled call returns [`Error::Cancelled`] and no lines.
+pub fn plan_entries_with(
+    world: &World,
+    eval: &(dyn EdgeEvaluator + Sync),
+    entries: &[Entry],
+    seed: u64,
+    group: usize,
+    parallel: bool,
+    control: &Control,
+) -> Result<Vec<JournalLine>> {
     let tasks: Vec<(DVec3, DVec3, u64)> = entries
         .iter()
         .flat_map(|e| {
@@ -297,7 +389,10 @@ pub fn plan_entries(
     let outs: Vec<PlanOutcome> = if parallel {
         let parts: Vec<Result<Vec<PlanOutcome>>> = tasks
             .par_chunks(group)
-            .map(|c| planner::plan_by_method(world, eval, c, group))
+            .map(|c| {
+                control.check()?;
+                planner::plan_by_method(world, eval, c, group)
+            })
             .collect();
         let mut v = Vec::with_capacity(tasks.len());
         for p in parts {
@@ -305,6 +400,7 @@ pub fn plan_entries(
         }
         v
     } else {
+        control.check()?;
         planner::plan_by_method(world, eval, &tasks, group)?
     };
     let classes = world.fields.classes();

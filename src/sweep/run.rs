@@ -23,8 +23,8 @@ use std::time::Instant;
 
 use super::maps::write_maps_from;
 use super::{
-    manifest, plan_entries, prepare, results, Entry, JournalLine, Manifest, Prepared, Scenario,
-    SweepOptions, SweepReport,
+    manifest, plan_entries_with, prepare_with, results, Entry, JournalLine, Manifest, Prepared,
+    Scenario, SweepOptions, SweepReport,
 };
 use crate::cost::{EdgeEvaluator, GpuEvaluator};
 use crate::error::{Error, Result};
@@ -69,10 +69,11 @@ pub fn run_sweep_prepared(
     let prep = match prep {
         Some(p) => p,
         None => {
-            owned = prepare(scn, gpu)?;
+            owned = prepare_with(scn, gpu, &opts.control)?;
             &owned
         }
     };
+    opts.control.check()?;
     let mine = shard_entries(&prep.entries, opts.shard);
     let (mut journal, done_lines, todo) =
         open_journal(&mut run.manifest, opts, prep.entries.len(), &mine)?;
@@ -268,6 +269,7 @@ fn plan(
     journal: &mut results::Journal,
 ) -> Result<(Vec<JournalLine>, u64)> {
     let bar = progress_bar(opts.progress, of, resumed);
+    opts.control.set_progress(resumed, of);
     let mut planned = Vec::new();
     let mut edges = 0u64;
     // One GPU dispatch and readback per lockstep round costs far more than a CPU batch,
@@ -287,7 +289,15 @@ fn plan(
             Some(s) => &c[..c.len().min(s - planned.len())],
             None => c,
         };
-        let lines = plan_entries(&step.prep.world, step.eval, c, step.seed, group, true)?;
+        let lines = plan_entries_with(
+            &step.prep.world,
+            step.eval,
+            c,
+            step.seed,
+            group,
+            true,
+            &opts.control,
+        )?;
         if let Some(ctx) = step.gpu {
             // A device lost or faulted mid-run is an error, never silently bad results;
             // the journal keeps what was done, so `--resume` continues.
@@ -296,6 +306,7 @@ fn plan(
         edges += lines.iter().map(|l| l.row.edges_evaluated).sum::<u64>();
         journal.append(&lines)?;
         bar.inc(lines.len() as u64);
+        opts.control.add_done(lines.len());
         planned.extend(lines);
     }
     bar.finish_and_clear();

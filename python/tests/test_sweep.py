@@ -1,0 +1,130 @@
+"""`needleplan.sweep` against the CLI's files, value for value, on the phantom and on
+real anatomy (2 mm); `Scenario.from_arrays` on a nibabel volume against the file-based
+scenario; `Sweep.write` against what `needleplan sweep` writes."""
+
+import math
+import os
+
+import numpy as np
+import pytest
+
+import needleplan as npl
+from conftest import MNI, SCN_2MM, read_csv, read_json
+
+
+def assert_table_is_csv(table, csv_path):
+    """Every column and cell of results.csv, in order, read the plain way."""
+    cols = read_csv(csv_path)
+    assert list(table) == list(cols), "the columns of results.csv, in order"
+    for name, cells in cols.items():
+        got = table[name]
+        assert got.ndim == 1 and len(got) == len(cells), name
+        if got.dtype == np.int64:
+            want = np.array([int(c) for c in cells])
+            assert np.array_equal(got, want), name
+        elif got.dtype == bool:
+            assert set(cells) <= {"true", "false"}, name
+            assert np.array_equal(got, np.array([c == "true" for c in cells])), name
+        elif got.dtype == np.float64:
+            want = np.array([float(c) if c else math.nan for c in cells])
+            assert np.array_equal(got, want, equal_nan=True), name
+        else:
+            assert got.dtype.kind == "U", name
+            assert got.tolist() == cells, name
+
+
+def assert_paths_are_json(paths, json_path):
+    doc = read_json(json_path)
+    assert sorted(paths) == [p["id"] for p in doc]
+    for item in doc:
+        want, got = item["path"], paths[item["id"]]
+        assert got.method == want["method"]
+        assert got.cost == want["cost"] and got.length_mm == want["length_mm"]
+        assert got.polyline.shape == (len(want["polyline"]), 3)
+        assert np.array_equal(got.polyline, np.array(want["polyline"]))
+        assert len(got.arcs) == len(want["arcs"])
+        for a, w in zip(got.arcs, want["arcs"]):
+            assert a.start.tolist() == w["start"] and a.heading.tolist() == w["heading"]
+            assert a.curvature == w["curvature"] and a.length == w["length"]
+
+
+def check_pair(pair):
+    assert_table_is_csv(pair.py.table, pair.cli_dir / "results.csv")
+    assert_paths_are_json(pair.py.paths, pair.cli_dir / "paths.json")
+    assert pair.py.summary == read_json(pair.cli_dir / "summary.json")
+    cli_manifest = read_json(pair.cli_dir / "manifest.json")
+    assert pair.py.manifest["fingerprint"] == cli_manifest["fingerprint"]
+    assert len(pair.py) == pair.py.summary["entries"] > 0
+    assert pair.py.summary["feasible_any"] > 0
+
+
+def test_phantom_sweep_equals_cli(phantom):
+    check_pair(phantom)
+
+
+def test_real_2mm_sweep_equals_cli(real2mm):
+    check_pair(real2mm)
+
+
+def test_write_writes_what_the_cli_writes(real2mm, tmp_path):
+    files = real2mm.py.write(tmp_path / "py", figures=False)
+    assert all(f.exists() for f in files)
+    cli_names = sorted(p.name for p in real2mm.cli_dir.iterdir() if not p.name.startswith("."))
+    py_names = sorted(p.name for p in (tmp_path / "py").iterdir() if not p.name.startswith("."))
+    assert py_names == cli_names
+    # Everything but the provenance (times, command line) and the page that shows it.
+    timed = {"manifest.json", "run_info.json", "report.html", "journal.jsonl"}
+    for name in cli_names:
+        if name not in timed:
+            assert (tmp_path / "py" / name).read_bytes() == (real2mm.cli_dir / name).read_bytes(), name
+    html = (tmp_path / "py" / "report.html").read_text()
+    assert real2mm.scn.name in html
+
+
+def test_to_pandas_and_markups(real2mm, tmp_path):
+    pd = pytest.importorskip("pandas")
+    df = real2mm.py.to_pandas()
+    assert isinstance(df, pd.DataFrame)
+    assert list(df.columns) == list(real2mm.py.table)
+    best = df.nsmallest(10, "cost")
+    assert len(best) == 10 and best["cost"].is_monotonic_increasing
+    doc = real2mm.py.markups(best["id"])
+    curves = doc["markups"]
+    assert [c["name"] for c in curves] == [f"entry {i}" for i in best["id"]]
+    for c, i in zip(curves, best["id"]):
+        pts = np.array([p["position"] for p in c["controlPoints"]])
+        assert np.allclose(pts, real2mm.py.paths[i].polyline, atol=1e-4)
+    saved = real2mm.py.save_markups(tmp_path / "ten.mrk.json", best["id"])
+    assert read_json(saved) == doc
+
+
+def test_from_arrays_with_nibabel_equals_the_file_scenario(real2mm, mni):
+    nib = pytest.importorskip("nibabel")
+    img = nib.load(str(mni / "dbs_labels_2mm.nii.gz"))
+    sulci = nib.load(str(mni / "aux_cortex_gyral_sulcal_2mm.nii.gz"))
+    scn = npl.Scenario.from_arrays(
+        np.asanyarray(img.dataobj),
+        img.affine,
+        obstacles={"vessels": [3], "ventricles": [2]},
+        target=4,
+        side="left",
+        name="mni-stn-left-2mm",
+        **{"entry.sulcus_mask": {"path": np.asanyarray(sulci.dataobj), "labels": [2]}},
+    )
+    assert scn["target.label"] == 4 and scn["volume.path"].endswith(".nii")
+    sw = npl.sweep(scn, progress=False)
+    assert_table_is_csv(sw.table, real2mm.cli_dir / "results.csv")
+    assert_paths_are_json(sw.paths, real2mm.cli_dir / "paths.json")
+
+
+def test_threads_and_backend_give_the_same_results(phantom):
+    sw = npl.sweep(phantom.scn.replace(**{"entry.stride": 7}), threads=1, backend="cpu", progress=False)
+    full = phantom.py.table
+    # stride 7 keeps every 7th candidate: the same entries, planned alike.
+    pos = {tuple(p): i for i, p in enumerate(zip(full["x_mm"], full["y_mm"], full["z_mm"]))}
+    for k in range(len(sw)):
+        i = pos[(sw.table["x_mm"][k], sw.table["y_mm"][k], sw.table["z_mm"][k])]
+        assert sw.table["cost"][k] == full["cost"][i] or (
+            math.isnan(sw.table["cost"][k]) and math.isnan(full["cost"][i])
+        )
+    assert "1 threads" in sw.manifest["compute_device"]
