@@ -20,7 +20,7 @@ half-written file. Errors are :class:`needleplan.Error` subclasses that are also
 from __future__ import annotations
 
 import csv
-import io
+import functools
 import json
 import os
 import pathlib
@@ -266,13 +266,23 @@ class Sweep:
         self._cleanup = (
             weakref.finalize(self, shutil.rmtree, folder, ignore_errors=True) if owned else None
         )
-        self.table = _read_table(os.path.join(folder, "results.csv"))
-        with open(os.path.join(folder, "paths.json"), encoding="utf-8") as f:
-            self.paths: Dict[int, Path] = {int(p["id"]): _path_of(p["path"]) for p in json.load(f)}
         with open(os.path.join(folder, "summary.json"), encoding="utf-8") as f:
             self.summary: Dict[str, Any] = json.load(f)
         with open(os.path.join(folder, "manifest.json"), encoding="utf-8") as f:
             self.manifest: Dict[str, Any] = json.load(f)
+
+    # The table and the paths are read from the sweep's files on first use, so that a
+    # sweep that is only written (`sweep(scn).write(dir)`) costs what the CLI's does.
+    @functools.cached_property
+    def table(self) -> Dict[str, np.ndarray]:
+        """The columns of ``results.csv`` (see the class docs)."""
+        return _read_table(os.path.join(self._folder, "results.csv"))
+
+    @functools.cached_property
+    def paths(self) -> Dict[int, Path]:
+        """Entry id -> its best :class:`Path` (``paths.json``)."""
+        with open(os.path.join(self._folder, "paths.json"), encoding="utf-8") as f:
+            return {int(p["id"]): _path_of(p["path"]) for p in json.load(f)}
 
     @property
     def folder(self) -> pathlib.Path:
@@ -280,7 +290,7 @@ class Sweep:
         return pathlib.Path(self._folder)
 
     def __len__(self) -> int:
-        return len(self.table["id"])
+        return int(self.summary["entries"])
 
     def to_pandas(self):  # -> pandas.DataFrame
         """The table as a pandas DataFrame indexed by entry id (needs pandas)."""
@@ -305,7 +315,13 @@ class Sweep:
                 if name.startswith(".") or not os.path.isfile(src):
                     continue
                 part = os.path.join(dest, f".{name}.partial-{os.getpid()}")
-                shutil.copyfile(src, part)
+                try:
+                    if self._cleanup is None:
+                        raise OSError("not a private folder")
+                    # A private sweep's files never change once written: share them.
+                    os.link(src, part)
+                except OSError:
+                    shutil.copyfile(src, part)
                 os.replace(part, os.path.join(dest, name))
                 written.append(pathlib.Path(dest, name))
         files, skipped = _native.after_sweep(self.scenario._native, dest, figures)

@@ -642,6 +642,7 @@ fn score(
 /// study report (JSON text). Runs with the GIL released.
 #[pyfunction]
 #[pyo3(signature = (scn, varies, out, backend, threads, resume, progress, command_line))]
+#[allow(clippy::too_many_arguments)] // one argument per keyword of `needleplan.study`
 fn study(
     py: Python<'_>,
     scn: &PyScenario,

@@ -52,7 +52,7 @@ def test_score_equals_cli(cli, phantom, tmp_path):
     # Two of the sweep's best paths as "trajectories planned elsewhere".
     ids = sorted(phantom.py.paths)[:2]
     trajs = {f"t{i}": phantom.py.paths[i].polyline for i in ids}
-    rows = ["name,x,y,z"] + [f"t{i},{x!r},{y!r},{z!r}" for i in ids for x, y, z in phantom.py.paths[i].polyline]
+    rows = ["name,x,y,z"] + [f"t{i},{float(x)!r},{float(y)!r},{float(z)!r}" for i in ids for x, y, z in phantom.py.paths[i].polyline]
     (tmp_path / "t.csv").write_text("\n".join(rows) + "\n")
     run_cli(cli, "score", "--paths", tmp_path / "t.csv", "--out", tmp_path / "s")
     got = npl.score(npl.Scenario.default(), trajs)

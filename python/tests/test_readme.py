@@ -41,4 +41,5 @@ def test_readme_example_runs(mni, tmp_path):
         assert (out / f).exists(), f
     if os.environ.get("NEEDLEPLAN_REQUIRE_GPU") == "1":
         assert (out / "fig7.png").exists() and (out / "fig8.png").exists()
-    assert len(r.stdout.strip().splitlines()) == 11, r.stdout  # header + ten rows
+    rows = [l for l in r.stdout.splitlines() if l.split() and l.split()[0].isdigit()]
+    assert len(rows) == 10, r.stdout  # the ten cheapest entries, by id
