@@ -14,7 +14,7 @@ rm -f target/wheels/needleplan-*.whl
 "$venv/bin/maturin" build --release --quiet -m python/Cargo.toml -o target/wheels
 "$venv/bin/python" -m pip install -q --disable-pip-version-check --force-reinstall --no-deps target/wheels/needleplan-*.whl
 export NEEDLEPLAN_WHEEL
-NEEDLEPLAN_WHEEL=$(ls target/wheels/needleplan-*.whl)
+NEEDLEPLAN_WHEEL=$(ls "$PWD"/target/wheels/needleplan-*.whl)
 # Run from python/tests, so that `import needleplan` finds the installed wheel, not the
 # source folder python/needleplan (which lacks the compiled extension).
 cd python/tests
