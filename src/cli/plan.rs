@@ -145,6 +145,24 @@ pub fn run(a: PlanArgs) -> Result<()> {
         Some(m) => println!("best: {}", m.name()),
         None => println!("best: none (no feasible path)"),
     }
+    // The clearance profile of every feasible path (issue 23), one table with a
+    // `method` column.
+    let mut csv = planner::profile::profile_csv_header(&world.fields.names);
+    let mut profiles = Vec::new();
+    for p in [&out.line, &out.curve, &out.rrt, &out.map]
+        .into_iter()
+        .flatten()
+    {
+        let prof =
+            planner::profile::path_profile(&world, &p.arcs, planner::profile::PROFILE_STEP_MM)?;
+        csv.push_str(&planner::profile::profile_csv(p.method.name(), &prof));
+        profiles.push((p.method, prof));
+    }
+    if !profiles.is_empty() {
+        let pc = out_dir.join("profile.csv");
+        needleplan::sweep::results::write_atomic(&pc, csv.as_bytes())?;
+        eprintln!("wrote {}", pc.display());
+    }
     let pj = out_dir.join("path.json");
     let doc = export::outcome_json(entry, heading, &out, &world.fields);
     needleplan::sweep::results::write_atomic(&pj, serde_json::to_string_pretty(&doc)?.as_bytes())?;

@@ -314,6 +314,70 @@ impl<'a> ExactDistance<'a> {
         let ub = self.candidate(c, v);
         self.exact(c, v, ub, f64::INFINITY)
     }
+
+    /// The exact distance (mm) of class `c` at world point `p` and the voxel (i, j, k)
+    /// of the obstacle voxel centre that attains it (ties: the first met by the scan,
+    /// rows nearest `p` first); `None` when the class has no voxel. The distance is
+    /// [`Self::distance`]'s.
+    pub fn nearest(&self, c: usize, p: DVec3) -> Option<(f64, [u32; 3])> {
+        let v = self.voxel(p);
+        let ub = self.candidate(c, v);
+        if ub >= FAR as f64 {
+            return None;
+        }
+        let mut best2 = f64::INFINITY;
+        let mut arg = None;
+        // The candidate's voxel centre lies at ub: a ball of radius ub (with the scan's
+        // slack) holds it, so `arg` is set; a hair more guards the rounding of `ub`.
+        self.scan(c, v, ub * (1.0 + 1e-9) + 1e-9, |site, d2| {
+            if d2 < best2 {
+                best2 = d2;
+                arg = Some(site);
+            }
+            best2.sqrt()
+        });
+        let site = arg?;
+        let d = best2.sqrt().min(ub);
+        Some((d, [site.x as u32, site.y as u32, site.z as u32]))
+    }
+
+    /// Where the piece `[a, b]` (local arc lengths) of `arc` comes closest to class `c`,
+    /// when that is below `cap`: `(distance mm, local arc length, voxel (i, j, k) of
+    /// the obstacle voxel centre)`; `None` when no point of the piece is within `cap`.
+    /// The distance is the one [`Self::piece_min`] finds (the same scan and closed
+    /// form), with its place.
+    pub fn piece_closest(
+        &self,
+        c: usize,
+        arc: &Arc,
+        a: f64,
+        b: f64,
+        cap: f64,
+    ) -> Option<(f64, f64, [u32; 3])> {
+        let rho = 0.5 * (b - a);
+        let v = self.voxel(arc.point_at(0.5 * (a + b)));
+        let ub = self.candidate(c, v);
+        if ub >= FAR as f64 {
+            return None;
+        }
+        // As in `piece_min_at`: a ball of best + ρ around the midpoint keeps the voxel
+        // centre of every piece point nearer than `best`.
+        let mut best = ub.min(cap);
+        let mut found: Option<(f64, f64, [u32; 3])> = None;
+        let wfv = self.fields.grid.world_from_voxel;
+        self.scan(c, v, best + rho, |site, d2_mid| {
+            if d2_mid.sqrt() - rho <= best {
+                let (s, d2) = site_piece_closest(arc, a, b, wfv.transform_point3(site));
+                let d = d2.sqrt();
+                if d < best || (found.is_none() && d <= best && d < cap) {
+                    best = d;
+                    found = Some((d, s, [site.x as u32, site.y as u32, site.z as u32]));
+                }
+            }
+            best + rho
+        });
+        found
+    }
 }
 
 /// Squared distance (mm²) from `q` to the nearest point of `arc` on arc lengths
@@ -322,6 +386,12 @@ impl<'a> ExactDistance<'a> {
 /// on the circle, `s* = atan2(κ w·h, 1 − κ w·n) / κ` with w = q − start (the projection
 /// `w·h` on a straight arc), clamped into `[a, b]`; each candidate is measured directly.
 pub fn site_piece_dist2(arc: &Arc, a: f64, b: f64, q: DVec3) -> f64 {
+    site_piece_closest(arc, a, b, q).1
+}
+
+/// [`site_piece_dist2`] with its place: `(arc length in [a, b], squared distance mm²)`
+/// of the nearest of the three candidates (ties: a, then b, then the stationary point).
+pub fn site_piece_closest(arc: &Arc, a: f64, b: f64, q: DVec3) -> (f64, f64) {
     let w = q - arc.start;
     let wh = w.dot(arc.head);
     let k = arc.kappa;
@@ -333,5 +403,12 @@ pub fn site_piece_dist2(arc: &Arc, a: f64, b: f64, q: DVec3) -> f64 {
     };
     let d2 = |s: f64| arc.point_at(s).distance_squared(q);
     let s_c = s_star.clamp(a, b);
-    d2(a).min(d2(b)).min(d2(s_c))
+    let mut best = (a, d2(a));
+    for s in [b, s_c] {
+        let d = d2(s);
+        if d < best.1 {
+            best = (s, d);
+        }
+    }
+    best
 }

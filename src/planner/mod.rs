@@ -13,6 +13,7 @@ pub mod linear;
 pub mod map;
 pub mod multigrid;
 pub mod policy;
+pub mod profile;
 pub mod rrt_star;
 pub mod tree;
 

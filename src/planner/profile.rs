@@ -1,0 +1,427 @@
+//! The clearance profile of a path (issue 23): along the needle, every
+//! [`PROFILE_STEP_MM`] of arc length from the entry and at its end, the exact distance
+//! to each obstacle class (D2: to the class's obstacle voxel centres), which voxel
+//! centre is nearest, and the local curvature; plus, per class, the path's exact
+//! closest approach as an extra sample, so that the profile's minimum per class *is*
+//! the path's clearance (not a sample near it).
+//!
+//! * Distances at a point come from [`ExactDistance::nearest`] (feature-transform
+//!   candidate, then the certified scan), on the class's own grid when the world has one
+//!   ([`World::class_fields`]), else on the working grid.
+//! * The closest approach is found by branch and bound over the pieces between
+//!   consecutive breakpoints (the samples and the joints of the arcs, so each piece
+//!   lies on one arc and is at most one step long): a piece `[a, b]` with exact end
+//!   distances `d_a`, `d_b` has no point nearer than `(d_a + d_b − (b − a)) / 2`
+//!   (distance is 1-Lipschitz along the arc), pieces are visited by increasing bound
+//!   while that bound is below the best so far, and each visited piece is solved
+//!   exactly ([`ExactDistance::piece_closest`]).
+//! * Curvature is the κ of the arc the sample lies on (at a joint: the arc that starts
+//!   there; the end: the last arc).
+//!
+//! [`ProfileRecord`] is the compact form stored by the sweep (`profiles.json`, see its
+//! docs for the exact layout); [`profile_csv`] is the table `plan` writes.
+
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+use super::World;
+use crate::error::{Error, Result};
+use crate::field::exact::ExactDistance;
+use crate::field::DistanceFields;
+use crate::geometry::Arc;
+use crate::volume::Grid;
+
+/// Spacing (mm of arc length) of the regular samples of a profile.
+pub const PROFILE_STEP_MM: f64 = 0.5;
+
+/// What a sample of a profile is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SampleKind {
+    /// At a multiple of the step from the entry (the entry itself is the first).
+    Step,
+    /// The path's end (when it is not a multiple of the step).
+    End,
+    /// The exact closest approach of the path to class `c`.
+    Closest(usize),
+}
+
+/// The nearest obstacle voxel centre of one class at a sample.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Nearest {
+    /// Exact distance (mm) from the sample to it.
+    pub dist_mm: f64,
+    /// Its voxel (i, j, k) on the class's grid ([`Profile::grids`]).
+    pub ijk: [u32; 3],
+    /// Its centre (world mm).
+    pub world_mm: DVec3,
+}
+
+/// One sample of a profile.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ProfileSample {
+    /// Arc length (mm) from the entry.
+    pub depth_mm: f64,
+    /// The path's point there (world mm).
+    pub point: DVec3,
+    /// Curvature (1/mm) of the arc it lies on.
+    pub curvature: f64,
+    pub kind: SampleKind,
+    /// Per obstacle class; `None` for a class without voxels.
+    pub nearest: Vec<Option<Nearest>>,
+}
+
+/// The clearance profile of one path.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Profile {
+    /// Obstacle class names (scenario order).
+    pub classes: Vec<String>,
+    /// The grid each class's voxel indices refer to.
+    pub grids: Vec<Grid>,
+    /// Spacing of the regular samples (mm).
+    pub step_mm: f64,
+    /// Samples by increasing depth (at equal depth: regular before end before closest
+    /// approaches, those in class order).
+    pub samples: Vec<ProfileSample>,
+    /// Per class, the index in `samples` of its closest approach (`None` without voxels).
+    pub closest: Vec<Option<usize>>,
+}
+
+impl Profile {
+    /// The smallest distance (mm) of class `c` over the samples.
+    pub fn min_dist(&self, c: usize) -> Option<f64> {
+        self.samples
+            .iter()
+            .filter_map(|s| s.nearest[c].map(|n| n.dist_mm))
+            .reduce(f64::min)
+    }
+}
+
+/// A piece between two breakpoints of one arc: (arc, local a, local b, nearest per
+/// class at a, at b).
+type Piece = (usize, f64, f64, Vec<Option<Nearest>>, Vec<Option<Nearest>>);
+
+/// The exact-distance queries of each class of a world: (fields, class index in them).
+fn class_queries(world: &World) -> Result<Vec<(ExactDistance<'_>, usize)>> {
+    fn make(f: &DistanceFields) -> Result<ExactDistance<'_>> {
+        ExactDistance::new(f)
+            .ok_or_else(|| Error::Input("the distance fields carry no feature transform".into()))
+    }
+    if world.has_own_grids() {
+        world
+            .class_fields
+            .iter()
+            .map(|f| Ok((make(f)?, 0)))
+            .collect()
+    } else {
+        let x = make(&world.fields)?;
+        Ok((0..world.fields.classes())
+            .map(|c| (x.clone(), c))
+            .collect())
+    }
+}
+
+fn grids_of(world: &World) -> Vec<Grid> {
+    if world.has_own_grids() {
+        world.class_fields.iter().map(|f| f.grid.clone()).collect()
+    } else {
+        vec![world.fields.grid.clone(); world.fields.classes()]
+    }
+}
+
+/// The profile of the path `arcs` (in order, entry first) in `world`, with regular
+/// samples every `step_mm` (> 0) of arc length. Errors on an empty path or a bad step.
+pub fn path_profile(world: &World, arcs: &[Arc], step_mm: f64) -> Result<Profile> {
+    if arcs.is_empty() {
+        return Err(Error::Input("profile of an empty path".into()));
+    }
+    if !(step_mm > 0.0 && step_mm.is_finite()) {
+        return Err(Error::Input(format!(
+            "profile step {step_mm} mm must be positive"
+        )));
+    }
+    let queries = class_queries(world)?;
+    let grids = grids_of(world);
+    let n_o = queries.len();
+    let nearest_at = |p: DVec3| -> Vec<Option<Nearest>> {
+        queries
+            .iter()
+            .zip(&grids)
+            .map(|((x, c), g)| {
+                x.nearest(*c, p).map(|(d, ijk)| Nearest {
+                    dist_mm: d,
+                    ijk,
+                    world_mm: g.world(ijk.map(|v| v as usize)),
+                })
+            })
+            .collect()
+    };
+    let total: f64 = arcs.iter().map(|a| a.length).sum();
+    // Breakpoints per arc: local arc lengths of the regular samples inside it, and its
+    // two ends; pieces between them: (arc, a, b, nearest at a, nearest at b).
+    let mut samples = Vec::new();
+    let mut pieces: Vec<Piece> = Vec::new();
+    let mut s0 = 0.0;
+    let last = arcs.len() - 1;
+    for (ai, arc) in arcs.iter().enumerate() {
+        // (local s, the sample it is: None for a joint that is no sample).
+        let mut locals: Vec<(f64, Option<SampleKind>)> = Vec::new();
+        let mut k = (s0 / step_mm).ceil() as i64;
+        loop {
+            let local = k as f64 * step_mm - s0;
+            // A sample at a joint belongs to the arc starting there; the last arc
+            // takes the path's end too.
+            if local > arc.length || (local == arc.length && ai != last) {
+                break;
+            }
+            locals.push((local.max(0.0), Some(SampleKind::Step)));
+            k += 1;
+        }
+        if locals.first().is_none_or(|l| l.0 > 0.0) {
+            locals.insert(0, (0.0, None));
+        }
+        if locals.last().is_none_or(|l| l.0 < arc.length) {
+            locals.push((arc.length, (ai == last).then_some(SampleKind::End)));
+        }
+        let mut prev: Option<(f64, Vec<Option<Nearest>>)> = None;
+        for &(local, kind) in &locals {
+            let p = arc.point_at(local);
+            let near = nearest_at(p);
+            if let Some(kind) = kind {
+                samples.push(ProfileSample {
+                    depth_mm: if kind == SampleKind::End {
+                        total
+                    } else {
+                        s0 + local
+                    },
+                    point: p,
+                    curvature: arc.kappa,
+                    kind,
+                    nearest: near.clone(),
+                });
+            }
+            if let Some((a, na)) = prev.take() {
+                if local > a {
+                    pieces.push((ai, a, local, na, near.clone()));
+                }
+            }
+            prev = Some((local, near));
+        }
+        s0 += arc.length;
+    }
+    // The arc-length start of each arc.
+    let starts: Vec<f64> = arcs
+        .iter()
+        .scan(0.0, |s, a| {
+            let v = *s;
+            *s += a.length;
+            Some(v)
+        })
+        .collect();
+    let mut closest = vec![None; n_o];
+    let mut extra = Vec::new();
+    for (c, (x, xc)) in queries.iter().enumerate() {
+        // The best breakpoint: an upper bound attained by a real voxel centre.
+        let mut best: Option<(f64, usize, f64)> = None;
+        for (pi, p) in pieces.iter().enumerate() {
+            for (s, n) in [(p.1, &p.3), (p.2, &p.4)] {
+                if let Some(n) = n[c] {
+                    if best.is_none_or(|b| n.dist_mm < b.0) {
+                        best = Some((n.dist_mm, pi, s));
+                    }
+                }
+            }
+        }
+        let Some(mut best) = best else { continue };
+        let mut order: Vec<(f64, usize)> = pieces
+            .iter()
+            .enumerate()
+            .filter_map(|(pi, p)| {
+                let (da, db) = (p.3[c]?.dist_mm, p.4[c]?.dist_mm);
+                Some((0.5 * (da + db - (p.2 - p.1)), pi))
+            })
+            .collect();
+        order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        for &(lb, pi) in &order {
+            if lb >= best.0 {
+                break;
+            }
+            let p = &pieces[pi];
+            if let Some((d, s, _)) = x.piece_closest(*xc, &arcs[p.0], p.1, p.2, best.0) {
+                if d < best.0 {
+                    best = (d, pi, s);
+                }
+            }
+        }
+        let (_, pi, s) = best;
+        let ai = pieces[pi].0;
+        let point = arcs[ai].point_at(s);
+        let mut near = nearest_at(point);
+        // The closed form on the piece and the point query measure the same pair up to
+        // rounding; keep the smaller, so that the profile's minimum is the path's.
+        if let (Some(n), true) = (near[c].as_mut(), best.0 < f64::INFINITY) {
+            n.dist_mm = n.dist_mm.min(best.0);
+        }
+        extra.push(ProfileSample {
+            depth_mm: (starts[ai] + s).min(total),
+            point,
+            curvature: arcs[ai].kappa,
+            kind: SampleKind::Closest(c),
+            nearest: near,
+        });
+    }
+    samples.extend(extra);
+    let rank = |k: SampleKind| match k {
+        SampleKind::Step => 0,
+        SampleKind::End => 1,
+        SampleKind::Closest(c) => 2 + c,
+    };
+    samples.sort_by(|a, b| {
+        a.depth_mm
+            .total_cmp(&b.depth_mm)
+            .then(rank(a.kind).cmp(&rank(b.kind)))
+    });
+    for (i, s) in samples.iter().enumerate() {
+        if let SampleKind::Closest(c) = s.kind {
+            closest[c] = Some(i);
+        }
+    }
+    Ok(Profile {
+        classes: world.fields.names.clone(),
+        grids,
+        step_mm,
+        samples,
+        closest,
+    })
+}
+
+/// The header of [`profile_csv`] for the given classes.
+pub fn profile_csv_header(classes: &[String]) -> String {
+    let mut h = String::from("method,depth_mm,sample,x_mm,y_mm,z_mm,curvature_per_mm");
+    for c in classes {
+        h.push_str(&format!(
+            ",{c}_mm,{c}_i,{c}_j,{c}_k,{c}_x_mm,{c}_y_mm,{c}_z_mm"
+        ));
+    }
+    h.push('\n');
+    h
+}
+
+/// The rows of `profile` as CSV (no header; see [`profile_csv_header`]): per sample the
+/// method, depth (mm), `step`, `end` or `closest_<class>`, the point (world mm), the
+/// curvature (1/mm) and per class the exact distance (mm), the nearest voxel (i, j, k)
+/// on the class's grid and its centre (world mm); empty fields for a class without
+/// voxels. Millimetres to 4 decimals, curvature to 7.
+pub fn profile_csv(method: &str, profile: &Profile) -> String {
+    let mut out = String::new();
+    for s in &profile.samples {
+        let kind = match s.kind {
+            SampleKind::Step => "step".to_string(),
+            SampleKind::End => "end".to_string(),
+            SampleKind::Closest(c) => format!("closest_{}", profile.classes[c]),
+        };
+        out.push_str(&format!(
+            "{method},{:.4},{kind},{:.4},{:.4},{:.4},{:.7}",
+            s.depth_mm, s.point.x, s.point.y, s.point.z, s.curvature
+        ));
+        for n in &s.nearest {
+            match n {
+                Some(n) => out.push_str(&format!(
+                    ",{:.4},{},{},{},{:.4},{:.4},{:.4}",
+                    n.dist_mm,
+                    n.ijk[0],
+                    n.ijk[1],
+                    n.ijk[2],
+                    n.world_mm.x,
+                    n.world_mm.y,
+                    n.world_mm.z
+                )),
+                None => out.push_str(",,,,,,,"),
+            }
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// A profile as stored by the sweep, one per best path (`profiles.json`), columnar:
+///
+/// ```json
+/// {"method": "map", "step_mm": 0.5,
+///  "depth_mm": [0, 0.5, 1, …, 61.2345],
+///  "curvature_per_mm": [0, 0, …, 0.0213456],
+///  "dist_mm": [[d0, d1, …], [d0, d1, …]],
+///  "nearest_ijk": [[i0, j0, k0, i1, j1, k1, …], […]],
+///  "closest": [37, 102]}
+/// ```
+///
+/// * `n` samples, by increasing depth (arc length from the entry, mm): the regular
+///   samples at multiples of `step_mm`, the path's end (the last sample), and per class
+///   its exact closest approach (at equal depth after the regular sample).
+/// * `curvature_per_mm[i]`: κ (1/mm) of the arc sample i lies on.
+/// * `dist_mm[c][i]`: exact distance (mm) from sample i to the nearest obstacle voxel
+///   centre of class c (classes in the order of the file's `obstacle_classes`);
+///   `nearest_ijk[c][3i..3i+3]`: that voxel centre's (i, j, k) on class c's grid
+///   (the file's `grids[c]`). A class without voxels has empty lists.
+/// * `closest[c]`: index of class c's closest-approach sample (null without voxels);
+///   `dist_mm[c][closest[c]]` is the path's clearance to c, the minimum of `dist_mm[c]`.
+/// * Depth and distances are rounded to 0.001 mm, curvature to 1e-7 /mm.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProfileRecord {
+    pub method: String,
+    pub step_mm: f64,
+    pub depth_mm: Vec<f64>,
+    pub curvature_per_mm: Vec<f64>,
+    pub dist_mm: Vec<Vec<f64>>,
+    pub nearest_ijk: Vec<Vec<u32>>,
+    pub closest: Vec<Option<usize>>,
+}
+
+fn round_to(v: f64, unit: f64) -> f64 {
+    let r = (v / unit).round() * unit;
+    // Shortest decimal form: parse the value printed at the unit's precision.
+    let digits = (-unit.log10()).ceil().max(0.0) as usize;
+    format!("{r:.digits$}").parse().unwrap_or(r)
+}
+
+impl ProfileRecord {
+    /// The stored form of `p` (rounded, see the type's docs).
+    pub fn of(method: &str, p: &Profile) -> ProfileRecord {
+        let n_o = p.classes.len();
+        let has = |c: usize| p.samples.iter().any(|s| s.nearest[c].is_some());
+        ProfileRecord {
+            method: method.to_string(),
+            step_mm: p.step_mm,
+            depth_mm: p
+                .samples
+                .iter()
+                .map(|s| round_to(s.depth_mm, 1e-3))
+                .collect(),
+            curvature_per_mm: p
+                .samples
+                .iter()
+                .map(|s| round_to(s.curvature, 1e-7))
+                .collect(),
+            dist_mm: (0..n_o)
+                .map(|c| {
+                    if !has(c) {
+                        return Vec::new();
+                    }
+                    p.samples
+                        .iter()
+                        .map(|s| s.nearest[c].map_or(f64::NAN, |n| round_to(n.dist_mm, 1e-3)))
+                        .collect()
+                })
+                .collect(),
+            nearest_ijk: (0..n_o)
+                .map(|c| {
+                    p.samples
+                        .iter()
+                        .filter_map(|s| s.nearest[c].map(|n| n.ijk))
+                        .flatten()
+                        .collect()
+                })
+                .collect(),
+            closest: p.closest.clone(),
+        }
+    }
+}
