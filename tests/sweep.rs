@@ -47,7 +47,7 @@ fn read(dir: &Path, name: &str) -> Vec<u8> {
 }
 
 fn assert_same_results(a: &Path, b: &Path) {
-    for f in ["results.csv", "results.json", "paths.json"] {
+    for f in ["results.csv", "results.json", "paths.json", "profiles.json"] {
         assert!(
             read(a, f) == read(b, f),
             "{f} differs between {} and {}",
@@ -448,6 +448,39 @@ fn entry_maps_read_back_with_the_input_grid_and_entry_values() {
                 .nearest_voxel(DVec3::from_array(r.position))
                 .expect("inside");
             assert!(m.data[grid.index(v[0], v[1], v[2])] > scenario().cost.r_c as f32);
+        }
+    }
+}
+
+/// `profiles.json` (issue 23): one profile per feasible entry, in the format its docs
+/// state, whose minimum per class is the entry's reported clearance.
+#[test]
+fn profiles_json_holds_each_best_path_profile_with_its_clearance() {
+    let dir = baseline();
+    let res = results::read_results(dir).unwrap();
+    let text = std::fs::read_to_string(dir.join("profiles.json")).unwrap();
+    let doc: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(doc["format"], "needleplan-profiles-1");
+    assert_eq!(doc["obstacle_classes"], serde_json::json!(res.obstacle_classes));
+    let items = doc["profiles"].as_array().unwrap();
+    let feasible: Vec<_> = res.entries.iter().filter(|r| r.feasible()).collect();
+    assert_eq!(items.len(), feasible.len());
+    let kappa_max = scenario().needle.kappa_max;
+    for (item, row) in items.iter().zip(&feasible) {
+        assert_eq!(item["id"].as_u64().unwrap() as usize, row.id);
+        let p: needleplan::planner::profile::ProfileRecord =
+            serde_json::from_value(item["profile"].clone()).unwrap();
+        assert_eq!(Some(&p.method), row.method.as_ref());
+        let n = p.depth_mm.len();
+        assert!(n as f64 >= row.length_mm.unwrap() / p.step_mm);
+        assert!((p.depth_mm[n - 1] - row.length_mm.unwrap()).abs() <= 0.001);
+        assert!(p.curvature_per_mm.iter().all(|&k| (0.0..=kappa_max).contains(&k)));
+        for c in 0..res.obstacle_classes.len() {
+            let d = &p.dist_mm[c];
+            assert_eq!((d.len(), p.nearest_ijk[c].len()), (n, 3 * n));
+            let m = d.iter().copied().fold(f64::INFINITY, f64::min);
+            assert!((m - row.min_dist_mm[c].unwrap()).abs() < 0.01, "entry {}", row.id);
+            assert_eq!(d[p.closest[c].unwrap()], m);
         }
     }
 }

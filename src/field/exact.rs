@@ -315,30 +315,9 @@ impl<'a> ExactDistance<'a> {
         self.exact(c, v, ub, f64::INFINITY)
     }
 
-    /// The exact distance (mm) of class `c` at world point `p` and the voxel (i, j, k)
-    /// of the obstacle voxel centre that attains it (ties: the first met by the scan,
-    /// rows nearest `p` first); `None` when the class has no voxel. The distance is
-    /// [`Self::distance`]'s.
-    pub fn nearest(&self, c: usize, p: DVec3) -> Option<(f64, [u32; 3])> {
-        let v = self.voxel(p);
-        let ub = self.candidate(c, v);
-        if ub >= FAR as f64 {
-            return None;
-        }
-        let mut best2 = f64::INFINITY;
-        let mut arg = None;
-        // The candidate's voxel centre lies at ub: a ball of radius ub (with the scan's
-        // slack) holds it, so `arg` is set; a hair more guards the rounding of `ub`.
-        self.scan(c, v, ub * (1.0 + 1e-9) + 1e-9, |site, d2| {
-            if d2 < best2 {
-                best2 = d2;
-                arg = Some(site);
-            }
-            best2.sqrt()
-        });
-        let site = arg?;
-        let d = best2.sqrt().min(ub);
-        Some((d, [site.x as u32, site.y as u32, site.z as u32]))
+    /// The fields these queries read.
+    pub fn fields(&self) -> &'a DistanceFields {
+        self.fields
     }
 
     /// Where the piece `[a, b]` (local arc lengths) of `arc` comes closest to class `c`,

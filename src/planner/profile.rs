@@ -31,6 +31,9 @@ use crate::field::DistanceFields;
 use crate::geometry::Arc;
 use crate::volume::Grid;
 
+/// The sweep's file of best-path profiles ([`profiles_json`]).
+pub const PROFILES_FILE: &str = "profiles.json";
+
 /// Spacing (mm of arc length) of the regular samples of a profile.
 pub const PROFILE_STEP_MM: f64 = 0.5;
 
@@ -130,168 +133,280 @@ fn grids_of(world: &World) -> Vec<Grid> {
 
 /// The profile of the path `arcs` (in order, entry first) in `world`, with regular
 /// samples every `step_mm` (> 0) of arc length. Errors on an empty path or a bad step.
+/// Builds the world's [`ProfileIndex`]; for many paths build it once and call
+/// [`ProfileIndex::profile`].
 pub fn path_profile(world: &World, arcs: &[Arc], step_mm: f64) -> Result<Profile> {
-    if arcs.is_empty() {
-        return Err(Error::Input("profile of an empty path".into()));
+    ProfileIndex::new(world)?.profile(arcs, step_mm)
+}
+
+/// The obstacle voxel centres of one class in a static k-d tree (exact nearest
+/// neighbour: the same Euclidean distance between world points as a brute-force scan).
+#[derive(Clone, Debug)]
+struct SiteTree {
+    /// Sites in k-d order: the median of each range `[lo, hi)` sits at its middle,
+    /// split on axis `depth % 3`.
+    pts: Vec<DVec3>,
+    ijk: Vec<[u32; 3]>,
+}
+
+impl SiteTree {
+    fn new(mut sites: Vec<(DVec3, [u32; 3])>) -> SiteTree {
+        fn build(v: &mut [(DVec3, [u32; 3])], depth: usize) {
+            if v.len() <= 1 {
+                return;
+            }
+            let a = depth % 3;
+            let mid = v.len() / 2;
+            v.select_nth_unstable_by(mid, |p, q| p.0[a].total_cmp(&q.0[a]).then(p.1.cmp(&q.1)));
+            let (l, r) = v.split_at_mut(mid);
+            build(l, depth + 1);
+            build(&mut r[1..], depth + 1);
+        }
+        build(&mut sites, 0);
+        SiteTree {
+            pts: sites.iter().map(|s| s.0).collect(),
+            ijk: sites.iter().map(|s| s.1).collect(),
+        }
     }
-    if !(step_mm > 0.0 && step_mm.is_finite()) {
-        return Err(Error::Input(format!(
-            "profile step {step_mm} mm must be positive"
-        )));
+
+    /// The nearest site to `q`: (squared distance mm², its index); ties: the first
+    /// met in the descent.
+    fn nearest(&self, q: DVec3) -> Option<(f64, usize)> {
+        fn go(t: &SiteTree, q: DVec3, lo: usize, hi: usize, depth: usize, best: &mut (f64, usize)) {
+            if lo >= hi {
+                return;
+            }
+            let mid = lo + (hi - lo) / 2;
+            let p = t.pts[mid];
+            let d2 = p.distance_squared(q);
+            if d2 < best.0 {
+                *best = (d2, mid);
+            }
+            let a = depth % 3;
+            let diff = q[a] - p[a];
+            let (near, far) = if diff < 0.0 {
+                ((lo, mid), (mid + 1, hi))
+            } else {
+                ((mid + 1, hi), (lo, mid))
+            };
+            go(t, q, near.0, near.1, depth + 1, best);
+            if diff * diff <= best.0 {
+                go(t, q, far.0, far.1, depth + 1, best);
+            }
+        }
+        if self.pts.is_empty() {
+            return None;
+        }
+        let mut best = (f64::INFINITY, 0);
+        go(self, q, 0, self.pts.len(), 0, &mut best);
+        Some(best)
     }
-    let queries = class_queries(world)?;
-    let grids = grids_of(world);
-    let n_o = queries.len();
-    let nearest_at = |p: DVec3| -> Vec<Option<Nearest>> {
-        queries
+}
+
+/// What profiles of one world need, built once: per class a k-d tree of its obstacle
+/// voxel centres (for the distance at a sample) and the exact-distance queries on its
+/// fields (for the closest approach).
+#[derive(Clone, Debug)]
+pub struct ProfileIndex<'a> {
+    names: Vec<String>,
+    grids: Vec<Grid>,
+    trees: Vec<SiteTree>,
+    queries: Vec<(ExactDistance<'a>, usize)>,
+}
+
+impl<'a> ProfileIndex<'a> {
+    /// The index of `world`'s obstacle classes (each on its own grid where the world
+    /// has one, else on the working grid).
+    pub fn new(world: &'a World) -> Result<ProfileIndex<'a>> {
+        let queries = class_queries(world)?;
+        let grids = grids_of(world);
+        let trees = queries
             .iter()
             .zip(&grids)
             .map(|((x, c), g)| {
-                x.nearest(*c, p).map(|(d, ijk)| Nearest {
-                    dist_mm: d,
-                    ijk,
-                    world_mm: g.world(ijk.map(|v| v as usize)),
-                })
+                let f = &x.fields().fields[*c];
+                let sites = (0..g.len())
+                    .filter(|&i| f[i] == 0.0)
+                    .map(|i| {
+                        let ijk = g.ijk(i);
+                        (g.world(ijk), ijk.map(|v| v as u32))
+                    })
+                    .collect();
+                SiteTree::new(sites)
             })
-            .collect()
-    };
-    let total: f64 = arcs.iter().map(|a| a.length).sum();
-    // Breakpoints per arc: local arc lengths of the regular samples inside it, and its
-    // two ends; pieces between them: (arc, a, b, nearest at a, nearest at b).
-    let mut samples = Vec::new();
-    let mut pieces: Vec<Piece> = Vec::new();
-    let mut s0 = 0.0;
-    let last = arcs.len() - 1;
-    for (ai, arc) in arcs.iter().enumerate() {
-        // (local s, the sample it is: None for a joint that is no sample).
-        let mut locals: Vec<(f64, Option<SampleKind>)> = Vec::new();
-        let mut k = (s0 / step_mm).ceil() as i64;
-        loop {
-            let local = k as f64 * step_mm - s0;
-            // A sample at a joint belongs to the arc starting there; the last arc
-            // takes the path's end too.
-            if local > arc.length || (local == arc.length && ai != last) {
-                break;
-            }
-            locals.push((local.max(0.0), Some(SampleKind::Step)));
-            k += 1;
-        }
-        if locals.first().is_none_or(|l| l.0 > 0.0) {
-            locals.insert(0, (0.0, None));
-        }
-        if locals.last().is_none_or(|l| l.0 < arc.length) {
-            locals.push((arc.length, (ai == last).then_some(SampleKind::End)));
-        }
-        let mut prev: Option<(f64, Vec<Option<Nearest>>)> = None;
-        for &(local, kind) in &locals {
-            let p = arc.point_at(local);
-            let near = nearest_at(p);
-            if let Some(kind) = kind {
-                samples.push(ProfileSample {
-                    depth_mm: if kind == SampleKind::End {
-                        total
-                    } else {
-                        s0 + local
-                    },
-                    point: p,
-                    curvature: arc.kappa,
-                    kind,
-                    nearest: near.clone(),
-                });
-            }
-            if let Some((a, na)) = prev.take() {
-                if local > a {
-                    pieces.push((ai, a, local, na, near.clone()));
-                }
-            }
-            prev = Some((local, near));
-        }
-        s0 += arc.length;
-    }
-    // The arc-length start of each arc.
-    let starts: Vec<f64> = arcs
-        .iter()
-        .scan(0.0, |s, a| {
-            let v = *s;
-            *s += a.length;
-            Some(v)
+            .collect();
+        Ok(ProfileIndex {
+            names: world.fields.names.clone(),
+            grids,
+            trees,
+            queries,
         })
-        .collect();
-    let mut closest = vec![None; n_o];
-    let mut extra = Vec::new();
-    for (c, (x, xc)) in queries.iter().enumerate() {
-        // The best breakpoint: an upper bound attained by a real voxel centre.
-        let mut best: Option<(f64, usize, f64)> = None;
-        for (pi, p) in pieces.iter().enumerate() {
-            for (s, n) in [(p.1, &p.3), (p.2, &p.4)] {
-                if let Some(n) = n[c] {
-                    if best.is_none_or(|b| n.dist_mm < b.0) {
-                        best = Some((n.dist_mm, pi, s));
+    }
+
+    /// The profile of the path `arcs` (in order, entry first), with regular samples
+    /// every `step_mm` (> 0) of arc length. Errors on an empty path or a bad step.
+    pub fn profile(&self, arcs: &[Arc], step_mm: f64) -> Result<Profile> {
+        if arcs.is_empty() {
+            return Err(Error::Input("profile of an empty path".into()));
+        }
+        if !(step_mm > 0.0 && step_mm.is_finite()) {
+            return Err(Error::Input(format!(
+                "profile step {step_mm} mm must be positive"
+            )));
+        }
+        let queries = &self.queries;
+        let grids = self.grids.clone();
+        let n_o = queries.len();
+        let nearest_at = |p: DVec3| -> Vec<Option<Nearest>> {
+            self.trees
+                .iter()
+                .map(|t| {
+                    t.nearest(p).map(|(d2, i)| Nearest {
+                        dist_mm: d2.sqrt(),
+                        ijk: t.ijk[i],
+                        world_mm: t.pts[i],
+                    })
+                })
+                .collect()
+        };
+        let total: f64 = arcs.iter().map(|a| a.length).sum();
+        // Breakpoints per arc: local arc lengths of the regular samples inside it, and its
+        // two ends; pieces between them: (arc, a, b, nearest at a, nearest at b).
+        let mut samples = Vec::new();
+        let mut pieces: Vec<Piece> = Vec::new();
+        let mut s0 = 0.0;
+        let last = arcs.len() - 1;
+        for (ai, arc) in arcs.iter().enumerate() {
+            // (local s, the sample it is: None for a joint that is no sample).
+            let mut locals: Vec<(f64, Option<SampleKind>)> = Vec::new();
+            let mut k = (s0 / step_mm).ceil() as i64;
+            loop {
+                let local = k as f64 * step_mm - s0;
+                // A sample at a joint belongs to the arc starting there; the last arc
+                // takes the path's end too.
+                if local > arc.length || (local == arc.length && ai != last) {
+                    break;
+                }
+                locals.push((local.max(0.0), Some(SampleKind::Step)));
+                k += 1;
+            }
+            if locals.first().is_none_or(|l| l.0 > 0.0) {
+                locals.insert(0, (0.0, None));
+            }
+            if locals.last().is_none_or(|l| l.0 < arc.length) {
+                locals.push((arc.length, (ai == last).then_some(SampleKind::End)));
+            }
+            let mut prev: Option<(f64, Vec<Option<Nearest>>)> = None;
+            for &(local, kind) in &locals {
+                let p = arc.point_at(local);
+                let near = nearest_at(p);
+                if let Some(kind) = kind {
+                    samples.push(ProfileSample {
+                        depth_mm: if kind == SampleKind::End {
+                            total
+                        } else {
+                            s0 + local
+                        },
+                        point: p,
+                        curvature: arc.kappa,
+                        kind,
+                        nearest: near.clone(),
+                    });
+                }
+                if let Some((a, na)) = prev.take() {
+                    if local > a {
+                        pieces.push((ai, a, local, na, near.clone()));
+                    }
+                }
+                prev = Some((local, near));
+            }
+            s0 += arc.length;
+        }
+        // The arc-length start of each arc.
+        let starts: Vec<f64> = arcs
+            .iter()
+            .scan(0.0, |s, a| {
+                let v = *s;
+                *s += a.length;
+                Some(v)
+            })
+            .collect();
+        let mut closest = vec![None; n_o];
+        let mut extra = Vec::new();
+        for (c, (x, xc)) in queries.iter().enumerate() {
+            // The best breakpoint: an upper bound attained by a real voxel centre.
+            let mut best: Option<(f64, usize, f64)> = None;
+            for (pi, p) in pieces.iter().enumerate() {
+                for (s, n) in [(p.1, &p.3), (p.2, &p.4)] {
+                    if let Some(n) = n[c] {
+                        if best.is_none_or(|b| n.dist_mm < b.0) {
+                            best = Some((n.dist_mm, pi, s));
+                        }
                     }
                 }
             }
-        }
-        let Some(mut best) = best else { continue };
-        let mut order: Vec<(f64, usize)> = pieces
-            .iter()
-            .enumerate()
-            .filter_map(|(pi, p)| {
-                let (da, db) = (p.3[c]?.dist_mm, p.4[c]?.dist_mm);
-                Some((0.5 * (da + db - (p.2 - p.1)), pi))
-            })
-            .collect();
-        order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        for &(lb, pi) in &order {
-            if lb >= best.0 {
-                break;
-            }
-            let p = &pieces[pi];
-            if let Some((d, s, _)) = x.piece_closest(*xc, &arcs[p.0], p.1, p.2, best.0) {
-                if d < best.0 {
-                    best = (d, pi, s);
+            let Some(mut best) = best else { continue };
+            let mut order: Vec<(f64, usize)> = pieces
+                .iter()
+                .enumerate()
+                .filter_map(|(pi, p)| {
+                    let (da, db) = (p.3[c]?.dist_mm, p.4[c]?.dist_mm);
+                    Some((0.5 * (da + db - (p.2 - p.1)), pi))
+                })
+                .collect();
+            order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            for &(lb, pi) in &order {
+                if lb >= best.0 {
+                    break;
+                }
+                let p = &pieces[pi];
+                if let Some((d, s, _)) = x.piece_closest(*xc, &arcs[p.0], p.1, p.2, best.0) {
+                    if d < best.0 {
+                        best = (d, pi, s);
+                    }
                 }
             }
+            let (_, pi, s) = best;
+            let ai = pieces[pi].0;
+            let point = arcs[ai].point_at(s);
+            let mut near = nearest_at(point);
+            // The closed form on the piece and the point query measure the same pair up to
+            // rounding; keep the smaller, so that the profile's minimum is the path's.
+            if let (Some(n), true) = (near[c].as_mut(), best.0 < f64::INFINITY) {
+                n.dist_mm = n.dist_mm.min(best.0);
+            }
+            extra.push(ProfileSample {
+                depth_mm: (starts[ai] + s).min(total),
+                point,
+                curvature: arcs[ai].kappa,
+                kind: SampleKind::Closest(c),
+                nearest: near,
+            });
         }
-        let (_, pi, s) = best;
-        let ai = pieces[pi].0;
-        let point = arcs[ai].point_at(s);
-        let mut near = nearest_at(point);
-        // The closed form on the piece and the point query measure the same pair up to
-        // rounding; keep the smaller, so that the profile's minimum is the path's.
-        if let (Some(n), true) = (near[c].as_mut(), best.0 < f64::INFINITY) {
-            n.dist_mm = n.dist_mm.min(best.0);
-        }
-        extra.push(ProfileSample {
-            depth_mm: (starts[ai] + s).min(total),
-            point,
-            curvature: arcs[ai].kappa,
-            kind: SampleKind::Closest(c),
-            nearest: near,
+        samples.extend(extra);
+        let rank = |k: SampleKind| match k {
+            SampleKind::Step => 0,
+            SampleKind::End => 1,
+            SampleKind::Closest(c) => 2 + c,
+        };
+        samples.sort_by(|a, b| {
+            a.depth_mm
+                .total_cmp(&b.depth_mm)
+                .then(rank(a.kind).cmp(&rank(b.kind)))
         });
-    }
-    samples.extend(extra);
-    let rank = |k: SampleKind| match k {
-        SampleKind::Step => 0,
-        SampleKind::End => 1,
-        SampleKind::Closest(c) => 2 + c,
-    };
-    samples.sort_by(|a, b| {
-        a.depth_mm
-            .total_cmp(&b.depth_mm)
-            .then(rank(a.kind).cmp(&rank(b.kind)))
-    });
-    for (i, s) in samples.iter().enumerate() {
-        if let SampleKind::Closest(c) = s.kind {
-            closest[c] = Some(i);
+        for (i, s) in samples.iter().enumerate() {
+            if let SampleKind::Closest(c) = s.kind {
+                closest[c] = Some(i);
+            }
         }
+        Ok(Profile {
+            classes: self.names.clone(),
+            grids,
+            step_mm,
+            samples,
+            closest,
+        })
     }
-    Ok(Profile {
-        classes: world.fields.names.clone(),
-        grids,
-        step_mm,
-        samples,
-        closest,
-    })
 }
 
 /// The header of [`profile_csv`] for the given classes.
@@ -424,4 +539,35 @@ impl ProfileRecord {
             closest: p.closest.clone(),
         }
     }
+}
+
+/// The text of `profiles.json`: the profile of each entry's chosen path, one entry per
+/// line, by entry id:
+///
+/// ```json
+/// {"format": "needleplan-profiles-1",
+///  "obstacle_classes": ["vessels", "ventricles"],
+///  "profiles": [
+/// {"id": 0, "profile": {…ProfileRecord…}},
+/// {"id": 3, "profile": {…}}
+/// ]}
+/// ```
+///
+/// `profile` is a [`ProfileRecord`]; an entry without a path has no line. Voxel indices
+/// refer to each class's obstacle grid: the label volume's (the grid of the sweep's
+/// `map_*.nii.gz`) unless the scenario gives the class masks on a grid of their own.
+pub fn profiles_json(classes: &[String], items: &[(usize, &ProfileRecord)]) -> String {
+    let mut s = format!(
+        "{{\"format\": \"needleplan-profiles-1\",\n\"obstacle_classes\": {},\n\"profiles\": [\n",
+        serde_json::to_string(classes).expect("names serialise")
+    );
+    for (i, (id, p)) in items.iter().enumerate() {
+        s.push_str(&format!(
+            "{{\"id\": {id}, \"profile\": {}}}{}\n",
+            serde_json::to_string(p).expect("profiles serialise"),
+            if i + 1 < items.len() { "," } else { "" }
+        ));
+    }
+    s.push_str("]}\n");
+    s
 }

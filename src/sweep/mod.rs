@@ -19,6 +19,7 @@ use crate::cost::EdgeEvaluator;
 use crate::error::Result;
 use crate::field::{self, DistanceFields};
 use crate::gpu::{Backend, GpuContext};
+use crate::planner::profile::{ProfileIndex, ProfileRecord, PROFILE_STEP_MM};
 use crate::planner::{self, Method, PathResult, PlanOutcome, World};
 use crate::scenario::Scenario;
 use crate::volume::LabelVolume;
@@ -204,7 +205,13 @@ pub fn path_record(p: &PathResult) -> PathRecord {
 }
 
 /// The journal line of an entry from the outcomes of its headings (best kept).
-fn entry_line(e: &Entry, outs: &[PlanOutcome], classes: usize) -> JournalLine {
+fn entry_line(
+    world: &World,
+    profiles: Option<&ProfileIndex>,
+    e: &Entry,
+    outs: &[PlanOutcome],
+) -> Result<JournalLine> {
+    let classes = world.fields.classes();
     let cost_of = |o: &PlanOutcome| best_path(o).map(|p| p.cost).unwrap_or(f64::INFINITY);
     let (hi, o) = outs
         .iter()
@@ -241,10 +248,18 @@ fn entry_line(e: &Entry, outs: &[PlanOutcome], classes: usize) -> JournalLine {
             failure_of(outs)
         },
     };
-    JournalLine {
+    let profile = match (best, profiles) {
+        (Some(p), Some(ix)) => Some(ProfileRecord::of(
+            method_name(p.method),
+            &ix.profile(&p.arcs, PROFILE_STEP_MM)?,
+        )),
+        _ => None,
+    };
+    Ok(JournalLine {
         row,
         path: best.map(path_record),
-    }
+        profile,
+    })
 }
 
 /// The failure evidence of an entry without any path: from the heading whose tree came
@@ -275,9 +290,34 @@ pub fn best_path(o: &PlanOutcome) -> Option<&PathResult> {
 }
 
 /// Plans a set of entries with the given evaluator; results do not depend on `group`
-/// or the number of threads.
+/// or the number of threads. The lines carry no profile (see [`plan_entries_profiled`]).
 pub fn plan_entries(
     world: &World,
+    eval: &(dyn EdgeEvaluator + Sync),
+    entries: &[Entry],
+    seed: u64,
+    group: usize,
+    parallel: bool,
+) -> Result<Vec<JournalLine>> {
+    plan_entries_with(world, None, eval, entries, seed, group, parallel)
+}
+
+/// [`plan_entries`] with the clearance profile of each chosen path (issue 23) in its
+/// line, from `profiles` (the world's index, built once per run).
+pub fn plan_entries_profiled(
+    world: &World,
+    profiles: &ProfileIndex,
+    eval: &(dyn EdgeEvaluator + Sync),
+    entries: &[Entry],
+    seed: u64,
+    group: usize,
+) -> Result<Vec<JournalLine>> {
+    plan_entries_with(world, Some(profiles), eval, entries, seed, group, true)
+}
+
+fn plan_entries_with(
+    world: &World,
+    profiles: Option<&ProfileIndex>,
     eval: &(dyn EdgeEvaluator + Sync),
     entries: &[Entry],
     seed: u64,
@@ -307,13 +347,17 @@ pub fn plan_entries(
     } else {
         planner::plan_by_method(world, eval, &tasks, group)?
     };
-    let classes = world.fields.classes();
-    let mut lines = Vec::with_capacity(entries.len());
+    let mut starts = Vec::with_capacity(entries.len());
     let mut k = 0;
     for e in entries {
-        let n = e.headings.len();
-        lines.push(entry_line(e, &outs[k..k + n], classes));
-        k += n;
+        starts.push(k);
+        k += e.headings.len();
     }
-    Ok(lines)
+    let line =
+        |(e, &k): (&Entry, &usize)| entry_line(world, profiles, e, &outs[k..k + e.headings.len()]);
+    if parallel {
+        entries.par_iter().zip(&starts).map(line).collect()
+    } else {
+        entries.iter().zip(&starts).map(line).collect()
+    }
 }

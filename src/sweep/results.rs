@@ -103,6 +103,10 @@ impl EntryRow {
 pub struct JournalLine {
     pub row: EntryRow,
     pub path: Option<PathRecord>,
+    /// The clearance profile of the chosen path (issue 23); absent in journals written
+    /// before profiles existed and for entries without a path.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub profile: Option<crate::planner::profile::ProfileRecord>,
 }
 
 /// Appends finished entries to `journal.jsonl`.
@@ -369,7 +373,7 @@ impl std::fmt::Display for Summary {
     }
 }
 
-/// Writes `results.csv`, `results.json`, `paths.json` and `summary.json` into `dir`
+/// Writes `results.csv`, `results.json`, `paths.json`, `profiles.json` and `summary.json` into `dir`
 /// from journal lines (sorted by id here); returns the summary and the results as
 /// written.
 pub fn write_final(
@@ -395,6 +399,14 @@ pub fn write_final(
         .map(|(id, p)| serde_json::json!({"id": id, "path": p}))
         .collect();
     write_atomic(&dir.join("paths.json"), pretty(&paths).as_bytes())?;
+    let profiles: Vec<(usize, &crate::planner::profile::ProfileRecord)> = lines
+        .iter()
+        .filter_map(|l| l.profile.as_ref().map(|p| (l.row.id, p)))
+        .collect();
+    write_atomic(
+        &dir.join(crate::planner::profile::PROFILES_FILE),
+        crate::planner::profile::profiles_json(classes, &profiles).as_bytes(),
+    )?;
     write_atomic(&dir.join("summary.json"), pretty(&summary).as_bytes())?;
     Ok((summary, results))
 }

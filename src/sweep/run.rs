@@ -23,13 +23,14 @@ use std::time::Instant;
 
 use super::maps::write_maps_from;
 use super::{
-    manifest, plan_entries, prepare, results, Entry, JournalLine, Manifest, Prepared, Scenario,
-    SweepOptions, SweepReport,
+    manifest, plan_entries_profiled, prepare, results, Entry, JournalLine, Manifest, Prepared,
+    Scenario, SweepOptions, SweepReport,
 };
 use crate::cost::{EdgeEvaluator, GpuEvaluator};
 use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
 use crate::planner;
+use crate::planner::profile::ProfileIndex;
 
 /// Entries per lockstep group when edges are evaluated on the GPU (one large batch per
 /// round keeps the device busy).
@@ -281,13 +282,16 @@ fn plan(
         let g = opts.group.max(1);
         (g, opts.chunk.max(4 * g * rayon::current_num_threads()))
     };
+    // The clearance profiles of the chosen paths (issue 23) share one index.
+    let profiles = ProfileIndex::new(&step.prep.world)?;
     for c in todo.chunks(chunk) {
         let c = match opts.stop_after {
             Some(s) if planned.len() >= s => break,
             Some(s) => &c[..c.len().min(s - planned.len())],
             None => c,
         };
-        let lines = plan_entries(&step.prep.world, step.eval, c, step.seed, group, true)?;
+        let lines =
+            plan_entries_profiled(&step.prep.world, &profiles, step.eval, c, step.seed, group)?;
         if let Some(ctx) = step.gpu {
             // A device lost or faulted mid-run is an error, never silently bad results;
             // the journal keeps what was done, so `--resume` continues.
