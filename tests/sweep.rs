@@ -461,7 +461,10 @@ fn profiles_json_holds_each_best_path_profile_with_its_clearance() {
     let text = std::fs::read_to_string(dir.join("profiles.json")).unwrap();
     let doc: serde_json::Value = serde_json::from_str(&text).unwrap();
     assert_eq!(doc["format"], "needleplan-profiles-1");
-    assert_eq!(doc["obstacle_classes"], serde_json::json!(res.obstacle_classes));
+    assert_eq!(
+        doc["obstacle_classes"],
+        serde_json::json!(res.obstacle_classes)
+    );
     let items = doc["profiles"].as_array().unwrap();
     let feasible: Vec<_> = res.entries.iter().filter(|r| r.feasible()).collect();
     assert_eq!(items.len(), feasible.len());
@@ -474,12 +477,19 @@ fn profiles_json_holds_each_best_path_profile_with_its_clearance() {
         let n = p.depth_mm.len();
         assert!(n as f64 >= row.length_mm.unwrap() / p.step_mm);
         assert!((p.depth_mm[n - 1] - row.length_mm.unwrap()).abs() <= 0.001);
-        assert!(p.curvature_per_mm.iter().all(|&k| (0.0..=kappa_max).contains(&k)));
+        assert!(p
+            .curvature_per_mm
+            .iter()
+            .all(|&k| (0.0..=kappa_max).contains(&k)));
         for c in 0..res.obstacle_classes.len() {
             let d = &p.dist_mm[c];
             assert_eq!((d.len(), p.nearest_ijk[c].len()), (n, 3 * n));
             let m = d.iter().copied().fold(f64::INFINITY, f64::min);
-            assert!((m - row.min_dist_mm[c].unwrap()).abs() < 0.01, "entry {}", row.id);
+            assert!(
+                (m - row.min_dist_mm[c].unwrap()).abs() < 0.01,
+                "entry {}",
+                row.id
+            );
             assert_eq!(d[p.closest[c].unwrap()], m);
         }
     }

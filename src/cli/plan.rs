@@ -163,6 +163,26 @@ pub fn run(a: PlanArgs) -> Result<()> {
         needleplan::sweep::results::write_atomic(&pc, csv.as_bytes())?;
         eprintln!("wrote {}", pc.display());
     }
+    if let Some(best) = out.best_path() {
+        use needleplan::render::figures::path_figures::{path_figures, PathViewVolume};
+        let prof = &profiles
+            .iter()
+            .find(|(m, _)| *m == best.method)
+            .expect("the best path was profiled")
+            .1;
+        let views = PathViewVolume::new(&scn, &vol, &world)?;
+        let what = format!(
+            "entry ({:.1}, {:.1}, {:.1}) mm, {}",
+            entry.x,
+            entry.y,
+            entry.z,
+            best.method.name()
+        );
+        let (written, _) = path_figures(&scn, &vol, &world, &views, best, prof, &what, &out_dir)?;
+        for w in written {
+            eprintln!("wrote {} ({:.2} s)", w.path.display(), w.seconds);
+        }
+    }
     let pj = out_dir.join("path.json");
     let doc = export::outcome_json(entry, heading, &out, &world.fields);
     needleplan::sweep::results::write_atomic(&pj, serde_json::to_string_pretty(&doc)?.as_bytes())?;

@@ -351,6 +351,20 @@ pub fn planning_figures(
     )?;
     let mut written = Vec::new();
     save(out, "fig5", &f5, t, &mut written)?;
+    // The views of the entry's cheapest path (issue 23): profile, needle's eye,
+    // straightened.
+    let cheapest = [&out1.line, &out1.curve, &out1.rrt, &map]
+        .into_iter()
+        .flatten()
+        .min_by(|a, b| a.cost.total_cmp(&b.cost));
+    if let Some(best) = cheapest {
+        use super::path_figures::{path_figures, PathViewVolume};
+        let prof =
+            planner::profile::path_profile(world, &best.arcs, planner::profile::PROFILE_STEP_MM)?;
+        let views = PathViewVolume::new(scn, vol, world)?;
+        let what = format!("entry {}, {}", entry.id, best.method.name());
+        written.extend(path_figures(scn, vol, world, &views, best, &prof, &what, out)?.0);
+    }
     // Fig. 6: many seeded trials from the same entry.
     let t = Instant::now();
     let n = scn.planner.iterations;

@@ -23,7 +23,12 @@ use crate::volume::{FloatVolume, Grid};
 
 const WHITE: Rgba<u8> = Rgba([255, 255, 255, 255]);
 
+pub mod curved_planar;
 pub mod from_sweep;
+pub mod needle_view;
+pub mod path_figures;
+pub mod profile_chart;
+pub mod sections;
 
 mod fig5;
 mod fig6;
