@@ -251,7 +251,8 @@ pub fn after_sweep(scn: &crate::Scenario, dir: &Path, figures: bool) -> Result<A
         None => None,
     };
     let slices = slices::slice_volume(&eff, &vol, t1.as_ref(), &paths)?;
-    done.files.push(write_report(dir, Some(&cortex), slices.as_ref())?);
+    done.files
+        .push(write_report(dir, Some(&cortex), slices.as_ref())?);
     log::info!("report and exports in {:.2} s", t.elapsed().as_secs_f64());
     Ok(done)
 }
