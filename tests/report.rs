@@ -194,7 +194,8 @@ fn assert_page_ok(pc: &PageCheck, n: usize, feasible: usize) {
 /// Asserts the needle's-eye viewer's self-check (on the feasible entry whose best path
 /// passes closest to an obstacle, every 0.5 mm of depth): the needle's own voxel is
 /// free space, no obstacle voxel centre drawn inside the r_c circle lies within r_c of
-/// the needle point, the slider redraws the slice, and the canvas is not blank.
+/// the needle point, the slider redraws the slice, and the canvas is not blank; the
+/// clearance chart's minimum is the reported clearance.
 fn assert_needle_view_ok(pc: &PageCheck, res: &needleplan::sweep::results::ResultsFile) {
     let r = &pc.result["needle"];
     let tight = res
@@ -238,6 +239,16 @@ fn assert_needle_view_ok(pc: &PageCheck, res: &needleplan::sweep::results::Resul
     assert!(
         r["lit_fraction"].as_f64().unwrap() > 0.2,
         "canvas mostly dark: {r}"
+    );
+    // The clearance chart of the same path, drawn from the embedded profile: its minimum
+    // per class is the reported clearance.
+    assert!(
+        r["chart_points"].as_u64().unwrap() as f64 >= 2.0 * len,
+        "a chart point every 0.5 mm per class: {r}"
+    );
+    assert!(
+        r["chart_min_error"].as_f64().unwrap() < 0.01,
+        "chart minimum vs reported clearance: {r}"
     );
 }
 
@@ -674,6 +685,7 @@ fn ten_thousand_entries_in_headless_chromium() {
     let page = html::render(&html::ReportInput {
         results: &res,
         paths: &paths,
+        profiles: &Default::default(),
         manifest: None,
         run: None,
         figures: &[],

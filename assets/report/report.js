@@ -277,7 +277,11 @@
         (S.t1 ? 'T1 (trilinear) under' : 'Brain grey, outside black, under') + ' the labels (each voxel drawn as its cell).</p>' +
         '<canvas id="np-needle" width="' + PX + '" height="' + PX + '" style="border:1px solid #ccc;display:block"></canvas>' +
         '<label>depth <input type="range" id="np-depth" min="0" max="' + p.length_mm + '" step="0.5" value="0" style="width:190px"></label> ' +
-        '<span id="np-depth-val"></span><p class="hint">' + legend + '</p>';
+        '<span id="np-depth-val"></span>' +
+        (p.profile ? '<div>' + p.profile.closest.map(function (cl, c) {
+          return cl ? '<button type="button" data-depth="' + cl[0] + '">closest to ' + esc(S.classes[c]) + ' (' + fmt(cl[0], 1) + ' mm)</button> ' : '';
+        }).join('') + '</div>' : '') +
+        '<p class="hint">' + legend + '</p>';
     }
     function render(depth) {
       var cv = document.getElementById('np-needle');
@@ -343,10 +347,86 @@
       var sl = document.getElementById('np-depth');
       if (!sl) return;
       sl.addEventListener('input', function () { render(+sl.value); });
+      Array.prototype.forEach.call(document.querySelectorAll('#np-detail button[data-depth]'), function (b) {
+        b.addEventListener('click', function () { sl.value = b.dataset.depth; render(+b.dataset.depth); });
+      });
       render(0);
     }
     return { html: html, open: open, render: render, last: null };
   })();
+
+  // ---- Clearance profile chart: distance to each class against depth, from the
+  // embedded profile (0.01 mm steps at every 0.5 mm, exact values at the closest
+  // approaches), with r_c and the curvature of each arc below. ----
+  var CLS_COLS = ['#d62728', '#1f77b4', '#ff7f0e', '#9467bd', '#8c564b', '#e377c2'];
+  function decodeProfile(p) {
+    var P = p.profile, out = [];
+    for (var c = 0; c < P.d.length; c++) {
+      var raw = b64(P.d[c], Uint8Array), pts = [];
+      for (var i = 0; 2 * i + 1 < raw.length; i++) pts.push([i * P.step, (raw[2 * i] | (raw[2 * i + 1] << 8)) / 100]);
+      (P.extra[c] || []).forEach(function (e) { pts.push([e[0], e[1]]); });
+      pts.sort(function (a, b) { return a[0] - b[0]; });
+      out.push(pts);
+    }
+    return out;
+  }
+  function chartHtml() {
+    return '<h4>Clearance along the path</h4><canvas id="np-chart" width="360" height="230" style="display:block;cursor:crosshair"></canvas>' +
+      '<p class="hint">Exact distance from the needle to the nearest voxel centre of each class every 0.5 mm of depth (dots: closest approach); dashed: r<sub>c</sub>; below: curvature of each arc. Click to show that depth in the needle\'s-eye view.</p>';
+  }
+  var chartState = null;
+  function drawChart(p) {
+    var cv = document.getElementById('np-chart');
+    if (!cv) return;
+    var ctx = cv.getContext('2d'), W = cv.width, H = cv.height, L = p.length_mm;
+    var prof = decodeProfile(p), rc = D.slices ? D.slices.r_c : null;
+    var x0 = 40, x1 = W - 12, y0 = 18, y1 = H - 78, k0 = H - 36, k1 = H - 8;
+    var hi = 0;
+    prof.forEach(function (pts) { pts.forEach(function (q) { hi = Math.max(hi, Math.min(q[1], 40)); }); });
+    hi = Math.max(5, Math.ceil(hi / 5) * 5);
+    var X = function (d) { return x0 + (x1 - x0) * d / L; }, Y = function (v) { return y1 - (y1 - y0) * Math.min(v, hi) / hi; };
+    ctx.fillStyle = '#fff'; ctx.fillRect(0, 0, W, H);
+    ctx.strokeStyle = '#ccc'; ctx.lineWidth = 1; ctx.fillStyle = '#555'; ctx.font = '10px sans-serif';
+    for (var v = 0; v <= hi; v += 5) { ctx.beginPath(); ctx.moveTo(x0, Y(v)); ctx.lineTo(x1, Y(v)); ctx.stroke(); ctx.fillText(String(v), 22 - ctx.measureText(String(v)).width / 2, Y(v) + 3); }
+    var dstep = L > 60 ? 20 : 10;
+    for (var d = 0; d <= L; d += dstep) ctx.fillText(String(d), X(d) - ctx.measureText(String(d)).width / 2, y1 + 13);
+    ctx.fillText('distance (mm)', 4, 10);
+    ctx.fillText('depth from the entry (mm)', (x0 + x1) / 2 - 60, y1 + 26);
+    if (rc !== null) { ctx.setLineDash([4, 3]); ctx.strokeStyle = '#000'; ctx.beginPath(); ctx.moveTo(x0, Y(rc)); ctx.lineTo(x1, Y(rc)); ctx.stroke(); ctx.setLineDash([]); }
+    var mins = [];
+    prof.forEach(function (pts, c) {
+      ctx.strokeStyle = CLS_COLS[c % CLS_COLS.length]; ctx.lineWidth = 1.5; ctx.beginPath();
+      pts.forEach(function (q, i) { if (i) ctx.lineTo(X(q[0]), Y(q[1])); else ctx.moveTo(X(q[0]), Y(q[1])); });
+      ctx.stroke();
+      var m = Infinity; pts.forEach(function (q) { m = Math.min(m, q[1]); });
+      mins.push(pts.length ? m : null);
+      var cl = p.profile.closest[c];
+      if (cl) {
+        ctx.fillStyle = CLS_COLS[c % CLS_COLS.length]; ctx.beginPath(); ctx.arc(X(cl[0]), Y(cl[1]), 3.5, 0, 2 * Math.PI); ctx.fill();
+        var label = esc(classes[c] || 'class ' + c) + ' ' + cl[1].toFixed(2) + ' mm';
+        ctx.font = '10px sans-serif'; var tw = ctx.measureText(label).width;
+        ctx.fillText(label, Math.min(Math.max(X(cl[0]) - tw / 2, x0), x1 - tw), Math.max(Y(cl[1]) - 6 - 11 * c, y0 + 8));
+      }
+    });
+    // Curvature strip: each arc's κ as a bar (0 .. κ of the largest arc or 0.05).
+    var kmax = 0; p.arcs.forEach(function (a) { kmax = Math.max(kmax, a[0]); });
+    var off = 0;
+    ctx.strokeStyle = '#ccc'; ctx.beginPath(); ctx.moveTo(x0, k1 + 0.5); ctx.lineTo(x1, k1 + 0.5); ctx.stroke();
+    ctx.fillStyle = '#555'; ctx.fillText('κ', 22, k1 - 4);
+    p.arcs.forEach(function (a) {
+      var h = kmax > 0 ? (k1 - k0) * a[0] / kmax : 0;
+      ctx.fillStyle = '#7a6fa8'; ctx.fillRect(X(off), k1 - h, Math.max(1, X(off + a[1]) - X(off) - 1), h);
+      off += a[1];
+    });
+    var kl = kmax > 0 ? 'curvature per arc, largest ' + kmax.toFixed(4) + ' /mm' : 'curvature 0 (straight)';
+    ctx.fillStyle = '#555'; ctx.fillText(kl, x1 - ctx.measureText(kl).width, k0 - 3);
+    chartState = { points: prof.reduce(function (s, q) { return s + q.length; }, 0), mins: mins, X: X, L: L };
+    cv.onclick = function (e) {
+      var r = cv.getBoundingClientRect(), d = (e.clientX - r.left - x0) / (x1 - x0) * L;
+      var sl = document.getElementById('np-depth');
+      if (sl) { sl.value = String(Math.max(0, Math.min(L, d))); sl.dispatchEvent(new Event('input')); }
+    };
+  }
 
   var selected = null;
   function detail(i) {
@@ -371,6 +451,7 @@
           (a[0] > 0 ? fmt(1 / a[0], 1) : '∞') + '</td><td class="num">' + fmt(a[1], 2) + '</td></tr>';
       });
       s += '</table>';
+      if (p.profile) s += chartHtml();
       if (needle) s += needle.html(p);
     }
     s += '<h4>Why</h4><p>';
@@ -394,6 +475,7 @@
       '</code> writes <code>path.json</code> and <code>path.mrk.json</code> (its RRT* uses the scenario seed, not this entry\'s, so its tree may differ)</li></ul>';
     aside.innerHTML = s;
     if (needle) needle.open(p);
+    if (p && p.profile) drawChart(p);
     if (selected !== null) trs[selected].classList.remove('sel');
     trs[i].classList.add('sel');
     selected = i;
@@ -596,7 +678,7 @@
   var T4 = performance.now();
 
   // URL hash parameters: #sort=KEY[&desc], #entry=ID (opens its detail) [&depth=MM (its
-  // needle's-eye view at that depth)], #selfcheck.
+  // needle's-eye view at that depth)], #selfcheck [&images (the viewer's canvases)].
   var params = {};
   location.hash.slice(1).split('&').forEach(function (kv) {
     if (!kv) return;
@@ -641,7 +723,21 @@
     var px = cv.getContext('2d').getImageData(0, 0, cv.width, cv.height).data, seen = {}, lit = 0;
     for (var k = 0; k < px.length; k += 4) { seen[px[k] + ',' + px[k + 1] + ',' + px[k + 2]] = 1; if (px[k] + px[k + 1] + px[k + 2] > 60) lit++; }
     res.colours = Object.keys(seen).length;
+    // The chart of the same path: its minimum per class is the reported clearance.
+    if (chartState) {
+      res.chart_points = chartState.points;
+      res.chart_min_error = 0;
+      chartState.mins.forEach(function (m, c) {
+        var want = (rows[best].min_dist_mm || [])[c];
+        if (m !== null && want !== null && want !== undefined) res.chart_min_error = Math.max(res.chart_min_error, Math.abs(m - want));
+      });
+    }
     res.lit_fraction = +(lit / (px.length / 4)).toFixed(3);
+    // #selfcheck&images: the two canvases as PNG data URLs, to look at.
+    if (params.images) {
+      var ch = document.getElementById('np-chart');
+      res.images = { needle: cv.toDataURL('image/png'), chart: ch ? ch.toDataURL('image/png') : null };
+    }
     return res;
   }
   if (params.selfcheck) {

@@ -8,6 +8,7 @@ use std::fmt::Write as _;
 use serde_json::{json, Value};
 
 use super::slices::{Compact, SliceVolume};
+use crate::planner::profile::ProfileRecord;
 use crate::sweep::manifest::RunInfo;
 use crate::sweep::results::{PathRecord, ResultsFile, Summary};
 use crate::sweep::Manifest;
@@ -40,6 +41,8 @@ pub struct ReportInput<'a> {
     pub results: &'a ResultsFile,
     /// The chosen path of each feasible entry, by id.
     pub paths: &'a [(usize, PathRecord)],
+    /// The clearance profile of each chosen path, by id (may be empty).
+    pub profiles: &'a std::collections::HashMap<usize, ProfileRecord>,
     pub manifest: Option<&'a Manifest>,
     pub run: Option<&'a RunInfo>,
     pub figures: &'a [Figure],
@@ -128,6 +131,7 @@ pub fn page_data(inp: &ReportInput) -> Value {
                         json!([r(a.start[0]), r(a.start[1]), r(a.start[2]), r(a.heading[0]), r(a.heading[1]), r(a.heading[2])])
                     }).collect::<Vec<_>>(),
                     "end": p.polyline.last(),
+                    "profile": inp.profiles.get(id).map(page_profile),
                 }),
             )
         })
@@ -162,6 +166,49 @@ pub fn page_data(inp: &ReportInput) -> Value {
         "scenario_arg": m.and_then(|m| scenario_arg(&m.command_line)),
         "files": inp.files.iter().map(|(f, _)| f).collect::<Vec<_>>(),
     })
+}
+
+/// A profile as the page's chart reads it: `step` (mm); `d`, per class, base64 of
+/// little-endian u16 distances in 0.01 mm (rounded, capped at 655.35) at the regular
+/// samples, depth = index × step; `extra`, per class, the samples off that grid (the
+/// end and the closest approaches) as `[depth, distance]`; `closest`, per class,
+/// `[depth, distance]` of the closest approach, unrounded (the reported clearance).
+fn page_profile(p: &ProfileRecord) -> Value {
+    let regular: Vec<usize> = (0..p.depth_mm.len())
+        .filter(|&i| {
+            let k = p.depth_mm[i] / p.step_mm;
+            (k - k.round()).abs() < 1e-6 && (i == 0 || p.depth_mm[i - 1] < p.depth_mm[i])
+        })
+        .collect();
+    let d: Vec<String> = p
+        .dist_mm
+        .iter()
+        .map(|dc| {
+            let bytes: Vec<u8> = regular
+                .iter()
+                .filter_map(|&i| dc.get(i))
+                .flat_map(|x| ((x * 100.0).round().clamp(0.0, 65535.0) as u16).to_le_bytes())
+                .collect();
+            base64(&bytes)
+        })
+        .collect();
+    let extra: Vec<Vec<[f64; 2]>> = p
+        .dist_mm
+        .iter()
+        .map(|dc| {
+            (0..dc.len())
+                .filter(|i| regular.binary_search(i).is_err())
+                .map(|i| [p.depth_mm[i], dc[i]])
+                .collect()
+        })
+        .collect();
+    let closest: Vec<Option<[f64; 2]>> = p
+        .closest
+        .iter()
+        .zip(&p.dist_mm)
+        .map(|(c, dc)| c.map(|i| [p.depth_mm[i], dc[i]]))
+        .collect();
+    json!({"step": p.step_mm, "n": regular.len(), "d": d, "extra": extra, "closest": closest})
 }
 
 /// The `-s FILE` a run was given, if any.
@@ -487,6 +534,7 @@ mod tests {
         let page = render(&ReportInput {
             results: &res,
             paths: &[],
+            profiles: &Default::default(),
             manifest: None,
             run: Some(&run),
             figures: &figs,

@@ -14,6 +14,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
+use crate::planner::profile::ProfileRecord;
 use crate::render::Mesh;
 use crate::sweep::results::{self, write_atomic, PathRecord, ResultsFile};
 use crate::sweep::Manifest;
@@ -45,6 +46,32 @@ pub fn read_paths(dir: &Path) -> Result<Vec<(usize, PathRecord)>> {
     let items: Vec<Item> =
         serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", p.display())))?;
     Ok(items.into_iter().map(|i| (i.id, i.path)).collect())
+}
+
+/// Reads `profiles.json` (the clearance profile of each best path, issue 23) by entry
+/// id; empty for a sweep written before profiles.
+pub fn read_profiles(dir: &Path) -> Result<HashMap<usize, ProfileRecord>> {
+    #[derive(serde::Deserialize)]
+    struct Item {
+        id: usize,
+        profile: ProfileRecord,
+    }
+    #[derive(serde::Deserialize)]
+    struct Doc {
+        profiles: Vec<Item>,
+    }
+    let p = dir.join("profiles.json");
+    if !p.exists() {
+        return Ok(HashMap::new());
+    }
+    let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+    let doc: Doc =
+        serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", p.display())))?;
+    Ok(doc
+        .profiles
+        .into_iter()
+        .map(|i| (i.id, i.profile))
+        .collect())
 }
 
 /// Writes the cortex map (`cortex_map.vtk`, `cortex_map.ply`) and `best_paths.mrk.json`
@@ -144,6 +171,10 @@ fn file_list(dir: &Path, classes: &[String]) -> Vec<(String, String)> {
         ),
         ("results.csv".to_string(), "one row per entry".to_string()),
         (
+            "profiles.json".to_string(),
+            "clearance profile of every best path: exact distance and nearest voxel centre per class every 0.5 mm of depth and at each closest approach, curvature".to_string(),
+        ),
+        (
             "paths.json".into(),
             "arcs and ≤ 1 mm polylines of the best paths".into(),
         ),
@@ -191,9 +222,11 @@ pub fn write_report(
             triangles,
         }
     });
+    let profiles = read_profiles(dir)?;
     let inp = ReportInput {
         results: &res,
         paths: &paths,
+        profiles: &profiles,
         manifest: manifest.as_ref(),
         run: run.as_ref(),
         figures: &figures,
