@@ -241,7 +241,7 @@ mod tests {
         assert_eq!(decode(&r), v);
         assert_eq!(
             r.len(),
-            2 * (3 + 4 + 1),
+            2 * (3 + 3 + 1),
             "600 = 255 + 255 + 90, then 1, 2×2, 3, 255×0"
         );
         assert!(run_length(&[]).is_empty());
