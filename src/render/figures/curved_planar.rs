@@ -81,7 +81,7 @@ pub fn curved_planar(d: &CurvedPlanarData) -> Result<(RgbaImage, Vec<[u32; 4]>, 
         });
         draw_text(
             &mut img,
-            &format!("section along {axis} (lateral offset, mm)"),
+            &format!("section along {axis}"),
             x0 as f32 + sw as f32 / 2.0,
             y0 as f32 - fpx * 1.5,
             fpx,
