@@ -383,22 +383,10 @@ pub fn plan_entries(
     )
 }
 
-/// [`plan_entries`], checking `control` before each lockstep group when `parallel`
-/// (else once) — a cancelled call returns [`Error::Cancelled`] and no lines.
-pub fn plan_entries_with(
-    world: &World,
-    eval: &(dyn EdgeEvaluator + Sync),
-    entries: &[Entry],
-    seed: u64,
-    group: usize,
-    parallel: bool,
-    control: &Control,
-) -> Result<Vec<JournalLine>> {
-    plan_entries_inner(world, None, eval, entries, seed, group, parallel, control)
-}
-
-/// [`plan_entries_with`] (in parallel) with the clearance profile of each chosen path
-/// (issue 23) in its line, from `profiles` (the world's index, built once per run).
+/// [`plan_entries`] (in parallel) with the clearance profile of each chosen path (issue
+/// 23) in its line, from `profiles` (the world's index, built once per run), checking
+/// `control` before each lockstep group — a cancelled call returns
+/// [`Error::Cancelled`] and no lines.
 pub fn plan_entries_profiled(
     world: &World,
     profiles: &ProfileIndex,
