@@ -284,28 +284,48 @@ impl<'a> ExactDistance<'a> {
         v: DVec3,
         ub: f64,
     ) -> f64 {
-        let rho = 0.5 * (b - a);
         if ub >= FAR as f64 {
             return ub;
         }
+        self.piece_scan(c, arc, a, b, cap, v, ub)
+            .map_or(f64::INFINITY, |(d2, _, _)| d2.sqrt())
+    }
+
+    /// The scan behind [`Self::piece_min_at`] and [`Self::piece_closest`]: the nearest
+    /// visited obstacle voxel centre of class `c` to the piece `[a, b]` of `arc`, as
+    /// `(squared distance mm², local arc length of the nearest point, voxel)`; `None`
+    /// when no voxel centre passed the filter. `ub < FAR` is the candidate distance at
+    /// the piece midpoint's voxel coordinates `v`.
+    #[allow(clippy::too_many_arguments)]
+    fn piece_scan(
+        &self,
+        c: usize,
+        arc: &Arc,
+        a: f64,
+        b: f64,
+        cap: f64,
+        v: DVec3,
+        ub: f64,
+    ) -> Option<(f64, f64, DVec3)> {
+        let rho = 0.5 * (b - a);
         // Every point of the piece is within ρ of p(m) (arc length ≥ distance). The
         // minimum μ over the piece, when μ ≤ cap, is at most ub (the candidate's voxel
         // centre is ub from p(m)), and its voxel centre lies within μ + ρ of p(m); `best`
         // never drops below μ, so a ball of best + ρ keeps it.
         let mut best = ub.min(cap);
-        let mut best2 = f64::INFINITY;
+        let mut found: Option<(f64, f64, DVec3)> = None;
         let wfv = self.fields.grid.world_from_voxel;
         self.scan(c, v, best + rho, |site, d2_mid| {
             if d2_mid.sqrt() - rho <= best {
-                let d2 = site_piece_dist2(arc, a, b, wfv.transform_point3(site));
-                if d2 < best2 {
-                    best2 = d2;
+                let (s, d2) = site_piece_closest(arc, a, b, wfv.transform_point3(site));
+                if found.is_none_or(|(f2, _, _)| d2 < f2) {
+                    found = Some((d2, s, site));
                     best = best.min(d2.sqrt());
                 }
             }
             best + rho
         });
-        best2.sqrt()
+        found
     }
 
     /// Exact distance of class `c` at world point `p` (no cap).
@@ -333,29 +353,14 @@ impl<'a> ExactDistance<'a> {
         b: f64,
         cap: f64,
     ) -> Option<(f64, f64, [u32; 3])> {
-        let rho = 0.5 * (b - a);
         let v = self.voxel(arc.point_at(0.5 * (a + b)));
         let ub = self.candidate(c, v);
         if ub >= FAR as f64 {
             return None;
         }
-        // As in `piece_min_at`: a ball of best + ρ around the midpoint keeps the voxel
-        // centre of every piece point nearer than `best`.
-        let mut best = ub.min(cap);
-        let mut found: Option<(f64, f64, [u32; 3])> = None;
-        let wfv = self.fields.grid.world_from_voxel;
-        self.scan(c, v, best + rho, |site, d2_mid| {
-            if d2_mid.sqrt() - rho <= best {
-                let (s, d2) = site_piece_closest(arc, a, b, wfv.transform_point3(site));
-                let d = d2.sqrt();
-                if d < best || (found.is_none() && d <= best && d < cap) {
-                    best = d;
-                    found = Some((d, s, [site.x as u32, site.y as u32, site.z as u32]));
-                }
-            }
-            best + rho
-        });
-        found
+        let (d2, s, site) = self.piece_scan(c, arc, a, b, cap, v, ub)?;
+        let d = d2.sqrt();
+        (d < cap).then_some((d, s, [site.x as u32, site.y as u32, site.z as u32]))
     }
 }
 
