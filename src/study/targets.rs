@@ -311,30 +311,7 @@ mod tests {
     use super::*;
 
     fn row(id: usize, x: f64, cost: Option<f64>) -> EntryRow {
-        EntryRow {
-            id,
-            position: [x, 0.0, 60.0],
-            heading: [0.0, 0.0, -1.0],
-            sulcal_depth_mm: 0.0,
-            line_feasible: cost.is_some(),
-            line_cost: cost,
-            curve_feasible: false,
-            curve_cost: None,
-            rrt_feasible: false,
-            rrt_cost: None,
-            map_feasible: false,
-            map_cost: None,
-            search_end: None,
-            method: cost.map(|_| "line".to_string()),
-            cost,
-            length_mm: cost.map(|_| 70.0),
-            min_dist_mm: vec![],
-            placement_tolerance_mm: None,
-            rrt_first_iteration: None,
-            iterations_used: 0,
-            failure: None,
-            edges_evaluated: 1,
-        }
+        results::test_line_row(id, [x, 0.0, 60.0], cost)
     }
 
     #[test]

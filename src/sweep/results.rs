@@ -105,6 +105,36 @@ impl EntryRow {
     }
 }
 
+/// A row for unit tests: at `position`, feasible by a straight line of cost `cost`
+/// (70 mm, one edge evaluated) when `cost` is given, else with no path.
+#[cfg(test)]
+pub(crate) fn test_line_row(id: usize, position: [f64; 3], cost: Option<f64>) -> EntryRow {
+    EntryRow {
+        id,
+        position,
+        heading: [0.0, 0.0, -1.0],
+        sulcal_depth_mm: 0.0,
+        line_feasible: cost.is_some(),
+        line_cost: cost,
+        curve_feasible: false,
+        curve_cost: None,
+        rrt_feasible: false,
+        rrt_cost: None,
+        map_feasible: false,
+        map_cost: None,
+        search_end: None,
+        method: cost.map(|_| "line".to_string()),
+        cost,
+        length_mm: cost.map(|_| 70.0),
+        min_dist_mm: vec![],
+        placement_tolerance_mm: None,
+        rrt_first_iteration: None,
+        iterations_used: 0,
+        failure: None,
+        edges_evaluated: 1,
+    }
+}
+
 /// One journal line: the row and its chosen path.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct JournalLine {

@@ -137,30 +137,7 @@ mod tests {
     use super::*;
 
     fn row(id: usize, pos: [f64; 3], feasible: bool) -> EntryRow {
-        EntryRow {
-            id,
-            position: pos,
-            heading: [0.0, 0.0, 1.0],
-            sulcal_depth_mm: 0.0,
-            line_feasible: feasible,
-            line_cost: feasible.then_some(1.0),
-            curve_feasible: false,
-            curve_cost: None,
-            rrt_feasible: false,
-            rrt_cost: None,
-            map_feasible: false,
-            map_cost: None,
-            search_end: None,
-            method: feasible.then(|| "line".to_string()),
-            cost: feasible.then_some(1.0),
-            length_mm: feasible.then_some(50.0),
-            min_dist_mm: vec![],
-            placement_tolerance_mm: None,
-            rrt_first_iteration: None,
-            iterations_used: 0,
-            edges_evaluated: 0,
-            failure: None,
-        }
+        crate::sweep::results::test_line_row(id, pos, feasible.then_some(1.0))
     }
 
     #[test]
