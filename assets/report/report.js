@@ -160,6 +160,9 @@
     });
     return s;
   }
+  // One colour per obstacle class (RGB), shared by the needle's-eye view and the chart.
+  var CLASS_RGB = [[214, 39, 40], [31, 119, 180], [255, 127, 14], [148, 103, 189], [140, 86, 75], [227, 119, 194]];
+  function classColour(c) { return 'rgb(' + CLASS_RGB[c % CLASS_RGB.length].join(',') + ')'; }
   // ---- Needle's-eye view: cross-sections perpendicular to the best path, cut from the
   // embedded label volume (run-length codes: 0 outside, 1 brain, 2 target, 3 + c
   // obstacle class c) and T1, each looked up at the nearest voxel centre. ----
@@ -167,7 +170,6 @@
     var S = D.slices;
     if (!S) return null;
     var PX = 241, HALF = 15; // canvas pixels (odd: the centre pixel is centred on the needle), half-width in mm
-    var COLS = [[214, 39, 40], [31, 119, 180], [255, 127, 14], [148, 103, 189], [140, 86, 75], [227, 119, 194]];
     var TARGET = [44, 160, 44];
     var vols = null, cur = null;
     function sub(a, b) { return [a[0] - b[0], a[1] - b[1], a[2] - b[2]]; }
@@ -268,8 +270,7 @@
     }
     function html(p) {
       var legend = S.classes.map(function (c, k) {
-        var col = COLS[k % COLS.length];
-        return '<span style="color:rgb(' + col.join(',') + ')">■</span> ' + esc(c);
+        return '<span style="color:' + classColour(k) + '">■</span> ' + esc(c);
       }).join(' ') + ' <span style="color:rgb(' + TARGET.join(',') + ')">■</span> target ' +
         '<span style="color:#e6c619">○</span> r<sub>c</sub> = ' + fmt(S.r_c, 2) + ' mm around the needle (●)';
       return '<h4>Needle\'s-eye view</h4><p class="hint">Cross-section perpendicular to the path at the chosen depth, ' +
@@ -299,7 +300,7 @@
       for (var i = 0; i < PX * PX; i++) {
         var c = codes[i], g = grey[i], rgb = [g, g, g];
         if (c >= 2) {
-          var col = c === 2 ? TARGET : COLS[(c - 3) % COLS.length];
+          var col = c === 2 ? TARGET : CLASS_RGB[(c - 3) % CLASS_RGB.length];
           var xx = i % PX, yy = (i - xx) / PX;
           var edge = (xx > 0 && codes[i - 1] !== c) || (xx < PX - 1 && codes[i + 1] !== c) ||
             (yy > 0 && codes[i - PX] !== c) || (yy < PX - 1 && codes[i + PX] !== c);
@@ -358,7 +359,6 @@
   // ---- Clearance profile chart: distance to each class against depth, from the
   // embedded profile (0.01 mm steps at every 0.5 mm, exact values at the closest
   // approaches), with r_c and the curvature of each arc below. ----
-  var CLS_COLS = ['#d62728', '#1f77b4', '#ff7f0e', '#9467bd', '#8c564b', '#e377c2'];
   function decodeProfile(p) {
     var P = p.profile, out = [];
     for (var c = 0; c < P.d.length; c++) {
@@ -395,15 +395,15 @@
     if (rc !== null) { ctx.setLineDash([4, 3]); ctx.strokeStyle = '#000'; ctx.beginPath(); ctx.moveTo(x0, Y(rc)); ctx.lineTo(x1, Y(rc)); ctx.stroke(); ctx.setLineDash([]); }
     var mins = [];
     prof.forEach(function (pts, c) {
-      ctx.strokeStyle = CLS_COLS[c % CLS_COLS.length]; ctx.lineWidth = 1.5; ctx.beginPath();
+      ctx.strokeStyle = classColour(c); ctx.lineWidth = 1.5; ctx.beginPath();
       pts.forEach(function (q, i) { if (i) ctx.lineTo(X(q[0]), Y(q[1])); else ctx.moveTo(X(q[0]), Y(q[1])); });
       ctx.stroke();
       var m = Infinity; pts.forEach(function (q) { m = Math.min(m, q[1]); });
       mins.push(pts.length ? m : null);
       var cl = p.profile.closest[c];
       if (cl) {
-        ctx.fillStyle = CLS_COLS[c % CLS_COLS.length]; ctx.beginPath(); ctx.arc(X(cl[0]), Y(cl[1]), 3.5, 0, 2 * Math.PI); ctx.fill();
-        var label = esc(classes[c] || 'class ' + c) + ' ' + cl[1].toFixed(2) + ' mm';
+        ctx.fillStyle = classColour(c); ctx.beginPath(); ctx.arc(X(cl[0]), Y(cl[1]), 3.5, 0, 2 * Math.PI); ctx.fill();
+        var label = (classes[c] || 'class ' + c) + ' ' + cl[1].toFixed(2) + ' mm'; // canvas text, not HTML
         ctx.font = '10px sans-serif'; var tw = ctx.measureText(label).width;
         ctx.fillText(label, Math.min(Math.max(X(cl[0]) - tw / 2, x0), x1 - tw), Math.max(Y(cl[1]) - 6 - 11 * c, y0 + 8));
       }
