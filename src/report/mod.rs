@@ -191,15 +191,16 @@ fn file_list(dir: &Path, classes: &[String]) -> Vec<(String, String)> {
 /// Cell size (mm) of the coarse cortex in the report's 3-D view.
 pub const VIEW_CELL_MM: f32 = 3.0;
 
-/// Reads a finished sweep folder and writes its `report.html` (with `cortex` in its 3-D
-/// view, coarsened, and `slices` in the needle's-eye viewer); returns its path.
+/// Writes `report.html` of the finished sweep in `dir`, whose results and paths (as
+/// read back from it) are `res` and `paths`, with `cortex` in its 3-D view, coarsened,
+/// and `slices` in the needle's-eye viewer; returns its path.
 pub fn write_report(
     dir: &Path,
+    res: &ResultsFile,
+    paths: &[(usize, PathRecord)],
     cortex: Option<&Mesh>,
     slices: Option<&slices::SliceVolume>,
 ) -> Result<PathBuf> {
-    let res = results::read_results(dir)?;
-    let paths = read_paths(dir)?;
     let manifest = Manifest::read(dir).ok();
     let run = read_run_info(dir)?;
     let mut figures = Vec::new();
@@ -224,8 +225,8 @@ pub fn write_report(
     });
     let profiles = read_profiles(dir)?;
     let inp = ReportInput {
-        results: &res,
-        paths: &paths,
+        results: res,
+        paths,
         profiles: &profiles,
         manifest: manifest.as_ref(),
         run: run.as_ref(),
@@ -284,8 +285,13 @@ pub fn after_sweep(scn: &crate::Scenario, dir: &Path, figures: bool) -> Result<A
         None => None,
     };
     let slices = slices::slice_volume(&eff, &vol, t1.as_ref(), &paths)?;
-    done.files
-        .push(write_report(dir, Some(&cortex), slices.as_ref())?);
+    done.files.push(write_report(
+        dir,
+        &res,
+        &paths,
+        Some(&cortex),
+        slices.as_ref(),
+    )?);
     log::info!("report and exports in {:.2} s", t.elapsed().as_secs_f64());
     Ok(done)
 }
