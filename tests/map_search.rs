@@ -186,6 +186,53 @@ fn the_cost_to_go_is_zero_in_the_goal_and_at_least_the_straight_cost_elsewhere()
 }
 
 #[test]
+fn the_pose_estimate_adds_the_turning_excess_along_the_fields_direction() {
+    let scn = synthetic_scenario();
+    let (world, _, _) = synthetic_world(&scn);
+    let ctg = CostToGo::build(&world);
+    let g = &world.fields.grid;
+    let r = 1.0 / world.needle.kappa_max;
+    let w = scn.cost.a1 + scn.cost.a2;
+    let (mut aimed, mut ahead) = (0, 0);
+    for i in 0..g.len() {
+        let v = ctg.values[i] as f64;
+        let d = ctg.dirs[i];
+        let d = DVec3::new(d[0] as f64, d[1] as f64, d[2] as f64);
+        if !v.is_finite() || world.goal[i] {
+            assert_eq!(
+                d,
+                DVec3::ZERO,
+                "no direction in the goal or where unreachable"
+            );
+            continue;
+        }
+        assert!((d.length() - 1.0).abs() < 1e-5, "unit direction");
+        aimed += 1;
+        let p = g.world(g.ijk(i));
+        // The direction leads to a cheaper voxel (downhill along the chain).
+        let q = p + 2.0 * g.spacing().min_element() * d;
+        if ctg.at(q) < v {
+            ahead += 1;
+        }
+        // Along the direction the estimate is the field; turned away by θ it adds
+        // w·r·(θ − sin θ), up to w·r·π when reversed.
+        let a = ctg.at_pose(p, d, r, w);
+        assert!((a - ctg.at(p)).abs() <= 1e-3 * v.max(1.0), "{a} vs {v}");
+        let back = ctg.at_pose(p, -d, r, w);
+        assert!((back - v - w * r * std::f64::consts::PI).abs() < 1e-3 * (v + w * r));
+        let side = d.any_orthonormal_vector();
+        let th = std::f64::consts::FRAC_PI_2;
+        let turn = ctg.at_pose(p, side, r, w);
+        assert!((turn - v - w * r * (th - 1.0)).abs() < 1e-3 * (v + w * r));
+    }
+    assert!(aimed > world.free_voxels.len() / 2);
+    assert!(
+        ahead * 10 >= aimed * 9,
+        "the direction leads downhill at {ahead} of {aimed} voxels"
+    );
+}
+
+#[test]
 fn the_default_policy_takes_the_cheapest_method_and_settles_blocked_entries_at_once() {
     use needleplan::planner::{plan_by_method, Method};
     let scn = synthetic_scenario();

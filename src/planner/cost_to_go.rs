@@ -18,7 +18,13 @@ pub struct CostToGo {
     pub values: Vec<f32>,
     /// The goal voxels' cells' bounding box (world mm): no point outside it is in the goal.
     pub goal_box: (DVec3, DVec3),
+    /// Per voxel, the unit direction (world) toward the voxel `LOOKAHEAD_MM` further
+    /// along its cheapest chain to the goal (zero in the goal or where unreachable).
+    pub dirs: Vec<[f32; 3]>,
 }
+
+/// How far along the cheapest chain the direction of [`CostToGo::dirs`] looks (mm).
+pub const LOOKAHEAD_MM: f64 = 6.0;
 
 /// The 26 neighbour offsets.
 fn offsets() -> Vec<[i64; 3]> {
@@ -80,6 +86,7 @@ impl CostToGo {
             })
             .collect();
         let mut values = vec![f32::INFINITY; n];
+        let mut parent = vec![u32::MAX; n];
         let mut heap: BinaryHeap<std::cmp::Reverse<(Key32, u32)>> = BinaryHeap::new();
         for &gv in &world.goal_voxels {
             if density[gv as usize].is_finite() {
@@ -114,6 +121,7 @@ impl CostToGo {
                 let nv = vi + steps[k].1 * density[j].min(rho_i);
                 if nv < values[j] {
                     values[j] = nv;
+                    parent[j] = i as u32;
                     heap.push(std::cmp::Reverse((Key32(nv.to_bits()), j as u32)));
                 }
             }
@@ -129,12 +137,85 @@ impl CostToGo {
             lo = lo.min(p - half);
             hi = hi.max(p + half);
         }
+        // Ancestors LOOKAHEAD_MM ahead, by repeated parent steps (goal voxels are their
+        // own parent).
+        let hops = (LOOKAHEAD_MM / g.spacing().min_element()).round().max(1.0) as usize;
+        let mut anc: Vec<u32> = (0..n)
+            .map(|i| {
+                if parent[i] == u32::MAX {
+                    i as u32
+                } else {
+                    parent[i]
+                }
+            })
+            .collect();
+        for _ in 1..hops {
+            anc = anc
+                .iter()
+                .map(|&a| {
+                    let p = parent[a as usize];
+                    if p == u32::MAX {
+                        a
+                    } else {
+                        p
+                    }
+                })
+                .collect();
+        }
+        let dirs = (0..n)
+            .map(|i| {
+                if !values[i].is_finite() || anc[i] as usize == i {
+                    return [0.0; 3];
+                }
+                let a = g.world(g.ijk(anc[i] as usize));
+                let b = g.world(g.ijk(i));
+                (a - b).normalize_or_zero().as_vec3().to_array()
+            })
+            .collect();
         CostToGo {
             dims,
             voxel_from_world: g.voxel_from_world(),
             values,
             goal_box: (lo, hi),
+            dirs,
         }
+    }
+
+    /// The voxel index nearest `p`, if inside the grid.
+    #[inline]
+    fn index(&self, p: DVec3) -> Option<usize> {
+        let v = self
+            .voxel_from_world
+            .transform_point3(p + DVec3::splat(super::TIE_NUDGE_MM))
+            .round();
+        let d = self.dims;
+        if !(v.x >= 0.0 && v.y >= 0.0 && v.z >= 0.0) {
+            return None;
+        }
+        let (i, j, k) = (v.x as usize, v.y as usize, v.z as usize);
+        if i >= d[0] || j >= d[1] || k >= d[2] {
+            return None;
+        }
+        Some(i + d[0] * (j + d[1] * k))
+    }
+
+    /// The estimate at a pose: [`CostToGo::at`] plus the length a needle of turning
+    /// radius `radius` needs beyond a straight line to turn from `head` to the field's
+    /// direction (angle θ: radius·(θ − sin θ), the far-target Dubins excess), times
+    /// `density` (the smallest density, a1 + a2).
+    #[inline]
+    pub fn at_pose(&self, p: DVec3, head: DVec3, radius: f64, density: f64) -> f64 {
+        let Some(i) = self.index(p) else {
+            return f64::INFINITY;
+        };
+        let v = self.values[i] as f64;
+        let d = self.dirs[i];
+        let d = DVec3::new(d[0] as f64, d[1] as f64, d[2] as f64);
+        if d == DVec3::ZERO || !v.is_finite() {
+            return v;
+        }
+        let th = head.dot(d).clamp(-1.0, 1.0).acos();
+        v + density * radius * (th - th.sin())
     }
 
     /// The estimate (mm, before the division by L_min) at a point: the value at its

@@ -14,6 +14,12 @@
 //!    needed 2.7× the time for the same settling window, and in about the same time left
 //!    185 entries more than 5 % above a long search's cost against 57. So the rules below
 //!    make no optimality claim; how good the answers are is measured (README, D17).
+//!    With the field comes a *direction* per voxel: toward the voxel 6 mm further along
+//!    its cheapest chain. A needle pointing θ away from it must first turn; a needle of
+//!    radius R = 1/κ_max bound for a far point at angle θ needs R·(θ − sin θ) more length
+//!    than the straight line (planar Dubins). The *pose estimate* adds that length at
+//!    the smallest density a1 + a2 to the field ([`CostToGo::at_pose`]). It orders the
+//!    queue; the position-only field stays the *floor* that pruning and settling use.
 //! 2. **Primitive search** ([`MapPlanner`], per entry): best-first (A*) over poses
 //!    (position, heading, arc length) from the entry's pose. A pose's children are the
 //!    straight arc and the arcs at κ_max bent toward n directions around the heading, all
@@ -21,14 +27,15 @@
 //!    nearest goal points t that they reach within κ_max (this covers the one- and
 //!    two-arc paths of a resolution-complete planner). A child whose arc enters the goal
 //!    is cut where it enters. Children are lazy: queued on g(parent) plus
-//!    (a1 + a2)·ℓ/L_min plus h(child), their edge is evaluated (exactly, in a batch: D9)
-//!    only when taken from the queue. Poses are merged per (cell, heading bin), cells
+//!    (a1 + a2)·ℓ/L_min plus the child's pose estimate, their edge is evaluated (exactly,
+//!    in a batch: D9) only when taken from the queue; a child whose floor (the same with
+//!    the position-only field) is not below the best cost is dropped. Poses are merged per (cell, heading bin), cells
 //!    being cubes of ℓ/4 mm in world space (the same lattice on any voxel grid) and bins
 //!    16·2^level per face of the heading cube: a pose is dropped when its cell and bin
 //!    already hold a cheaper one. Every walked point of every arc must be free (inside
 //!    the brain, not an obstacle voxel).
 //! 3. **Ending.** The search of an entry stops when its best path costs at most (1 + δ)
-//!    × the smallest estimate still queued (*settled*); when, with a path, the last W
+//!    × the smallest floor still queued (*settled*); when, with a path, the last W
 //!    edges brought no fall of the best cost by more than δ (*no gain*; W = the window
 //!    × (best cost / root estimate)², at most `settle_growth` times the window: an entry
 //!    whose path costs far more than the estimate promised searches longer); when the
@@ -200,6 +207,10 @@ struct Node {
     key: u128,
     goal: bool,
     state: State,
+    /// Times the node was queued; its live queue items carry this count.
+    gen: u32,
+    /// In the queue (pushed and not popped since).
+    queued: bool,
     min_dist: [f32; MAX_CLASSES],
 }
 
@@ -212,16 +223,18 @@ struct Item {
     f: f64,
     rank: u64,
     id: u32,
+    /// The node's push count when queued: an item of an older push is stale.
+    gen: u32,
 }
 
 impl Item {
-    fn new(f: f64, id: u32) -> Item {
+    fn new(f: f64, id: u32, gen: u32) -> Item {
         let rank = if f.is_finite() {
             (f.max(0.0) * 1e9).round() as u64
         } else {
             u64::MAX
         };
-        Item { f, rank, id }
+        Item { f, rank, id, gen }
     }
 }
 
@@ -329,7 +342,13 @@ pub struct MapPlanner {
     l_min: f64,
     level: u32,
     nodes: Vec<Node>,
+    /// The open poses, ordered by the pose estimate (cost so far + edge bound + the
+    /// field with its turning term).
     heap: BinaryHeap<Item>,
+    /// The same poses ordered by the position-only value (cost so far + edge bound +
+    /// the field): the floor that *settled* and pruning compare the best cost with
+    /// (items of popped or re-queued poses are skipped).
+    floor: BinaryHeap<Item>,
     /// Cheapest evaluated cost per (cell, heading bin).
     best_key: KeyMap,
     /// The cheapest solution node and its cost.
@@ -362,6 +381,7 @@ impl MapPlanner {
             level: 0,
             nodes: Vec::new(),
             heap: BinaryHeap::new(),
+            floor: BinaryHeap::new(),
             best_key: KeyMap::default(),
             best: None,
             pending: Vec::new(),
@@ -381,6 +401,16 @@ impl MapPlanner {
         p
     }
 
+    /// The estimate that orders the queue at a pose (mm, before the division by
+    /// L_min): the field plus the turning term of [`CostToGo::at_pose`] at radius
+    /// 1/κ_max and the smallest density a1 + a2.
+    fn estimate(world: &World, shared: &MapShared, p: DVec3, head: DVec3) -> f64 {
+        let c = &world.cost;
+        shared
+            .ctg
+            .at_pose(p, head, 1.0 / world.needle.kappa_max, c.a1 + c.a2)
+    }
+
     fn step(&self, shared: &MapShared) -> f64 {
         shared.params.step_mm / f64::from(1u32 << self.level)
     }
@@ -390,6 +420,7 @@ impl MapPlanner {
         self.level_start = self.edges;
         self.nodes.clear();
         self.heap.clear();
+        self.floor.clear();
         self.best_key.clear();
         let root = Node {
             parent: 0,
@@ -401,12 +432,15 @@ impl MapPlanner {
             key: u128::MAX,
             goal: false,
             state: State::Ready,
+            gen: 0,
+            queued: false,
             min_dist: [FAR; MAX_CLASSES],
         };
         self.nodes.push(root);
-        let h = shared.ctg.at(self.entry) / self.l_min;
-        if h.is_finite() || world.in_goal(self.entry) {
-            self.heap.push(Item::new(h, 0));
+        let h0 = shared.ctg.at(self.entry) / self.l_min;
+        if h0.is_finite() || world.in_goal(self.entry) {
+            let h = Self::estimate(world, shared, self.entry, self.heading) / self.l_min;
+            self.enqueue(0, h, h0);
         }
     }
 
@@ -476,12 +510,12 @@ impl MapPlanner {
         let lb_edge = (c.a1 + c.a2) * arc.length / self.l_min;
         let pos = arc.end();
         let head = arc.end_heading();
-        let (key, h) = if goal {
-            (u128::MAX, 0.0)
+        let (key, h, h0) = if goal {
+            (u128::MAX, 0.0, 0.0)
         } else {
             let key = self.key(shared, pos, head);
-            let h = shared.ctg.at(pos) / self.l_min;
-            if !h.is_finite() {
+            let h0 = shared.ctg.at(pos) / self.l_min;
+            if !h0.is_finite() {
                 return;
             }
             if self
@@ -491,13 +525,13 @@ impl MapPlanner {
             {
                 return;
             }
-            (key, h)
+            let h = Self::estimate(world, shared, pos, head) / self.l_min;
+            (key, h, h0)
         };
-        let lb = pn.g + lb_edge + h;
-        if self.best.is_some_and(|(_, b)| lb >= b) {
+        let lb = pn.g + lb_edge;
+        if self.best.is_some_and(|(_, b)| lb + h0 >= b) {
             return;
         }
-        let f = lb;
         let id = self.nodes.len() as u32;
         self.nodes.push(Node {
             parent,
@@ -509,9 +543,32 @@ impl MapPlanner {
             key,
             goal,
             state: State::Lazy,
+            gen: 0,
+            queued: false,
             min_dist: [FAR; MAX_CLASSES],
         });
-        self.heap.push(Item::new(f, id));
+        self.enqueue(id, lb + h, lb + h0);
+    }
+
+    /// Queues node `id` on `f` (order) and `f0` (floor).
+    fn enqueue(&mut self, id: u32, f: f64, f0: f64) {
+        let n = &mut self.nodes[id as usize];
+        n.gen += 1;
+        n.queued = true;
+        self.heap.push(Item::new(f, id, n.gen));
+        self.floor.push(Item::new(f0, id, n.gen));
+    }
+
+    /// The smallest floor value still queued (stale items dropped).
+    fn floor_min(&mut self) -> Option<f64> {
+        while let Some(t) = self.floor.peek() {
+            let n = &self.nodes[t.id as usize];
+            if n.gen == t.gen && n.queued {
+                return Some(t.f);
+            }
+            self.floor.pop();
+        }
+        None
     }
 
     /// Expands a ready pose: its primitives and goal connections.
@@ -627,7 +684,8 @@ impl MapPlanner {
                 return false;
             };
             if let Some((_, b)) = self.best {
-                if b <= (1.0 + prm.tolerance) * top.f {
+                let fl = self.floor_min().unwrap_or(top.f);
+                if b <= (1.0 + prm.tolerance) * fl {
                     if !self.pending.is_empty() {
                         break;
                     }
@@ -636,6 +694,7 @@ impl MapPlanner {
                 }
             }
             self.heap.pop();
+            self.nodes[top.id as usize].queued = false;
             let node = self.nodes[top.id as usize];
             match node.state {
                 State::Ready => {
@@ -678,7 +737,7 @@ impl MapPlanner {
     }
 
     /// Takes the evaluations of the edges of the last [`MapPlanner::propose`], in order.
-    pub fn accept(&mut self, _world: &World, shared: &MapShared, evals: &[EdgeEval]) {
+    pub fn accept(&mut self, world: &World, shared: &MapShared, evals: &[EdgeEval]) {
         self.edges += evals.len() as u64;
         for (k, r) in evals.iter().enumerate() {
             let id = self.pending[k];
@@ -711,11 +770,12 @@ impl MapPlanner {
                 continue;
             }
             self.best_key.insert(key, g);
-            let h = shared.ctg.at(self.nodes[id as usize].pos) / self.l_min;
+            let nd = self.nodes[id as usize];
+            let h0 = shared.ctg.at(nd.pos) / self.l_min;
             self.nodes[id as usize].state = State::Ready;
-            let f = g + h;
-            if self.best.is_none_or(|(_, b)| f < b) {
-                self.heap.push(Item::new(f, id));
+            if self.best.is_none_or(|(_, b)| g + h0 < b) {
+                let h = Self::estimate(world, shared, nd.pos, nd.head) / self.l_min;
+                self.enqueue(id, g + h, g + h0);
             }
         }
     }

@@ -170,9 +170,24 @@ impl SiteTree {
     }
 
     /// The nearest site to `q`: (squared distance mm², its index); ties: the first
-    /// met in the descent.
-    fn nearest(&self, q: DVec3) -> Option<(f64, usize)> {
-        fn go(t: &SiteTree, q: DVec3, lo: usize, hi: usize, depth: usize, best: &mut (f64, usize)) {
+    /// met in the descent. `hint` (a site near `q`, e.g. the previous sample's nearest)
+    /// only starts the search with a tight bound: just above the hint's distance, so
+    /// every site the plain descent would return is still met, and first (the result is
+    /// the same with or without a hint).
+    fn nearest(&self, q: DVec3, hint: Option<usize>) -> Option<(f64, usize)> {
+        // Descends near side first; a far side is skipped when the squared distance from
+        // `q` to its cell (`rd`, kept per axis in `off`: Arya and Mount's incremental
+        // distance) exceeds the best so far. The cell bound is a lower bound on every
+        // site inside, so the nearest site (and the first of equal ones met) is never
+        // skipped.
+        fn go(
+            t: &SiteTree,
+            q: DVec3,
+            (lo, hi): (usize, usize),
+            depth: usize,
+            (rd, mut off): (f64, [f64; 3]),
+            best: &mut (f64, usize),
+        ) {
             if lo >= hi {
                 return;
             }
@@ -189,16 +204,25 @@ impl SiteTree {
             } else {
                 ((mid + 1, hi), (lo, mid))
             };
-            go(t, q, near.0, near.1, depth + 1, best);
-            if diff * diff <= best.0 {
-                go(t, q, far.0, far.1, depth + 1, best);
+            go(t, q, near, depth + 1, (rd, off), best);
+            let rd_far = rd - off[a] * off[a] + diff * diff;
+            if rd_far <= best.0 {
+                off[a] = diff;
+                go(t, q, far, depth + 1, (rd_far, off), best);
             }
         }
         if self.pts.is_empty() {
             return None;
         }
-        let mut best = (f64::INFINITY, 0);
-        go(self, q, 0, self.pts.len(), 0, &mut best);
+        let bound = hint
+            .and_then(|h| self.pts.get(h))
+            .map_or(f64::INFINITY, |p| {
+                let d2 = p.distance_squared(q);
+                d2 + d2 * 1e-9 + 1e-12
+            });
+        let mut best = (bound, usize::MAX);
+        go(self, q, (0, self.pts.len()), 0, (0.0, [0.0; 3]), &mut best);
+        debug_assert!(best.1 != usize::MAX);
         Some(best)
     }
 }
@@ -257,14 +281,22 @@ impl<'a> ProfileIndex<'a> {
         let queries = &self.queries;
         let grids = self.grids.clone();
         let n_o = queries.len();
+        // The previous query's nearest site per class starts the next search (samples
+        // are 0.5 mm apart, so it is close to the answer).
+        let hints = std::cell::RefCell::new(vec![None; self.trees.len()]);
         let nearest_at = |p: DVec3| -> Vec<Option<Nearest>> {
+            let mut hints = hints.borrow_mut();
             self.trees
                 .iter()
-                .map(|t| {
-                    t.nearest(p).map(|(d2, i)| Nearest {
-                        dist_mm: d2.sqrt(),
-                        ijk: t.ijk[i],
-                        world_mm: t.pts[i],
+                .zip(hints.iter_mut())
+                .map(|(t, h)| {
+                    t.nearest(p, *h).map(|(d2, i)| {
+                        *h = Some(i);
+                        Nearest {
+                            dist_mm: d2.sqrt(),
+                            ijk: t.ijk[i],
+                            world_mm: t.pts[i],
+                        }
                     })
                 })
                 .collect()
