@@ -5,7 +5,9 @@
 //! * An entry within r_c of an obstacle voxel centre is settled at once (`blocked at
 //!   entry`): no edge can leave it, so nothing is searched.
 //! * RRT* runs for an entry only when the map search stopped by its budget without a
-//!   path. Measured on the shipped scenarios (`docs/map-search.md`): where the lattice
+//!   path and neither LinearPath nor CurvePath found one. Where the line was feasible,
+//!   RRT* at the D14 budget never beat it (0 of 53 such entries of the phantom, which
+//!   took 30 % of its RRT* iterations). Measured on the shipped scenarios (`docs/map-search.md`): where the lattice
 //!   was exhausted at the finest resolution, RRT* at fixed N = 10000 found no path
 //!   either; where the map search found a path, RRT* at N = 10000 was more than 5 %
 //!   cheaper on 1 of 849 entries (real 2 mm STN), 19 of 881 (fornix) and 3 of 1344
@@ -70,9 +72,15 @@ pub fn plan_default_lockstep(
             _ => o.curve = p,
         }
     }
-    // RRT* where the map search ran out of budget without a path.
+    // RRT* where the map search ran out of budget without a path, and neither the line
+    // nor the arc has one.
     let rerun: Vec<usize> = (0..entries.len())
-        .filter(|&i| maps[i].path.is_none() && maps[i].end == SearchEnd::Budget)
+        .filter(|&i| {
+            maps[i].path.is_none()
+                && maps[i].end == SearchEnd::Budget
+                && outs[i].line.is_none()
+                && outs[i].curve.is_none()
+        })
         .collect();
     if !rerun.is_empty() {
         let tasks: Vec<(DVec3, DVec3, u64)> = rerun.iter().map(|&i| entries[i]).collect();
