@@ -259,32 +259,47 @@ pub struct AfterSweep {
 pub fn after_sweep(scn: &crate::Scenario, dir: &Path, figures: bool) -> Result<AfterSweep> {
     use crate::render::figures::from_sweep;
     let t = std::time::Instant::now();
-    let res = results::read_results(dir)?;
-    let (eff, vol) = scn.load_model()?;
+    // Reading back the results, the model and the paths are independent; so are the
+    // figures and the exports, slices and T1 (the report, which embeds the figures and
+    // lists every file, comes last).
+    let (res, (model, paths)) = rayon::join(
+        || results::read_results(dir),
+        || rayon::join(|| scn.load_model(), || read_paths(dir)),
+    );
+    let (res, (eff, vol), paths) = (res?, model?, paths?);
     let cortex = from_sweep::cortex_mesh(&eff, &vol)?;
     log::info!(
         "results read back, volume and cortex mesh in {:.2} s",
         t.elapsed().as_secs_f64()
     );
     let mut done = AfterSweep::default();
-    if figures {
-        match from_sweep::Painter::new() {
-            Ok(painter) => {
-                done.figures =
-                    from_sweep::sweep_figures(&painter, scn, &cortex, &res, dir, (1600, 1200))?;
-            }
-            Err(e) => done.figures_skipped = Some(e.to_string()),
-        }
-    }
     let t = std::time::Instant::now();
-    let paths = read_paths(dir)?;
-    // The page lists the folder's files, so the exports are written first.
-    done.files = write_exports(dir, &scn.name, &cortex, &res, &paths)?;
-    let t1 = match &eff.volume.t1 {
-        Some(p) => Some(crate::volume::nifti_io::read_float(&eff.resolve(p))?),
-        None => None,
-    };
-    let slices = slices::slice_volume(&eff, &vol, t1.as_ref(), &paths)?;
+    let (figs, rest) = rayon::join(
+        || -> Result<_> {
+            if !figures {
+                return Ok((Vec::new(), None));
+            }
+            Ok(match from_sweep::Painter::new() {
+                Ok(painter) => (
+                    from_sweep::sweep_figures(&painter, scn, &cortex, &res, dir, (1600, 1200))?,
+                    None,
+                ),
+                Err(e) => (Vec::new(), Some(e.to_string())),
+            })
+        },
+        || -> Result<_> {
+            let files = write_exports(dir, &scn.name, &cortex, &res, &paths)?;
+            let t1 = match &eff.volume.t1 {
+                Some(p) => Some(crate::volume::nifti_io::read_float(&eff.resolve(p))?),
+                None => None,
+            };
+            let slices = slices::slice_volume(&eff, &vol, t1.as_ref(), &paths)?;
+            Ok((files, slices))
+        },
+    );
+    (done.figures, done.figures_skipped) = figs?;
+    let (files, slices) = rest?;
+    done.files = files;
     done.files.push(write_report(
         dir,
         &res,
@@ -292,6 +307,9 @@ pub fn after_sweep(scn: &crate::Scenario, dir: &Path, figures: bool) -> Result<A
         Some(&cortex),
         slices.as_ref(),
     )?);
-    log::info!("report and exports in {:.2} s", t.elapsed().as_secs_f64());
+    log::info!(
+        "figures, exports and report in {:.2} s",
+        t.elapsed().as_secs_f64()
+    );
     Ok(done)
 }
