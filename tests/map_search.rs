@@ -196,8 +196,7 @@ fn the_pose_estimate_adds_the_turning_excess_along_the_fields_direction() {
     let (mut aimed, mut ahead) = (0, 0);
     for i in 0..g.len() {
         let v = ctg.values[i] as f64;
-        let d = ctg.dirs[i];
-        let d = DVec3::new(d[0] as f64, d[1] as f64, d[2] as f64);
+        let d = ctg.direction(i);
         if !v.is_finite() || world.goal[i] {
             assert_eq!(
                 d,

@@ -18,9 +18,10 @@ pub struct CostToGo {
     pub values: Vec<f32>,
     /// The goal voxels' cells' bounding box (world mm): no point outside it is in the goal.
     pub goal_box: (DVec3, DVec3),
-    /// Per voxel, the unit direction (world) toward the voxel `LOOKAHEAD_MM` further
-    /// along its cheapest chain to the goal (zero in the goal or where unreachable).
-    pub dirs: Vec<[f32; 3]>,
+    /// Per voxel, the voxel [`LOOKAHEAD_MM`] further along its cheapest chain to the
+    /// goal (`u32::MAX` in the goal and where the goal cannot be reached).
+    pub ahead: Vec<u32>,
+    world_from_voxel: DMat4,
 }
 
 /// How far along the cheapest chain the direction of [`CostToGo::dirs`] looks (mm).
@@ -162,14 +163,13 @@ impl CostToGo {
                 })
                 .collect();
         }
-        let dirs = (0..n)
+        let ahead = (0..n)
             .map(|i| {
                 if !values[i].is_finite() || anc[i] as usize == i {
-                    return [0.0; 3];
+                    u32::MAX
+                } else {
+                    anc[i]
                 }
-                let a = g.world(g.ijk(anc[i] as usize));
-                let b = g.world(g.ijk(i));
-                (a - b).normalize_or_zero().as_vec3().to_array()
             })
             .collect();
         CostToGo {
@@ -177,7 +177,8 @@ impl CostToGo {
             voxel_from_world: g.voxel_from_world(),
             values,
             goal_box: (lo, hi),
-            dirs,
+            ahead,
+            world_from_voxel: g.world_from_voxel,
         }
     }
 
@@ -209,13 +210,31 @@ impl CostToGo {
             return f64::INFINITY;
         };
         let v = self.values[i] as f64;
-        let d = self.dirs[i];
-        let d = DVec3::new(d[0] as f64, d[1] as f64, d[2] as f64);
+        let d = self.direction(i);
         if d == DVec3::ZERO || !v.is_finite() {
             return v;
         }
         let th = head.dot(d).clamp(-1.0, 1.0).acos();
         v + density * radius * (th - th.sin())
+    }
+
+    /// The unit direction (world) from voxel `i` toward the voxel [`LOOKAHEAD_MM`] ahead
+    /// on its cheapest chain; zero in the goal and where the goal cannot be reached.
+    pub fn direction(&self, i: usize) -> DVec3 {
+        let a = self.ahead[i];
+        if a == u32::MAX {
+            return DVec3::ZERO;
+        }
+        let d = self.dims;
+        let ijk = |k: usize| {
+            DVec3::new(
+                (k % d[0]) as f64,
+                ((k / d[0]) % d[1]) as f64,
+                (k / (d[0] * d[1])) as f64,
+            )
+        };
+        let w = self.world_from_voxel;
+        (w.transform_point3(ijk(a as usize)) - w.transform_point3(ijk(i))).normalize_or_zero()
     }
 
     /// The estimate (mm, before the division by L_min) at a point: the value at its
