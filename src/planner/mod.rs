@@ -445,7 +445,14 @@ impl World {
     /// world builds its own).
     pub fn map_shared(&self) -> &map::MapShared {
         self.map_shared.0.get_or_init(|| {
-            std::sync::Arc::new(map::MapShared::new(self, map::MapParams::for_world(self)))
+            let t = std::time::Instant::now();
+            let shared = map::MapShared::new(self, map::MapParams::for_world(self));
+            log::info!(
+                "map search: cost-to-go field over {} voxels in {:.3} s",
+                self.fields.grid.len(),
+                t.elapsed().as_secs_f64()
+            );
+            std::sync::Arc::new(shared)
         })
     }
 
