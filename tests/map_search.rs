@@ -276,3 +276,51 @@ fn the_default_policy_takes_the_cheapest_method_and_settles_blocked_entries_at_o
     assert_eq!(blocked.edges_evaluated, 0, "nothing searched");
     assert!(blocked.failure.is_some_and(|f| f.start_blocked));
 }
+
+#[test]
+fn a_written_field_reads_back_equal_and_a_foreign_or_truncated_one_is_refused() {
+    let scn = synthetic_scenario();
+    let (world, _, _) = synthetic_world(&scn);
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("cost_to_go.bin");
+    // Missing: built and written; present: read back, the same field.
+    assert!(!world.cost_to_go_file(&file).unwrap(), "first call builds");
+    let built = CostToGo::build(&world);
+    let fp = CostToGo::fingerprint(&world);
+    let back = CostToGo::read(&file, fp).unwrap();
+    assert_eq!(back.values.len(), built.values.len());
+    assert!(back
+        .values
+        .iter()
+        .zip(&built.values)
+        .all(|(a, b)| a.to_bits() == b.to_bits()));
+    assert_eq!(back.ahead, built.ahead);
+    assert_eq!(back.goal_box, built.goal_box);
+    let (fresh, _, _) = synthetic_world(&scn);
+    assert!(
+        fresh.cost_to_go_file(&file).unwrap(),
+        "second world reads it"
+    );
+    let p = DVec3::new(3.0, -2.0, 4.0);
+    assert_eq!(fresh.map_shared().ctg.at(p), built.at(p));
+    // Another cost changes the fingerprint: refused with a message naming the file.
+    let mut other = synthetic_scenario();
+    other.cost.a2 = 0.5;
+    other.cost.a1 = 0.5;
+    let (w2, _, _) = synthetic_world(&other);
+    assert_ne!(CostToGo::fingerprint(&w2), fp);
+    let e = w2.cost_to_go_file(&file).unwrap_err().to_string();
+    assert!(
+        e.contains("cost_to_go.bin") && e.contains("another world"),
+        "{e}"
+    );
+    // Truncated, and not a field at all.
+    let bytes = std::fs::read(&file).unwrap();
+    let cut = tmp.path().join("cut.bin");
+    std::fs::write(&cut, &bytes[..bytes.len() - 5]).unwrap();
+    let e = CostToGo::read(&cut, fp).unwrap_err().to_string();
+    assert!(e.contains("truncated"), "{e}");
+    std::fs::write(&cut, b"hello").unwrap();
+    let e = CostToGo::read(&cut, fp).unwrap_err().to_string();
+    assert!(e.contains("not a needleplan cost-to-go field"), "{e}");
+}

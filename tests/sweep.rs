@@ -99,11 +99,15 @@ fn shards_merged_equal_a_single_run() {
     let dirs: Vec<PathBuf> = (0..3)
         .map(|k| root.path().join(format!("shard{k}")))
         .collect();
-    // Shards in a scrambled order, as a job array may finish them.
+    // Shards in a scrambled order, as a job array may finish them. They share one
+    // cost-to-go field file: the first writes it, the others read it (D17).
+    let field = root.path().join("cost_to_go.bin");
     for k in [2, 0, 1] {
         let mut o = opts(&dirs[k]);
         o.shard = Some((k, 3));
+        o.cost_to_go = Some(field.clone());
         run_in_pool(2, &scenario(), &o);
+        assert!(field.exists(), "the first shard writes the field");
     }
     let merged = root.path().join("merged");
     let order = vec![dirs[1].clone(), dirs[2].clone(), dirs[0].clone()];
@@ -164,6 +168,10 @@ fn a_killed_run_resumed_equals_an_uninterrupted_run() {
     );
     assert_eq!(r.planned_now, 37);
     assert!(!d.path().join("results.csv").exists());
+    assert!(
+        d.path().join("cost_to_go.bin").exists(),
+        "the field is written before planning, for --resume to read"
+    );
     let (lines, _) = results::read_journal(&d.path().join("journal.jsonl")).expect("journal");
     assert_eq!(lines.len(), 37);
     let mut o = opts(d.path());
@@ -172,6 +180,30 @@ fn a_killed_run_resumed_equals_an_uninterrupted_run() {
     assert_eq!(r.resumed, 37);
     assert_eq!(r.planned_now + r.resumed, r.entries_in_run);
     assert_same_results(baseline(), d.path());
+}
+
+#[test]
+fn a_cost_to_go_field_of_another_cost_is_refused() {
+    let d = tmp();
+    let mut o = opts(&d.path().join("a"));
+    o.stop_after = Some(1);
+    run_in_pool(2, &scenario(), &o);
+    let field = d.path().join("a").join("cost_to_go.bin");
+    assert!(field.exists());
+    let mut other = scenario();
+    other.cost.a1 = 0.5;
+    other.cost.a2 = 0.5;
+    let mut o = opts(&d.path().join("b"));
+    o.cost_to_go = Some(field);
+    let e = sweep::run_sweep(&other, &o)
+        .expect_err("a foreign field must be refused")
+        .to_string();
+    assert!(
+        e.contains("cost_to_go.bin") && e.contains("another world"),
+        "{e}"
+    );
+    assert!(!e.contains('\n'), "one line: {e}");
+    assert!(!d.path().join("b").join("results.csv").exists());
 }
 
 #[test]

@@ -36,6 +36,11 @@ pub fn run(a: FieldsArgs) -> Result<()> {
         fields.classes(),
         t0.elapsed().as_secs_f64()
     );
+    // The map search's cost-to-go field (D17) of this scenario's target, for the
+    // shards of a sweep to read (`sweep --cost-to-go`).
+    let ctg_fields = (!a.no_cost_to_go
+        && scn.planner.method == needleplan::scenario::PlanMethod::Map)
+        .then(|| fields.clone());
     for (c, (name, data)) in fields.names.iter().zip(fields.fields).enumerate() {
         let path = out.join(format!("dist_{name}.nii.gz"));
         // A class on its own grid: its distance map on that grid (D2).
@@ -68,6 +73,15 @@ pub fn run(a: FieldsArgs) -> Result<()> {
         data: depth,
     };
     nifti_io::write_float(&path, &fv, "sulcal depth (mm)")?;
+    if let Some(f) = ctg_fields {
+        let world = needleplan::planner::build_world(&scn, &vol, f, None)?;
+        let path = out.join(needleplan::planner::cost_to_go::FILE_NAME);
+        if path.exists() {
+            std::fs::remove_file(&path)?;
+        }
+        world.cost_to_go_file(&path)?;
+        eprintln!("wrote {}", path.display());
+    }
     eprintln!("wrote {}", path.display());
     finish_output(&out, manifest, t_run)
 }

@@ -212,6 +212,10 @@ pub struct FieldsArgs {
     /// Radius (mm) of the ball that closes the brain's outer hull for the sulcal depth.
     #[arg(long, default_value_t = 10.0, value_name = "MM")]
     pub closing_radius_mm: f64,
+    /// Skip the map search's cost-to-go field (`cost_to_go.bin`, written by default so
+    /// that a Slurm array's shards read one field: `sweep --cost-to-go`).
+    #[arg(long)]
+    pub no_cost_to_go: bool,
 }
 
 /// `needleplan plan`.
@@ -246,6 +250,11 @@ pub struct PlanArgs {
     /// Output folder for path.json and path.mrk.json (default: output/<scenario name>/plan).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// The map search's cost-to-go field (D17): read from FILE when it exists (refused
+    /// when built for another volume, target, obstacles or cost), else built and written
+    /// there (default for a sweep: `cost_to_go.bin` in --out, read back by --resume).
+    #[arg(long, value_name = "FILE")]
+    pub cost_to_go: Option<PathBuf>,
 }
 
 /// Parses `X,Y,Z` into three finite numbers.
@@ -311,6 +320,11 @@ pub struct SweepArgs {
     /// Stop after planning this many entries, as if killed (for testing --resume).
     #[arg(long, hide = true)]
     pub stop_after: Option<usize>,
+    /// The map search's cost-to-go field (D17): read from FILE when it exists (refused
+    /// when built for another volume, target, obstacles or cost), else built and written
+    /// there (default for a sweep: `cost_to_go.bin` in --out, read back by --resume).
+    #[arg(long, value_name = "FILE")]
+    pub cost_to_go: Option<PathBuf>,
 }
 
 /// `needleplan merge`.

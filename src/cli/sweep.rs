@@ -26,6 +26,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
         stop_after: a.stop_after,
         progress: true,
         command_line: std::env::args().collect(),
+        cost_to_go: a.cost_to_go.clone(),
         ..Default::default()
     };
     if !scn.targets.is_empty() {

@@ -256,3 +256,165 @@ impl CostToGo {
         self.values[i + d[0] * (j + d[1] * k)] as f64
     }
 }
+
+/// The first bytes of a written field ([`CostToGo::write`]); the digit is the format.
+const MAGIC: &[u8; 8] = b"NPCTG001";
+
+/// The name of the written field in a sweep folder.
+pub const FILE_NAME: &str = "cost_to_go.bin";
+
+/// A 64-bit word hash (multiply and fold): the fingerprint of what a field depends on.
+struct WordHash(u64);
+
+impl WordHash {
+    fn word(&mut self, w: u64) {
+        let z = (self.0 ^ w).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        self.0 = z ^ (z >> 31);
+    }
+    fn f64(&mut self, x: f64) {
+        self.word(x.to_bits());
+    }
+    fn bytes(&mut self, b: &[u8]) {
+        self.word(b.len() as u64);
+        let mut chunks = b.chunks_exact(8);
+        for c in &mut chunks {
+            self.word(u64::from_le_bytes(c.try_into().expect("8 bytes")));
+        }
+        let mut last = [0u8; 8];
+        last[..chunks.remainder().len()].copy_from_slice(chunks.remainder());
+        self.word(u64::from_le_bytes(last));
+    }
+}
+
+impl CostToGo {
+    /// The fingerprint of everything the field of `world` is built from: the format and
+    /// lookahead, the working grid and its affine, the free and goal voxels, every
+    /// obstacle class's distances and the cost parameters (a1, a2, r_c, ε_d). Two worlds
+    /// with the same fingerprint build the same field; a study point that changes none
+    /// of these (entries, seed, budgets) keeps it.
+    pub fn fingerprint(world: &World) -> u64 {
+        let g = &world.fields.grid;
+        let mut h = WordHash(0x6E70_6374_6731);
+        h.bytes(MAGIC);
+        h.f64(LOOKAHEAD_MM);
+        for d in g.dims {
+            h.word(d as u64);
+        }
+        for x in g.world_from_voxel.to_cols_array() {
+            h.f64(x);
+        }
+        let free: Vec<u8> = world.free.iter().map(|&b| b as u8).collect();
+        h.bytes(&free);
+        h.bytes(bytemuck::cast_slice(&world.goal_voxels));
+        for f in &world.fields.fields {
+            h.bytes(bytemuck::cast_slice(f));
+        }
+        let c = &world.cost;
+        for x in [c.a1, c.a2, c.r_c, c.epsilon_d] {
+            h.f64(x);
+        }
+        h.0
+    }
+
+    /// Writes the field with `fingerprint` ([`CostToGo::fingerprint`] of its world) to
+    /// `path`, through a temporary file and a rename. Little-endian: the magic, the
+    /// fingerprint, dims (3 × u64), goal box (6 × f64), world-from-voxel affine (16 ×
+    /// f64, columns), then per voxel the value (f32) and then the voxel ahead (u32).
+    pub fn write(&self, path: &std::path::Path, fingerprint: u64) -> crate::error::Result<()> {
+        let n = self.values.len();
+        let mut b = Vec::with_capacity(8 + 8 + 24 + 48 + 128 + 8 * n);
+        b.extend_from_slice(MAGIC);
+        b.extend_from_slice(&fingerprint.to_le_bytes());
+        for d in self.dims {
+            b.extend_from_slice(&(d as u64).to_le_bytes());
+        }
+        for x in self
+            .goal_box
+            .0
+            .to_array()
+            .into_iter()
+            .chain(self.goal_box.1.to_array())
+        {
+            b.extend_from_slice(&x.to_le_bytes());
+        }
+        for x in self.world_from_voxel.to_cols_array() {
+            b.extend_from_slice(&x.to_le_bytes());
+        }
+        for v in &self.values {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        for a in &self.ahead {
+            b.extend_from_slice(&a.to_le_bytes());
+        }
+        crate::sweep::results::write_atomic(path, &b)
+    }
+
+    /// Reads a field written by [`CostToGo::write`], refusing (one-line errors naming
+    /// the file) a file that is not one, is truncated, or was built for another world
+    /// (its fingerprint differs from `fingerprint`).
+    pub fn read(path: &std::path::Path, fingerprint: u64) -> crate::error::Result<CostToGo> {
+        use crate::error::Error;
+        let b = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        let bad = |msg: String| Error::Input(format!("{}: {msg}", path.display()));
+        const HEAD: usize = 8 + 8 + 24 + 48 + 128;
+        if b.len() < HEAD || &b[..8] != MAGIC {
+            return Err(bad("not a needleplan cost-to-go field (NPCTG001)".into()));
+        }
+        let u64_at = |o: usize| u64::from_le_bytes(b[o..o + 8].try_into().expect("8 bytes"));
+        let f64_at = |o: usize| f64::from_le_bytes(b[o..o + 8].try_into().expect("8 bytes"));
+        let fp = u64_at(8);
+        if fp != fingerprint {
+            return Err(bad(format!(
+                "built for another world (fingerprint {fp:016x}, this scenario's \
+                 {fingerprint:016x}: another volume, target, obstacles or cost); remove it \
+                 or point to the right one"
+            )));
+        }
+        let dims = [
+            u64_at(16) as usize,
+            u64_at(24) as usize,
+            u64_at(32) as usize,
+        ];
+        let n = dims[0]
+            .checked_mul(dims[1])
+            .and_then(|v| v.checked_mul(dims[2]));
+        let Some(n) = n.filter(|&n| n <= (b.len() - HEAD) / 8) else {
+            return Err(bad(
+                "truncated or malformed (voxel data shorter than its dims)".into(),
+            ));
+        };
+        if b.len() != HEAD + 8 * n {
+            return Err(bad(format!(
+                "truncated or malformed ({} bytes, a {}×{}×{} field takes {})",
+                b.len(),
+                dims[0],
+                dims[1],
+                dims[2],
+                HEAD + 8 * n
+            )));
+        }
+        let lo = DVec3::new(f64_at(40), f64_at(48), f64_at(56));
+        let hi = DVec3::new(f64_at(64), f64_at(72), f64_at(80));
+        let mut cols = [0.0; 16];
+        for (k, c) in cols.iter_mut().enumerate() {
+            *c = f64_at(88 + 8 * k);
+        }
+        let world_from_voxel = DMat4::from_cols_array(&cols);
+        let vals = &b[HEAD..HEAD + 4 * n];
+        let ahead = &b[HEAD + 4 * n..];
+        Ok(CostToGo {
+            dims,
+            voxel_from_world: world_from_voxel.inverse(),
+            values: vals
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+                .collect(),
+            goal_box: (lo, hi),
+            ahead: ahead
+                .chunks_exact(4)
+                .map(|c| u32::from_le_bytes(c.try_into().expect("4 bytes")))
+                .collect(),
+            world_from_voxel,
+        })
+    }
+}

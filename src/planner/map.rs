@@ -268,7 +268,12 @@ pub struct MapShared {
 impl MapShared {
     /// Builds the field and the goal points of `world` (deterministic).
     pub fn new(world: &World, params: MapParams) -> MapShared {
-        let ctg = CostToGo::build(world);
+        MapShared::with_field(world, params, CostToGo::build(world))
+    }
+
+    /// The goal points of `world` around a field `ctg` built for it (by
+    /// [`CostToGo::build`], or read back after [`CostToGo::fingerprint`] matched).
+    pub fn with_field(world: &World, params: MapParams, ctg: CostToGo) -> MapShared {
         let g = &world.fields.grid;
         let d = g.dims;
         // Boundary goal voxels (a 6-neighbour outside the goal), in world order.

@@ -133,6 +133,9 @@ pub struct SweepOptions {
     /// Cancellation and progress, for a caller on another thread (the Python module);
     /// the default is never cancelled and read by no one.
     pub control: Control,
+    /// The map search's cost-to-go field file (D17) to read, or to write when missing;
+    /// `None`: `cost_to_go.bin` in `out` (rebuilt by a fresh run, read by `--resume`).
+    pub cost_to_go: Option<PathBuf>,
 }
 
 /// Stops a running sweep from another thread and reports its progress. Clones share
@@ -199,6 +202,7 @@ impl Default for SweepOptions {
             progress: true,
             command_line: Vec::new(),
             control: Control::default(),
+            cost_to_go: None,
         }
     }
 }

@@ -43,6 +43,28 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
     run_sweep_prepared(scn, opts, gpu.as_ref(), None)
 }
 
+/// Stage **map field** (D17): the map search's cost-to-go field from
+/// `opts.cost_to_go` (read when it exists, else built and written there), else from
+/// `cost_to_go.bin` in the sweep folder: read back by `--resume`, rebuilt (and written)
+/// by a fresh run. A field built for another world is refused.
+fn map_field(prep: &Prepared, opts: &SweepOptions) -> Result<()> {
+    if prep.world.planner.method != crate::scenario::PlanMethod::Map {
+        return Ok(());
+    }
+    let file = match &opts.cost_to_go {
+        Some(f) => f.clone(),
+        None => {
+            let f = opts.out.join(crate::planner::cost_to_go::FILE_NAME);
+            if !opts.resume && f.exists() {
+                std::fs::remove_file(&f).map_err(|e| Error::io(&f, e))?;
+            }
+            f
+        }
+    };
+    prep.world.cost_to_go_file(&file)?;
+    Ok(())
+}
+
 fn check_shard(shard: Option<(usize, usize)>) -> Result<()> {
     match shard {
         Some((k, n)) if n == 0 || k >= n => Err(Error::Param {
@@ -79,6 +101,7 @@ pub fn run_sweep_prepared(
     let (mut journal, done_lines, todo) =
         open_journal(&mut run.manifest, opts, prep.entries.len(), &mine)?;
     let resumed = mine.len() - todo.len();
+    map_field(prep, opts)?;
     let cpu_eval = planner::multigrid::evaluator(&prep.world)?;
     let gpu_eval = gpu_evaluator(gpu, prep, scn, &mut run.manifest, opts)?;
     let eval: &(dyn EdgeEvaluator + Sync) = match &gpu_eval {
