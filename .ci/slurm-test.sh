@@ -96,8 +96,13 @@ n=4
 # 1. The recipe as a user submits it.
 t0=$(date +%s.%N)
 out1="$work/run1"
-read -r _ _ array _ _ merge < <(scenarios/slurm/submit.sh "$scenario" "$out1" "$n" $sweep_args)
-wait_jobs "$array" "$merge"
+read -r _ _ prep _ _ array _ _ merge < <(scenarios/slurm/submit.sh "$scenario" "$out1" "$n" $sweep_args)
+wait_jobs "${prep%,}" "${array%,}" "${merge%,}"
+# Every shard read the one field the preparation job wrote (D17).
+[ -s "$out1/prepare/cost_to_go.bin" ] || { echo "slurm: no prepared cost-to-go field" >&2; exit 1; }
+for k in $(seq 0 $((n - 1))); do
+  [ ! -e "$out1/shard-$k/cost_to_go.bin" ] || { echo "slurm: shard $k built its own field" >&2; exit 1; }
+done
 t1=$(date +%s.%N)
 merged_ok "$out1/needleplan-merge-$merge.log" || { cat "$out1"/*.log >&2; exit 1; }
 

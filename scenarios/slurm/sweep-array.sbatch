@@ -8,7 +8,9 @@
 #
 # Environment: SCENARIO (required), OUTDIR (required, on a file system all nodes see),
 # NSHARDS (default: the array's task count), NEEDLEPLAN (path of the binary, default
-# `needleplan` on PATH), SWEEP_ARGS (extra sweep options, e.g. "--iterations 500").
+# `needleplan` on PATH), SWEEP_ARGS (extra sweep options, e.g. "--iterations 500"),
+# COST_TO_GO (the map search's field written by prepare.sbatch; submit.sh sets it, and
+# without it each shard builds its own).
 #SBATCH --job-name=needleplan-sweep
 #SBATCH --cpus-per-task=1
 #SBATCH --output=needleplan-sweep-%A_%a.log
@@ -23,4 +25,4 @@ mkdir -p "$OUTDIR"
 # shellcheck disable=SC2086 # SWEEP_ARGS is a list of options
 exec "$NEEDLEPLAN" sweep --scenario "$SCENARIO" --shard "$K/$NSHARDS" \
   --out "$OUTDIR/shard-$K" --resume --no-figures \
-  --threads "${SLURM_CPUS_PER_TASK:-1}" ${SWEEP_ARGS:-}
+  --threads "${SLURM_CPUS_PER_TASK:-1}" ${COST_TO_GO:+--cost-to-go "$COST_TO_GO"} ${SWEEP_ARGS:-}
