@@ -83,18 +83,30 @@ pub fn write_exports(
     res: &ResultsFile,
     paths: &[(usize, PathRecord)],
 ) -> Result<Vec<PathBuf>> {
-    let map = mesh_export::cortex_map(cortex, res)?;
     let title = format!("needleplan cortex map {title}");
     let vtk = dir.join(MESH_VTK);
-    write_atomic(&vtk, &mesh_export::to_vtk(&map, &title))?;
     let ply = dir.join(MESH_PLY);
-    write_atomic(&ply, &mesh_export::to_ply(&map, &title))?;
-    let by_id: HashMap<usize, &PathRecord> = paths.iter().map(|(i, p)| (*i, p)).collect();
-    let doc = markups::best_paths_markups(&res.entries, &by_id, &res.obstacle_classes);
     let mrk = dir.join(MARKUPS);
-    let mut text = serde_json::to_string(&doc).map_err(|e| Error::Input(e.to_string()))?;
-    text.push('\n');
-    write_atomic(&mrk, text.as_bytes())?;
+    // The meshes and the markups are independent: built and written in parallel.
+    let (meshes, markups) = rayon::join(
+        || -> Result<()> {
+            let map = mesh_export::cortex_map(cortex, res)?;
+            let (a, b) = rayon::join(
+                || write_atomic(&vtk, &mesh_export::to_vtk(&map, &title)),
+                || write_atomic(&ply, &mesh_export::to_ply(&map, &title)),
+            );
+            a.and(b)
+        },
+        || -> Result<()> {
+            let by_id: HashMap<usize, &PathRecord> = paths.iter().map(|(i, p)| (*i, p)).collect();
+            let doc = markups::best_paths_markups(&res.entries, &by_id, &res.obstacle_classes);
+            let mut text = serde_json::to_string(&doc).map_err(|e| Error::Input(e.to_string()))?;
+            text.push('\n');
+            write_atomic(&mrk, text.as_bytes())
+        },
+    );
+    meshes?;
+    markups?;
     Ok(vec![vtk, ply, mrk])
 }
 
@@ -288,13 +300,17 @@ pub fn after_sweep(scn: &crate::Scenario, dir: &Path, figures: bool) -> Result<A
             })
         },
         || -> Result<_> {
-            let files = write_exports(dir, &scn.name, &cortex, &res, &paths)?;
-            let t1 = match &eff.volume.t1 {
-                Some(p) => Some(crate::volume::nifti_io::read_float(&eff.resolve(p))?),
-                None => None,
-            };
-            let slices = slices::slice_volume(&eff, &vol, t1.as_ref(), &paths)?;
-            Ok((files, slices))
+            let (files, slices) = rayon::join(
+                || write_exports(dir, &scn.name, &cortex, &res, &paths),
+                || -> Result<_> {
+                    let t1 = match &eff.volume.t1 {
+                        Some(p) => Some(crate::volume::nifti_io::read_float(&eff.resolve(p))?),
+                        None => None,
+                    };
+                    slices::slice_volume(&eff, &vol, t1.as_ref(), &paths)
+                },
+            );
+            Ok((files?, slices?))
         },
     );
     (done.figures, done.figures_skipped) = figs?;

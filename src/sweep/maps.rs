@@ -41,24 +41,34 @@ pub fn write_maps_from(dir: &Path, vol: &LabelVolume, res: &results::ResultsFile
         }
     }
     use crate::volume::nifti_io;
-    nifti_io::write_float(
-        &dir.join("map_cost.nii.gz"),
-        &cost,
-        "needleplan best path cost",
-    )?;
-    nifti_io::write_labels(&dir.join("map_feasible.nii.gz"), &status)?;
-    nifti_io::write_float(
-        &dir.join("map_placement_tolerance.nii.gz"),
-        &tolerance,
-        "needleplan placement tolerance mm",
-    )?;
+    use rayon::prelude::*;
+    // One NIfTI per map, compressed and written in parallel.
+    let mut floats: Vec<(String, &crate::volume::Volume<f32>, &str)> = vec![
+        ("map_cost.nii.gz".into(), &cost, "needleplan best path cost"),
+        (
+            "map_placement_tolerance.nii.gz".into(),
+            &tolerance,
+            "needleplan placement tolerance mm",
+        ),
+    ];
     for (c, d) in dist.iter().enumerate() {
         let name = &res.obstacle_classes[c];
-        nifti_io::write_float(
-            &dir.join(format!("map_min_dist_{name}.nii.gz")),
+        floats.push((
+            format!("map_min_dist_{name}.nii.gz"),
             d,
             "needleplan min distance mm",
-        )?;
+        ));
     }
+    let (labels, floats) = rayon::join(
+        || nifti_io::write_labels(&dir.join("map_feasible.nii.gz"), &status),
+        || {
+            floats
+                .par_iter()
+                .map(|(file, v, desc)| nifti_io::write_float(&dir.join(file), v, desc))
+                .collect::<Result<Vec<()>>>()
+        },
+    );
+    labels?;
+    floats?;
     Ok(())
 }

@@ -431,30 +431,58 @@ pub fn write_final(
         }
     }
     let summary = Summary::of(&rows, classes);
-    write_atomic(&dir.join("results.csv"), to_csv(&rows, classes).as_bytes())?;
     let results = ResultsFile {
         obstacle_classes: classes.to_vec(),
         entries: rows,
     };
-    write_atomic(&dir.join("results.json"), pretty(&results).as_bytes())?;
-    let paths: Vec<(usize, &PathRecord)> = lines
+    let paths: Vec<serde_json::Value> = lines
         .iter()
-        .filter_map(|l| l.path.as_ref().map(|p| (l.row.id, p)))
+        .filter_map(|l| {
+            l.path
+                .as_ref()
+                .map(|p| serde_json::json!({"id": l.row.id, "path": p}))
+        })
         .collect();
-    let paths: Vec<serde_json::Value> = paths
-        .into_iter()
-        .map(|(id, p)| serde_json::json!({"id": id, "path": p}))
-        .collect();
-    write_atomic(&dir.join("paths.json"), pretty(&paths).as_bytes())?;
     let profiles: Vec<(usize, &crate::planner::profile::ProfileRecord)> = lines
         .iter()
         .filter_map(|l| l.profile.as_ref().map(|p| (l.row.id, p)))
         .collect();
-    write_atomic(
-        &dir.join(crate::planner::profile::PROFILES_FILE),
-        crate::planner::profile::profiles_json(classes, &profiles).as_bytes(),
-    )?;
-    write_atomic(&dir.join("summary.json"), pretty(&summary).as_bytes())?;
+    // Five independent files, written (each through a temporary file) in parallel.
+    let ((csv, json), (paths, (profiles, summary_file))) = rayon::join(
+        || {
+            rayon::join(
+                || {
+                    write_atomic(
+                        &dir.join("results.csv"),
+                        to_csv(&results.entries, classes).as_bytes(),
+                    )
+                },
+                || write_atomic(&dir.join("results.json"), pretty(&results).as_bytes()),
+            )
+        },
+        || {
+            rayon::join(
+                || write_atomic(&dir.join("paths.json"), pretty(&paths).as_bytes()),
+                || {
+                    rayon::join(
+                        || {
+                            write_atomic(
+                                &dir.join(crate::planner::profile::PROFILES_FILE),
+                                crate::planner::profile::profiles_json(classes, &profiles)
+                                    .as_bytes(),
+                            )
+                        },
+                        || write_atomic(&dir.join("summary.json"), pretty(&summary).as_bytes()),
+                    )
+                },
+            )
+        },
+    );
+    csv?;
+    json?;
+    paths?;
+    profiles?;
+    summary_file?;
     Ok((summary, results))
 }
 
