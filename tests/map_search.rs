@@ -79,7 +79,10 @@ fn map_paths_are_feasible_by_brute_force_and_cost_their_forward_evaluation() {
             }
             (p, end) => panic!("path {:?} with end {end:?}", p.is_some()),
         }
-        assert!(o.edges_evaluated <= shared.params.max_edges);
+        // The budget, plus the fallback pass's share of it (first level only).
+        let prm = &shared.params;
+        let cap = prm.max_edges + prm.max_edges / (u64::from(prm.max_level) + 1);
+        assert!(o.edges_evaluated <= cap, "{} > {cap}", o.edges_evaluated);
     }
     assert!(found >= 18, "paths for {found} of 24 entries");
 }

@@ -151,6 +151,9 @@ pub struct MapOutcome {
     pub expansions: u64,
     /// Why there is no path (over the poses of the last level); `None` with a path.
     pub failure: Option<FailureEvidence>,
+    /// The path came from the fallback pass of [`search_lockstep`] (the first pass spent
+    /// its budget without one).
+    pub fallback: bool,
 }
 
 // ---------------------------------------------------------------------------------
@@ -370,11 +373,29 @@ pub struct MapPlanner {
     settled_from: u64,
     /// Scratch: goal connection candidates (length, point index).
     conn: Vec<(f64, usize)>,
+    /// The fallback pass: ordered by the position-only field (no turning term).
+    plain: bool,
+    /// The edge budget and the finest level of this search (the fallback pass: a
+    /// third of the budget, at the first level only).
+    max_edges: u64,
+    max_level: u32,
 }
 
 impl MapPlanner {
     /// A planner for `entry` with start `heading` (a zero heading points at the goal).
     pub fn new(world: &World, shared: &MapShared, entry: DVec3, heading: DVec3) -> MapPlanner {
+        MapPlanner::new_with(world, shared, entry, heading, false)
+    }
+
+    /// [`MapPlanner::new`], ordered by the position-only field when `plain` (the
+    /// fallback pass of [`search_lockstep`]).
+    pub fn new_with(
+        world: &World,
+        shared: &MapShared,
+        entry: DVec3,
+        heading: DVec3,
+        plain: bool,
+    ) -> MapPlanner {
         let heading = heading
             .try_normalize()
             .or_else(|| (world.goal_point - entry).try_normalize())
@@ -397,6 +418,13 @@ impl MapPlanner {
             level_start: 0,
             settled_from: 0,
             conn: Vec::new(),
+            plain,
+            max_edges: if plain {
+                shared.params.max_edges / (u64::from(shared.params.max_level) + 1)
+            } else {
+                shared.params.max_edges
+            },
+            max_level: if plain { 0 } else { shared.params.max_level },
         };
         if world.obstacle_within(entry, world.cost.r_c).is_some() {
             p.end = Some(SearchEnd::BlockedAtEntry);
@@ -409,7 +437,11 @@ impl MapPlanner {
     /// The estimate that orders the queue at a pose (mm, before the division by
     /// L_min): the field plus the turning term of [`CostToGo::at_pose`] at radius
     /// 1/κ_max and the smallest density a1 + a2.
-    fn estimate(world: &World, shared: &MapShared, p: DVec3, head: DVec3) -> f64 {
+    /// In the fallback pass ([`MapPlanner::plain`]) the field alone.
+    fn estimate(&self, world: &World, shared: &MapShared, p: DVec3, head: DVec3) -> f64 {
+        if self.plain {
+            return shared.ctg.at(p);
+        }
         let c = &world.cost;
         shared
             .ctg
@@ -444,7 +476,7 @@ impl MapPlanner {
         self.nodes.push(root);
         let h0 = shared.ctg.at(self.entry) / self.l_min;
         if h0.is_finite() || world.in_goal(self.entry) {
-            let h = Self::estimate(world, shared, self.entry, self.heading) / self.l_min;
+            let h = self.estimate(world, shared, self.entry, self.heading) / self.l_min;
             self.enqueue(0, h, h0);
         }
     }
@@ -530,7 +562,7 @@ impl MapPlanner {
             {
                 return;
             }
-            let h = Self::estimate(world, shared, pos, head) / self.l_min;
+            let h = self.estimate(world, shared, pos, head) / self.l_min;
             (key, h, h0)
         };
         let lb = pn.g + lb_edge;
@@ -651,9 +683,9 @@ impl MapPlanner {
         loop {
             // Without a path, each level but the finest gets an equal share of the
             // budget before the search moves one level finer.
-            let share = prm.max_edges / (u64::from(prm.max_level) + 1);
+            let share = self.max_edges / (u64::from(self.max_level) + 1);
             if self.best.is_none()
-                && self.level < prm.max_level
+                && self.level < self.max_level
                 && self.edges + self.pending.len() as u64 >= self.level_start + share
             {
                 if !self.pending.is_empty() {
@@ -663,7 +695,7 @@ impl MapPlanner {
                 self.restart(world, shared);
                 continue;
             }
-            if self.edges + self.pending.len() as u64 >= prm.max_edges {
+            if self.edges + self.pending.len() as u64 >= self.max_edges {
                 if self.pending.is_empty() {
                     self.end = Some(SearchEnd::Budget);
                     return false;
@@ -678,7 +710,7 @@ impl MapPlanner {
                     self.end = Some(SearchEnd::Settled);
                     return false;
                 }
-                if self.level < prm.max_level {
+                if self.level < self.max_level {
                     self.level += 1;
                     self.restart(world, shared);
                     continue;
@@ -779,7 +811,7 @@ impl MapPlanner {
             let h0 = shared.ctg.at(nd.pos) / self.l_min;
             self.nodes[id as usize].state = State::Ready;
             if self.best.is_none_or(|(_, b)| g + h0 < b) {
-                let h = Self::estimate(world, shared, nd.pos, nd.head) / self.l_min;
+                let h = self.estimate(world, shared, nd.pos, nd.head) / self.l_min;
                 self.enqueue(id, g + h, g + h0);
             }
         }
@@ -812,6 +844,7 @@ impl MapPlanner {
         let failure = path.is_none().then(|| self.failure_evidence(world));
         MapOutcome {
             failure,
+            fallback: false,
             path,
             end: self.end.unwrap_or(SearchEnd::Budget),
             level: self.level,
@@ -850,6 +883,11 @@ impl MapPlanner {
 
 /// Runs the map search for many entries, `group` at a time in lockstep (one batch of
 /// edges per round for the whole group). Results equal a one-at-a-time run.
+///
+/// An entry whose search spent its budget without a path is searched once more, ordered
+/// by the position-only field (the *fallback pass*, a third of the budget at the first
+/// level): the turning term steers away from headings that a detour needs. Its outcome
+/// counts the edges of both passes; without a path it keeps the first pass's ending.
 pub fn search_lockstep(
     world: &World,
     shared: &MapShared,
@@ -857,13 +895,43 @@ pub fn search_lockstep(
     entries: &[(DVec3, DVec3)],
     group: usize,
 ) -> crate::error::Result<Vec<MapOutcome>> {
+    let mut out = search_pass(world, shared, eval, entries, group, false)?;
+    let again: Vec<usize> = (0..out.len())
+        .filter(|&i| out[i].path.is_none() && out[i].end == SearchEnd::Budget)
+        .collect();
+    if !again.is_empty() {
+        let poses: Vec<(DVec3, DVec3)> = again.iter().map(|&i| entries[i]).collect();
+        let second = search_pass(world, shared, eval, &poses, group, true)?;
+        for (&i, o) in again.iter().zip(second) {
+            let first = &mut out[i];
+            first.edges_evaluated += o.edges_evaluated;
+            first.expansions += o.expansions;
+            if o.path.is_some() {
+                // Else the first pass's ending (budget, at its finest level) stands.
+                first.path = o.path;
+                first.failure = None;
+                first.fallback = true;
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn search_pass(
+    world: &World,
+    shared: &MapShared,
+    eval: &dyn crate::cost::EdgeEvaluator,
+    entries: &[(DVec3, DVec3)],
+    group: usize,
+    plain: bool,
+) -> crate::error::Result<Vec<MapOutcome>> {
     let group = group.max(1);
     let mut out = Vec::with_capacity(entries.len());
     let mut batch = super::Batch::default();
     for chunk in entries.chunks(group) {
         let mut planners: Vec<MapPlanner> = chunk
             .iter()
-            .map(|&(e, h)| MapPlanner::new(world, shared, e, h))
+            .map(|&(e, h)| MapPlanner::new_with(world, shared, e, h, plain))
             .collect();
         batch.run(
             &mut planners,

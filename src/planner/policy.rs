@@ -76,7 +76,7 @@ pub fn plan_default_lockstep(
     // nor the arc has one.
     let rerun: Vec<usize> = (0..entries.len())
         .filter(|&i| {
-            maps[i].path.is_none()
+            (maps[i].path.is_none() || maps[i].fallback)
                 && maps[i].end == SearchEnd::Budget
                 && outs[i].line.is_none()
                 && outs[i].curve.is_none()
