@@ -3,6 +3,8 @@
 
 use std::collections::BinaryHeap;
 
+use rayon::prelude::*;
+
 use glam::{DMat3, DMat4, DVec3};
 
 use super::World;
@@ -42,10 +44,6 @@ fn offsets() -> Vec<[i64; 3]> {
     v
 }
 
-/// An `f32` ≥ 0 ordered by its bits (min-heap through `Reverse`).
-#[derive(Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-struct Key32(u32);
-
 impl CostToGo {
     /// Builds the estimate of `world`'s goal. Deterministic (Dijkstra with ties by
     /// voxel index).
@@ -61,6 +59,7 @@ impl CostToGo {
         // obstacle has no clear point in its cell: closed. Centres nearer than r_c but
         // open take g at r_c + 0.1 mm (finite, large).
         let density: Vec<f32> = (0..n)
+            .into_par_iter()
             .map(|i| {
                 if !world.free[i] {
                     return f32::INFINITY;
@@ -88,15 +87,18 @@ impl CostToGo {
             .collect();
         let mut values = vec![f32::INFINITY; n];
         let mut parent = vec![u32::MAX; n];
-        let mut heap: BinaryHeap<std::cmp::Reverse<(Key32, u32)>> = BinaryHeap::new();
+        // Queue items pack (value bits, voxel) into one u64: an f32 ≥ 0 orders as its
+        // bits, and ties go to the lower voxel index.
+        let pack = |v: f32, i: u32| (u64::from(v.to_bits()) << 32) | u64::from(i);
+        let mut heap: BinaryHeap<std::cmp::Reverse<u64>> = BinaryHeap::new();
         for &gv in &world.goal_voxels {
             if density[gv as usize].is_finite() {
                 values[gv as usize] = 0.0;
-                heap.push(std::cmp::Reverse((Key32(0), gv)));
+                heap.push(std::cmp::Reverse(pack(0.0, gv)));
             }
         }
-        while let Some(std::cmp::Reverse((Key32(bits), i))) = heap.pop() {
-            let vi = f32::from_bits(bits);
+        while let Some(std::cmp::Reverse(item)) = heap.pop() {
+            let (vi, i) = (f32::from_bits((item >> 32) as u32), item as u32);
             let i = i as usize;
             if vi > values[i] {
                 continue;
@@ -123,7 +125,7 @@ impl CostToGo {
                 if nv < values[j] {
                     values[j] = nv;
                     parent[j] = i as u32;
-                    heap.push(std::cmp::Reverse((Key32(nv.to_bits()), j as u32)));
+                    heap.push(std::cmp::Reverse(pack(nv, j as u32)));
                 }
             }
         }
@@ -142,6 +144,7 @@ impl CostToGo {
         // own parent).
         let hops = (LOOKAHEAD_MM / g.spacing().min_element()).round().max(1.0) as usize;
         let mut anc: Vec<u32> = (0..n)
+            .into_par_iter()
             .map(|i| {
                 if parent[i] == u32::MAX {
                     i as u32
@@ -152,7 +155,7 @@ impl CostToGo {
             .collect();
         for _ in 1..hops {
             anc = anc
-                .iter()
+                .par_iter()
                 .map(|&a| {
                     let p = parent[a as usize];
                     if p == u32::MAX {
@@ -164,6 +167,7 @@ impl CostToGo {
                 .collect();
         }
         let ahead = (0..n)
+            .into_par_iter()
             .map(|i| {
                 if !values[i].is_finite() || anc[i] as usize == i {
                     u32::MAX
