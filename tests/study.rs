@@ -306,3 +306,30 @@ fn several_targets_equal_single_target_sweeps_and_pair_up() {
     let again = targets::run_targets(&base, &o, None, &mut Reuse::new(None), true).unwrap();
     assert_eq!((again.run, again.skipped), (0, 2));
 }
+
+#[test]
+fn a_study_point_keeps_the_map_field_unless_its_keys_change_it() {
+    let base = scenario();
+    let mut reuse = Reuse::new(None);
+    let (prep, _) = reuse.prepare(&base).expect("prepare");
+    let built = prep.world.map_shared().ctg.values.clone();
+    // κ_max and the seed do not enter the field: the next point takes it over unbuilt.
+    let mut kappa = base.clone();
+    kappa.needle.kappa_max = 0.03;
+    kappa.planner.seed = 5;
+    let (prep, _) = reuse.prepare(&kappa).expect("prepare");
+    let kept = prep
+        .world
+        .built_cost_to_go()
+        .expect("the field is carried over");
+    assert!(kept
+        .values
+        .iter()
+        .zip(&built)
+        .all(|(a, b)| a.to_bits() == b.to_bits()));
+    // r_c does: that point builds its own.
+    let mut rc = kappa.clone();
+    rc.cost.r_c = 2.5;
+    let (prep, _) = reuse.prepare(&rc).expect("prepare");
+    assert!(prep.world.built_cost_to_go().is_none());
+}

@@ -465,8 +465,7 @@ impl World {
         if path.exists() && self.map_shared.0.get().is_none() {
             let t = std::time::Instant::now();
             let ctg = map::CostToGo::read(path, fp)?;
-            let shared = map::MapShared::with_field(self, map::MapParams::for_world(self), ctg);
-            let _ = self.map_shared.0.set(std::sync::Arc::new(shared));
+            self.install_cost_to_go(ctg);
             log::info!(
                 "map search: cost-to-go field read from {} in {:.3} s",
                 path.display(),
@@ -481,6 +480,19 @@ impl World {
         }
         self.map_shared().ctg.write(path, fp)?;
         Ok(false)
+    }
+
+    /// The map search's field, if built (or installed) already.
+    pub fn built_cost_to_go(&self) -> Option<&map::CostToGo> {
+        self.map_shared.0.get().map(|m| &m.ctg)
+    }
+
+    /// Installs `ctg` as this world's map-search field, unless one is built already.
+    /// The caller vouches that it was built for this world: read back after its
+    /// [`map::CostToGo::fingerprint`] matched, or taken from a world of that fingerprint.
+    pub fn install_cost_to_go(&self, ctg: map::CostToGo) {
+        let shared = map::MapShared::with_field(self, map::MapParams::for_world(self), ctg);
+        let _ = self.map_shared.0.set(std::sync::Arc::new(shared));
     }
 
     /// True when some obstacle class lies on its own grid (see `class_fields`).

@@ -155,6 +155,13 @@ fn partial(
         fields_seconds,
         scenario: _,
     } = p;
+    // The map search's field, kept for a new world of the same fingerprint (D17).
+    let old_field = world.built_cost_to_go().map(|c| {
+        (
+            planner::cost_to_go::CostToGo::fingerprint(&world),
+            c.clone(),
+        )
+    });
     let World {
         fields, free, goal, ..
     } = world;
@@ -166,6 +173,11 @@ fn partial(
         // parameters and what derives from them (γ, element spacing…) are rebuilt.
         World::new(scn, fields, free, goal)?
     };
+    if let Some((fp, ctg)) = old_field {
+        if planner::cost_to_go::CostToGo::fingerprint(&world) == fp {
+            world.install_cost_to_go(ctg);
+        }
+    }
     if level >= Recomputed::Entries {
         (entries, filters) = entries::find_entries(scn, &vol, &sulcal_depth, world.goal_centroid)?;
     }
