@@ -41,7 +41,8 @@
 //!    whose path costs far more than the estimate promised searches longer); when the
 //!    queue runs dry without a path (the lattice is *exhausted*: ℓ and n are refined to
 //!    ℓ/2 and 2n, up to `max_level`, and the search restarts); or at `max_edges` edges
-//!    (*budget*, a cap on the time of one entry).
+//!    (*budget*, a cap on the time of one entry). An entry that spent its budget without a
+//!    path is searched once more by the position-only field ([`search_lockstep`]).
 //!
 //! Every edge of a returned path was evaluated by the exact evaluator at its own arc
 //! length from the entry (`s0`), so its cost is the forward evaluation of D5: the same
