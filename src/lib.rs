@@ -7,6 +7,7 @@
 //! Data flow: label volume → [`scenario::Scenario`] → distance fields ([`field`]) →
 //! entry points → planners → results → figures.
 
+pub mod atomic;
 pub mod bench;
 pub mod cost;
 pub mod error;

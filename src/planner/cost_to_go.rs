@@ -3,8 +3,6 @@
 
 use std::collections::BinaryHeap;
 
-use rayon::prelude::*;
-
 use glam::{DMat3, DMat4, DVec3};
 
 use super::World;
@@ -46,7 +44,9 @@ fn offsets() -> Vec<[i64; 3]> {
 
 impl CostToGo {
     /// Builds the estimate of `world`'s goal. Deterministic (Dijkstra with ties by
-    /// voxel index).
+    /// voxel index). Serial on purpose: it runs inside the world's `OnceLock` on the
+    /// first call of `World::map_shared`, possibly from a rayon worker, and a parallel
+    /// build there could steal a job that asks for the field again (re-entering it).
     pub fn build(world: &World) -> CostToGo {
         let g = &world.fields.grid;
         let dims = g.dims;
@@ -59,7 +59,6 @@ impl CostToGo {
         // obstacle has no clear point in its cell: closed. Centres nearer than r_c but
         // open take g at r_c + 0.1 mm (finite, large).
         let density: Vec<f32> = (0..n)
-            .into_par_iter()
             .map(|i| {
                 if !world.free[i] {
                     return f32::INFINITY;
@@ -144,7 +143,6 @@ impl CostToGo {
         // own parent).
         let hops = (LOOKAHEAD_MM / g.spacing().min_element()).round().max(1.0) as usize;
         let mut anc: Vec<u32> = (0..n)
-            .into_par_iter()
             .map(|i| {
                 if parent[i] == u32::MAX {
                     i as u32
@@ -155,7 +153,7 @@ impl CostToGo {
             .collect();
         for _ in 1..hops {
             anc = anc
-                .par_iter()
+                .iter()
                 .map(|&a| {
                     let p = parent[a as usize];
                     if p == u32::MAX {
@@ -167,7 +165,6 @@ impl CostToGo {
                 .collect();
         }
         let ahead = (0..n)
-            .into_par_iter()
             .map(|i| {
                 if !values[i].is_finite() || anc[i] as usize == i {
                     u32::MAX
@@ -245,19 +242,8 @@ impl CostToGo {
     /// nearest voxel; infinite outside the grid or where the goal cannot be reached.
     #[inline]
     pub fn at(&self, p: DVec3) -> f64 {
-        let v = self
-            .voxel_from_world
-            .transform_point3(p + DVec3::splat(super::TIE_NUDGE_MM))
-            .round();
-        let d = self.dims;
-        if !(v.x >= 0.0 && v.y >= 0.0 && v.z >= 0.0) {
-            return f64::INFINITY;
-        }
-        let (i, j, k) = (v.x as usize, v.y as usize, v.z as usize);
-        if i >= d[0] || j >= d[1] || k >= d[2] {
-            return f64::INFINITY;
-        }
-        self.values[i + d[0] * (j + d[1] * k)] as f64
+        self.index(p)
+            .map_or(f64::INFINITY, |i| self.values[i] as f64)
     }
 }
 
@@ -344,13 +330,18 @@ impl CostToGo {
         for x in self.world_from_voxel.to_cols_array() {
             b.extend_from_slice(&x.to_le_bytes());
         }
-        for v in &self.values {
-            b.extend_from_slice(&v.to_le_bytes());
+        if cfg!(target_endian = "little") {
+            b.extend_from_slice(bytemuck::cast_slice(&self.values));
+            b.extend_from_slice(bytemuck::cast_slice(&self.ahead));
+        } else {
+            for v in &self.values {
+                b.extend_from_slice(&v.to_le_bytes());
+            }
+            for a in &self.ahead {
+                b.extend_from_slice(&a.to_le_bytes());
+            }
         }
-        for a in &self.ahead {
-            b.extend_from_slice(&a.to_le_bytes());
-        }
-        crate::sweep::results::write_atomic(path, &b)
+        crate::atomic::write_atomic(path, &b)
     }
 
     /// Reads a field written by [`CostToGo::write`], refusing (one-line errors naming
@@ -420,5 +411,55 @@ impl CostToGo {
                 .collect(),
             world_from_voxel,
         })
+    }
+}
+
+/// The map search's field of a world: read from or written to a file, taken over.
+impl World {
+    /// Takes the map search's field from `path` when that file exists (refusing one
+    /// built for another world, [`CostToGo::read`]); else builds it and writes it
+    /// there. Returns true when it was read. Call before the first
+    /// [`World::map_shared`]; after it, the field already built stays (and is written).
+    pub fn cost_to_go_file(&self, path: &std::path::Path) -> crate::error::Result<bool> {
+        let fp = CostToGo::fingerprint(self);
+        if path.exists() && self.map_shared.0.get().is_none() {
+            let t = std::time::Instant::now();
+            let ctg = CostToGo::read(path, fp)?;
+            self.install_cost_to_go(ctg);
+            log::info!(
+                "map search: cost-to-go field read from {} in {:.3} s",
+                path.display(),
+                t.elapsed().as_secs_f64()
+            );
+            return Ok(true);
+        }
+        if path.exists() {
+            // Built already: the file must still be this world's.
+            CostToGo::read(path, fp)?;
+            return Ok(false);
+        }
+        let shared = self.map_shared();
+        let t = std::time::Instant::now();
+        shared.ctg.write(path, fp)?;
+        log::info!(
+            "map search: cost-to-go field written to {} in {:.3} s",
+            path.display(),
+            t.elapsed().as_secs_f64()
+        );
+        Ok(false)
+    }
+
+    /// The map search's field, if built (or installed) already.
+    pub fn built_cost_to_go(&self) -> Option<&CostToGo> {
+        self.map_shared.0.get().map(|m| &m.ctg)
+    }
+
+    /// Installs `ctg` as this world's map-search field, unless one is built already.
+    /// The caller vouches that it was built for this world: read back after its
+    /// [`CostToGo::fingerprint`] matched, or taken from a world of that fingerprint.
+    pub fn install_cost_to_go(&self, ctg: CostToGo) {
+        let shared =
+            super::map::MapShared::with_field(self, super::map::MapParams::for_world(self), ctg);
+        let _ = self.map_shared.0.set(std::sync::Arc::new(shared));
     }
 }

@@ -456,45 +456,6 @@ impl World {
         })
     }
 
-    /// Takes the map search's field from `path` when that file exists (refusing one
-    /// built for another world, [`map::CostToGo::read`]); else builds it and writes it
-    /// there. Returns true when it was read. Call before the first
-    /// [`World::map_shared`]; after it, the field already built stays (and is written).
-    pub fn cost_to_go_file(&self, path: &std::path::Path) -> Result<bool> {
-        let fp = map::CostToGo::fingerprint(self);
-        if path.exists() && self.map_shared.0.get().is_none() {
-            let t = std::time::Instant::now();
-            let ctg = map::CostToGo::read(path, fp)?;
-            self.install_cost_to_go(ctg);
-            log::info!(
-                "map search: cost-to-go field read from {} in {:.3} s",
-                path.display(),
-                t.elapsed().as_secs_f64()
-            );
-            return Ok(true);
-        }
-        if path.exists() {
-            // Built already: the file must still be this world's.
-            map::CostToGo::read(path, fp)?;
-            return Ok(false);
-        }
-        self.map_shared().ctg.write(path, fp)?;
-        Ok(false)
-    }
-
-    /// The map search's field, if built (or installed) already.
-    pub fn built_cost_to_go(&self) -> Option<&map::CostToGo> {
-        self.map_shared.0.get().map(|m| &m.ctg)
-    }
-
-    /// Installs `ctg` as this world's map-search field, unless one is built already.
-    /// The caller vouches that it was built for this world: read back after its
-    /// [`map::CostToGo::fingerprint`] matched, or taken from a world of that fingerprint.
-    pub fn install_cost_to_go(&self, ctg: map::CostToGo) {
-        let shared = map::MapShared::with_field(self, map::MapParams::for_world(self), ctg);
-        let _ = self.map_shared.0.set(std::sync::Arc::new(shared));
-    }
-
     /// True when some obstacle class lies on its own grid (see `class_fields`).
     pub fn has_own_grids(&self) -> bool {
         !self.class_fields.is_empty()

@@ -19,6 +19,7 @@
 //! nothing.
 
 use std::collections::BTreeSet;
+use std::path::PathBuf;
 use std::time::Instant;
 
 use super::maps::write_maps_from;
@@ -44,12 +45,13 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
 }
 
 /// Stage **map field** (D17): the map search's cost-to-go field from
-/// `opts.cost_to_go` (read when it exists, else built and written there), else from
-/// `cost_to_go.bin` in the sweep folder: read back by `--resume`, rebuilt (and written)
-/// by a fresh run. A field built for another world is refused.
-fn map_field(prep: &Prepared, opts: &SweepOptions) -> Result<()> {
+/// `opts.cost_to_go` when that file exists, else from `cost_to_go.bin` in the sweep
+/// folder when `--resume` finds one there (a field built for another world is refused).
+/// Otherwise returns the file the field is to be written to: the caller writes it while
+/// the entries are planned (a fresh run first removes an old one from its folder).
+fn map_field(prep: &Prepared, opts: &SweepOptions) -> Result<Option<PathBuf>> {
     if prep.world.planner.method != crate::scenario::PlanMethod::Map {
-        return Ok(());
+        return Ok(None);
     }
     let file = match &opts.cost_to_go {
         Some(f) => f.clone(),
@@ -61,8 +63,14 @@ fn map_field(prep: &Prepared, opts: &SweepOptions) -> Result<()> {
             f
         }
     };
-    prep.world.cost_to_go_file(&file)?;
-    Ok(())
+    if file.exists() {
+        prep.world.cost_to_go_file(&file)?;
+        return Ok(None);
+    }
+    // Built here, before planning: the writer thread must not be the one to build it
+    // (its parallel build would wait for the pool's threads, which would wait for it).
+    prep.world.map_shared();
+    Ok(Some(file))
 }
 
 fn check_shard(shard: Option<(usize, usize)>) -> Result<()> {
@@ -101,7 +109,7 @@ pub fn run_sweep_prepared(
     let (mut journal, done_lines, todo) =
         open_journal(&mut run.manifest, opts, prep.entries.len(), &mine)?;
     let resumed = mine.len() - todo.len();
-    map_field(prep, opts)?;
+    let field_to_write = map_field(prep, opts)?;
     let cpu_eval = planner::multigrid::evaluator(&prep.world)?;
     let gpu_eval = gpu_evaluator(gpu, prep, scn, &mut run.manifest, opts)?;
     let eval: &(dyn EdgeEvaluator + Sync) = match &gpu_eval {
@@ -116,7 +124,18 @@ pub fn run_sweep_prepared(
         on_gpu: gpu_eval.is_some(),
         seed: scn.planner.seed,
     };
-    let (lines, edges) = plan(&step, opts, &todo, mine.len(), resumed, &mut journal)?;
+    // The field is written beside the planning (it is mostly waiting on the disk).
+    let (lines, edges) = std::thread::scope(|sc| -> Result<_> {
+        let writer = field_to_write
+            .as_ref()
+            .map(|f| sc.spawn(|| prep.world.cost_to_go_file(f)));
+        let planned = plan(&step, opts, &todo, mine.len(), resumed, &mut journal);
+        if let Some(w) = writer {
+            w.join()
+                .map_err(|_| Error::Input("the cost-to-go writer panicked".into()))??;
+        }
+        planned
+    })?;
     let planning_seconds = tp.elapsed().as_secs_f64();
     let planned_now = lines.len();
     let mut all_lines = done_lines;
