@@ -50,6 +50,11 @@ pub fn run(a: FiguresArgs) -> Result<()> {
     };
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let prep = needleplan::sweep::prepare(&scn, None)?;
+    // Re-planning the shown entry reuses the sweep's map-search field (D17).
+    let field = from.join(needleplan::planner::cost_to_go::FILE_NAME);
+    if prep.world.planner.method == needleplan::scenario::PlanMethod::Map && field.exists() {
+        prep.world.cost_to_go_file(&field)?;
+    }
     let cortex = from_sweep::cortex_mesh(&prep.scn, &prep.vol)?;
     let mut written = from_sweep::sweep_figures(&painter, &scn, &cortex, &res, &out, a.size)?;
     written.extend(from_sweep::planning_figures(

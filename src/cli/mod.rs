@@ -80,6 +80,11 @@ pub struct ScoreArgs {
     /// (default: output/<scenario name>/score).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// The map search's cost-to-go field (D17): read from FILE when it exists (refused
+    /// when built for another volume, target, obstacles or cost), else built and written
+    /// there; a sweep folder's `cost_to_go.bin` serves.
+    #[arg(long, value_name = "FILE")]
+    pub cost_to_go: Option<PathBuf>,
 }
 
 /// `needleplan study`.

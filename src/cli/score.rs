@@ -22,6 +22,11 @@ pub fn run(a: ScoreArgs) -> Result<()> {
     let fields = needleplan::field::compute_fields(&scn, &vol, None)?;
     let mut world = needleplan::planner::build_world(&scn, &vol, fields, None)?;
     needleplan::planner::multigrid::attach_own_grids(&mut world, &own, None)?;
+    if let Some(f) = &a.cost_to_go {
+        if world.planner.method == needleplan::scenario::PlanMethod::Map {
+            world.cost_to_go_file(f)?;
+        }
+    }
     let classes = score::classes_of(&scn, &vol, &world, &own)?;
     score::check_inside(&world, &trajectories).with_context(|| format!("{}", a.paths.display()))?;
     let (_lock, manifest) = start_output(

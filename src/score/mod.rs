@@ -257,7 +257,10 @@ pub fn score(
         let entry = t.points[0];
         let heading = arcs[0].head;
         let seed = crate::sweep::entry_seed(opts.seed, entry, 0);
-        let outcome = planner::plan_one(world, &*eval, entry, heading, seed)?;
+        // The sweep's own method from this pose (the map search by default, D17).
+        let outcome = planner::plan_by_method(world, &*eval, &[(entry, heading, seed)], 1)?
+            .pop()
+            .expect("one outcome per entry");
         let ours = outcome.best_path().map(|p| {
             let kmax = p.arcs.iter().map(|a| a.kappa).fold(0.0, f64::max);
             OurPath {
