@@ -218,9 +218,11 @@ fn assert_needle_view_ok(pc: &PageCheck, res: &needleplan::sweep::results::Resul
         "the viewer checks the tightest path: {r}"
     );
     let len = tight.length_mm.unwrap();
+    // The page walks 0, 0.5, … up to its length (+1e-9); a length that is a multiple
+    // of 0.5 mm but for rounding (a path of 8 mm primitives) counts its end.
     assert_eq!(
         r["slices"],
-        (len / 0.5).floor() as u64 + 1,
+        (len / 0.5 + 1e-6).floor() as u64 + 1,
         "a slice every 0.5 mm: {r}"
     );
     assert_eq!(

@@ -47,8 +47,8 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
 /// Stage **map field** (D17): the map search's cost-to-go field from
 /// `opts.cost_to_go` when that file exists, else from `cost_to_go.bin` in the sweep
 /// folder when `--resume` finds one there (a field built for another world is refused).
-/// Otherwise returns the file the field is to be written to: the caller writes it while
-/// the entries are planned (a fresh run first removes an old one from its folder).
+/// Otherwise returns the file the field is to be written to: the caller builds and
+/// writes it beside the planning (a fresh run first removes an old one from its folder).
 fn map_field(prep: &Prepared, opts: &SweepOptions) -> Result<Option<PathBuf>> {
     if prep.world.planner.method != crate::scenario::PlanMethod::Map {
         return Ok(None);
@@ -67,9 +67,6 @@ fn map_field(prep: &Prepared, opts: &SweepOptions) -> Result<Option<PathBuf>> {
         prep.world.cost_to_go_file(&file)?;
         return Ok(None);
     }
-    // Built here, before planning: the writer thread must not be the one to build it
-    // (its parallel build would wait for the pool's threads, which would wait for it).
-    prep.world.map_shared();
     Ok(Some(file))
 }
 
@@ -110,29 +107,34 @@ pub fn run_sweep_prepared(
         open_journal(&mut run.manifest, opts, prep.entries.len(), &mine)?;
     let resumed = mine.len() - todo.len();
     let field_to_write = map_field(prep, opts)?;
-    let cpu_eval = planner::multigrid::evaluator(&prep.world)?;
-    let gpu_eval = gpu_evaluator(gpu, prep, scn, &mut run.manifest, opts)?;
-    let eval: &(dyn EdgeEvaluator + Sync) = match &gpu_eval {
-        Some(g) => g,
-        None => &*cpu_eval,
-    };
-    let tp = Instant::now();
-    let step = Step {
-        prep,
-        eval,
-        gpu,
-        on_gpu: gpu_eval.is_some(),
-        seed: scn.planner.seed,
-    };
-    // The field is written beside the planning (it is mostly waiting on the disk).
-    let (lines, edges) = std::thread::scope(|sc| -> Result<_> {
-        let writer = field_to_write
+    // The field, when it was not read, is built and then written on a thread of its own
+    // while the evaluators are set up and the entries planned (planners that need it
+    // first wait for the build; the build is serial, so it never waits for them).
+    let (lines, edges, tp) = std::thread::scope(|sc| -> Result<_> {
+        let builder = field_to_write
             .as_ref()
             .map(|f| sc.spawn(|| prep.world.cost_to_go_file(f)));
-        let planned = plan(&step, opts, &todo, mine.len(), resumed, &mut journal);
-        if let Some(w) = writer {
-            w.join()
-                .map_err(|_| Error::Input("the cost-to-go writer panicked".into()))??;
+        let planned = (|| {
+            let cpu_eval = planner::multigrid::evaluator(&prep.world)?;
+            let gpu_eval = gpu_evaluator(gpu, prep, scn, &mut run.manifest, opts)?;
+            let eval: &(dyn EdgeEvaluator + Sync) = match &gpu_eval {
+                Some(g) => g,
+                None => &*cpu_eval,
+            };
+            let tp = Instant::now();
+            let step = Step {
+                prep,
+                eval,
+                gpu,
+                on_gpu: gpu_eval.is_some(),
+                seed: scn.planner.seed,
+            };
+            let (lines, edges) = plan(&step, opts, &todo, mine.len(), resumed, &mut journal)?;
+            Ok((lines, edges, tp))
+        })();
+        if let Some(b) = builder {
+            b.join()
+                .map_err(|_| Error::Input("the cost-to-go builder panicked".into()))??;
         }
         planned
     })?;
