@@ -896,9 +896,33 @@ pub fn search_lockstep(
     entries: &[(DVec3, DVec3)],
     group: usize,
 ) -> crate::error::Result<Vec<MapOutcome>> {
+    search_lockstep_with(
+        world,
+        shared,
+        eval,
+        entries,
+        group,
+        &vec![true; entries.len()],
+    )
+}
+
+/// [`search_lockstep`] with the fallback pass only for the entries whose `fallback`
+/// flag is set (the default policy leaves out those a line or arc already reaches).
+pub fn search_lockstep_with(
+    world: &World,
+    shared: &MapShared,
+    eval: &dyn crate::cost::EdgeEvaluator,
+    entries: &[(DVec3, DVec3)],
+    group: usize,
+    fallback: &[bool],
+) -> crate::error::Result<Vec<MapOutcome>> {
     let mut out = search_pass(world, shared, eval, entries, group, false)?;
     let again: Vec<usize> = (0..out.len())
-        .filter(|&i| out[i].path.is_none() && out[i].end == SearchEnd::Budget)
+        .filter(|&i| {
+            fallback.get(i).copied().unwrap_or(true)
+                && out[i].path.is_none()
+                && out[i].end == SearchEnd::Budget
+        })
         .collect();
     if !again.is_empty() {
         let poses: Vec<(DVec3, DVec3)> = again.iter().map(|&i| entries[i]).collect();

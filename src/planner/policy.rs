@@ -16,7 +16,7 @@
 use glam::DVec3;
 
 use super::map::{self, MapShared, SearchEnd};
-use super::{curve, linear, multigrid, plan_lockstep, Method, PlanOutcome, World};
+use super::{curve, linear, multigrid, plan_lockstep, Method, PathResult, PlanOutcome, World};
 use crate::cost::{EdgeEvaluator, EdgeQuery};
 use crate::error::Result;
 
@@ -29,13 +29,16 @@ pub fn plan_default_lockstep(
     entries: &[(DVec3, DVec3, u64)],
     group: usize,
 ) -> Result<Vec<PlanOutcome>> {
-    let poses: Vec<(DVec3, DVec3)> = entries.iter().map(|&(e, h, _)| (e, h)).collect();
-    let maps = map::search_lockstep(world, shared, eval, &poses, group)?;
-    // LinearPath and CurvePath of every entry that is not blocked, in one batch.
+    // LinearPath and CurvePath of every entry that is not blocked (within r_c of an
+    // obstacle voxel centre: the map search settles those at once), in one batch.
+    let blocked: Vec<bool> = entries
+        .iter()
+        .map(|&(e, _, _)| world.obstacle_within(e, world.cost.r_c).is_some())
+        .collect();
     let mut queries: Vec<EdgeQuery> = Vec::new();
     let mut slots: Vec<(usize, Method)> = Vec::new();
-    for (i, (&(e, h, _), m)) in entries.iter().zip(&maps).enumerate() {
-        if m.end == SearchEnd::BlockedAtEntry {
+    for (i, &(e, h, _)) in entries.iter().enumerate() {
+        if blocked[i] {
             continue;
         }
         queries.push(linear::query(world, e));
@@ -47,11 +50,29 @@ pub fn plan_default_lockstep(
     }
     let mut evals = Vec::new();
     eval.evaluate(&queries, &mut evals)?;
+    let mut singles: Vec<(Option<PathResult>, Option<PathResult>)> =
+        vec![(None, None); entries.len()];
+    for ((i, method), (q, r)) in slots.iter().zip(queries.iter().zip(&evals)) {
+        let p = super::single_path(world, *method, q.arc, r);
+        match method {
+            Method::Line => singles[*i].0 = p,
+            _ => singles[*i].1 = p,
+        }
+    }
+    // The map search; its fallback pass only where neither single edge has a path (on
+    // the phantom it found paths for 6 entries, none of them with a feasible line or arc).
+    let poses: Vec<(DVec3, DVec3)> = entries.iter().map(|&(e, h, _)| (e, h)).collect();
+    let fallback: Vec<bool> = singles
+        .iter()
+        .map(|(l, c)| l.is_none() && c.is_none())
+        .collect();
+    let maps = map::search_lockstep_with(world, shared, eval, &poses, group, &fallback)?;
     let mut outs: Vec<PlanOutcome> = maps
         .iter()
-        .map(|m| PlanOutcome {
-            line: None,
-            curve: None,
+        .zip(singles)
+        .map(|(m, (line, curve))| PlanOutcome {
+            line,
+            curve,
             rrt: None,
             map: m.path.clone(),
             map_end: Some(m.end),
@@ -63,14 +84,8 @@ pub fn plan_default_lockstep(
             failure: m.failure,
         })
         .collect();
-    for ((i, method), (q, r)) in slots.iter().zip(queries.iter().zip(&evals)) {
-        let o = &mut outs[*i];
-        o.edges_evaluated += 1;
-        let p = super::single_path(world, *method, q.arc, r);
-        match method {
-            Method::Line => o.line = p,
-            _ => o.curve = p,
-        }
+    for (i, _) in &slots {
+        outs[*i].edges_evaluated += 1;
     }
     // RRT* where the map search ran out of budget without a path, and neither the line
     // nor the arc has one.
