@@ -4,10 +4,13 @@
 //!
 //! * An entry within r_c of an obstacle voxel centre is settled at once (`blocked at
 //!   entry`): no edge can leave it, so nothing is searched.
+//! * The map search's fallback pass ([`map::search_lockstep_with`]) runs only for
+//!   entries that neither LinearPath nor CurvePath reaches.
 //! * RRT* runs for an entry only when the map search stopped by its budget without a
-//!   path and neither LinearPath nor CurvePath found one. Where the line was feasible,
-//!   RRT* at the D14 budget never beat it (0 of 53 such entries of the phantom, which
-//!   took 30 % of its RRT* iterations). Measured on the shipped scenarios (`docs/map-search.md`): where the lattice
+//!   path (or with one from the fallback pass alone) and neither LinearPath nor
+//!   CurvePath found one. Where the line was feasible, RRT* at the D14 budget never beat
+//!   it (0 of 53 such entries of the phantom, which took 30 % of its RRT* iterations).
+//!   Measured on the shipped scenarios (`docs/map-search.md`): where the lattice
 //!   was exhausted at the finest resolution, RRT* at fixed N = 10000 found no path
 //!   either; where the map search found a path, RRT* at N = 10000 was more than 5 %
 //!   cheaper on 1 of 849 entries (real 2 mm STN), 19 of 881 (fornix) and 3 of 1344
@@ -91,10 +94,9 @@ pub fn plan_default_lockstep(
     // nor the arc has one.
     let rerun: Vec<usize> = (0..entries.len())
         .filter(|&i| {
-            (maps[i].path.is_none() || maps[i].fallback)
+            fallback[i]
+                && (maps[i].path.is_none() || maps[i].fallback)
                 && maps[i].end == SearchEnd::Budget
-                && outs[i].line.is_none()
-                && outs[i].curve.is_none()
         })
         .collect();
     if !rerun.is_empty() {
