@@ -52,7 +52,7 @@ pub fn run(a: FiguresArgs) -> Result<()> {
     let prep = needleplan::sweep::prepare(&scn, None)?;
     // Re-planning the shown entry reuses the sweep's map-search field (D17).
     let field = from.join(needleplan::planner::cost_to_go::FILE_NAME);
-    if prep.world.planner.method == needleplan::scenario::PlanMethod::Map && field.exists() {
+    if field.exists() {
         prep.world.cost_to_go_file(&field)?;
     }
     let cortex = from_sweep::cortex_mesh(&prep.scn, &prep.vol)?;

@@ -41,9 +41,7 @@ pub fn run(a: PlanArgs) -> Result<()> {
     let mut world = planner::build_world(&scn, &vol, fields, None)?;
     planner::multigrid::attach_own_grids(&mut world, &own, None)?;
     if let Some(f) = &a.cost_to_go {
-        if world.planner.method == needleplan::scenario::PlanMethod::Map {
-            world.cost_to_go_file(f)?;
-        }
+        world.cost_to_go_file(f)?;
     }
     eprintln!(
         "distance fields and world: {:.2} s",

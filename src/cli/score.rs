@@ -23,9 +23,7 @@ pub fn run(a: ScoreArgs) -> Result<()> {
     let mut world = needleplan::planner::build_world(&scn, &vol, fields, None)?;
     needleplan::planner::multigrid::attach_own_grids(&mut world, &own, None)?;
     if let Some(f) = &a.cost_to_go {
-        if world.planner.method == needleplan::scenario::PlanMethod::Map {
-            world.cost_to_go_file(f)?;
-        }
+        world.cost_to_go_file(f)?;
     }
     let classes = score::classes_of(&scn, &vol, &world, &own)?;
     score::check_inside(&world, &trajectories).with_context(|| format!("{}", a.paths.display()))?;

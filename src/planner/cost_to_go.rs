@@ -207,16 +207,22 @@ impl CostToGo {
     /// `density` (the smallest density, a1 + a2).
     #[inline]
     pub fn at_pose(&self, p: DVec3, head: DVec3, radius: f64, density: f64) -> f64 {
+        self.at_and_pose(p, head, radius, density).1
+    }
+
+    /// [`CostToGo::at`] and [`CostToGo::at_pose`] from one voxel lookup.
+    #[inline]
+    pub fn at_and_pose(&self, p: DVec3, head: DVec3, radius: f64, density: f64) -> (f64, f64) {
         let Some(i) = self.index(p) else {
-            return f64::INFINITY;
+            return (f64::INFINITY, f64::INFINITY);
         };
         let v = self.values[i] as f64;
         let d = self.direction(i);
         if d == DVec3::ZERO || !v.is_finite() {
-            return v;
+            return (v, v);
         }
         let th = head.dot(d).clamp(-1.0, 1.0).acos();
-        v + density * radius * (th - th.sin())
+        (v, v + density * radius * (th - th.sin()))
     }
 
     /// The unit direction (world) from voxel `i` toward the voxel [`LOOKAHEAD_MM`] ahead
@@ -420,7 +426,11 @@ impl World {
     /// built for another world, [`CostToGo::read`]); else builds it and writes it
     /// there. Returns true when it was read. Call before the first
     /// [`World::map_shared`]; after it, the field already built stays (and is written).
+    /// A world planned by the paper's method (no map search) leaves the file alone.
     pub fn cost_to_go_file(&self, path: &std::path::Path) -> crate::error::Result<bool> {
+        if self.planner.method != crate::scenario::PlanMethod::Map {
+            return Ok(false);
+        }
         let fp = CostToGo::fingerprint(self);
         if path.exists() && self.map_shared.0.get().is_none() {
             let t = std::time::Instant::now();

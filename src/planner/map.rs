@@ -435,18 +435,21 @@ impl MapPlanner {
         p
     }
 
-    /// The estimate that orders the queue at a pose (mm, before the division by
-    /// L_min): the field plus the turning term of [`CostToGo::at_pose`] at radius
-    /// 1/κ_max and the smallest density a1 + a2.
-    /// In the fallback pass ([`MapPlanner::plain`]) the field alone.
-    fn estimate(&self, world: &World, shared: &MapShared, p: DVec3, head: DVec3) -> f64 {
-        if self.plain {
-            return shared.ctg.at(p);
-        }
-        let c = &world.cost;
-        shared
-            .ctg
-            .at_pose(p, head, 1.0 / world.needle.kappa_max, c.a1 + c.a2)
+    /// The floor and the estimate that orders the queue at a pose, divided by L_min:
+    /// the field, and the field plus the turning term of [`CostToGo::at_pose`] at radius
+    /// 1/κ_max and the smallest density a1 + a2 (in the fallback pass,
+    /// [`MapPlanner::plain`], the field alone).
+    fn estimates(&self, world: &World, shared: &MapShared, p: DVec3, head: DVec3) -> (f64, f64) {
+        let (h0, h) = if self.plain {
+            let v = shared.ctg.at(p);
+            (v, v)
+        } else {
+            let c = &world.cost;
+            shared
+                .ctg
+                .at_and_pose(p, head, 1.0 / world.needle.kappa_max, c.a1 + c.a2)
+        };
+        (h0 / self.l_min, h / self.l_min)
     }
 
     fn step(&self, shared: &MapShared) -> f64 {
@@ -475,9 +478,8 @@ impl MapPlanner {
             min_dist: [FAR; MAX_CLASSES],
         };
         self.nodes.push(root);
-        let h0 = shared.ctg.at(self.entry) / self.l_min;
+        let (h0, h) = self.estimates(world, shared, self.entry, self.heading);
         if h0.is_finite() || world.in_goal(self.entry) {
-            let h = self.estimate(world, shared, self.entry, self.heading) / self.l_min;
             self.enqueue(0, h, h0);
         }
     }
@@ -552,7 +554,7 @@ impl MapPlanner {
             (u128::MAX, 0.0, 0.0)
         } else {
             let key = self.key(shared, pos, head);
-            let h0 = shared.ctg.at(pos) / self.l_min;
+            let (h0, h) = self.estimates(world, shared, pos, head);
             if !h0.is_finite() {
                 return;
             }
@@ -563,7 +565,6 @@ impl MapPlanner {
             {
                 return;
             }
-            let h = self.estimate(world, shared, pos, head) / self.l_min;
             (key, h, h0)
         };
         let lb = pn.g + lb_edge;
@@ -809,10 +810,9 @@ impl MapPlanner {
             }
             self.best_key.insert(key, g);
             let nd = self.nodes[id as usize];
-            let h0 = shared.ctg.at(nd.pos) / self.l_min;
+            let (h0, h) = self.estimates(world, shared, nd.pos, nd.head);
             self.nodes[id as usize].state = State::Ready;
             if self.best.is_none_or(|(_, b)| g + h0 < b) {
-                let h = self.estimate(world, shared, nd.pos, nd.head) / self.l_min;
                 self.enqueue(id, g + h, g + h0);
             }
         }
