@@ -166,3 +166,72 @@ impl Arc {
             .collect()
     }
 }
+
+/// A G1 biarc: two arcs from `p0` (tangent `t0`) to `p1` (tangent `t1`), meeting with
+/// a common tangent. Of the one-parameter family (tangent lengths α at `p0` and λ·α at
+/// `p1`), the shortest whose two curvatures are ≤ `kappa_max` is returned, over
+/// λ ∈ {1, 1/2, 2, 1/4, 4} (ties: the earlier λ). `None` when none qualifies, when an
+/// arc would turn by π or more, or when a tangent is unusable.
+///
+/// Construction: with control points q0 = p0 + α·t0 and q1 = p1 − λα·t1 and
+/// ‖q1 − q0‖ = (1 + λ)α, the joint is q0 + α·(q1 − q0)/‖q1 − q0‖; α solves
+/// 2λ(1 − t0·t1)·α² + 2(v·(t0 + λ t1))·α − ‖v‖² = 0 (v = p1 − p0), positive root.
+/// The first arc is `Curve(p0, t0, joint)`; the second is `Curve(joint, the first arc's
+/// end tangent, p1)`, so the inner joint is G1 to rounding, and its end tangent equals
+/// `t1` up to rounding.
+pub fn biarc(p0: DVec3, t0: DVec3, p1: DVec3, t1: DVec3, kappa_max: f64) -> Option<(Arc, Arc)> {
+    let t0 = t0.try_normalize()?;
+    let t1 = t1.try_normalize()?;
+    let v = p1 - p0;
+    let v2 = v.length_squared();
+    if !(v2 > 0.0) || !v2.is_finite() {
+        return None;
+    }
+    let mut best: Option<(f64, (Arc, Arc))> = None;
+    for lambda in [1.0, 0.5, 2.0, 0.25, 4.0] {
+        let w = t0 + lambda * t1;
+        let a = 2.0 * lambda * (1.0 - t0.dot(t1));
+        let b = v.dot(w);
+        let alpha = if a <= 1e-12 {
+            // Parallel tangents: the quadratic term vanishes.
+            if b > 0.0 {
+                v2 / (2.0 * b)
+            } else {
+                continue;
+            }
+        } else {
+            (-b + (b * b + a * v2).sqrt()) / a
+        };
+        if !(alpha > 0.0) || !alpha.is_finite() {
+            continue;
+        }
+        let q0 = p0 + alpha * t0;
+        let q1 = p1 - lambda * alpha * t1;
+        let Some(tm) = (q1 - q0).try_normalize() else {
+            continue;
+        };
+        // The tangent may turn by less than π on each arc.
+        if t0.dot(tm) <= -1.0 + 1e-9 || tm.dot(t1) <= -1.0 + 1e-9 {
+            continue;
+        }
+        let pm = q0 + alpha * tm;
+        let Some(a1) = Arc::curve(p0, t0, pm) else {
+            continue;
+        };
+        let Some(a2) = Arc::curve(pm, a1.end_heading(), p1) else {
+            continue;
+        };
+        if a1.kappa > kappa_max || a2.kappa > kappa_max {
+            continue;
+        }
+        // The second arc must arrive along t1 (it does, but for rounding).
+        if a2.end_heading().dot(t1) < 1.0 - 1e-9 {
+            continue;
+        }
+        let len = a1.length + a2.length;
+        if best.as_ref().is_none_or(|(l, _)| len < *l) {
+            best = Some((len, (a1, a2)));
+        }
+    }
+    best.map(|(_, b)| b)
+}

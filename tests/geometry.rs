@@ -121,3 +121,50 @@ fn sample_spacing_and_ends() {
         assert!((w[1] - w[0]).length() <= 1.0 + 1e-12);
     }
 }
+
+#[test]
+fn biarcs_join_two_poses_g1_within_the_curvature_bound() {
+    // Over many random pose pairs: when a biarc is returned, it starts at p0 along t0,
+    // its two arcs meet in position and tangent, it ends at p1 along t1, and both
+    // curvatures are within the bound. Far, nearly aligned poses must get one.
+    let mut rng = Pcg64Mcg::seed_from_u64(17);
+    let (mut found, mut easy) = (0, 0);
+    for i in 0..4000 {
+        let p0 = rand_point(&mut rng, 30.0);
+        let t0 = rand_unit(&mut rng);
+        let (p1, t1, must) = if i % 2 == 0 {
+            // An easy pair: 40–60 mm ahead, a few mm aside, tangent within 10°.
+            let side = rand_unit(&mut rng);
+            let side = (side - side.dot(t0) * t0).normalize_or_zero();
+            let p1 = p0 + t0 * rng.random_range(40.0..60.0) + side * rng.random_range(0.0..2.0);
+            let t1 = (t0 + rand_unit(&mut rng) * rng.random_range(0.0..0.08)).normalize();
+            (p1, t1, true)
+        } else {
+            (rand_point(&mut rng, 60.0), rand_unit(&mut rng), false)
+        };
+        let kmax = 0.025;
+        let Some((a, b)) = needleplan::geometry::biarc(p0, t0, p1, t1, kmax) else {
+            assert!(!must, "no biarc for an easy pair {p0} {t0} → {p1} {t1}");
+            continue;
+        };
+        found += 1;
+        easy += usize::from(must);
+        assert!(a.start.distance(p0) < 1e-12 && a.head.dot(t0) > 1.0 - 1e-12);
+        assert!(
+            a.end().distance(b.start) < 1e-9,
+            "joint gap {}",
+            a.end().distance(b.start)
+        );
+        assert!(a.end_heading().dot(b.head) > 1.0 - 1e-12, "joint not G1");
+        assert!(
+            b.end().distance(p1) < 1e-8,
+            "end off by {}",
+            b.end().distance(p1)
+        );
+        let ang = b.end_heading().dot(t1).clamp(-1.0, 1.0).acos();
+        assert!(ang < 1e-6, "end tangent off by {ang} rad");
+        assert!(a.kappa <= kmax && b.kappa <= kmax);
+    }
+    assert_eq!(easy, 2000);
+    assert!(found > 2000, "{found}");
+}

@@ -327,3 +327,83 @@ fn a_written_field_reads_back_equal_and_a_foreign_or_truncated_one_is_refused() 
     let e = CostToGo::read(&cut, fp).unwrap_err().to_string();
     assert!(e.contains("not a needleplan cost-to-go field"), "{e}");
 }
+
+/// A 5 × 5 patch of entries 2 mm apart above the ventricle, all heading down, and their
+/// map search paths.
+fn patch(
+    world: &World,
+    eval: &CpuEvaluator,
+    s: &Synthetic,
+) -> Vec<((DVec3, DVec3), Option<PathResult>)> {
+    let shared = MapShared::new(world, MapParams::for_world(world));
+    let down = DVec3::new(0.0, 0.0, -1.0);
+    let mut poses = Vec::new();
+    for i in -2..=2 {
+        for j in -2..=2 {
+            poses.push((
+                s.entry + DVec3::new(2.0 * i as f64, 2.0 * j as f64, 0.0),
+                down,
+            ));
+        }
+    }
+    let outs = search_lockstep(world, &shared, eval, &poses, 4).unwrap();
+    poses
+        .into_iter()
+        .zip(outs.into_iter().map(|o| o.path))
+        .collect()
+}
+
+#[test]
+fn the_neighbour_exchange_never_raises_a_cost_and_does_not_depend_on_entry_order() {
+    use needleplan::planner::exchange::{exchange, ExchangeParams};
+    let scn = synthetic_scenario();
+    let (world, s, pts) = synthetic_world(&scn);
+    let eval = CpuEvaluator::new(&world.fields, &scn.cost).unwrap();
+    let mut items = patch(&world, &eval, &s);
+    // Take the centre's path away: a neighbour's corridor must give it one.
+    let centre = 12;
+    let own = items[centre]
+        .1
+        .take()
+        .expect("the centre has a path of its own");
+    let prm = ExchangeParams::for_world(&world);
+    let run = |items: &[((DVec3, DVec3), Option<PathResult>)]| {
+        let poses: Vec<(DVec3, DVec3)> = items.iter().map(|x| x.0).collect();
+        let mut paths: Vec<Option<PathResult>> = items.iter().map(|x| x.1.clone()).collect();
+        let blocked = vec![false; poses.len()];
+        let rep = exchange(&world, &eval, &poses, &mut paths, &blocked, &prm).unwrap();
+        (paths, rep)
+    };
+    let (after, rep) = run(&items);
+    assert!(rep.rounds >= 1 && rep.gained >= 1, "{rep:?}");
+    for (k, (((e, h), before), now)) in items.iter().zip(&after).enumerate() {
+        match (before, now) {
+            (Some(b), Some(n)) => {
+                assert!(n.cost <= b.cost, "entry {k}: {} > {}", n.cost, b.cost);
+                if rep.changed[k] {
+                    assert!(n.cost < b.cost * (1.0 - prm.tolerance));
+                }
+            }
+            (None, Some(_)) => assert!(rep.changed[k]),
+            (Some(_), None) => panic!("entry {k} lost its path"),
+            (None, None) => {}
+        }
+        if let Some(n) = now {
+            check_path(&world, &eval, n, &pts, *e, *h);
+        }
+    }
+    let gained = after[centre].as_ref().expect("the centre gained a path");
+    assert!(
+        gained.cost >= own.cost * 0.5,
+        "implausibly cheap: {} vs {}",
+        gained.cost,
+        own.cost
+    );
+    // The same entries in reverse order: the same paths.
+    let mut rev = items.clone();
+    rev.reverse();
+    let (mut back, rep2) = run(&rev);
+    back.reverse();
+    assert_eq!(after, back);
+    assert_eq!(rep.rounds, rep2.rounds);
+}

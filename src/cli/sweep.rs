@@ -55,6 +55,9 @@ pub fn run(a: SweepArgs) -> Result<()> {
         if per > 0.0 { 1.0 / per } else { 0.0 },
         rep.edges_evaluated as f64 / rep.planning_seconds.max(1e-9)
     );
+    if let Some(x) = &rep.exchange {
+        eprintln!("{x}");
+    }
     match &rep.summary {
         Some(s) => {
             println!("{s}");

@@ -7,6 +7,7 @@
 
 pub mod cost_to_go;
 pub mod curve;
+pub mod exchange;
 pub mod export;
 pub mod index;
 pub mod linear;

@@ -163,6 +163,7 @@ impl Default for PlannerParams {
             map_settle_edges: 300,
             map_settle_growth: 8.0,
             map_max_edges: 6_000,
+            map_exchange_candidates: 16,
         }
     }
 }

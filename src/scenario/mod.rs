@@ -467,6 +467,9 @@ pub struct PlannerParams {
     pub map_settle_growth: f64,
     /// Map search: most edges evaluated for one entry (its time cap).
     pub map_max_edges: u64,
+    /// Map search: candidates per entry and round of the neighbour exchange
+    /// (`planner::exchange`); 0 turns the exchange off.
+    pub map_exchange_candidates: usize,
 }
 
 impl Scenario {

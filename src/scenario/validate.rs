@@ -77,6 +77,12 @@ impl Scenario {
             1_000_000_000,
         )?;
         int_in("planner.map_max_edges", p.map_max_edges, 1, 1_000_000_000)?;
+        int_in(
+            "planner.map_exchange_candidates",
+            p.map_exchange_candidates as u64,
+            0,
+            1024,
+        )?;
         if p.iterations == 0 || p.iterations > 10_000_000 {
             return Err(Error::Param {
                 name: "planner.iterations",

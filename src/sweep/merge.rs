@@ -116,7 +116,21 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary> {
         .iter()
         .map(|o| o.name.clone())
         .collect();
-    let (model, vol) = scn.load_model()?;
+    // A map sweep's neighbour exchange needs every entry, so the shards left it here
+    // (the same stage as a whole run's: the merge equals one run).
+    let mut lines = lines;
+    let (model, vol) = if scn.planner.method == crate::scenario::PlanMethod::Map
+        && scn.planner.map_exchange_candidates > 0
+    {
+        let prep = super::prepare_with(&scn, None, &super::Control::default())?;
+        let eval = crate::planner::multigrid::evaluator(&prep.world)?;
+        if let Some(x) = super::exchange::apply(&prep.world, &*eval, &mut lines)? {
+            eprintln!("{x}");
+        }
+        (prep.scn, prep.vol)
+    } else {
+        scn.load_model()?
+    };
     let surface = super::tolerance::SurfaceGraph::new(&model, &vol);
     let (summary, res) = results::write_final(out, lines, &classes, Some(&surface))?;
     write_maps_from(out, &vol, &res)?;

@@ -3,6 +3,7 @@
 //! with resumable, shardable, mergeable results.
 
 pub mod entries;
+mod exchange;
 pub mod manifest;
 mod maps;
 mod merge;
@@ -28,6 +29,7 @@ use crate::scenario::Scenario;
 use crate::volume::LabelVolume;
 
 pub use entries::{Entry, FilterReport};
+pub use exchange::ExchangeSummary;
 pub use manifest::Manifest;
 pub use maps::write_maps_from;
 pub use merge::merge;
@@ -220,6 +222,8 @@ pub struct SweepReport {
     pub compute_device: String,
     pub filters: FilterReport,
     pub fields_seconds: f64,
+    /// The neighbour exchange of a whole map run (D17), when it ran.
+    pub exchange: Option<ExchangeSummary>,
 }
 
 /// The seed of one planner run (D6): depends only on the global seed, the entry's
@@ -239,6 +243,13 @@ pub fn entry_seed(global: u64, pos: DVec3, heading: usize) -> u64 {
         z = mix(z ^ um(c));
     }
     z
+}
+
+/// The method of a stored name (`line`, `curve`, `rrt`, `map`).
+pub(crate) fn method_from_name(s: &str) -> Option<Method> {
+    [Method::Line, Method::Curve, Method::RrtStar, Method::Map]
+        .into_iter()
+        .find(|&m| method_name(m) == s)
 }
 
 fn method_name(m: Method) -> &'static str {

@@ -103,14 +103,14 @@ pub fn run_sweep_prepared(
     };
     opts.control.check()?;
     let mine = shard_entries(&prep.entries, opts.shard);
-    let (mut journal, done_lines, todo) =
+    let (mut journal, mut done_lines, todo) =
         open_journal(&mut run.manifest, opts, prep.entries.len(), &mine)?;
     let resumed = mine.len() - todo.len();
     let field_to_write = map_field(prep, opts)?;
     // The field, when it was not read, is built and then written on a thread of its own
     // while the evaluators are set up and the entries planned (planners that need it
     // first wait for the build; the build is serial, so it never waits for them).
-    let (lines, edges, tp) = std::thread::scope(|sc| -> Result<_> {
+    let (lines, edges, tp, exchange) = std::thread::scope(|sc| -> Result<_> {
         let builder = field_to_write
             .as_ref()
             .map(|f| sc.spawn(|| prep.world.cost_to_go_file(f)));
@@ -129,8 +129,17 @@ pub fn run_sweep_prepared(
                 on_gpu: gpu_eval.is_some(),
                 seed: scn.planner.seed,
             };
-            let (lines, edges) = plan(&step, opts, &todo, mine.len(), resumed, &mut journal)?;
-            Ok((lines, edges, tp))
+            let (lines, mut edges) = plan(&step, opts, &todo, mine.len(), resumed, &mut journal)?;
+            let mut all = std::mem::take(&mut done_lines);
+            all.extend(lines);
+            // The neighbour exchange needs every entry: a whole map run only (a shard
+            // leaves it to the merge).
+            let mut exchange = None;
+            if all.len() == mine.len() && opts.shard.is_none() {
+                exchange = super::exchange::apply(&prep.world, eval, &mut all)?;
+                edges += exchange.as_ref().map_or(0, |x| x.edges);
+            }
+            Ok((all, edges, tp, exchange))
         })();
         if let Some(b) = builder {
             b.join()
@@ -139,9 +148,8 @@ pub fn run_sweep_prepared(
         planned
     })?;
     let planning_seconds = tp.elapsed().as_secs_f64();
-    let planned_now = lines.len();
-    let mut all_lines = done_lines;
-    all_lines.extend(lines);
+    let planned_now = lines.len() - resumed;
+    let all_lines = lines;
     let summary = if all_lines.len() == mine.len() {
         // A shard holds only some entries, so its placement tolerances wait for the merge.
         let surface = opts
@@ -167,6 +175,7 @@ pub fn run_sweep_prepared(
         compute_device: run.compute_device,
         filters: prep.filters.clone(),
         fields_seconds: prep.fields_seconds,
+        exchange,
     })
 }
 

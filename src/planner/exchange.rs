@@ -1,0 +1,417 @@
+//! The neighbour exchange of the map search (D17): entries next to each other on the
+//! cortex share their corridors.
+//!
+//! The per-entry search ([`super::map`]) can settle an entry in a poorer corridor than
+//! its neighbour found, 2–4 mm away. The integrand of the cost is the same for every
+//! entry (D5: only 1/L_min depends on the entry), so the part of a neighbour's path
+//! beyond some point costs, from there on, about what it cost the neighbour. The
+//! exchange therefore offers every entry B the paths of its neighbours A:
+//!
+//! 1. **Connection points.** Along each source path, at every joint and every
+//!    `spacing_mm` of arc length inside an arc (not at the path's end). The path's
+//!    pieces between them are evaluated once from A's entry, so each point carries the
+//!    raw cost of the path before it and after it (cost × L_min of A).
+//! 2. **Candidates.** From B's entry pose, a G1 biarc ([`crate::geometry::biarc`],
+//!    both curvatures ≤ κ_max) to the pose of a connection point, then A's remaining
+//!    arcs. Its estimate is the biarc's length at the density of A's path before that
+//!    point, plus A's raw cost after it, divided by B's L_min. Per entry, the
+//!    `candidates` cheapest estimates below (1 − δ) × its best cost (any estimate for an
+//!    entry without a path) are evaluated.
+//! 3. **Evaluation.** Every arc of a candidate is evaluated exactly from B's entry (its
+//!    own arc length `s0`, B's L_min: D5's element grid from B), in one batch (D9). The
+//!    biarc's points are walked on the voxel grid first: they must be free, and a biarc
+//!    that enters the goal ends there. An entry takes its cheapest clear candidate when
+//!    it costs less than (1 − δ) × its best path (or it had none).
+//! 4. **Rounds.** Round 1 offers every path; each later round offers only the paths
+//!    that changed in the round before, to the neighbours of those entries. Each round
+//!    reads only the previous round's paths (Jacobi), so the result does not depend on
+//!    threads or entry order. It stops when no entry changed, or after `rounds` rounds
+//!    (a cap on the time: on the real 2 mm STN case the changes die out well before it;
+//!    see `docs/map-search.md`).
+//!
+//! A path taken over is reported as the map search's (`map`); its cost, length and
+//! clearance come from its own forward evaluation, like every other path.
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use super::{Method, PathResult, World};
+use crate::cost::{EdgeEval, EdgeEvaluator, EdgeQuery};
+use crate::error::Result;
+use crate::geometry::{biarc, Arc};
+
+/// Parameters of the exchange.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExchangeParams {
+    /// Neighbours are entries within this distance (mm).
+    pub radius_mm: f64,
+    /// Connection points inside an arc, every this many mm of arc length.
+    pub spacing_mm: f64,
+    /// Candidates evaluated per entry and round.
+    pub candidates: usize,
+    /// Relative improvement δ a candidate must bring.
+    pub tolerance: f64,
+    /// The most rounds.
+    pub rounds: usize,
+}
+
+impl ExchangeParams {
+    /// The parameters of a world: neighbours within 2.3 voxel spacings (the largest:
+    /// the 18 nearest lattice neighbours of a surface voxel), connection points every
+    /// ℓ/2 (half the primitive length), `planner.map_exchange_candidates` candidates,
+    /// δ = the map search's tolerance, at most 8 rounds.
+    pub fn for_world(world: &World) -> ExchangeParams {
+        let sp = world.fields.grid.spacing().max_element();
+        let p = &world.planner;
+        ExchangeParams {
+            radius_mm: 2.3 * sp,
+            spacing_mm: 0.5 * p.map_step_mm.unwrap_or(p.eta),
+            candidates: p.map_exchange_candidates,
+            tolerance: p.map_tolerance,
+            rounds: 8,
+        }
+    }
+}
+
+/// What the exchange did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ExchangeReport {
+    /// Rounds run.
+    pub rounds: usize,
+    /// Entries whose path changed, and those of them that had none before.
+    pub improved: usize,
+    pub gained: usize,
+    /// Per entry: edges evaluated for it (its candidates, and its path's pieces when it
+    /// was a source).
+    pub edges: Vec<u64>,
+    /// Per entry: its path came from the exchange.
+    pub changed: Vec<bool>,
+}
+
+/// A point of a source path where another entry may join it.
+#[derive(Clone, Copy, Debug)]
+struct Joint {
+    /// Index of the arc that starts at the point, after splitting.
+    arc: usize,
+    /// Local arc length in that arc where the point lies.
+    local: f64,
+    pos: DVec3,
+    head: DVec3,
+    /// Arc length of the source path to the point (mm).
+    sigma: f64,
+    /// Raw cost (cost × L_min) before and after the point.
+    before: f64,
+    after: f64,
+}
+
+struct Source {
+    joints: Vec<Joint>,
+}
+
+/// The connection points of `arcs`, with the pieces between them as queries.
+fn joints_of(arcs: &[Arc], spacing: f64) -> Vec<(usize, f64, f64)> {
+    // (arc, local, sigma), the path's start first.
+    let mut out = vec![(0, 0.0, 0.0)];
+    let mut s0 = 0.0;
+    for (i, a) in arcs.iter().enumerate() {
+        if i > 0 {
+            out.push((i, 0.0, s0));
+        }
+        let mut k = 1;
+        while (k as f64) * spacing < a.length - 1e-9 {
+            out.push((i, k as f64 * spacing, s0 + k as f64 * spacing));
+            k += 1;
+        }
+        s0 += a.length;
+    }
+    out
+}
+
+/// The arcs of `arcs` from the point `(arc, local)` on.
+fn suffix(arcs: &[Arc], arc: usize, local: f64) -> Vec<Arc> {
+    let mut v = Vec::with_capacity(arcs.len() - arc);
+    if local > 0.0 {
+        v.push(arcs[arc].split_at(local).1);
+    } else {
+        v.push(arcs[arc]);
+    }
+    v.extend_from_slice(&arcs[arc + 1..]);
+    v
+}
+
+/// Walks `arc` at the element spacing: `None` when a point is not free before the goal
+/// is reached; else the arc length at which it first enters the goal (if it does).
+fn walk(world: &World, arc: &Arc) -> Option<Option<f64>> {
+    let n = (arc.length / world.element_spacing).ceil().max(1.0) as usize;
+    for k in 1..=n {
+        let s = arc.length * k as f64 / n as f64;
+        let i = world.voxel_index(arc.point_at(s))?;
+        if world.goal[i] && world.free[i] {
+            return Some(Some(s));
+        }
+        if !world.free[i] {
+            return None;
+        }
+    }
+    Some(None)
+}
+
+/// Entries within `r` of each entry (ascending index, itself excluded), from a hash of
+/// cubes of side `r`.
+fn neighbours(pos: &[DVec3], r: f64) -> Vec<Vec<u32>> {
+    use std::collections::HashMap;
+    let cell = |p: DVec3| {
+        let c = (p / r).floor();
+        (c.x as i64, c.y as i64, c.z as i64)
+    };
+    let mut grid: HashMap<(i64, i64, i64), Vec<u32>> = HashMap::new();
+    for (i, &p) in pos.iter().enumerate() {
+        grid.entry(cell(p)).or_default().push(i as u32);
+    }
+    pos.par_iter()
+        .enumerate()
+        .map(|(i, &p)| {
+            let (x, y, z) = cell(p);
+            let mut v = Vec::new();
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        if let Some(c) = grid.get(&(x + dx, y + dy, z + dz)) {
+                            v.extend(
+                                c.iter().copied().filter(|&j| {
+                                    j as usize != i && pos[j as usize].distance(p) <= r
+                                }),
+                            );
+                        }
+                    }
+                }
+            }
+            v.sort_unstable();
+            v
+        })
+        .collect()
+}
+
+/// One candidate: its arcs (biarc, then the source's suffix) and its estimate.
+struct Candidate {
+    est: f64,
+    arcs: Vec<Arc>,
+}
+
+/// Runs the exchange over `poses` (entry, heading) and their best paths `paths`
+/// (updated in place). `blocked` entries (within r_c of an obstacle) are left alone.
+pub fn exchange(
+    world: &World,
+    eval: &dyn EdgeEvaluator,
+    poses: &[(DVec3, DVec3)],
+    paths: &mut [Option<PathResult>],
+    blocked: &[bool],
+    prm: &ExchangeParams,
+) -> Result<ExchangeReport> {
+    let n = poses.len();
+    let kmax = world.needle.kappa_max;
+    let l_min: Vec<f64> = poses.iter().map(|p| world.l_min(p.0)).collect();
+    let nb = neighbours(
+        &poses.iter().map(|p| p.0).collect::<Vec<_>>(),
+        prm.radius_mm,
+    );
+    let mut rep = ExchangeReport {
+        edges: vec![0; n],
+        changed: vec![false; n],
+        ..ExchangeReport::default()
+    };
+    let mut fresh: Vec<bool> = paths.iter().map(Option::is_some).collect();
+    let mut evals: Vec<EdgeEval> = Vec::new();
+    for _round in 0..prm.rounds {
+        if !fresh.iter().any(|&f| f) {
+            break;
+        }
+        rep.rounds += 1;
+        // 1. The connection points of the fresh paths, with their raw costs: one piece
+        //    per point, to the next point (every joint is a point, so a piece lies on
+        //    one arc).
+        let mut queries = Vec::new();
+        let mut spans: Vec<(usize, usize, Vec<(usize, f64, f64)>)> = Vec::new();
+        for i in 0..n {
+            let Some(p) = paths[i].as_ref().filter(|_| fresh[i]) else {
+                continue;
+            };
+            let js = joints_of(&p.arcs, prm.spacing_mm);
+            let first = queries.len();
+            for (k, &(ai, local, sigma)) in js.iter().enumerate() {
+                let hi = match js.get(k + 1) {
+                    Some(&(an, ln, _)) if an == ai => ln,
+                    _ => p.arcs[ai].length,
+                };
+                queries.push(EdgeQuery {
+                    arc: Arc {
+                        length: (hi - local).max(0.0),
+                        ..p.arcs[ai].split_at(local).1
+                    },
+                    s0: sigma,
+                    l_min: l_min[i],
+                });
+            }
+            spans.push((i, first, js));
+        }
+        eval.evaluate(&queries, &mut evals)?;
+        let mut sources: Vec<Option<Source>> = (0..n).map(|_| None).collect();
+        for (i, first, js) in &spans {
+            let i = *i;
+            rep.edges[i] += js.len() as u64;
+            let p = paths[i].as_ref().expect("a fresh source has a path");
+            let raw: Vec<f64> = evals[*first..*first + js.len()]
+                .iter()
+                .map(|r| r.cost * l_min[i])
+                .collect();
+            let total: f64 = raw.iter().sum();
+            let mut before = 0.0;
+            let mut joints = Vec::new();
+            for (&(ai, local, sigma), &piece) in js.iter().zip(&raw) {
+                if sigma > 0.0 {
+                    let a = &p.arcs[ai];
+                    let (pos, head) = if local > 0.0 {
+                        (a.point_at(local), a.tangent_at(local).normalize())
+                    } else {
+                        (a.start, a.head)
+                    };
+                    joints.push(Joint {
+                        arc: ai,
+                        local,
+                        pos,
+                        head,
+                        sigma,
+                        before,
+                        after: (total - before).max(0.0),
+                    });
+                }
+                before += piece;
+            }
+            sources[i] = Some(Source { joints });
+        }
+        // 2. Candidates per entry, from its fresh neighbours.
+        let cands: Vec<Vec<Candidate>> = (0..n)
+            .into_par_iter()
+            .map(|b| {
+                if blocked[b] {
+                    return Vec::new();
+                }
+                let (pb, hb) = poses[b];
+                let bound = paths[b]
+                    .as_ref()
+                    .map_or(f64::INFINITY, |p| p.cost * (1.0 - prm.tolerance));
+                let mut v: Vec<Candidate> = Vec::new();
+                for &a in &nb[b] {
+                    let a = a as usize;
+                    let (Some(src), Some(pa)) = (sources[a].as_ref(), paths[a].as_ref()) else {
+                        continue;
+                    };
+                    for j in &src.joints {
+                        let Some((c1, c2)) = biarc(pb, hb, j.pos, j.head, kmax) else {
+                            continue;
+                        };
+                        let dens = j.before / j.sigma;
+                        let est = ((c1.length + c2.length) * dens + j.after) / l_min[b];
+                        if !(est < bound) {
+                            continue;
+                        }
+                        let mut arcs = vec![c1, c2];
+                        arcs.extend(suffix(&pa.arcs, j.arc, j.local));
+                        v.push(Candidate { est, arcs });
+                    }
+                }
+                v.sort_by(|x, y| x.est.total_cmp(&y.est));
+                // Walk the biarcs; keep the first `candidates` that are free.
+                let mut kept = Vec::new();
+                for mut c in v {
+                    if kept.len() >= prm.candidates {
+                        break;
+                    }
+                    let mut ok = true;
+                    for k in 0..2 {
+                        match walk(world, &c.arcs[k]) {
+                            None => {
+                                ok = false;
+                                break;
+                            }
+                            Some(Some(s)) => {
+                                c.arcs[k] = c.arcs[k].split_at(s).0;
+                                c.arcs.truncate(k + 1);
+                                break;
+                            }
+                            Some(None) => {}
+                        }
+                    }
+                    if ok {
+                        kept.push(c);
+                    }
+                }
+                kept
+            })
+            .collect();
+        // 3. Evaluate every candidate from its own entry, in one batch.
+        let mut queries = Vec::new();
+        for (b, cs) in cands.iter().enumerate() {
+            for c in cs {
+                let mut s = 0.0;
+                for a in &c.arcs {
+                    queries.push(EdgeQuery {
+                        arc: *a,
+                        s0: s,
+                        l_min: l_min[b],
+                    });
+                    s += a.length;
+                }
+            }
+        }
+        eval.evaluate(&queries, &mut evals)?;
+        let mut next = vec![false; n];
+        let mut k = 0;
+        for (b, cs) in cands.iter().enumerate() {
+            let mut best: Option<PathResult> = None;
+            for c in cs {
+                let r = &evals[k..k + c.arcs.len()];
+                k += c.arcs.len();
+                rep.edges[b] += c.arcs.len() as u64;
+                if r.iter().any(|e| e.collides || !e.cost.is_finite()) {
+                    continue;
+                }
+                let cost: f64 = r.iter().map(|e| e.cost).sum();
+                if best.as_ref().is_none_or(|p| cost < p.cost) {
+                    let classes = world.fields.classes();
+                    best = Some(PathResult {
+                        method: Method::Map,
+                        length: c.arcs.iter().map(|a| a.length).sum(),
+                        arcs: c.arcs.clone(),
+                        cost,
+                        min_dist: (0..classes)
+                            .map(|o| {
+                                r.iter()
+                                    .map(|e| e.min_dist[o] as f64)
+                                    .fold(f64::INFINITY, f64::min)
+                            })
+                            .collect(),
+                    });
+                }
+            }
+            if let Some(p) = best {
+                let take = paths[b]
+                    .as_ref()
+                    .is_none_or(|q| p.cost < q.cost * (1.0 - prm.tolerance));
+                if take {
+                    if paths[b].is_none() {
+                        rep.gained += 1;
+                    }
+                    if !rep.changed[b] {
+                        rep.improved += 1;
+                    }
+                    rep.changed[b] = true;
+                    next[b] = true;
+                    paths[b] = Some(p);
+                }
+            }
+        }
+        fresh = next;
+    }
+    Ok(rep)
+}

@@ -1,0 +1,179 @@
+//! Stage **exchange** (D17): once every entry of a map sweep is planned, the neighbour
+//! exchange ([`planner::exchange`]) runs over the finished lines, and each entry whose
+//! path it improved gets the new path, cost, exact clearance and profile.
+//!
+//! It reads only the lines (the journal), so a resumed run, and the merge of shards,
+//! give the same result as one uninterrupted run. A shard holds only some entries (its
+//! neighbours are in other shards), so a shard leaves the exchange to `merge`.
+
+use glam::DVec3;
+
+use super::results::JournalLine;
+use super::{method_from_name, path_record};
+use crate::cost::EdgeEvaluator;
+use crate::error::Result;
+use crate::geometry::Arc;
+use crate::planner::exchange::{exchange, ExchangeParams, ExchangeReport};
+use crate::planner::profile::{ProfileIndex, ProfileRecord, PROFILE_STEP_MM};
+use crate::planner::{self, PathResult, World};
+
+/// The arcs of a stored path: each arc's start, heading, curvature and length as
+/// stored, its bending direction from its chord (to the next arc's start, or the
+/// path's last point).
+pub fn arcs_of(rec: &super::PathRecord) -> Vec<Arc> {
+    let n = rec.arcs.len();
+    (0..n)
+        .map(|i| {
+            let a = &rec.arcs[i];
+            let start = DVec3::from_array(a.start);
+            let head = DVec3::from_array(a.heading);
+            let end = if i + 1 < n {
+                DVec3::from_array(rec.arcs[i + 1].start)
+            } else {
+                rec.polyline
+                    .last()
+                    .map_or(start + head * a.length, |p| DVec3::from_array(*p))
+            };
+            let c = end - start;
+            let perp = c - c.dot(head) * head;
+            let normal = if a.curvature > 0.0 {
+                perp.try_normalize().unwrap_or(DVec3::ZERO)
+            } else {
+                DVec3::ZERO
+            };
+            Arc {
+                start,
+                head,
+                kappa: if normal == DVec3::ZERO {
+                    0.0
+                } else {
+                    a.curvature
+                },
+                length: a.length,
+                normal,
+            }
+        })
+        .collect()
+}
+
+/// What the exchange stage did (printed by `sweep` and `merge`).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ExchangeSummary {
+    pub rounds: usize,
+    /// Entries whose path the exchange made cheaper, and those of them that had none.
+    pub improved: usize,
+    pub gained: usize,
+    pub edges: u64,
+    pub seconds: f64,
+}
+
+impl std::fmt::Display for ExchangeSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "map exchange: {} entries took a cheaper path from a neighbour's ({} of them had none), {} rounds, {} edges, {:.2} s",
+            self.improved, self.gained, self.rounds, self.edges, self.seconds
+        )
+    }
+}
+
+/// Runs the exchange over `lines` (every entry of the run, in any order: they are
+/// taken by entry id) and writes its gains into them. `None` when the scenario turns
+/// it off (`planner.map_exchange_candidates = 0`) or does not plan by the map search.
+pub fn apply(
+    world: &World,
+    eval: &dyn EdgeEvaluator,
+    lines: &mut [JournalLine],
+) -> Result<Option<ExchangeSummary>> {
+    if world.planner.method != crate::scenario::PlanMethod::Map
+        || world.planner.map_exchange_candidates == 0
+    {
+        return Ok(None);
+    }
+    let t = std::time::Instant::now();
+    lines.sort_by_key(|l| l.row.id);
+    let profiles = ProfileIndex::new(world)?;
+    let rep = apply_with(world, Some(&profiles), eval, lines)?;
+    Ok(Some(ExchangeSummary {
+        rounds: rep.rounds,
+        improved: rep.improved,
+        gained: rep.gained,
+        edges: rep.edges.iter().sum(),
+        seconds: t.elapsed().as_secs_f64(),
+    }))
+}
+
+fn apply_with(
+    world: &World,
+    profiles: Option<&ProfileIndex>,
+    eval: &dyn EdgeEvaluator,
+    lines: &mut [JournalLine],
+) -> Result<ExchangeReport> {
+    let poses: Vec<(DVec3, DVec3)> = lines
+        .iter()
+        .map(|l| {
+            (
+                DVec3::from_array(l.row.position),
+                DVec3::from_array(l.row.heading),
+            )
+        })
+        .collect();
+    let mut paths: Vec<Option<PathResult>> = lines
+        .iter()
+        .map(|l| {
+            let rec = l.path.as_ref()?;
+            Some(PathResult {
+                method: method_from_name(&rec.method)?,
+                arcs: arcs_of(rec),
+                cost: rec.cost,
+                length: rec.length_mm,
+                min_dist: l
+                    .row
+                    .min_dist_mm
+                    .iter()
+                    .map(|d| d.unwrap_or(f64::INFINITY))
+                    .collect(),
+            })
+        })
+        .collect();
+    let blocked: Vec<bool> = poses
+        .iter()
+        .map(|p| world.obstacle_within(p.0, world.cost.r_c).is_some())
+        .collect();
+    let rep = exchange(
+        world,
+        eval,
+        &poses,
+        &mut paths,
+        &blocked,
+        &ExchangeParams::for_world(world),
+    )?;
+    let exact = planner::exact_evaluators(world)?;
+    for (i, l) in lines.iter_mut().enumerate() {
+        l.row.edges_evaluated += rep.edges[i];
+        if !rep.changed[i] {
+            continue;
+        }
+        let mut p = paths[i].take().expect("a changed entry has a path");
+        if let Some(ev) = &exact {
+            p.min_dist = planner::multigrid::path_min_dist(ev, &p.arcs)?;
+        }
+        let r = &mut l.row;
+        r.map_feasible = true;
+        r.map_cost = Some(p.cost);
+        r.method = Some("map".into());
+        r.cost = Some(p.cost);
+        r.length_mm = Some(p.length);
+        r.min_dist_mm = p.min_dist.iter().map(|&d| Some(d)).collect();
+        r.failure = None;
+        l.profile = match profiles {
+            Some(ix) => Some(ProfileRecord::of(
+                "map",
+                &ix.profile(&p.arcs, PROFILE_STEP_MM)?,
+            )),
+            None => None,
+        };
+        l.path = Some(path_record(&p));
+    }
+    Ok(rep)
+}
