@@ -57,8 +57,25 @@ pub fn run(a: FiguresArgs) -> Result<()> {
     }
     let cortex = from_sweep::cortex_mesh(&prep.scn, &prep.vol)?;
     let mut written = from_sweep::sweep_figures(&painter, &scn, &cortex, &res, &out, a.size)?;
+    // The sweep's own path of the entry when the map search gave it: the neighbour
+    // exchange (D17) may have improved it beyond what the entry's search alone finds.
+    let sweep_path = if row.method.as_deref() == Some("map") && from.join("paths.json").exists() {
+        needleplan::report::read_paths(&from)?
+            .into_iter()
+            .find(|(id, _)| *id == row.id)
+            .map(|(_, p)| p)
+    } else {
+        None
+    };
     written.extend(from_sweep::planning_figures(
-        &painter, &prep.scn, &prep, row, &out, a.size, a.trials,
+        &painter,
+        &prep.scn,
+        &prep,
+        row,
+        sweep_path.as_ref(),
+        &out,
+        a.size,
+        a.trials,
     )?);
     report_written(&written);
     Ok(())

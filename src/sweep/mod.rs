@@ -29,7 +29,7 @@ use crate::scenario::Scenario;
 use crate::volume::LabelVolume;
 
 pub use entries::{Entry, FilterReport};
-pub use exchange::ExchangeSummary;
+pub use exchange::{arcs_of, ExchangeSummary};
 pub use manifest::Manifest;
 pub use maps::write_maps_from;
 pub use merge::merge;

@@ -230,6 +230,7 @@ pub fn planning_figures(
     scn: &Scenario,
     prep: &Prepared,
     row: &EntryRow,
+    map_path: Option<&crate::sweep::PathRecord>,
     out: &Path,
     size: (u32, u32),
     trials: usize,
@@ -250,15 +251,30 @@ pub fn planning_figures(
     let seed = sweep::entry_seed(scn.planner.seed, entry.pos, 0);
     let t = Instant::now();
     let out1 = planner::plan_one(world, &*eval, entry.pos, heading, seed)?;
-    let map = planner::map::search_lockstep(
-        world,
-        world.map_shared(),
-        &*eval,
-        &[(entry.pos, heading)],
-        1,
-    )?
-    .pop()
-    .and_then(|o| o.path);
+    // The map path as the sweep reported it (`map_path`, after the neighbour exchange),
+    // else the entry's own map search.
+    let map = match map_path {
+        Some(rec) => Some(PathResult {
+            method: planner::Method::Map,
+            arcs: sweep::arcs_of(rec),
+            cost: rec.cost,
+            length: rec.length_mm,
+            min_dist: row
+                .min_dist_mm
+                .iter()
+                .map(|d| d.unwrap_or(f64::INFINITY))
+                .collect(),
+        }),
+        None => planner::map::search_lockstep(
+            world,
+            world.map_shared(),
+            &*eval,
+            &[(entry.pos, heading)],
+            1,
+        )?
+        .pop()
+        .and_then(|o| o.path),
+    };
     let named = |p: &Option<PathResult>, ok: &str, blocked: &str, fallback: Option<Vec<Arc>>| match (
         p, fallback,
     ) {
