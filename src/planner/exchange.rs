@@ -192,11 +192,21 @@ fn neighbours(pos: &[DVec3], r: f64) -> Vec<Vec<u32>> {
         .collect()
 }
 
-/// One candidate: its arcs (biarc, then the source's suffix) and its estimate.
+/// One candidate: its arcs (the connector, then the source's suffix) and its estimate.
 struct Candidate {
     est: f64,
     arcs: Vec<Arc>,
+    /// Arcs of the connector (the biarc, or its first arc when that enters the goal).
+    head: usize,
+    /// Raw cost of the source's path after the joint (0 when the connector ends in the
+    /// goal).
+    after: f64,
 }
+
+/// Candidates whose suffix is evaluated, per entry and round (after their connectors
+/// were evaluated and the candidates re-ranked by connector cost + the source's cost
+/// after the joint).
+const FINALS: usize = 2;
 
 /// Runs the exchange over `poses` (entry, heading) and their best paths `paths`
 /// (updated in place). `blocked` entries (within r_c of an obstacle) are left alone.
@@ -307,17 +317,27 @@ pub fn exchange(
                         continue;
                     };
                     for j in &src.joints {
+                        // The biarc is at least as long as its chord: a lower bound on
+                        // the estimate, checked before the biarc is built.
+                        let dens = j.before / j.sigma;
+                        if !((j.pos.distance(pb) * dens + j.after) / l_min[b] < bound) {
+                            continue;
+                        }
                         let Some((c1, c2)) = biarc(pb, hb, j.pos, j.head, kmax) else {
                             continue;
                         };
-                        let dens = j.before / j.sigma;
                         let est = ((c1.length + c2.length) * dens + j.after) / l_min[b];
                         if !(est < bound) {
                             continue;
                         }
                         let mut arcs = vec![c1, c2];
                         arcs.extend(suffix(&pa.arcs, j.arc, j.local));
-                        v.push(Candidate { est, arcs });
+                        v.push(Candidate {
+                            est,
+                            arcs,
+                            head: 2,
+                            after: j.after,
+                        });
                     }
                 }
                 v.sort_by(|x, y| x.est.total_cmp(&y.est));
@@ -337,6 +357,8 @@ pub fn exchange(
                             Some(Some(s)) => {
                                 c.arcs[k] = c.arcs[k].split_at(s).0;
                                 c.arcs.truncate(k + 1);
+                                c.head = k + 1;
+                                c.after = 0.0;
                                 break;
                             }
                             Some(None) => {}
@@ -349,12 +371,14 @@ pub fn exchange(
                 kept
             })
             .collect();
-        // 3. Evaluate every candidate from its own entry, in one batch.
+        // 3. Evaluate the connectors from each entry, in one batch; re-rank by their
+        //    exact cost plus the source's cost after the joint; evaluate the suffixes of
+        //    the best `FINALS` (continuing the entry's arc length), in a second batch.
         let mut queries = Vec::new();
         for (b, cs) in cands.iter().enumerate() {
             for c in cs {
                 let mut s = 0.0;
-                for a in &c.arcs {
+                for a in &c.arcs[..c.head] {
                     queries.push(EdgeQuery {
                         arc: *a,
                         s0: s,
@@ -365,17 +389,69 @@ pub fn exchange(
             }
         }
         eval.evaluate(&queries, &mut evals)?;
-        let mut next = vec![false; n];
+        let heads = std::mem::take(&mut evals);
+        let mut finals: Vec<Vec<usize>> = vec![Vec::new(); n];
+        let mut queries = Vec::new();
         let mut k = 0;
         for (b, cs) in cands.iter().enumerate() {
-            let mut best: Option<PathResult> = None;
-            for c in cs {
-                let r = &evals[k..k + c.arcs.len()];
-                k += c.arcs.len();
-                rep.edges[b] += c.arcs.len() as u64;
+            let bound = paths[b]
+                .as_ref()
+                .map_or(f64::INFINITY, |p| p.cost * (1.0 - prm.tolerance));
+            let mut ranked: Vec<(f64, usize)> = Vec::new();
+            for (ci, c) in cs.iter().enumerate() {
+                let r = &heads[k..k + c.head];
+                k += c.head;
+                rep.edges[b] += c.head as u64;
                 if r.iter().any(|e| e.collides || !e.cost.is_finite()) {
                     continue;
                 }
+                let est = r.iter().map(|e| e.cost).sum::<f64>() + c.after / l_min[b];
+                if est < bound {
+                    ranked.push((est, ci));
+                }
+            }
+            ranked.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+            ranked.truncate(FINALS);
+            for &(_, ci) in &ranked {
+                let c = &cs[ci];
+                let mut s: f64 = c.arcs[..c.head].iter().map(|a| a.length).sum();
+                for a in &c.arcs[c.head..] {
+                    queries.push(EdgeQuery {
+                        arc: *a,
+                        s0: s,
+                        l_min: l_min[b],
+                    });
+                    s += a.length;
+                }
+            }
+            finals[b] = ranked.into_iter().map(|x| x.1).collect();
+        }
+        eval.evaluate(&queries, &mut evals)?;
+        // Where each candidate's connector evaluations start in `heads`.
+        let mut head_at: Vec<usize> = Vec::new();
+        let mut h = 0;
+        for cs in &cands {
+            for c in cs {
+                head_at.push(h);
+                h += c.head;
+            }
+        }
+        let mut next = vec![false; n];
+        let mut k = 0;
+        let mut ci0 = 0;
+        for (b, cs) in cands.iter().enumerate() {
+            let mut best: Option<PathResult> = None;
+            for &ci in &finals[b] {
+                let c = &cs[ci];
+                let tail_n = c.arcs.len() - c.head;
+                let hs = &heads[head_at[ci0 + ci]..head_at[ci0 + ci] + c.head];
+                let ts = &evals[k..k + tail_n];
+                k += tail_n;
+                rep.edges[b] += tail_n as u64;
+                if ts.iter().any(|e| e.collides || !e.cost.is_finite()) {
+                    continue;
+                }
+                let r: Vec<&EdgeEval> = hs.iter().chain(ts).collect();
                 let cost: f64 = r.iter().map(|e| e.cost).sum();
                 if best.as_ref().is_none_or(|p| cost < p.cost) {
                     let classes = world.fields.classes();
@@ -394,6 +470,7 @@ pub fn exchange(
                     });
                 }
             }
+            ci0 += cs.len();
             if let Some(p) = best {
                 let take = paths[b]
                     .as_ref()

@@ -7,6 +7,7 @@
 //! neighbours are in other shards), so a shard leaves the exchange to `merge`.
 
 use glam::DVec3;
+use rayon::prelude::*;
 
 use super::results::JournalLine;
 use super::{method_from_name, path_record};
@@ -85,15 +86,12 @@ pub fn apply(
     eval: &dyn EdgeEvaluator,
     lines: &mut [JournalLine],
 ) -> Result<Option<ExchangeSummary>> {
-    if world.planner.method != crate::scenario::PlanMethod::Map
-        || world.planner.map_exchange_candidates == 0
-    {
+    if !enabled(world) {
         return Ok(None);
     }
     let t = std::time::Instant::now();
     lines.sort_by_key(|l| l.row.id);
-    let profiles = ProfileIndex::new(world)?;
-    let rep = apply_with(world, Some(&profiles), eval, lines)?;
+    let rep = apply_with(world, eval, lines)?;
     Ok(Some(ExchangeSummary {
         rounds: rep.rounds,
         improved: rep.improved,
@@ -103,9 +101,36 @@ pub fn apply(
     }))
 }
 
+/// The scenario plans by the map search with the exchange on.
+pub fn enabled(world: &World) -> bool {
+    world.planner.method == crate::scenario::PlanMethod::Map
+        && world.planner.map_exchange_candidates > 0
+}
+
+/// Gives every line with a path and without a profile its path's clearance profile, in
+/// parallel (after the exchange, or for a journal written before profiles existed).
+pub fn fill_profiles(world: &World, lines: &mut [JournalLine]) -> Result<()> {
+    if !lines
+        .iter()
+        .any(|l| l.path.is_some() && l.profile.is_none())
+    {
+        return Ok(());
+    }
+    let ix = ProfileIndex::new(world)?;
+    lines.par_iter_mut().try_for_each(|l| -> Result<()> {
+        if let (Some(rec), None) = (&l.path, &l.profile) {
+            let arcs = arcs_of(rec);
+            l.profile = Some(ProfileRecord::of(
+                &rec.method,
+                &ix.profile(&arcs, PROFILE_STEP_MM)?,
+            ));
+        }
+        Ok(())
+    })
+}
+
 fn apply_with(
     world: &World,
-    profiles: Option<&ProfileIndex>,
     eval: &dyn EdgeEvaluator,
     lines: &mut [JournalLine],
 ) -> Result<ExchangeReport> {
@@ -149,31 +174,32 @@ fn apply_with(
         &ExchangeParams::for_world(world),
     )?;
     let exact = planner::exact_evaluators(world)?;
-    for (i, l) in lines.iter_mut().enumerate() {
-        l.row.edges_evaluated += rep.edges[i];
-        if !rep.changed[i] {
-            continue;
-        }
-        let mut p = paths[i].take().expect("a changed entry has a path");
-        if let Some(ev) = &exact {
-            p.min_dist = planner::multigrid::path_min_dist(ev, &p.arcs)?;
-        }
-        let r = &mut l.row;
-        r.map_feasible = true;
-        r.map_cost = Some(p.cost);
-        r.method = Some("map".into());
-        r.cost = Some(p.cost);
-        r.length_mm = Some(p.length);
-        r.min_dist_mm = p.min_dist.iter().map(|&d| Some(d)).collect();
-        r.failure = None;
-        l.profile = match profiles {
-            Some(ix) => Some(ProfileRecord::of(
-                "map",
-                &ix.profile(&p.arcs, PROFILE_STEP_MM)?,
-            )),
-            None => None,
-        };
-        l.path = Some(path_record(&p));
-    }
+    // The changed entries' exact clearance and profile, in parallel.
+    lines
+        .par_iter_mut()
+        .zip(paths.par_iter_mut())
+        .enumerate()
+        .try_for_each(|(i, (l, p))| -> Result<()> {
+            l.row.edges_evaluated += rep.edges[i];
+            if !rep.changed[i] {
+                return Ok(());
+            }
+            let mut p = p.take().expect("a changed entry has a path");
+            if let Some(ev) = &exact {
+                p.min_dist = planner::multigrid::path_min_dist(ev, &p.arcs)?;
+            }
+            let r = &mut l.row;
+            r.map_feasible = true;
+            r.map_cost = Some(p.cost);
+            r.method = Some("map".into());
+            r.cost = Some(p.cost);
+            r.length_mm = Some(p.length);
+            r.min_dist_mm = p.min_dist.iter().map(|&d| Some(d)).collect();
+            r.failure = None;
+            // The profile of the new path comes with the others (`fill_profiles`).
+            l.profile = None;
+            l.path = Some(path_record(&p));
+            Ok(())
+        })?;
     Ok(rep)
 }

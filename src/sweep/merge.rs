@@ -127,6 +127,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary> {
         if let Some(x) = super::exchange::apply(&prep.world, &*eval, &mut lines)? {
             eprintln!("{x}");
         }
+        super::exchange::fill_profiles(&prep.world, &mut lines)?;
         (prep.scn, prep.vol)
     } else {
         scn.load_model()?

@@ -399,28 +399,19 @@ pub fn plan_entries(
 }
 
 /// [`plan_entries`] (in parallel) with the clearance profile of each chosen path (issue
-/// 23) in its line, from `profiles` (the world's index, built once per run), checking
-/// `control` before each lockstep group — a cancelled call returns
-/// [`Error::Cancelled`] and no lines.
+/// 23) in its line, from `profiles` (the world's index, built once per run; `None`
+/// leaves the profiles to a later stage), checking `control` before each lockstep
+/// group — a cancelled call returns [`Error::Cancelled`] and no lines.
 pub fn plan_entries_profiled(
     world: &World,
-    profiles: &ProfileIndex,
+    profiles: Option<&ProfileIndex>,
     eval: &(dyn EdgeEvaluator + Sync),
     entries: &[Entry],
     seed: u64,
     group: usize,
     control: &Control,
 ) -> Result<Vec<JournalLine>> {
-    plan_entries_inner(
-        world,
-        Some(profiles),
-        eval,
-        entries,
-        seed,
-        group,
-        true,
-        control,
-    )
+    plan_entries_inner(world, profiles, eval, entries, seed, group, true, control)
 }
 
 fn plan_entries_inner(

@@ -135,9 +135,14 @@ pub fn run_sweep_prepared(
             // The neighbour exchange needs every entry: a whole map run only (a shard
             // leaves it to the merge).
             let mut exchange = None;
-            if all.len() == mine.len() && opts.shard.is_none() {
-                exchange = super::exchange::apply(&prep.world, eval, &mut all)?;
-                edges += exchange.as_ref().map_or(0, |x| x.edges);
+            if all.len() == mine.len() {
+                if opts.shard.is_none() {
+                    exchange = super::exchange::apply(&prep.world, eval, &mut all)?;
+                    edges += exchange.as_ref().map_or(0, |x| x.edges);
+                }
+                // Profiles from the stored paths, so a run, a resumed run and a merge
+                // of shards compute them from the same arcs.
+                super::exchange::fill_profiles(&prep.world, &mut all)?;
             }
             Ok((all, edges, tp, exchange))
         })();
@@ -343,7 +348,11 @@ fn plan(
         let g = opts.group.max(1);
         (g, opts.chunk.max(4 * g * rayon::current_num_threads()))
     };
-    // The clearance profiles of the chosen paths (issue 23) share one index.
+    // The clearance profiles of the chosen paths (issue 23) share one index. A map run
+    // with the neighbour exchange leaves them until every entry is planned (and, in a
+    // whole run, exchanged): the lines without one get theirs then, from the stored
+    // paths (`exchange::fill_profiles`).
+    let later = super::exchange::enabled(&step.prep.world);
     let profiles = ProfileIndex::new(&step.prep.world)?;
     for c in todo.chunks(chunk) {
         let c = match opts.stop_after {
@@ -353,7 +362,7 @@ fn plan(
         };
         let lines = plan_entries_profiled(
             &step.prep.world,
-            &profiles,
+            (!later).then_some(&profiles),
             step.eval,
             c,
             step.seed,
