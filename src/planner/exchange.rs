@@ -14,20 +14,23 @@
 //! 2. **Candidates.** From B's entry pose, a G1 biarc ([`crate::geometry::biarc`],
 //!    both curvatures ≤ κ_max) to the pose of a connection point, then A's remaining
 //!    arcs. Its estimate is the biarc's length at the density of A's path before that
-//!    point, plus A's raw cost after it, divided by B's L_min. Per entry, the
-//!    `candidates` cheapest estimates below (1 − δ) × its best cost (any estimate for an
-//!    entry without a path) are evaluated.
-//! 3. **Evaluation.** Every arc of a candidate is evaluated exactly from B's entry (its
-//!    own arc length `s0`, B's L_min: D5's element grid from B), in one batch (D9). The
-//!    biarc's points are walked on the voxel grid first: they must be free, and a biarc
-//!    that enters the goal ends there. An entry takes its cheapest clear candidate when
-//!    it costs less than (1 − δ) × its best path (or it had none).
+//!    point, plus A's raw cost after it, divided by B's L_min (the chord bounds the
+//!    biarc's length, so points whose chord already fails are skipped unbuilt). Per
+//!    entry, the `candidates` cheapest estimates below (1 − δ) × its best cost (any
+//!    estimate for an entry without a path) are kept; their biarcs are walked on the
+//!    voxel grid (every point free; a biarc that enters the goal ends there).
+//! 3. **Evaluation**, exact, from B's entry (each arc at its own arc length `s0` and B's
+//!    L_min: D5's element grid from B), in batches (D9): first the connectors of every
+//!    kept candidate; the clear ones are ranked again by their exact cost plus A's raw
+//!    cost after the joint / B's L_min, and the suffixes of the best 2 (`FINALS`) are
+//!    evaluated. An entry takes its cheapest clear candidate when it costs less than
+//!    (1 − δ) × its best path (or it had none).
 //! 4. **Rounds.** Round 1 offers every path; each later round offers only the paths
 //!    that changed in the round before, to the neighbours of those entries. Each round
 //!    reads only the previous round's paths (Jacobi), so the result does not depend on
 //!    threads or entry order. It stops when no entry changed, or after `rounds` rounds
-//!    (a cap on the time: on the real 2 mm STN case the changes die out well before it;
-//!    see `docs/map-search.md`).
+//!    (a cap on the time; the shipped scenarios stop on their own: 5–7 rounds on the real
+//!    anatomy, 12 on the phantom; see `docs/map-search.md`).
 //!
 //! A path taken over is reported as the map search's (`map`); its cost, length and
 //! clearance come from its own forward evaluation, like every other path.
@@ -59,7 +62,7 @@ impl ExchangeParams {
     /// The parameters of a world: neighbours within 2.3 voxel spacings (the largest:
     /// the 18 nearest lattice neighbours of a surface voxel), connection points every
     /// ℓ/2 (half the primitive length), `planner.map_exchange_candidates` candidates,
-    /// δ = the map search's tolerance, at most 8 rounds.
+    /// δ = the map search's tolerance, at most 16 rounds.
     pub fn for_world(world: &World) -> ExchangeParams {
         let sp = world.fields.grid.spacing().max_element();
         let p = &world.planner;
@@ -68,7 +71,7 @@ impl ExchangeParams {
             spacing_mm: 0.5 * p.map_step_mm.unwrap_or(p.eta),
             candidates: p.map_exchange_candidates,
             tolerance: p.map_tolerance,
-            rounds: 8,
+            rounds: 16,
         }
     }
 }
