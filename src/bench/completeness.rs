@@ -94,7 +94,7 @@ pub(super) fn stage_completeness(
         ("paper, fixed".into(), paper, 10000 / scale, 10000 / scale),
         ("paper, D14 budget".into(), paper, 1000 / scale, default_m),
         (
-            "default (map search)".into(),
+            "default (map search and exchange)".into(),
             PlanMethod::Map,
             1000 / scale,
             default_m,
@@ -118,8 +118,14 @@ pub(super) fn stage_completeness(
             w.planner.iterations = *n;
             w.planner.max_iterations = *m;
             w.planner.method = *method;
+            // The default includes its neighbour exchange over the subset (D17).
             let (lines, t) = p.install(|| {
-                secs(|| sweep::plan_entries(&w, &eval, &entries, real.planner.seed, 32, true))
+                secs(|| -> Result<_> {
+                    let mut l =
+                        sweep::plan_entries(&w, &eval, &entries, real.planner.seed, 32, true)?;
+                    sweep::exchange::apply(&w, &eval, &mut l)?;
+                    Ok(l)
+                })
             })?;
             if round > 0 {
                 let r = &mut runs[i];

@@ -3,7 +3,7 @@
 //! with resumable, shardable, mergeable results.
 
 pub mod entries;
-mod exchange;
+pub mod exchange;
 pub mod manifest;
 mod maps;
 mod merge;
