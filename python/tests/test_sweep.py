@@ -118,13 +118,16 @@ def test_from_arrays_with_nibabel_equals_the_file_scenario(real2mm, mni):
 
 
 def test_threads_and_backend_give_the_same_results(phantom):
-    sw = npl.sweep(phantom.scn.replace(**{"entry.stride": 7}), threads=1, backend="cpu", progress=False)
-    full = phantom.py.table
-    # stride 7 keeps every 7th candidate: the same entries, planned alike.
-    pos = {tuple(p): i for i, p in enumerate(zip(full["x_mm"], full["y_mm"], full["z_mm"]))}
+    # The same entries (every 7th candidate) on one thread and the CPU, and with the
+    # defaults. (A subset is not compared with the full run: the map search's neighbour
+    # exchange, D17, works over the entries of the run.)
+    scn = phantom.scn.replace(**{"entry.stride": 7})
+    sw = npl.sweep(scn, threads=1, backend="cpu", progress=False)
+    other = npl.sweep(scn, progress=False)
+    assert len(sw) == len(other) > 100
     for k in range(len(sw)):
-        i = pos[(sw.table["x_mm"][k], sw.table["y_mm"][k], sw.table["z_mm"][k])]
-        assert sw.table["cost"][k] == full["cost"][i] or (
-            math.isnan(sw.table["cost"][k]) and math.isnan(full["cost"][i])
+        assert sw.table["id"][k] == other.table["id"][k]
+        assert sw.table["cost"][k] == other.table["cost"][k] or (
+            math.isnan(sw.table["cost"][k]) and math.isnan(other.table["cost"][k])
         )
     assert "1 threads" in sw.manifest["compute_device"]
