@@ -1,6 +1,7 @@
 //! Stage **exchange** (D17): once every entry of a map sweep is planned, the neighbour
 //! exchange ([`planner::exchange`]) runs over the finished lines, and each entry whose
-//! path it improved gets the new path, cost, exact clearance and profile.
+//! path it improved gets the new path, cost and exact clearance. A map run computes
+//! every profile after that, from the stored paths ([`fill_profiles`]).
 //!
 //! It reads only the lines (the journal), so a resumed run, and the merge of shards,
 //! give the same result as one uninterrupted run. A shard holds only some entries (its
@@ -108,7 +109,8 @@ pub fn enabled(world: &World) -> bool {
 }
 
 /// Gives every line with a path and without a profile its path's clearance profile, in
-/// parallel (after the exchange, or for a journal written before profiles existed).
+/// parallel: a map run's lines after the exchange (its planning leaves them out), or a
+/// journal written before profiles existed.
 pub fn fill_profiles(world: &World, lines: &mut [JournalLine]) -> Result<()> {
     if !lines
         .iter()
