@@ -651,6 +651,7 @@ fn ten_thousand_entries_in_headless_chromium() {
             map_feasible: false,
             map_cost: None,
             search_end: None,
+            map_exchange: false,
             method: feasible.then(|| "curve".to_string()),
             cost,
             length_mm: feasible.then_some(70.0),

@@ -691,3 +691,37 @@ fn profiles_json_holds_each_best_path_profile_with_its_clearance() {
         }
     }
 }
+
+#[test]
+fn entries_improved_by_the_neighbour_exchange_are_marked_and_report_their_map_path() {
+    // The thinned phantom has entries whose neighbours' corridors are cheaper (D17).
+    let res = results::read_results(baseline()).expect("baseline results");
+    let marked: Vec<_> = res.entries.iter().filter(|r| r.map_exchange).collect();
+    assert!(!marked.is_empty(), "no entry took a neighbour's corridor");
+    for r in &marked {
+        assert_eq!(r.method.as_deref(), Some("map"), "entry {}", r.id);
+        assert!(r.map_feasible && r.map_cost == r.cost, "entry {}", r.id);
+    }
+    // The same run with the exchange off marks none and costs no less anywhere.
+    let d = tmp();
+    let mut scn = scenario();
+    scn.planner.map_exchange_candidates = 0;
+    run_in_pool(2, &scn, &opts(d.path()));
+    let off = results::read_results(d.path()).expect("results");
+    assert!(off.entries.iter().all(|r| !r.map_exchange));
+    for (a, b) in res.entries.iter().zip(&off.entries) {
+        assert_eq!(a.id, b.id);
+        match (a.cost, b.cost) {
+            (Some(x), Some(y)) => assert!(x <= y, "entry {}: {x} > {y}", a.id),
+            (None, Some(_)) => panic!("entry {} lost its path", a.id),
+            _ => {}
+        }
+        if !a.map_exchange {
+            assert_eq!(
+                a.cost, b.cost,
+                "entry {} changed without the exchange",
+                a.id
+            );
+        }
+    }
+}

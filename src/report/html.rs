@@ -502,6 +502,7 @@ mod tests {
             map_feasible: false,
             map_cost: None,
             search_end: None,
+            map_exchange: false,
             method: cost.map(|_| "curve".into()),
             cost,
             length_mm: cost.map(|_| 60.0),

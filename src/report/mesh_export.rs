@@ -246,6 +246,7 @@ mod tests {
             map_feasible: false,
             map_cost: None,
             search_end: None,
+            map_exchange: false,
             method: cost.map(|_| "rrt".to_string()),
             cost,
             length_mm: cost.map(|_| 50.0),

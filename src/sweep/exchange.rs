@@ -192,6 +192,7 @@ fn apply_with(
             }
             let r = &mut l.row;
             r.map_feasible = true;
+            r.map_exchange = true;
             r.map_cost = Some(p.cost);
             r.method = Some("map".into());
             r.cost = Some(p.cost);

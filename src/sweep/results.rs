@@ -57,6 +57,10 @@ pub struct EntryRow {
     /// `blocked at entry`); absent where it did not run (`--method paper`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub search_end: Option<String>,
+    /// The chosen path came from the map search's neighbour exchange (D17): a
+    /// neighbour's corridor, joined by a biarc from this entry.
+    #[serde(default)]
+    pub map_exchange: bool,
     /// `line`, `curve`, `rrt`, `map`, or None when no path is feasible.
     pub method: Option<String>,
     pub cost: Option<f64>,
@@ -123,6 +127,7 @@ pub(crate) fn test_line_row(id: usize, position: [f64; 3], cost: Option<f64>) ->
         map_feasible: false,
         map_cost: None,
         search_end: None,
+        map_exchange: false,
         method: cost.map(|_| "line".to_string()),
         cost,
         length_mm: cost.map(|_| 70.0),
@@ -229,7 +234,7 @@ pub fn to_csv(rows: &[EntryRow], classes: &[String]) -> String {
     for c in classes {
         s.push_str(&format!(",min_dist_{c}_mm"));
     }
-    s.push_str(",placement_tolerance_mm,rrt_first_iteration,iterations_used,edges_evaluated,closest_goal_mm,tree_extent_mm,start_blocked,heading_blocked,search_end\n");
+    s.push_str(",placement_tolerance_mm,rrt_first_iteration,iterations_used,edges_evaluated,closest_goal_mm,tree_extent_mm,start_blocked,heading_blocked,search_end,map_exchange\n");
     for r in rows {
         s.push_str(&format!(
             "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
@@ -272,7 +277,11 @@ pub fn to_csv(rows: &[EntryRow], classes: &[String]) -> String {
             )),
             None => s.push_str(",,,,"),
         }
-        s.push_str(&format!(",{}\n", r.search_end.as_deref().unwrap_or("")));
+        s.push_str(&format!(
+            ",{},{}\n",
+            r.search_end.as_deref().unwrap_or(""),
+            r.map_exchange
+        ));
     }
     s
 }
