@@ -3,6 +3,8 @@
 # Queued by submit.sh with --dependency=afterany on the array, so it also runs when a
 # shard failed, and then reports which shard numbers are missing and exits non-zero
 # without writing merged results (with afterok it would wait forever instead).
+# For the map search (the default) the merge also runs the neighbour exchange (D17)
+# over every entry: it loads the volume and evaluates edges, so more CPUs shorten it.
 # Environment: OUTDIR, NSHARDS (required), NEEDLEPLAN, MERGE_ARGS (e.g. "--no-figures").
 #SBATCH --job-name=needleplan-merge
 #SBATCH --cpus-per-task=1
