@@ -38,6 +38,7 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
+use super::map::walk_arc;
 use super::{Method, PathResult, World};
 use crate::cost::{EdgeEval, EdgeEvaluator, EdgeQuery};
 use crate::error::Result;
@@ -140,23 +141,6 @@ fn suffix(arcs: &[Arc], arc: usize, local: f64) -> Vec<Arc> {
     }
     v.extend_from_slice(&arcs[arc + 1..]);
     v
-}
-
-/// Walks `arc` at the element spacing: `None` when a point is not free before the goal
-/// is reached; else the arc length at which it first enters the goal (if it does).
-fn walk(world: &World, arc: &Arc) -> Option<Option<f64>> {
-    let n = (arc.length / world.element_spacing).ceil().max(1.0) as usize;
-    for k in 1..=n {
-        let s = arc.length * k as f64 / n as f64;
-        let i = world.voxel_index(arc.point_at(s))?;
-        if world.goal[i] && world.free[i] {
-            return Some(Some(s));
-        }
-        if !world.free[i] {
-            return None;
-        }
-    }
-    Some(None)
 }
 
 /// Entries within `r` of each entry (ascending index, itself excluded), from a hash of
@@ -352,7 +336,7 @@ pub fn exchange(
                     }
                     let mut ok = true;
                     for k in 0..2 {
-                        match walk(world, &c.arcs[k]) {
+                        match walk_arc(world, &c.arcs[k], world.element_spacing) {
                             None => {
                                 ok = false;
                                 break;

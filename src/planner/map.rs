@@ -326,6 +326,24 @@ impl MapShared {
     }
 }
 
+/// Walks `arc` at (at most) `spacing` mm, from its first step to its end: `None` when a
+/// point is not free before the goal is reached; else the arc length at which it first
+/// enters the goal (if it does). Points outside the grid are not free.
+pub(crate) fn walk_arc(world: &World, arc: &Arc, spacing: f64) -> Option<Option<f64>> {
+    let n = (arc.length / spacing).ceil().max(1.0) as usize;
+    for k in 1..=n {
+        let s = arc.length * k as f64 / n as f64;
+        let i = world.voxel_index(arc.point_at(s))?;
+        if world.goal[i] && world.free[i] {
+            return Some(Some(s));
+        }
+        if !world.free[i] {
+            return None;
+        }
+    }
+    Some(None)
+}
+
 /// The heading frame of a direction: two unit vectors perpendicular to `h` and each
 /// other, from the world axis least aligned with `h` (a fixed rule: deterministic).
 fn frame(h: DVec3) -> (DVec3, DVec3) {
@@ -520,19 +538,7 @@ impl MapPlanner {
         } else {
             shared.walk
         };
-        let n = (arc.length / spacing).ceil().max(1.0) as usize;
-        for k in 1..=n {
-            let s = arc.length * k as f64 / n as f64;
-            let p = arc.point_at(s);
-            let i = world.voxel_index(p)?;
-            if world.goal[i] && world.free[i] {
-                return Some(Some(s));
-            }
-            if !world.free[i] {
-                return None;
-            }
-        }
-        Some(None)
+        walk_arc(world, arc, spacing)
     }
 
     /// Queues a lazy child along `arc` from `parent` (cut where it enters the goal).
