@@ -353,7 +353,11 @@ fn plan(
     // whole run, exchanged): the lines without one get theirs then, from the stored
     // paths (`exchange::fill_profiles`).
     let later = super::exchange::enabled(&step.prep.world);
-    let profiles = ProfileIndex::new(&step.prep.world)?;
+    let profiles = if later {
+        None
+    } else {
+        Some(ProfileIndex::new(&step.prep.world)?)
+    };
     for c in todo.chunks(chunk) {
         let c = match opts.stop_after {
             Some(s) if planned.len() >= s => break,
@@ -362,7 +366,7 @@ fn plan(
         };
         let lines = plan_entries_profiled(
             &step.prep.world,
-            (!later).then_some(&profiles),
+            profiles.as_ref(),
             step.eval,
             c,
             step.seed,
