@@ -82,14 +82,20 @@ impl ExchangeParams {
 pub struct ExchangeReport {
     /// Rounds run.
     pub rounds: usize,
-    /// Entries whose path changed, and those of them that had none before.
-    pub improved: usize,
+    /// Entries that had no path before the exchange gave them one.
     pub gained: usize,
     /// Per entry: edges evaluated for it (its candidates, and its path's pieces when it
     /// was a source).
     pub edges: Vec<u64>,
     /// Per entry: its path came from the exchange.
     pub changed: Vec<bool>,
+}
+
+impl ExchangeReport {
+    /// Entries whose path the exchange changed.
+    pub fn improved(&self) -> usize {
+        self.changed.iter().filter(|&&c| c).count()
+    }
 }
 
 /// A point of a source path where another entry may join it.
@@ -465,9 +471,6 @@ pub fn exchange(
                 if take {
                     if paths[b].is_none() {
                         rep.gained += 1;
-                    }
-                    if !rep.changed[b] {
-                        rep.improved += 1;
                     }
                     rep.changed[b] = true;
                     next[b] = true;

@@ -95,7 +95,7 @@ pub fn apply(
     let rep = apply_with(world, eval, lines)?;
     Ok(Some(ExchangeSummary {
         rounds: rep.rounds,
-        improved: rep.improved,
+        improved: rep.improved(),
         gained: rep.gained,
         edges: rep.edges.iter().sum(),
         seconds: t.elapsed().as_secs_f64(),
