@@ -87,7 +87,7 @@ pub fn apply(
     eval: &dyn EdgeEvaluator,
     lines: &mut [JournalLine],
 ) -> Result<Option<ExchangeSummary>> {
-    if !enabled(world) {
+    if !enabled(&world.planner) {
         return Ok(None);
     }
     let t = std::time::Instant::now();
@@ -102,10 +102,25 @@ pub fn apply(
     }))
 }
 
-/// The scenario plans by the map search with the exchange on.
-pub fn enabled(world: &World) -> bool {
-    world.planner.method == crate::scenario::PlanMethod::Map
-        && world.planner.map_exchange_candidates > 0
+/// The planner parameters plan by the map search with the exchange on.
+pub fn enabled(p: &crate::scenario::PlannerParams) -> bool {
+    p.method == crate::scenario::PlanMethod::Map && p.map_exchange_candidates > 0
+}
+
+/// A stored path as a planner path: its arcs ([`arcs_of`]), cost and length as stored,
+/// and the row's clearance `min_dist_mm` (a class without one: infinite). `None` for an
+/// unknown method name.
+pub fn path_result(rec: &super::PathRecord, min_dist_mm: &[Option<f64>]) -> Option<PathResult> {
+    Some(PathResult {
+        method: method_from_name(&rec.method)?,
+        arcs: arcs_of(rec),
+        cost: rec.cost,
+        length: rec.length_mm,
+        min_dist: min_dist_mm
+            .iter()
+            .map(|d| d.unwrap_or(f64::INFINITY))
+            .collect(),
+    })
 }
 
 /// Gives every line with a path and without a profile its path's clearance profile, in
@@ -147,21 +162,7 @@ fn apply_with(
         .collect();
     let mut paths: Vec<Option<PathResult>> = lines
         .iter()
-        .map(|l| {
-            let rec = l.path.as_ref()?;
-            Some(PathResult {
-                method: method_from_name(&rec.method)?,
-                arcs: arcs_of(rec),
-                cost: rec.cost,
-                length: rec.length_mm,
-                min_dist: l
-                    .row
-                    .min_dist_mm
-                    .iter()
-                    .map(|d| d.unwrap_or(f64::INFINITY))
-                    .collect(),
-            })
-        })
+        .map(|l| path_result(l.path.as_ref()?, &l.row.min_dist_mm))
         .collect();
     let blocked: Vec<bool> = poses
         .iter()

@@ -352,7 +352,7 @@ fn plan(
     // with the neighbour exchange leaves them until every entry is planned (and, in a
     // whole run, exchanged): the lines without one get theirs then, from the stored
     // paths (`exchange::fill_profiles`).
-    let later = super::exchange::enabled(&step.prep.world);
+    let later = super::exchange::enabled(&step.prep.world.planner);
     let profiles = if later {
         None
     } else {

@@ -254,17 +254,7 @@ pub fn planning_figures(
     // The map path as the sweep reported it (`map_path`, after the neighbour exchange),
     // else the entry's own map search.
     let map = match map_path {
-        Some(rec) => Some(PathResult {
-            method: planner::Method::Map,
-            arcs: sweep::arcs_of(rec),
-            cost: rec.cost,
-            length: rec.length_mm,
-            min_dist: row
-                .min_dist_mm
-                .iter()
-                .map(|d| d.unwrap_or(f64::INFINITY))
-                .collect(),
-        }),
+        Some(rec) => sweep::exchange::path_result(rec, &row.min_dist_mm),
         None => planner::map::search_lockstep(
             world,
             world.map_shared(),
