@@ -19,7 +19,8 @@
 //!    radius R = 1/κ_max bound for a far point at angle θ needs R·(θ − sin θ) more length
 //!    than the straight line (planar Dubins). The *pose estimate* adds that length at
 //!    the smallest density a1 + a2 to the field ([`CostToGo::at_pose`]). It orders the
-//!    queue; the position-only field stays the *floor* that pruning and settling use.
+//!    queue; pruning uses the position-only field, and settling a *floor* between the
+//!    two: the field plus half the turning term ([`MapParams::floor_turning`]).
 //! 2. **Primitive search** ([`MapPlanner`], per entry): best-first (A*) over poses
 //!    (position, heading, arc length) from the entry's pose. A pose's children are the
 //!    straight arc and the arcs at κ_max bent toward n directions around the heading, all
@@ -35,7 +36,9 @@
 //!    already hold a cheaper one. Every walked point of every arc must be free (inside
 //!    the brain, not an obstacle voxel).
 //! 3. **Ending.** The search of an entry stops when its best path costs at most (1 + δ)
-//!    × the smallest floor still queued (*settled*); when, with a path, the last W
+//!    × the smallest floor still queued (*settled*; on the real 2 mm case, half the
+//!    turning term in the floor took 12 % off the planning for a mean cost 0.07 %
+//!    higher, the whole term 25 % for 0.2 %: `docs/map-search.md`); when, with a path, the last W
 //!    edges brought no fall of the best cost by more than δ (*no gain*; W = the window
 //!    × (best cost / root estimate)², at most `settle_growth` times the window: an entry
 //!    whose path costs far more than the estimate promised searches longer); when the
@@ -88,6 +91,10 @@ pub struct MapParams {
     /// Largest factor by which the settling window grows on an entry whose best cost
     /// exceeds the root's estimate (factor (best/estimate)², capped here).
     pub settle_growth: f64,
+    /// The share (0..=1) of the turning term that the settling floor counts: the floor
+    /// is the field plus this share of the pose estimate's turning length (0: the field
+    /// alone). Pruning always uses the field alone.
+    pub floor_turning: f64,
 }
 
 impl MapParams {
@@ -105,6 +112,7 @@ impl MapParams {
             goal_points: 64,
             settle_edges: p.map_settle_edges,
             settle_growth: p.map_settle_growth,
+            floor_turning: p.map_floor_turning,
         }
     }
 }
@@ -398,6 +406,8 @@ pub struct MapPlanner {
     /// third of the budget, at the first level only).
     max_edges: u64,
     max_level: u32,
+    /// [`MapParams::floor_turning`].
+    floor_turning: f64,
 }
 
 impl MapPlanner {
@@ -444,6 +454,7 @@ impl MapPlanner {
                 shared.params.max_edges
             },
             max_level: if plain { 0 } else { shared.params.max_level },
+            floor_turning: shared.params.floor_turning,
         };
         if world.obstacle_within(entry, world.cost.r_c).is_some() {
             p.end = Some(SearchEnd::BlockedAtEntry);
@@ -597,11 +608,12 @@ impl MapPlanner {
 
     /// Queues node `id` on `f` (order) and `f0` (floor).
     fn enqueue(&mut self, id: u32, f: f64, f0: f64) {
+        let floor = f0 + self.floor_turning * (f - f0);
         let n = &mut self.nodes[id as usize];
         n.gen += 1;
         n.queued = true;
         self.heap.push(Item::new(f, id, n.gen));
-        self.floor.push(Item::new(f0, id, n.gen));
+        self.floor.push(Item::new(floor, id, n.gen));
     }
 
     /// The smallest floor value still queued (stale items dropped).

@@ -162,6 +162,7 @@ impl Default for PlannerParams {
             map_tolerance: 0.01,
             map_settle_edges: 300,
             map_settle_growth: 8.0,
+            map_floor_turning: 0.5,
             map_max_edges: 6_000,
             map_exchange_candidates: 16,
         }

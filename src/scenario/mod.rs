@@ -465,6 +465,9 @@ pub struct PlannerParams {
     pub map_settle_edges: u64,
     /// Map search: largest growth factor of the settling window.
     pub map_settle_growth: f64,
+    /// Map search: the share (0 to 1) of the pose estimate's turning term in the floor
+    /// that *settled* compares the best cost with (0: the field alone, as at stop 7).
+    pub map_floor_turning: f64,
     /// Map search: most edges evaluated for one entry (its time cap).
     pub map_max_edges: u64,
     /// Map search: candidates per entry and round of the neighbour exchange

@@ -40,7 +40,9 @@ const GPU_GROUP: usize = 512;
 /// Runs a sweep into `opts.out`.
 pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
     check_shard(opts.shard)?;
+    let t = Instant::now();
     let gpu = crate::gpu::select_compute(opts.backend)?;
+    log::info!("stage compute selection: {:.3} s", t.elapsed().as_secs_f64());
     run_sweep_prepared(scn, opts, gpu.as_ref(), None)
 }
 
@@ -97,7 +99,9 @@ pub fn run_sweep_prepared(
     let prep = match prep {
         Some(p) => p,
         None => {
+            let t = Instant::now();
             owned = prepare_with(scn, gpu, &opts.control)?;
+            log::info!("stage prepare: {:.3} s", t.elapsed().as_secs_f64());
             &owned
         }
     };
@@ -130,6 +134,7 @@ pub fn run_sweep_prepared(
                 seed: scn.planner.seed,
             };
             let (lines, mut edges) = plan(&step, opts, &todo, mine.len(), resumed, &mut journal)?;
+            log::info!("stage plan: {:.3} s", tp.elapsed().as_secs_f64());
             let mut all = std::mem::take(&mut done_lines);
             all.extend(lines);
             // The neighbour exchange needs every entry: a whole map run only (a shard
@@ -137,12 +142,16 @@ pub fn run_sweep_prepared(
             let mut exchange = None;
             if all.len() == mine.len() {
                 if opts.shard.is_none() {
+                    let t = Instant::now();
                     exchange = super::exchange::apply(&prep.world, eval, &mut all)?;
+                    log::info!("stage exchange: {:.3} s", t.elapsed().as_secs_f64());
                     edges += exchange.as_ref().map_or(0, |x| x.edges);
                 }
                 // Profiles from the stored paths, so a run, a resumed run and a merge
                 // of shards compute them from the same arcs.
+                let t = Instant::now();
                 super::exchange::fill_profiles(&prep.world, &mut all)?;
+                log::info!("stage profiles: {:.3} s", t.elapsed().as_secs_f64());
             }
             Ok((all, edges, tp, exchange))
         })();
@@ -161,10 +170,14 @@ pub fn run_sweep_prepared(
             .shard
             .is_none()
             .then(|| super::tolerance::SurfaceGraph::new(&prep.scn, &prep.vol));
+        let t = Instant::now();
         let (summary, res) =
             results::write_final(&opts.out, all_lines, &prep.classes, surface.as_ref())?;
+        log::info!("stage write: {:.3} s", t.elapsed().as_secs_f64());
+        let t = Instant::now();
         write_maps_from(&opts.out, &prep.vol, &res)?;
         finish(&mut run.manifest, opts, prep, t0)?;
+        log::info!("stage maps and finish: {:.3} s", t.elapsed().as_secs_f64());
         Some(summary)
     } else {
         None
