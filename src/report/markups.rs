@@ -12,8 +12,11 @@ pub const SCHEMA: &str = "https://raw.githubusercontent.com/slicer/slicer/master
 /// Control point coordinates are rounded to this many mm (0.1 µm) to keep the file small.
 pub const ROUND_MM: f64 = 1e-4;
 
+/// `x` rounded to [`ROUND_MM`], as the double nearest to that decimal (so it prints as
+/// the short decimal: a product `k × 1e-4` would print as `-62.581700000000005`).
 fn round(x: f64) -> f64 {
-    (x / ROUND_MM).round() * ROUND_MM
+    const PER_MM: f64 = 1e4;
+    (x * PER_MM).round() / PER_MM
 }
 
 /// The curve's name for an entry.

@@ -427,14 +427,7 @@ pub fn write_final(
         obstacle_classes: classes.to_vec(),
         entries: rows,
     };
-    let paths: Vec<serde_json::Value> = lines
-        .iter()
-        .filter_map(|l| {
-            l.path
-                .as_ref()
-                .map(|p| serde_json::json!({"id": l.row.id, "path": p}))
-        })
-        .collect();
+    let paths = paths_json(&lines);
     let profiles: Vec<(usize, &crate::planner::profile::ProfileRecord)> = lines
         .iter()
         .filter_map(|l| l.profile.as_ref().map(|p| (l.row.id, p)))
@@ -454,7 +447,7 @@ pub fn write_final(
         },
         || {
             rayon::join(
-                || write_atomic(&dir.join("paths.json"), pretty(&paths).as_bytes()),
+                || write_atomic(&dir.join("paths.json"), paths.as_bytes()),
                 || {
                     rayon::join(
                         || {
@@ -490,6 +483,28 @@ pub fn read_results(dir: &Path) -> Result<ResultsFile> {
     let p = dir.join("results.json");
     let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
     serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", p.display())))
+}
+
+/// The `paths.json` text: an array of `{"id", "path"}` objects in id order, one per
+/// line (compact, full precision: 4.5 MB on the real 2 mm case, against 8.2 MB pretty).
+fn paths_json(lines: &[JournalLine]) -> String {
+    #[derive(Serialize)]
+    struct Item<'a> {
+        id: usize,
+        path: &'a PathRecord,
+    }
+    let items: Vec<String> = lines
+        .iter()
+        .filter_map(|l| {
+            l.path.as_ref().map(|path| {
+                serde_json::to_string(&Item { id: l.row.id, path }).expect("paths serialise")
+            })
+        })
+        .collect();
+    if items.is_empty() {
+        return "[]\n".into();
+    }
+    format!("[\n{}\n]\n", items.join(",\n"))
 }
 
 /// Pretty JSON text with a trailing newline.
