@@ -101,11 +101,17 @@ impl Arc {
     /// Point at arc length `s` (any real `s`: the circle or line is extended).
     #[inline]
     pub fn point_at(&self, s: f64) -> DVec3 {
-        // sin(κs)/κ = s·sinc(κs);  (1 − cos κs)/κ = s·sin(κs/2)·sinc(κs/2).
-        let x = self.kappa * s;
-        let a = s * sinc(x);
-        let b = s * (0.5 * x).sin() * sinc(0.5 * x);
-        self.start + self.head * a + self.normal * b
+        // With t = κs/2: sin(κs)/κ = s·sinc(t)·cos t and (1 − cos κs)/κ = s·sin t·sinc(t),
+        // from one sine and cosine of t.
+        let t = 0.5 * self.kappa * s;
+        let (st, ct) = t.sin_cos();
+        let sc = if t.abs() < 1e-4 {
+            let t2 = t * t;
+            1.0 - t2 / 6.0 + t2 * t2 / 120.0
+        } else {
+            st / t
+        };
+        self.start + self.head * (s * sc * ct) + self.normal * (s * st * sc)
     }
 
     /// Unit tangent at arc length `s`.
