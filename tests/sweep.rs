@@ -725,3 +725,71 @@ fn entries_improved_by_the_neighbour_exchange_are_marked_and_report_their_map_pa
         }
     }
 }
+
+#[test]
+fn plan_from_the_sweep_reports_the_exchanged_path_of_an_entry() {
+    // `plan --from` evaluates the sweep's path of an entry again and reports it when it
+    // is cheaper than the entry's own search: for an entry the exchange improved, the
+    // sweep's cost; without `--from`, the costlier path of its own search.
+    let res = results::read_results(baseline()).expect("baseline results");
+    let row = res
+        .entries
+        .iter()
+        .find(|r| r.map_exchange)
+        .expect("an entry the exchange improved");
+    let swept = row.cost.expect("a cost");
+    let d = tmp();
+    let toml = d.path().join("scenario.toml");
+    std::fs::write(&toml, scenario().to_toml()).expect("write scenario");
+    let plan = |from: bool, out: &Path| -> serde_json::Value {
+        let v3 = |v: [f64; 3]| format!("{},{},{}", v[0], v[1], v[2]);
+        let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_needleplan"));
+        cmd.arg("plan")
+            .arg("-s")
+            .arg(&toml)
+            .arg(format!("--entry={}", v3(row.position)))
+            .arg(format!("--heading={}", v3(row.heading)))
+            .arg("--out")
+            .arg(out);
+        if from {
+            cmd.arg("--from").arg(baseline());
+        }
+        let o = cmd.output().expect("run needleplan plan");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let text = std::fs::read_to_string(out.join("path.json")).expect("path.json");
+        serde_json::from_str(&text).expect("path.json parses")
+    };
+    let cost = |v: &serde_json::Value| v["paths"]["map"]["cost"].as_f64();
+    let with = plan(true, &d.path().join("with"));
+    let own = plan(false, &d.path().join("own"));
+    let c = cost(&with).expect("a map path with --from");
+    assert!((c - swept).abs() <= 1e-9 * swept, "{c} against the sweep's {swept}");
+    assert_eq!(with["best"], "map");
+    let tol = scenario().planner.map_tolerance;
+    assert!(
+        cost(&own).is_none_or(|o| o > swept * (1.0 + 0.5 * tol)),
+        "entry {}: its own search gives {:?}, the sweep {swept}",
+        row.id,
+        cost(&own)
+    );
+    // A sweep of another scenario is refused.
+    let mut other = scenario();
+    other.planner.map_tolerance = 0.02;
+    std::fs::write(&toml, other.to_toml()).expect("write scenario");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_needleplan"))
+        .args(["plan", "-s"])
+        .arg(&toml)
+        .arg(format!(
+            "--entry={},{},{}",
+            row.position[0], row.position[1], row.position[2]
+        ))
+        .arg("--from")
+        .arg(baseline())
+        .arg("--out")
+        .arg(d.path().join("other"))
+        .output()
+        .expect("run needleplan plan");
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("fingerprint"), "{err}");
+}

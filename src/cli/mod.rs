@@ -260,6 +260,12 @@ pub struct PlanArgs {
     /// there (default for a sweep: `cost_to_go.bin` in --out, read back by --resume).
     #[arg(long, value_name = "FILE")]
     pub cost_to_go: Option<PathBuf>,
+    /// A sweep folder of this scenario holding this entry (refused for another
+    /// scenario): its heading and field are used, and its map path, evaluated again,
+    /// stands for the map search when it is cheaper (the neighbour exchange of D17 can
+    /// give an entry a path its own search does not find).
+    #[arg(long, value_name = "DIR")]
+    pub from: Option<PathBuf>,
 }
 
 /// Parses `X,Y,Z` into three finite numbers.

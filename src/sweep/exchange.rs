@@ -12,7 +12,7 @@ use rayon::prelude::*;
 
 use super::results::JournalLine;
 use super::{method_from_name, path_record};
-use crate::cost::EdgeEvaluator;
+use crate::cost::{EdgeEvaluator, EdgeQuery};
 use crate::error::Result;
 use crate::geometry::Arc;
 use crate::planner::exchange::{exchange, ExchangeParams, ExchangeReport};
@@ -121,6 +121,55 @@ pub fn path_result(rec: &super::PathRecord, min_dist_mm: &[Option<f64>]) -> Opti
             .map(|d| d.unwrap_or(f64::INFINITY))
             .collect(),
     })
+}
+
+/// A stored path evaluated again in `world`: forward from its entry (D5, its own s0 and
+/// L_min) by `eval`, with its exact clearance (D2) under the exact model. `None` when
+/// one of its arcs collides, or for an unknown method name. `plan --from` takes a
+/// sweep's path this way, so the cost it reports is measured, not copied.
+pub fn evaluate_stored(
+    world: &World,
+    eval: &dyn EdgeEvaluator,
+    rec: &super::PathRecord,
+) -> Result<Option<PathResult>> {
+    let arcs = arcs_of(rec);
+    let (Some(first), Some(method)) = (arcs.first(), method_from_name(&rec.method)) else {
+        return Ok(None);
+    };
+    let l_min = world.l_min(first.start);
+    let mut s0 = 0.0;
+    let queries: Vec<EdgeQuery> = arcs
+        .iter()
+        .map(|a| {
+            let q = EdgeQuery { arc: *a, s0, l_min };
+            s0 += a.length;
+            q
+        })
+        .collect();
+    let mut evals = Vec::new();
+    eval.evaluate(&queries, &mut evals)?;
+    if evals.iter().any(|e| e.collides) {
+        return Ok(None);
+    }
+    let n_o = world.fields.classes();
+    let min_dist = match planner::exact_evaluators(world)? {
+        Some(ev) => planner::multigrid::path_min_dist(&ev, &arcs)?,
+        None => (0..n_o)
+            .map(|c| {
+                evals
+                    .iter()
+                    .map(|e| e.min_dist[c] as f64)
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect(),
+    };
+    Ok(Some(PathResult {
+        method,
+        arcs,
+        cost: evals.iter().map(|e| e.cost).sum(),
+        length: s0,
+        min_dist,
+    }))
 }
 
 /// Gives every line with a path and without a profile its path's clearance profile, in
