@@ -326,6 +326,18 @@ fn a_written_field_reads_back_equal_and_a_foreign_or_truncated_one_is_refused() 
     std::fs::write(&cut, b"hello").unwrap();
     let e = CostToGo::read(&cut, fp).unwrap_err().to_string();
     assert!(e.contains("not a needleplan cost-to-go field"), "{e}");
+    // A field of the format before stop 8 (every voxel stored) is refused by name.
+    let mut old = bytes.clone();
+    old[..8].copy_from_slice(b"NPCTG001");
+    std::fs::write(&cut, &old).unwrap();
+    let e = CostToGo::read(&cut, fp).unwrap_err().to_string();
+    assert!(e.contains("older needleplan") && e.contains("cut.bin"), "{e}");
+    // The file stores a bit per voxel and the value and voxel ahead of the reachable ones.
+    let finite = built.values.iter().filter(|v| v.is_finite()).count();
+    assert_eq!(
+        bytes.len(),
+        8 + 8 + 24 + 48 + 128 + built.values.len().div_ceil(8) + 8 * finite
+    );
 }
 
 /// A 5 × 5 patch of entries 2 mm apart above the ventricle, all heading down, and their

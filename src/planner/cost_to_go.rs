@@ -253,8 +253,11 @@ impl CostToGo {
     }
 }
 
-/// The first bytes of a written field ([`CostToGo::write`]); the digit is the format.
-const MAGIC: &[u8; 8] = b"NPCTG001";
+/// The first bytes of a written field ([`CostToGo::write`]); the digits are the format.
+const MAGIC: &[u8; 8] = b"NPCTG002";
+
+/// The magic of format 1 (every voxel stored), written before stop 8.
+const MAGIC_1: &[u8; 8] = b"NPCTG001";
 
 /// The name of the written field in a sweep folder.
 pub const FILE_NAME: &str = "cost_to_go.bin";
@@ -315,10 +318,15 @@ impl CostToGo {
     /// Writes the field with `fingerprint` ([`CostToGo::fingerprint`] of its world) to
     /// `path`, through a temporary file and a rename. Little-endian: the magic, the
     /// fingerprint, dims (3 × u64), goal box (6 × f64), world-from-voxel affine (16 ×
-    /// f64, columns), then per voxel the value (f32) and then the voxel ahead (u32).
+    /// f64, columns); then one bit per voxel in voxel order (bit i % 8 of byte i / 8), set
+    /// where the value is finite; then the value (f32) of each such voxel, then its voxel
+    /// ahead (u32), in voxel order. The goal is unreachable from about 80 % of a brain
+    /// volume's voxels (outside the brain, obstacles), so this is a fifth of storing
+    /// every voxel: 1.9 MB against 8.7 MB at 2 mm, 15.5 against 68 MB at 1 mm.
     pub fn write(&self, path: &std::path::Path, fingerprint: u64) -> crate::error::Result<()> {
         let n = self.values.len();
-        let mut b = Vec::with_capacity(8 + 8 + 24 + 48 + 128 + 8 * n);
+        let finite: Vec<usize> = (0..n).filter(|&i| self.values[i].is_finite()).collect();
+        let mut b = Vec::with_capacity(8 + 8 + 24 + 48 + 128 + n.div_ceil(8) + 8 * finite.len());
         b.extend_from_slice(MAGIC);
         b.extend_from_slice(&fingerprint.to_le_bytes());
         for d in self.dims {
@@ -336,16 +344,16 @@ impl CostToGo {
         for x in self.world_from_voxel.to_cols_array() {
             b.extend_from_slice(&x.to_le_bytes());
         }
-        if cfg!(target_endian = "little") {
-            b.extend_from_slice(bytemuck::cast_slice(&self.values));
-            b.extend_from_slice(bytemuck::cast_slice(&self.ahead));
-        } else {
-            for v in &self.values {
-                b.extend_from_slice(&v.to_le_bytes());
-            }
-            for a in &self.ahead {
-                b.extend_from_slice(&a.to_le_bytes());
-            }
+        let mut mask = vec![0u8; n.div_ceil(8)];
+        for &i in &finite {
+            mask[i / 8] |= 1 << (i % 8);
+        }
+        b.extend_from_slice(&mask);
+        for &i in &finite {
+            b.extend_from_slice(&self.values[i].to_le_bytes());
+        }
+        for &i in &finite {
+            b.extend_from_slice(&self.ahead[i].to_le_bytes());
         }
         crate::atomic::write_atomic(path, &b)
     }
@@ -358,8 +366,13 @@ impl CostToGo {
         let b = std::fs::read(path).map_err(|e| Error::io(path, e))?;
         let bad = |msg: String| Error::Input(format!("{}: {msg}", path.display()));
         const HEAD: usize = 8 + 8 + 24 + 48 + 128;
+        if b.len() >= 8 && &b[..8] == MAGIC_1 {
+            return Err(bad(
+                "a cost-to-go field of an older needleplan (format NPCTG001); remove it and it is built again".into(),
+            ));
+        }
         if b.len() < HEAD || &b[..8] != MAGIC {
-            return Err(bad("not a needleplan cost-to-go field (NPCTG001)".into()));
+            return Err(bad("not a needleplan cost-to-go field (NPCTG002)".into()));
         }
         let u64_at = |o: usize| u64::from_le_bytes(b[o..o + 8].try_into().expect("8 bytes"));
         let f64_at = |o: usize| f64::from_le_bytes(b[o..o + 8].try_into().expect("8 bytes"));
@@ -379,19 +392,23 @@ impl CostToGo {
         let n = dims[0]
             .checked_mul(dims[1])
             .and_then(|v| v.checked_mul(dims[2]));
-        let Some(n) = n.filter(|&n| n <= (b.len() - HEAD) / 8) else {
+        let Some(n) = n.filter(|&n| n.div_ceil(8) <= b.len() - HEAD) else {
             return Err(bad(
-                "truncated or malformed (voxel data shorter than its dims)".into(),
+                "truncated or malformed (voxel mask shorter than its dims)".into(),
             ));
         };
-        if b.len() != HEAD + 8 * n {
+        let mask = &b[HEAD..HEAD + n.div_ceil(8)];
+        let finite: Vec<usize> = (0..n).filter(|&i| mask[i / 8] >> (i % 8) & 1 == 1).collect();
+        let data = HEAD + n.div_ceil(8);
+        if b.len() != data + 8 * finite.len() {
             return Err(bad(format!(
-                "truncated or malformed ({} bytes, a {}×{}×{} field takes {})",
+                "truncated or malformed ({} bytes, a {}×{}×{} field with {} reachable voxels takes {})",
                 b.len(),
                 dims[0],
                 dims[1],
                 dims[2],
-                HEAD + 8 * n
+                finite.len(),
+                data + 8 * finite.len()
             )));
         }
         let lo = DVec3::new(f64_at(40), f64_at(48), f64_at(56));
@@ -401,20 +418,28 @@ impl CostToGo {
             *c = f64_at(88 + 8 * k);
         }
         let world_from_voxel = DMat4::from_cols_array(&cols);
-        let vals = &b[HEAD..HEAD + 4 * n];
-        let ahead = &b[HEAD + 4 * n..];
+        let m = finite.len();
+        let word = |k: usize| -> [u8; 4] { b[data + 4 * k..data + 4 * k + 4].try_into().expect("4 bytes") };
+        let mut values = vec![f32::INFINITY; n];
+        let mut ahead = vec![u32::MAX; n];
+        for (k, &i) in finite.iter().enumerate() {
+            values[i] = f32::from_le_bytes(word(k));
+            ahead[i] = u32::from_le_bytes(word(m + k));
+        }
+        if let Some(i) = finite
+            .iter()
+            .find(|&&i| !values[i].is_finite() || (ahead[i] != u32::MAX && ahead[i] as usize >= n))
+        {
+            return Err(bad(format!(
+                "malformed (voxel {i}: a reachable voxel needs a finite value and a voxel ahead inside the grid)"
+            )));
+        }
         Ok(CostToGo {
             dims,
             voxel_from_world: world_from_voxel.inverse(),
-            values: vals
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
-                .collect(),
+            values,
             goal_box: (lo, hi),
-            ahead: ahead
-                .chunks_exact(4)
-                .map(|c| u32::from_le_bytes(c.try_into().expect("4 bytes")))
-                .collect(),
+            ahead,
             world_from_voxel,
         })
     }
