@@ -531,6 +531,7 @@ mod tests {
             }),
             wall_seconds: Some(2.0),
             shards: vec![],
+            stage_seconds: vec![],
         };
         let page = render(&ReportInput {
             results: &res,

@@ -331,6 +331,10 @@ pub struct RunInfo {
     /// For a merged run: one line per shard (`shard k/n: machine, wall time`).
     #[serde(default)]
     pub shards: Vec<String>,
+    /// Wall time (s) of each stage of the run, in order (prepare, plan, exchange,
+    /// profiles, write, maps; a stage that did not run is left out).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub stage_seconds: Vec<(String, f64)>,
 }
 
 /// Machine, entry filters and wall time of the run that wrote a folder.

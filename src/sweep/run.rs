@@ -94,6 +94,7 @@ pub fn run_sweep_prepared(
     prep: Option<&Prepared>,
 ) -> Result<SweepReport> {
     let t0 = Instant::now();
+    let mut stages = Stages::default();
     let mut run = open(scn, opts, gpu, prep)?;
     let owned;
     let prep = match prep {
@@ -101,7 +102,7 @@ pub fn run_sweep_prepared(
         None => {
             let t = Instant::now();
             owned = prepare_with(scn, gpu, &opts.control)?;
-            log::info!("stage prepare: {:.3} s", t.elapsed().as_secs_f64());
+            stages.done("prepare", t);
             &owned
         }
     };
@@ -114,7 +115,7 @@ pub fn run_sweep_prepared(
     // The field, when it was not read, is built and then written on a thread of its own
     // while the evaluators are set up and the entries planned (planners that need it
     // first wait for the build; the build is serial, so it never waits for them).
-    let (lines, edges, tp, exchange) = std::thread::scope(|sc| -> Result<_> {
+    let (lines, edges, tp, exchange, planned_stages) = std::thread::scope(|sc| -> Result<_> {
         let builder = field_to_write
             .as_ref()
             .map(|f| sc.spawn(|| prep.world.cost_to_go_file(f)));
@@ -133,8 +134,9 @@ pub fn run_sweep_prepared(
                 on_gpu: gpu_eval.is_some(),
                 seed: scn.planner.seed,
             };
+            let mut stages = Stages::default();
             let (lines, mut edges) = plan(&step, opts, &todo, mine.len(), resumed, &mut journal)?;
-            log::info!("stage plan: {:.3} s", tp.elapsed().as_secs_f64());
+            stages.done("plan", tp);
             let mut all = std::mem::take(&mut done_lines);
             all.extend(lines);
             // The neighbour exchange needs every entry: a whole map run only (a shard
@@ -144,16 +146,16 @@ pub fn run_sweep_prepared(
                 if opts.shard.is_none() {
                     let t = Instant::now();
                     exchange = super::exchange::apply(&prep.world, eval, &mut all)?;
-                    log::info!("stage exchange: {:.3} s", t.elapsed().as_secs_f64());
+                    stages.done("exchange", t);
                     edges += exchange.as_ref().map_or(0, |x| x.edges);
                 }
                 // Profiles from the stored paths, so a run, a resumed run and a merge
                 // of shards compute them from the same arcs.
                 let t = Instant::now();
                 super::exchange::fill_profiles(&prep.world, &mut all)?;
-                log::info!("stage profiles: {:.3} s", t.elapsed().as_secs_f64());
+                stages.done("profiles", t);
             }
-            Ok((all, edges, tp, exchange))
+            Ok((all, edges, tp, exchange, stages))
         })();
         if let Some(b) = builder {
             b.join()
@@ -162,6 +164,7 @@ pub fn run_sweep_prepared(
         planned
     })?;
     let planning_seconds = tp.elapsed().as_secs_f64();
+    stages.0.extend(planned_stages.0);
     let planned_now = lines.len() - resumed;
     let all_lines = lines;
     let summary = if all_lines.len() == mine.len() {
@@ -173,11 +176,11 @@ pub fn run_sweep_prepared(
         let t = Instant::now();
         let (summary, res) =
             results::write_final(&opts.out, all_lines, &prep.classes, surface.as_ref())?;
-        log::info!("stage write: {:.3} s", t.elapsed().as_secs_f64());
+        stages.done("write", t);
         let t = Instant::now();
         write_maps_from(&opts.out, &prep.vol, &res)?;
-        finish(&mut run.manifest, opts, prep, t0)?;
-        log::info!("stage maps and finish: {:.3} s", t.elapsed().as_secs_f64());
+        stages.done("maps", t);
+        finish(&mut run.manifest, opts, prep, t0, stages.0)?;
         Some(summary)
     } else {
         None
@@ -195,6 +198,20 @@ pub fn run_sweep_prepared(
         fields_seconds: prep.fields_seconds,
         exchange,
     })
+}
+
+/// Wall times of a run's stages, in order (logged at info level, `-v`, and kept in
+/// `run_info.json`).
+#[derive(Default)]
+struct Stages(Vec<(String, f64)>);
+
+impl Stages {
+    /// Records stage `name`, started at `t`.
+    fn done(&mut self, name: &str, t: Instant) {
+        let s = t.elapsed().as_secs_f64();
+        log::info!("stage {name}: {s:.3} s");
+        self.0.push((name.to_string(), s));
+    }
 }
 
 /// An open run: its folder locked (until this is dropped) and its manifest started.
@@ -420,12 +437,14 @@ fn progress_bar(progress: bool, len: usize, done: usize) -> indicatif::ProgressB
     bar
 }
 
-/// Stage **finish**: the manifest's end time and wall time, and `run_info.json`.
+/// Stage **finish**: the manifest's end time and wall time, and `run_info.json` (with the
+/// wall time of each stage before it).
 fn finish(
     manifest: &mut Manifest,
     opts: &SweepOptions,
     prep: &Prepared,
     t0: Instant,
+    stage_seconds: Vec<(String, f64)>,
 ) -> Result<()> {
     manifest.finished_utc = Some(manifest::now_utc());
     manifest.wall_seconds = Some(t0.elapsed().as_secs_f64());
@@ -437,6 +456,7 @@ fn finish(
             filters: Some(prep.filters.clone()),
             wall_seconds: manifest.wall_seconds,
             shards: Vec::new(),
+            stage_seconds,
         },
     )
 }
