@@ -712,11 +712,11 @@ fn best_paths_markups(py: Python<'_>, dir: PathBuf, ids: Option<Vec<usize>>) -> 
             }
         };
         let by_id = paths.iter().map(|(i, p)| (*i, p)).collect();
-        Ok(json_text(&markups::best_paths_markups(
+        Ok(markups::best_paths_markups(
             &rows,
             &by_id,
             &res.obstacle_classes,
-        )))
+        ))
     })
 }
 

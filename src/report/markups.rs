@@ -2,8 +2,6 @@
 //! one `Curve` per entry, named by the entry id, with its cost and clearance in the
 //! description, control points in RAS mm (the file states `"coordinateSystem": "RAS"`).
 
-use serde_json::{json, Value};
-
 use crate::sweep::results::{EntryRow, PathRecord};
 
 /// The markups schema the file declares (the one Slicer writes, v1.0.3).
@@ -44,48 +42,69 @@ pub fn description(row: &EntryRow, path: &PathRecord, classes: &[String]) -> Str
     )
 }
 
-/// The markups document: `rows` and `paths` by entry (entries without a path skipped).
+/// The markups document as JSON text: `rows` and `paths` by entry (entries without a
+/// path skipped). Written directly (keys in sorted order, numbers and strings as
+/// `serde_json` writes them): a sweep's file holds some 10⁵ control points, and a
+/// document tree of them took a third of the report's time.
 pub fn best_paths_markups(
     rows: &[EntryRow],
     paths: &std::collections::HashMap<usize, &PathRecord>,
     classes: &[String],
-) -> Value {
-    let markups: Vec<Value> = rows
+) -> String {
+    fn text(b: &mut Vec<u8>, s: &str) {
+        serde_json::to_writer(&mut *b, s).expect("a string serialises");
+    }
+    fn num(b: &mut Vec<u8>, x: f64) {
+        serde_json::to_writer(&mut *b, &x).expect("a number serialises");
+    }
+    let mut b: Vec<u8> = Vec::new();
+    b.extend_from_slice(b"{\"@schema\":");
+    text(&mut b, SCHEMA);
+    b.extend_from_slice(b",\"markups\":[");
+    let mut first = true;
+    for (r, p) in rows
         .iter()
         .filter_map(|r| paths.get(&r.id).map(|p| (r, *p)))
-        .map(|(r, p)| {
-            let desc = description(r, p, classes);
-            let name = curve_name(r.id);
-            let pts: Vec<Value> = p
-                .polyline
-                .iter()
-                .enumerate()
-                .map(|(i, q)| {
-                    let mut cp = json!({
-                        "id": (i + 1).to_string(),
-                        "label": format!("{name}-{}", i + 1),
-                        "position": [round(q[0]), round(q[1]), round(q[2])],
-                        "positionStatus": "defined",
-                    });
-                    if i == 0 {
-                        // Slicer shows a control point's description in its table.
-                        cp["description"] = json!(desc);
-                    }
-                    cp
-                })
-                .collect();
-            json!({
-                "type": "Curve",
-                "name": name,
-                "description": desc,
-                "coordinateSystem": "RAS",
-                "coordinateUnits": "mm",
-                "locked": true,
-                "labelFormat": "%N-%d",
-                "controlPoints": pts,
-                "display": { "pointLabelsVisibility": false, "glyphScale": 0.5 },
-            })
-        })
-        .collect();
-    json!({ "@schema": SCHEMA, "markups": markups })
+    {
+        if !first {
+            b.push(b',');
+        }
+        first = false;
+        let desc = description(r, p, classes);
+        let name = curve_name(r.id);
+        b.extend_from_slice(b"{\"controlPoints\":[");
+        for (i, q) in p.polyline.iter().enumerate() {
+            if i > 0 {
+                b.push(b',');
+            }
+            b.push(b'{');
+            if i == 0 {
+                // Slicer shows a control point's description in its table.
+                b.extend_from_slice(b"\"description\":");
+                text(&mut b, &desc);
+                b.push(b',');
+            }
+            b.extend_from_slice(format!("\"id\":\"{}\",\"label\":", i + 1).as_bytes());
+            text(&mut b, &format!("{name}-{}", i + 1));
+            b.extend_from_slice(b",\"position\":[");
+            for (k, &x) in q.iter().enumerate() {
+                if k > 0 {
+                    b.push(b',');
+                }
+                num(&mut b, round(x));
+            }
+            b.extend_from_slice(b"],\"positionStatus\":\"defined\"}");
+        }
+        b.extend_from_slice(
+            b"],\"coordinateSystem\":\"RAS\",\"coordinateUnits\":\"mm\",\"description\":",
+        );
+        text(&mut b, &desc);
+        b.extend_from_slice(
+            b",\"display\":{\"glyphScale\":0.5,\"pointLabelsVisibility\":false},\"labelFormat\":\"%N-%d\",\"locked\":true,\"name\":",
+        );
+        text(&mut b, &name);
+        b.extend_from_slice(b",\"type\":\"Curve\"}");
+    }
+    b.extend_from_slice(b"]}");
+    String::from_utf8(b).expect("JSON text is UTF-8")
 }

@@ -99,8 +99,8 @@ pub fn write_exports(
         },
         || -> Result<()> {
             let by_id: HashMap<usize, &PathRecord> = paths.iter().map(|(i, p)| (*i, p)).collect();
-            let doc = markups::best_paths_markups(&res.entries, &by_id, &res.obstacle_classes);
-            let mut text = serde_json::to_string(&doc).map_err(|e| Error::Input(e.to_string()))?;
+            let mut text =
+                markups::best_paths_markups(&res.entries, &by_id, &res.obstacle_classes);
             text.push('\n');
             write_atomic(&mrk, text.as_bytes())
         },
