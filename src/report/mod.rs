@@ -204,12 +204,13 @@ fn file_list(dir: &Path, classes: &[String]) -> Vec<(String, String)> {
 pub const VIEW_CELL_MM: f32 = 3.0;
 
 /// Writes `report.html` of the finished sweep in `dir`, whose results and paths (as
-/// read back from it) are `res` and `paths`, with `cortex` in its 3-D view, coarsened,
+/// read back from it) are `res`, `paths` and `profiles`, with `cortex` in its 3-D view, coarsened,
 /// and `slices` in the needle's-eye viewer; returns its path.
 pub fn write_report(
     dir: &Path,
     res: &ResultsFile,
     paths: &[(usize, PathRecord)],
+    profiles: &HashMap<usize, ProfileRecord>,
     cortex: Option<&Mesh>,
     slices: Option<&slices::SliceVolume>,
 ) -> Result<PathBuf> {
@@ -235,11 +236,10 @@ pub fn write_report(
             triangles,
         }
     });
-    let profiles = read_profiles(dir)?;
     let inp = ReportInput {
         results: res,
         paths,
-        profiles: &profiles,
+        profiles,
         manifest: manifest.as_ref(),
         run: run.as_ref(),
         figures: &figures,
@@ -274,11 +274,16 @@ pub fn after_sweep(scn: &crate::Scenario, dir: &Path, figures: bool) -> Result<A
     // Reading back the results, the model and the paths are independent; so are the
     // figures and the exports, slices and T1 (the report, which embeds the figures and
     // lists every file, comes last).
-    let (res, (model, paths)) = rayon::join(
+    let (res, (model, (paths, profiles))) = rayon::join(
         || results::read_results(dir),
-        || rayon::join(|| scn.load_model(), || read_paths(dir)),
+        || {
+            rayon::join(
+                || scn.load_model(),
+                || rayon::join(|| read_paths(dir), || read_profiles(dir)),
+            )
+        },
     );
-    let (res, (eff, vol), paths) = (res?, model?, paths?);
+    let (res, (eff, vol), paths, profiles) = (res?, model?, paths?, profiles?);
     let cortex = from_sweep::cortex_mesh(&eff, &vol)?;
     log::info!(
         "results read back, volume and cortex mesh in {:.2} s",
@@ -320,6 +325,7 @@ pub fn after_sweep(scn: &crate::Scenario, dir: &Path, figures: bool) -> Result<A
         dir,
         &res,
         &paths,
+        &profiles,
         Some(&cortex),
         slices.as_ref(),
     )?);
