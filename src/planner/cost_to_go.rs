@@ -1,8 +1,6 @@
 //! The cost-to-go field of the map search (D17, step 1 of `planner::map`): one per
 //! target, shared by every entry.
 
-use std::collections::BinaryHeap;
-
 use glam::{DMat3, DMat4, DVec3};
 
 use super::World;
@@ -89,14 +87,14 @@ impl CostToGo {
         // Queue items pack (value bits, voxel) into one u64: an f32 ≥ 0 orders as its
         // bits, and ties go to the lower voxel index.
         let pack = |v: f32, i: u32| (u64::from(v.to_bits()) << 32) | u64::from(i);
-        let mut heap: BinaryHeap<std::cmp::Reverse<u64>> = BinaryHeap::new();
+        let mut heap = RadixHeap::default();
         for &gv in &world.goal_voxels {
             if density[gv as usize].is_finite() {
                 values[gv as usize] = 0.0;
-                heap.push(std::cmp::Reverse(pack(0.0, gv)));
+                heap.push(pack(0.0, gv));
             }
         }
-        while let Some(std::cmp::Reverse(item)) = heap.pop() {
+        while let Some(item) = heap.pop() {
             let (vi, i) = (f32::from_bits((item >> 32) as u32), item as u32);
             let i = i as usize;
             if vi > values[i] {
@@ -124,7 +122,7 @@ impl CostToGo {
                 if nv < values[j] {
                     values[j] = nv;
                     parent[j] = i as u32;
-                    heap.push(std::cmp::Reverse(pack(nv, j as u32)));
+                    heap.push(pack(nv, j as u32));
                 }
             }
         }
@@ -250,6 +248,64 @@ impl CostToGo {
     pub fn at(&self, p: DVec3) -> f64 {
         self.index(p)
             .map_or(f64::INFINITY, |i| self.values[i] as f64)
+    }
+}
+
+/// A monotone min-queue of u64 keys (a radix heap): every key pushed is at least the
+/// last one popped, as in Dijkstra, where a step adds a positive cost (a key below it
+/// would be a bug: it panics). It pops the same keys in the same order as a binary heap,
+/// at a fraction of the cost: a key sits in the bucket of the highest bit in which it
+/// differs from the last key popped, and only the lowest non-empty bucket is ever
+/// redistributed.
+struct RadixHeap {
+    last: u64,
+    len: usize,
+    buckets: [Vec<u64>; 65],
+}
+
+impl Default for RadixHeap {
+    fn default() -> RadixHeap {
+        RadixHeap {
+            last: 0,
+            len: 0,
+            buckets: std::array::from_fn(|_| Vec::new()),
+        }
+    }
+}
+
+impl RadixHeap {
+    fn bucket(&self, k: u64) -> usize {
+        (64 - (k ^ self.last).leading_zeros()) as usize
+    }
+
+    fn push(&mut self, k: u64) {
+        assert!(k >= self.last, "radix heap: key {k} below the last popped {}", self.last);
+        let b = self.bucket(k);
+        self.buckets[b].push(k);
+        self.len += 1;
+    }
+
+    fn pop(&mut self) -> Option<u64> {
+        if self.len == 0 {
+            return None;
+        }
+        if self.buckets[0].is_empty() {
+            let b = (1..65).find(|&b| !self.buckets[b].is_empty())?;
+            let items = std::mem::take(&mut self.buckets[b]);
+            self.last = *items.iter().min().expect("a non-empty bucket");
+            for k in items.iter().copied() {
+                let nb = self.bucket(k);
+                self.buckets[nb].push(k);
+            }
+            // Keep the emptied bucket's allocation for later keys.
+            let mut items = items;
+            items.clear();
+            if self.buckets[b].is_empty() {
+                self.buckets[b] = items;
+            }
+        }
+        self.len -= 1;
+        self.buckets[0].pop()
     }
 }
 
@@ -496,5 +552,55 @@ impl World {
         let shared =
             super::map::MapShared::with_field(self, super::map::MapParams::for_world(self), ctg);
         let _ = self.map_shared.0.set(std::sync::Arc::new(shared));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::RadixHeap;
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+
+    /// Dijkstra-like use (every push at least the last pop, distinct keys): the radix heap
+    /// pops exactly what a binary heap pops, over many seeds.
+    #[test]
+    fn the_radix_heap_pops_as_a_binary_heap_does() {
+        for seed in 0..200u64 {
+            let mut rng = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+            let mut next = move || {
+                rng ^= rng << 13;
+                rng ^= rng >> 7;
+                rng ^= rng << 17;
+                rng
+            };
+            let (mut radix, mut binary) = (RadixHeap::default(), BinaryHeap::new());
+            let mut seen = std::collections::HashSet::new();
+            let mut last = 0u64;
+            let mut push = |k: u64, r: &mut RadixHeap, b: &mut BinaryHeap<Reverse<u64>>| {
+                if seen.insert(k) {
+                    r.push(k);
+                    b.push(Reverse(k));
+                }
+            };
+            for _ in 0..5 {
+                let k = next() >> (next() % 40);
+                push(k, &mut radix, &mut binary);
+            }
+            for _ in 0..2000 {
+                match (radix.pop(), binary.pop()) {
+                    (Some(a), Some(Reverse(b))) => {
+                        assert_eq!(a, b, "seed {seed}");
+                        assert!(a >= last);
+                        last = a;
+                    }
+                    (None, None) => break,
+                    (a, b) => panic!("seed {seed}: {a:?} against {b:?}"),
+                }
+                for _ in 0..(next() % 4) {
+                    let k = last.saturating_add(next() >> (next() % 60 + 4));
+                    push(k, &mut radix, &mut binary);
+                }
+            }
+        }
     }
 }
