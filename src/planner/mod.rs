@@ -16,6 +16,7 @@ pub mod multigrid;
 pub mod policy;
 pub mod profile;
 pub mod rrt_star;
+mod site_tree;
 pub mod tree;
 
 use glam::{DMat4, DVec3};

@@ -5,9 +5,10 @@
 //! closest approach as an extra sample, so that the profile's minimum per class *is*
 //! the path's clearance (not a sample near it).
 //!
-//! * Distances at a point come from [`ExactDistance::nearest`] (feature-transform
-//!   candidate, then the certified scan), on the class's own grid when the world has one
-//!   ([`World::class_fields`]), else on the working grid.
+//! * Distances at a point come from a k-d tree of the class's obstacle voxel centres
+//!   (`planner::site_tree`: the exact nearest centre, as a brute-force scan finds it),
+//!   on the class's own grid when the world has one ([`World::class_fields`]), else on
+//!   the working grid.
 //! * The closest approach is found by branch and bound over the pieces between
 //!   consecutive breakpoints (the samples and the joints of the arcs, so each piece
 //!   lies on one arc and is at most one step long): a piece `[a, b]` with exact end
@@ -24,6 +25,7 @@
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+use super::site_tree::SiteTree;
 use super::World;
 use crate::error::{Error, Result};
 use crate::field::exact::ExactDistance;
@@ -137,94 +139,6 @@ fn grids_of(world: &World) -> Vec<Grid> {
 /// [`ProfileIndex::profile`].
 pub fn path_profile(world: &World, arcs: &[Arc], step_mm: f64) -> Result<Profile> {
     ProfileIndex::new(world)?.profile(arcs, step_mm)
-}
-
-/// The obstacle voxel centres of one class in a static k-d tree (exact nearest
-/// neighbour: the same Euclidean distance between world points as a brute-force scan).
-#[derive(Clone, Debug)]
-struct SiteTree {
-    /// Sites in k-d order: the median of each range `[lo, hi)` sits at its middle,
-    /// split on axis `depth % 3`.
-    pts: Vec<DVec3>,
-    ijk: Vec<[u32; 3]>,
-}
-
-impl SiteTree {
-    fn new(mut sites: Vec<(DVec3, [u32; 3])>) -> SiteTree {
-        fn build(v: &mut [(DVec3, [u32; 3])], depth: usize) {
-            if v.len() <= 1 {
-                return;
-            }
-            let a = depth % 3;
-            let mid = v.len() / 2;
-            v.select_nth_unstable_by(mid, |p, q| p.0[a].total_cmp(&q.0[a]).then(p.1.cmp(&q.1)));
-            let (l, r) = v.split_at_mut(mid);
-            build(l, depth + 1);
-            build(&mut r[1..], depth + 1);
-        }
-        build(&mut sites, 0);
-        SiteTree {
-            pts: sites.iter().map(|s| s.0).collect(),
-            ijk: sites.iter().map(|s| s.1).collect(),
-        }
-    }
-
-    /// The nearest site to `q`: (squared distance mm², its index); ties: the first
-    /// met in the descent. `hint` (a site near `q`, e.g. the previous sample's nearest)
-    /// only starts the search with a tight bound: just above the hint's distance, so
-    /// every site the plain descent would return is still met, and first (the result is
-    /// the same with or without a hint).
-    fn nearest(&self, q: DVec3, hint: Option<usize>) -> Option<(f64, usize)> {
-        // Descends near side first; a far side is skipped when the squared distance from
-        // `q` to its cell (`rd`, kept per axis in `off`: Arya and Mount's incremental
-        // distance) exceeds the best so far. The cell bound is a lower bound on every
-        // site inside, so the nearest site (and the first of equal ones met) is never
-        // skipped.
-        fn go(
-            t: &SiteTree,
-            q: DVec3,
-            (lo, hi): (usize, usize),
-            depth: usize,
-            (rd, mut off): (f64, [f64; 3]),
-            best: &mut (f64, usize),
-        ) {
-            if lo >= hi {
-                return;
-            }
-            let mid = lo + (hi - lo) / 2;
-            let p = t.pts[mid];
-            let d2 = p.distance_squared(q);
-            if d2 < best.0 {
-                *best = (d2, mid);
-            }
-            let a = depth % 3;
-            let diff = q[a] - p[a];
-            let (near, far) = if diff < 0.0 {
-                ((lo, mid), (mid + 1, hi))
-            } else {
-                ((mid + 1, hi), (lo, mid))
-            };
-            go(t, q, near, depth + 1, (rd, off), best);
-            let rd_far = rd - off[a] * off[a] + diff * diff;
-            if rd_far <= best.0 {
-                off[a] = diff;
-                go(t, q, far, depth + 1, (rd_far, off), best);
-            }
-        }
-        if self.pts.is_empty() {
-            return None;
-        }
-        let bound = hint
-            .and_then(|h| self.pts.get(h))
-            .map_or(f64::INFINITY, |p| {
-                let d2 = p.distance_squared(q);
-                d2 + d2 * 1e-9 + 1e-12
-            });
-        let mut best = (bound, usize::MAX);
-        go(self, q, (0, self.pts.len()), 0, (0.0, [0.0; 3]), &mut best);
-        debug_assert!(best.1 != usize::MAX);
-        Some(best)
-    }
 }
 
 /// What profiles of one world need, built once: per class a k-d tree of its obstacle
@@ -603,3 +517,4 @@ pub fn profiles_json(classes: &[String], items: &[(usize, &ProfileRecord)]) -> S
     s.push_str("]}\n");
     s
 }
+
