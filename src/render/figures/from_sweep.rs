@@ -142,8 +142,10 @@ pub fn sweep_figures(
             .map(|r| r.placement_tolerance_mm)
             .collect(),
     ));
-    let mut written = Vec::new();
-    let mut panels = Vec::new();
+    // Rendered in turn (one device), encoded and written in parallel at the end: PNG
+    // encoding took about half of each figure's time.
+    let mut done: Vec<(String, image::RgbaImage, f64)> = Vec::new();
+    let mut small: Vec<image::RgbaImage> = Vec::new();
     for (i, (title, label, v)) in values.iter().enumerate() {
         let t = Instant::now();
         let map = EntryMap {
@@ -155,29 +157,21 @@ pub fn sweep_figures(
             range: None,
         };
         let img = figures::entry_map_panel(&p.ctx, &p.renderer, &map, &opts)?;
-        save(
-            out,
-            &format!("fig7{}", (b'a' + i as u8) as char),
+        small.push(image::imageops::resize(
             &img,
-            t,
-            &mut written,
-        )?;
-        panels.push(img);
+            img.width() / 2,
+            img.height() / 2,
+            image::imageops::FilterType::Triangle,
+        ));
+        done.push((
+            format!("fig7{}", (b'a' + i as u8) as char),
+            img,
+            t.elapsed().as_secs_f64(),
+        ));
     }
     let t = Instant::now();
-    let small: Vec<image::RgbaImage> = panels
-        .iter()
-        .map(|img| {
-            image::imageops::resize(
-                img,
-                img.width() / 2,
-                img.height() / 2,
-                image::imageops::FilterType::Triangle,
-            )
-        })
-        .collect();
     let comp = compose_grid(&small, 2, (opts.height / 120).max(4), true);
-    save(out, "fig7", &comp, t, &mut written)?;
+    done.push(("fig7".into(), comp, t.elapsed().as_secs_f64()));
     let t = Instant::now();
     let curved: Vec<bool> = res.entries.iter().map(EntryRow::feasible).collect();
     let straight: Vec<bool> = res.entries.iter().map(|r| r.line_feasible).collect();
@@ -193,8 +187,21 @@ pub fn sweep_figures(
         },
         &opts,
     )?;
-    save(out, "fig8", &f8, t, &mut written)?;
-    Ok(written)
+    done.push(("fig8".into(), f8, t.elapsed().as_secs_f64()));
+    use rayon::prelude::*;
+    done.into_par_iter()
+        .map(|(name, img, secs)| {
+            let t = Instant::now();
+            let path = out.join(format!("{name}.png"));
+            save_png(&path, &img)?;
+            Ok(Written {
+                name,
+                path,
+                seconds: secs + t.elapsed().as_secs_f64(),
+                note: None,
+            })
+        })
+        .collect()
 }
 
 /// The entry Fig. 5 and 6 show: the cheapest entry whose straight path is blocked but
