@@ -146,14 +146,21 @@ pub fn run_sweep_prepared(
                 if opts.shard.is_none() {
                     let t = Instant::now();
                     exchange = super::exchange::apply(&prep.world, eval, &mut all)?;
-                    stages.done("exchange", t);
+                    if exchange.is_some() {
+                        stages.done("exchange", t);
+                    }
                     edges += exchange.as_ref().map_or(0, |x| x.edges);
                 }
                 // Profiles from the stored paths, so a run, a resumed run and a merge
                 // of shards compute them from the same arcs.
                 let t = Instant::now();
+                let missing = all
+                    .iter()
+                    .any(|l| l.path.is_some() && l.profile.is_none());
                 super::exchange::fill_profiles(&prep.world, &mut all)?;
-                stages.done("profiles", t);
+                if missing {
+                    stages.done("profiles", t);
+                }
             }
             Ok((all, edges, tp, exchange, stages))
         })();
