@@ -478,14 +478,28 @@ class Plan(NamedTuple):
         return _write_json(path, self.markups_document)
 
 
-def plan(scn: Scenario, entry: Sequence[float], heading: Optional[Sequence[float]] = None) -> Plan:
+def plan(
+    scn: Scenario,
+    entry: Sequence[float],
+    heading: Optional[Sequence[float]] = None,
+    *,
+    sweep: Union["Sweep", PathLike, None] = None,
+) -> Plan:
     """``needleplan plan``: line, arc and the map search (or RRT*, ``planner.method =
     "paper"``) from one entry point (RAS mm); ``heading`` defaults to the direction of
-    the target. Raises :class:`InputError` for an entry outside the volume."""
+    the target. Raises :class:`InputError` for an entry outside the volume.
+
+    ``sweep`` (a :class:`Sweep` or a sweep folder of the same scenario) is ``plan
+    --from``: ``entry`` must be one of its entries; its heading and field are used, and
+    its map path, evaluated again, stands for the map search when it is cheaper (the
+    neighbour exchange can give an entry a path its own search does not find)."""
     _check_scenario(scn)
     e = _vec3("entry", entry)
     h = None if heading is None else _vec3("heading", heading)
-    doc = json.loads(_native.plan(scn._native, e, h))
+    folder = None
+    if sweep is not None:
+        folder = str(sweep.folder if isinstance(sweep, Sweep) else os.fspath(sweep))
+    doc = json.loads(_native.plan(scn._native, e, h, folder))
     out = doc["outcome"]
     paths = {
         k: (None if v is None else _path_of(v, "polyline_mm")) for k, v in out["paths"].items()

@@ -419,18 +419,29 @@ fn after_sweep(
 }
 
 /// `needleplan plan` without its files: the outcome document of `path.json` and the
-/// Slicer markups of the best path (JSON text).
+/// Slicer markups of the best path (JSON text). With `sweep_dir` (`plan --from`): an
+/// entry of that sweep of the same scenario, with its heading, its field, and its map
+/// path when cheaper.
 #[pyfunction]
-#[pyo3(signature = (scn, entry, heading=None))]
+#[pyo3(signature = (scn, entry, heading=None, sweep_dir=None))]
 fn plan(
     py: Python<'_>,
     scn: &PyScenario,
     entry: [f64; 3],
     heading: Option<[f64; 3]>,
+    sweep_dir: Option<PathBuf>,
 ) -> PyResult<String> {
     use needleplan::planner::{self, export};
+    use needleplan::sweep::exchange::{sweep_entry, take_sweep_path};
     let given = scn.inner.clone();
     run_detached(py, move || {
+        let (given, from) = match &sweep_dir {
+            Some(d) => (
+                needleplan::sweep::manifest::check_provenance(d, &given)?,
+                Some((d.clone(), sweep_entry(d, entry)?)),
+            ),
+            None => (given, None),
+        };
         if !given.targets.is_empty() {
             return Err(Error::Input(format!(
                 "plan: scenario {:?} has [[targets]]; plan with a scenario of one [target]",
@@ -451,18 +462,28 @@ fn plan(
         let fields = needleplan::field::compute_fields(&scn, &vol, None)?;
         let mut world = planner::build_world(&scn, &vol, fields, None)?;
         planner::multigrid::attach_own_grids(&mut world, &own, None)?;
-        let h = match heading {
-            Some(h) => DVec3::from_array(h)
+        if let Some((d, _)) = &from {
+            let f = d.join(planner::cost_to_go::FILE_NAME);
+            if f.exists() {
+                world.cost_to_go_file(&f)?;
+            }
+        }
+        let h = match (heading, &from) {
+            (Some(h), _) => DVec3::from_array(h)
                 .try_normalize()
                 .ok_or_else(|| Error::Input("heading must not be the zero vector".into()))?,
-            None => (world.goal_point - e)
+            (None, Some((_, se))) => DVec3::from_array(se.row.heading),
+            (None, None) => (world.goal_point - e)
                 .try_normalize()
                 .ok_or_else(|| Error::Input("the entry coincides with the target point".into()))?,
         };
         let eval = planner::multigrid::evaluator(&world)?;
-        let out = planner::plan_by_method(&world, &*eval, &[(e, h, scn.planner.seed)], 1)?
+        let mut out = planner::plan_by_method(&world, &*eval, &[(e, h, scn.planner.seed)], 1)?
             .pop()
             .expect("one outcome per entry");
+        if let Some((_, se)) = &from {
+            take_sweep_path(&world, &*eval, se, h, &mut out)?;
+        }
         let doc = export::outcome_json(e, h, &out, &world.fields);
         let markups = out
             .best_path()

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import needleplan as npl
-from conftest import MNI, SCN_2MM, read_csv, read_json
+from conftest import MNI, SCN_2MM, read_csv, read_json, run_cli
 
 
 def assert_table_is_csv(table, csv_path):
@@ -64,6 +64,26 @@ def test_phantom_sweep_equals_cli(phantom):
 
 def test_real_2mm_sweep_equals_cli(real2mm):
     check_pair(real2mm)
+
+
+def test_plan_from_a_sweep_equals_plan_from_on_the_cli(real2mm, cli, tmp_path):
+    # An entry the neighbour exchange improved: `plan(..., sweep=)` reports the sweep's
+    # path, as `needleplan plan --from` does, whether given the folder or the Sweep.
+    t = real2mm.py.table
+    i = int(np.nonzero(t["map_exchange"])[0][0])
+    entry = [float(t["x_mm"][i]), float(t["y_mm"][i]), float(t["z_mm"][i])]
+    run_cli(
+        cli, "plan", "-s", SCN_2MM, "--entry=" + ",".join(map(repr, entry)),
+        "--from", real2mm.cli_dir, "--out", tmp_path,
+    )
+    doc = read_json(tmp_path / "path.json")
+    for sweep in (real2mm.cli_dir, real2mm.py):
+        p = npl.plan(real2mm.scn, entry, sweep=sweep)
+        assert p.document == doc
+        assert p.best == "map"
+        assert abs(p.document["paths"]["map"]["cost"] - t["cost"][i]) <= 1e-9 * t["cost"][i]
+    own = npl.plan(real2mm.scn, entry, heading=[float(t[k][i]) for k in ("heading_x", "heading_y", "heading_z")])
+    assert own.paths["map"] is None or own.document["paths"]["map"]["cost"] > t["cost"][i]
 
 
 def test_write_writes_what_the_cli_writes(real2mm, tmp_path):

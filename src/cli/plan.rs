@@ -24,7 +24,8 @@ pub fn run(a: PlanArgs) -> Result<()> {
     let (given, from) = match &a.from {
         Some(d) => {
             let scn = needleplan::sweep::manifest::check_provenance(d, &scn)?;
-            let row = sweep_entry(d, a.entry)?;
+            let row = needleplan::sweep::exchange::sweep_entry(d, a.entry)
+                .with_context(|| "--from".to_string())?;
             (scn, Some((d.clone(), row)))
         }
         None => (scn, None),
@@ -76,7 +77,7 @@ pub fn run(a: PlanArgs) -> Result<()> {
         (Some(h), _) => DVec3::from_array(h)
             .try_normalize()
             .context("--heading must not be the zero vector")?,
-        (None, Some((_, (row, _)))) => DVec3::from_array(row.heading),
+        (None, Some((_, e))) => DVec3::from_array(e.row.heading),
         (None, None) => (world.goal_point - entry)
             .try_normalize()
             .context("the entry coincides with the target point")?,
@@ -94,8 +95,18 @@ pub fn run(a: PlanArgs) -> Result<()> {
         .pop()
         .expect("one outcome per entry");
     let t_all = t.elapsed().as_secs_f64();
-    if let Some((dir, (row, Some(rec)))) = &from {
-        take_sweep_path(&world, &*eval, dir, row, rec, heading, &mut out)?;
+    if let Some((dir, e)) = &from {
+        let own = out.map.as_ref().map(|m| m.cost);
+        let taken = needleplan::sweep::exchange::take_sweep_path(&world, &*eval, e, heading, &mut out)
+            .with_context(|| format!("--from {}", dir.display()))?;
+        if let Some(c) = taken {
+            println!(
+                "map       the sweep's path of entry {} ({}): cost {c:.4} here, against {} from this entry's own search",
+                e.row.id,
+                if e.row.map_exchange { "from its neighbour exchange" } else { "its own search" },
+                own.map_or("none".to_string(), |o| format!("{o:.4}"))
+            );
+        }
     }
     println!(
         "entry {entry:?} heading {heading:?} target point {:?}",
@@ -220,78 +231,3 @@ pub fn run(a: PlanArgs) -> Result<()> {
     finish_output(&out_dir, manifest, t_run)
 }
 
-/// The row (and stored path) of the sweep in `dir` whose entry is at `entry` (mm, to
-/// 1 µm): entries are voxel centres, written with full precision in `results.csv`.
-fn sweep_entry(
-    dir: &std::path::Path,
-    entry: [f64; 3],
-) -> Result<(
-    needleplan::sweep::results::EntryRow,
-    Option<needleplan::sweep::results::PathRecord>,
-)> {
-    use glam::DVec3;
-    let res = needleplan::sweep::results::read_results(dir)?;
-    let e = DVec3::from_array(entry);
-    let Some(row) = res
-        .entries
-        .into_iter()
-        .find(|r| (DVec3::from_array(r.position) - e).length() <= 1e-3)
-    else {
-        bail!(
-            "--from {}: the sweep has no entry at {entry:?} mm (take x_mm, y_mm, z_mm from its results.csv)",
-            dir.display()
-        );
-    };
-    let path = needleplan::report::read_paths(dir)?
-        .into_iter()
-        .find(|(id, _)| *id == row.id)
-        .map(|(_, p)| p);
-    Ok((row, path))
-}
-
-/// Puts the sweep's map path of `row` in place of this search's when it is cheaper,
-/// evaluated again here (it must reproduce the sweep's cost), and says so.
-fn take_sweep_path(
-    world: &needleplan::planner::World,
-    eval: &dyn needleplan::cost::EdgeEvaluator,
-    dir: &std::path::Path,
-    row: &needleplan::sweep::results::EntryRow,
-    rec: &needleplan::sweep::results::PathRecord,
-    heading: glam::DVec3,
-    out: &mut needleplan::planner::PlanOutcome,
-) -> Result<()> {
-    if rec.method != "map" || (heading - glam::DVec3::from_array(row.heading)).length() > 1e-9 {
-        return Ok(());
-    }
-    let Some(p) = needleplan::sweep::exchange::evaluate_stored(world, eval, rec)? else {
-        bail!(
-            "--from {}: the path of entry {} collides in this world; is the sweep's volume the same?",
-            dir.display(),
-            row.id
-        );
-    };
-    if (p.cost - rec.cost).abs() > 1e-9 * rec.cost.abs().max(1.0) {
-        bail!(
-            "--from {}: the path of entry {} costs {} here against {} in the sweep",
-            dir.display(),
-            row.id,
-            p.cost,
-            rec.cost
-        );
-    }
-    if out.map.as_ref().is_none_or(|m| p.cost < m.cost) {
-        println!(
-            "map       the sweep's path of entry {} ({}): cost {:.4} here, against {} from this entry's own search",
-            row.id,
-            if row.map_exchange { "from its neighbour exchange" } else { "its own search" },
-            p.cost,
-            out.map.as_ref().map_or("none".to_string(), |m| format!("{:.4}", m.cost))
-        );
-        out.map = Some(p);
-        out.best = needleplan::planner::minimum_cost(out);
-        if out.best.is_some() {
-            out.failure = None;
-        }
-    }
-    Ok(())
-}

@@ -34,19 +34,8 @@ pub const MESH_VTK: &str = "cortex_map.vtk";
 pub const MESH_PLY: &str = "cortex_map.ply";
 /// Every best path as 3D Slicer curves.
 pub const MARKUPS: &str = "best_paths.mrk.json";
-/// Reads `paths.json`: the chosen path of each feasible entry.
-pub fn read_paths(dir: &Path) -> Result<Vec<(usize, PathRecord)>> {
-    #[derive(serde::Deserialize)]
-    struct Item {
-        id: usize,
-        path: PathRecord,
-    }
-    let p = dir.join("paths.json");
-    let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
-    let items: Vec<Item> =
-        serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", p.display())))?;
-    Ok(items.into_iter().map(|i| (i.id, i.path)).collect())
-}
+/// Reads `paths.json` ([`crate::sweep::results::read_paths`]).
+pub use crate::sweep::results::read_paths;
 
 /// Reads `profiles.json` (the clearance profile of each best path, issue 23) by entry
 /// id; empty for a sweep written before profiles.

@@ -172,6 +172,75 @@ pub fn evaluate_stored(
     }))
 }
 
+/// An entry of a finished sweep (`plan --from`): its row and its stored best path.
+#[derive(Clone, Debug)]
+pub struct SweepEntry {
+    pub row: super::EntryRow,
+    pub path: Option<super::PathRecord>,
+}
+
+/// The entry of the finished sweep in `dir` at `entry` (world mm, to 1 µm: entries are
+/// voxel centres, written with full precision in `results.csv`).
+pub fn sweep_entry(dir: &std::path::Path, entry: [f64; 3]) -> Result<SweepEntry> {
+    let res = super::results::read_results(dir)?;
+    let e = DVec3::from_array(entry);
+    let Some(row) = res
+        .entries
+        .into_iter()
+        .find(|r| (DVec3::from_array(r.position) - e).length() <= 1e-3)
+    else {
+        return Err(crate::error::Error::Input(format!(
+            "{}: the sweep has no entry at {entry:?} mm (take x_mm, y_mm, z_mm from its results.csv)",
+            dir.display()
+        )));
+    };
+    let path = super::results::read_paths(dir)?
+        .into_iter()
+        .find(|(id, _)| *id == row.id)
+        .map(|(_, p)| p);
+    Ok(SweepEntry { row, path })
+}
+
+/// Puts the sweep's map path of `entry` in place of `out`'s (planned from the same pose,
+/// `heading`) when it is cheaper: evaluated again in `world` by `eval`, it must
+/// reproduce the sweep's cost. Returns the path's cost when it was taken; `None` when
+/// the sweep's best is no map path, the heading differs, or it is not cheaper. Errors
+/// when the stored path collides or costs otherwise here (another volume).
+pub fn take_sweep_path(
+    world: &World,
+    eval: &dyn EdgeEvaluator,
+    entry: &SweepEntry,
+    heading: DVec3,
+    out: &mut planner::PlanOutcome,
+) -> Result<Option<f64>> {
+    let (row, Some(rec)) = (&entry.row, &entry.path) else {
+        return Ok(None);
+    };
+    if rec.method != "map" || (heading - DVec3::from_array(row.heading)).length() > 1e-9 {
+        return Ok(None);
+    }
+    let bad = |what: String| crate::error::Error::Input(format!("entry {} of the sweep: {what}", row.id));
+    let Some(p) = evaluate_stored(world, eval, rec)? else {
+        return Err(bad("its path collides in this world; is the sweep's volume the same?".into()));
+    };
+    if (p.cost - rec.cost).abs() > 1e-9 * rec.cost.abs().max(1.0) {
+        return Err(bad(format!(
+            "its path costs {} here against {} in the sweep",
+            p.cost, rec.cost
+        )));
+    }
+    if out.map.as_ref().is_some_and(|m| m.cost <= p.cost) {
+        return Ok(None);
+    }
+    let cost = p.cost;
+    out.map = Some(p);
+    out.best = planner::minimum_cost(out);
+    if out.best.is_some() {
+        out.failure = None;
+    }
+    Ok(Some(cost))
+}
+
 /// Gives every line with a path and without a profile its path's clearance profile, in
 /// parallel: a map run's lines after the exchange (its planning leaves them out), or a
 /// journal written before profiles existed.

@@ -485,6 +485,20 @@ pub fn read_results(dir: &Path) -> Result<ResultsFile> {
     serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", p.display())))
 }
 
+/// Reads `paths.json` of a finished sweep: the chosen path of each feasible entry.
+pub fn read_paths(dir: &Path) -> Result<Vec<(usize, PathRecord)>> {
+    #[derive(Deserialize)]
+    struct Item {
+        id: usize,
+        path: PathRecord,
+    }
+    let p = dir.join("paths.json");
+    let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+    let items: Vec<Item> =
+        serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", p.display())))?;
+    Ok(items.into_iter().map(|i| (i.id, i.path)).collect())
+}
+
 /// The `paths.json` text: an array of `{"id", "path"}` objects in id order, one per
 /// line (compact, full precision: 4.5 MB on the real 2 mm case, against 8.2 MB pretty).
 fn paths_json(lines: &[JournalLine]) -> String {
