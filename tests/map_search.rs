@@ -331,7 +331,10 @@ fn a_written_field_reads_back_equal_and_a_foreign_or_truncated_one_is_refused() 
     old[..8].copy_from_slice(b"NPCTG001");
     std::fs::write(&cut, &old).unwrap();
     let e = CostToGo::read(&cut, fp).unwrap_err().to_string();
-    assert!(e.contains("older needleplan") && e.contains("cut.bin"), "{e}");
+    assert!(
+        e.contains("older needleplan") && e.contains("cut.bin"),
+        "{e}"
+    );
     // The file stores a bit per voxel and the value and voxel ahead of the reachable ones.
     let finite = built.values.iter().filter(|v| v.is_finite()).count();
     assert_eq!(

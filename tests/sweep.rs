@@ -763,7 +763,10 @@ fn plan_from_the_sweep_reports_the_exchanged_path_of_an_entry() {
     let with = plan(true, &d.path().join("with"));
     let own = plan(false, &d.path().join("own"));
     let c = cost(&with).expect("a map path with --from");
-    assert!((c - swept).abs() <= 1e-9 * swept, "{c} against the sweep's {swept}");
+    assert!(
+        (c - swept).abs() <= 1e-9 * swept,
+        "{c} against the sweep's {swept}"
+    );
     assert_eq!(with["best"], "map");
     let tol = scenario().planner.map_tolerance;
     assert!(

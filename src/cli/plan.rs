@@ -91,19 +91,21 @@ pub fn run(a: PlanArgs) -> Result<()> {
     eval.evaluate(&qs, &mut tmp)?;
     let t_lc = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let mut out = planner::plan_by_method(&world, &*eval, &[(entry, heading, scn.planner.seed)], 1)?
-        .pop()
-        .expect("one outcome per entry");
+    let mut out =
+        planner::plan_by_method(&world, &*eval, &[(entry, heading, scn.planner.seed)], 1)?
+            .pop()
+            .expect("one outcome per entry");
     let t_all = t.elapsed().as_secs_f64();
     if let Some((dir, e)) = &from {
         let own = out.map.as_ref().map(|m| m.cost);
-        let taken = needleplan::sweep::exchange::take_sweep_path(&world, &*eval, e, heading, &mut out)
-            .with_context(|| format!("--from {}", dir.display()))?;
+        let taken =
+            needleplan::sweep::exchange::take_sweep_path(&world, &*eval, e, heading, &mut out)
+                .with_context(|| format!("--from {}", dir.display()))?;
         if let Some(c) = taken {
             println!(
                 "map       the sweep's path of entry {} ({}): cost {c:.4} here, against {} from this entry's own search",
                 e.row.id,
-                if e.row.map_exchange { "from its neighbour exchange" } else { "its own search" },
+                if e.row.map_exchange { "from its neighbour exchange" } else { "the sweep's own search" },
                 own.map_or("none".to_string(), |o| format!("{o:.4}"))
             );
         }
@@ -230,4 +232,3 @@ pub fn run(a: PlanArgs) -> Result<()> {
     }
     finish_output(&out_dir, manifest, t_run)
 }
-

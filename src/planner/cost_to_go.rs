@@ -279,7 +279,11 @@ impl RadixHeap {
     }
 
     fn push(&mut self, k: u64) {
-        assert!(k >= self.last, "radix heap: key {k} below the last popped {}", self.last);
+        assert!(
+            k >= self.last,
+            "radix heap: key {k} below the last popped {}",
+            self.last
+        );
         let b = self.bucket(k);
         self.buckets[b].push(k);
         self.len += 1;
@@ -454,7 +458,9 @@ impl CostToGo {
             ));
         };
         let mask = &b[HEAD..HEAD + n.div_ceil(8)];
-        let finite: Vec<usize> = (0..n).filter(|&i| mask[i / 8] >> (i % 8) & 1 == 1).collect();
+        let finite: Vec<usize> = (0..n)
+            .filter(|&i| mask[i / 8] >> (i % 8) & 1 == 1)
+            .collect();
         let data = HEAD + n.div_ceil(8);
         if b.len() != data + 8 * finite.len() {
             return Err(bad(format!(
@@ -475,7 +481,11 @@ impl CostToGo {
         }
         let world_from_voxel = DMat4::from_cols_array(&cols);
         let m = finite.len();
-        let word = |k: usize| -> [u8; 4] { b[data + 4 * k..data + 4 * k + 4].try_into().expect("4 bytes") };
+        let word = |k: usize| -> [u8; 4] {
+            b[data + 4 * k..data + 4 * k + 4]
+                .try_into()
+                .expect("4 bytes")
+        };
         let mut values = vec![f32::INFINITY; n];
         let mut ahead = vec![u32::MAX; n];
         for (k, &i) in finite.iter().enumerate() {

@@ -517,4 +517,3 @@ pub fn profiles_json(classes: &[String], items: &[(usize, &ProfileRecord)]) -> S
     s.push_str("]}\n");
     s
 }
-

@@ -94,7 +94,14 @@ impl SiteTree {
         // Near side first; a far side is visited only when the squared distance from `q`
         // to its cell (`rd`, kept per axis in `off`: Arya and Mount's incremental
         // distance, a lower bound on every site in the cell) is within the best so far.
-        fn go(t: &SiteTree, q: DVec3, id: u32, rd: f64, mut off: [f64; 3], best: &mut (f64, usize)) {
+        fn go(
+            t: &SiteTree,
+            q: DVec3,
+            id: u32,
+            rd: f64,
+            mut off: [f64; 3],
+            best: &mut (f64, usize),
+        ) {
             match t.nodes[id as usize] {
                 SiteNode::Leaf { lo, hi } => {
                     for i in lo as usize..hi as usize {
@@ -112,7 +119,11 @@ impl SiteTree {
                 } => {
                     let a = axis as usize;
                     let diff = q[a] - split;
-                    let (near, far) = if diff <= 0.0 { (left, right) } else { (right, left) };
+                    let (near, far) = if diff <= 0.0 {
+                        (left, right)
+                    } else {
+                        (right, left)
+                    };
                     go(t, q, near, rd, off, best);
                     let rd_far = rd - off[a] * off[a] + diff * diff;
                     if rd_far <= best.0 {
@@ -162,9 +173,16 @@ mod tests {
                     let ijk = [
                         (next() * 30.0) as u32,
                         (next() * 30.0) as u32,
-                        if seed % 2 == 0 { 3 } else { (next() * 30.0) as u32 },
+                        if seed % 2 == 0 {
+                            3
+                        } else {
+                            (next() * 30.0) as u32
+                        },
                     ];
-                    (DVec3::new(ijk[0] as f64, ijk[1] as f64, ijk[2] as f64) * 2.0, ijk)
+                    (
+                        DVec3::new(ijk[0] as f64, ijk[1] as f64, ijk[2] as f64) * 2.0,
+                        ijk,
+                    )
                 })
                 .collect();
             let tree = SiteTree::new(sites.clone());

@@ -88,8 +88,7 @@ pub fn write_exports(
         },
         || -> Result<()> {
             let by_id: HashMap<usize, &PathRecord> = paths.iter().map(|(i, p)| (*i, p)).collect();
-            let mut text =
-                markups::best_paths_markups(&res.entries, &by_id, &res.obstacle_classes);
+            let mut text = markups::best_paths_markups(&res.entries, &by_id, &res.obstacle_classes);
             text.push('\n');
             write_atomic(&mrk, text.as_bytes())
         },

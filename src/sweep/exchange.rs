@@ -219,9 +219,12 @@ pub fn take_sweep_path(
     if rec.method != "map" || (heading - DVec3::from_array(row.heading)).length() > 1e-9 {
         return Ok(None);
     }
-    let bad = |what: String| crate::error::Error::Input(format!("entry {} of the sweep: {what}", row.id));
+    let bad =
+        |what: String| crate::error::Error::Input(format!("entry {} of the sweep: {what}", row.id));
     let Some(p) = evaluate_stored(world, eval, rec)? else {
-        return Err(bad("its path collides in this world; is the sweep's volume the same?".into()));
+        return Err(bad(
+            "its path collides in this world; is the sweep's volume the same?".into(),
+        ));
     };
     if (p.cost - rec.cost).abs() > 1e-9 * rec.cost.abs().max(1.0) {
         return Err(bad(format!(

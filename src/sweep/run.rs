@@ -42,7 +42,10 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
     check_shard(opts.shard)?;
     let t = Instant::now();
     let gpu = crate::gpu::select_compute(opts.backend)?;
-    log::info!("stage compute selection: {:.3} s", t.elapsed().as_secs_f64());
+    log::info!(
+        "stage compute selection: {:.3} s",
+        t.elapsed().as_secs_f64()
+    );
     run_sweep_prepared(scn, opts, gpu.as_ref(), None)
 }
 
@@ -154,9 +157,7 @@ pub fn run_sweep_prepared(
                 // Profiles from the stored paths, so a run, a resumed run and a merge
                 // of shards compute them from the same arcs.
                 let t = Instant::now();
-                let missing = all
-                    .iter()
-                    .any(|l| l.path.is_some() && l.profile.is_none());
+                let missing = all.iter().any(|l| l.path.is_some() && l.profile.is_none());
                 super::exchange::fill_profiles(&prep.world, &mut all)?;
                 if missing {
                     stages.done("profiles", t);
