@@ -60,10 +60,7 @@ pub fn run(a: FiguresArgs) -> Result<()> {
     // The sweep's own path of the entry when the map search gave it: the neighbour
     // exchange (D17) may have improved it beyond what the entry's search alone finds.
     let sweep_path = if row.method.as_deref() == Some("map") && from.join("paths.json").exists() {
-        needleplan::report::read_paths(&from)?
-            .into_iter()
-            .find(|(id, _)| *id == row.id)
-            .map(|(_, p)| p)
+        needleplan::sweep::results::read_path(from, row.id)?
     } else {
         None
     };

@@ -295,18 +295,15 @@ impl RadixHeap {
         }
         if self.buckets[0].is_empty() {
             let b = (1..65).find(|&b| !self.buckets[b].is_empty())?;
-            let items = std::mem::take(&mut self.buckets[b]);
+            let mut items = std::mem::take(&mut self.buckets[b]);
             self.last = *items.iter().min().expect("a non-empty bucket");
-            for k in items.iter().copied() {
+            // Each key now differs from the new last one below bit b: it moves to a lower
+            // bucket, and bucket b gets its emptied allocation back.
+            for k in items.drain(..) {
                 let nb = self.bucket(k);
                 self.buckets[nb].push(k);
             }
-            // Keep the emptied bucket's allocation for later keys.
-            let mut items = items;
-            items.clear();
-            if self.buckets[b].is_empty() {
-                self.buckets[b] = items;
-            }
+            self.buckets[b] = items;
         }
         self.len -= 1;
         self.buckets[0].pop()

@@ -38,8 +38,8 @@
 //! 3. **Ending.** The search of an entry stops when its best path costs at most (1 + δ)
 //!    × the smallest floor still queued (*settled*; on the real 2 mm case, half the
 //!    turning term in the floor took 12 % off the planning for a mean cost 0.07 %
-//!    higher, the whole term 25 % for 0.2 %: `docs/map-search.md`); when, with a path, the last W
-//!    edges brought no fall of the best cost by more than δ (*no gain*; W = the window
+//!    higher, the whole term 25 % for 0.2 %: `docs/map-search.md`); when, with a path,
+//!    the last W edges brought no fall of the best cost by more than δ (*no gain*; W = the window
 //!    × (best cost / root estimate)², at most `settle_growth` times the window: an entry
 //!    whose path costs far more than the estimate promised searches longer); when the
 //!    queue runs dry without a path (the lattice is *exhausted*: ℓ and n are refined to

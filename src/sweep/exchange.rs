@@ -194,10 +194,7 @@ pub fn sweep_entry(dir: &std::path::Path, entry: [f64; 3]) -> Result<SweepEntry>
             dir.display()
         )));
     };
-    let path = super::results::read_paths(dir)?
-        .into_iter()
-        .find(|(id, _)| *id == row.id)
-        .map(|(_, p)| p);
+    let path = super::results::read_path(dir, row.id)?;
     Ok(SweepEntry { row, path })
 }
 
@@ -246,13 +243,13 @@ pub fn take_sweep_path(
 
 /// Gives every line with a path and without a profile its path's clearance profile, in
 /// parallel: a map run's lines after the exchange (its planning leaves them out), or a
-/// journal written before profiles existed.
-pub fn fill_profiles(world: &World, lines: &mut [JournalLine]) -> Result<()> {
+/// journal written before profiles existed. Returns false when no line needed one.
+pub fn fill_profiles(world: &World, lines: &mut [JournalLine]) -> Result<bool> {
     if !lines
         .iter()
         .any(|l| l.path.is_some() && l.profile.is_none())
     {
-        return Ok(());
+        return Ok(false);
     }
     let ix = ProfileIndex::new(world)?;
     lines.par_iter_mut().try_for_each(|l| -> Result<()> {
@@ -264,7 +261,8 @@ pub fn fill_profiles(world: &World, lines: &mut [JournalLine]) -> Result<()> {
             ));
         }
         Ok(())
-    })
+    })?;
+    Ok(true)
 }
 
 fn apply_with(

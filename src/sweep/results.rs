@@ -485,6 +485,15 @@ pub fn read_results(dir: &Path) -> Result<ResultsFile> {
     serde_json::from_str(&text).map_err(|e| Error::Input(format!("{}: {e}", p.display())))
 }
 
+/// The chosen path of entry `id` in `paths.json` of a finished sweep (`None`: the entry
+/// has no path).
+pub fn read_path(dir: &Path, id: usize) -> Result<Option<PathRecord>> {
+    Ok(read_paths(dir)?
+        .into_iter()
+        .find(|(i, _)| *i == id)
+        .map(|(_, p)| p))
+}
+
 /// Reads `paths.json` of a finished sweep: the chosen path of each feasible entry.
 pub fn read_paths(dir: &Path) -> Result<Vec<(usize, PathRecord)>> {
     #[derive(Deserialize)]

@@ -118,7 +118,7 @@ pub fn run_sweep_prepared(
     // The field, when it was not read, is built and then written on a thread of its own
     // while the evaluators are set up and the entries planned (planners that need it
     // first wait for the build; the build is serial, so it never waits for them).
-    let (lines, edges, tp, exchange, planned_stages) = std::thread::scope(|sc| -> Result<_> {
+    let (lines, edges, tp, exchange) = std::thread::scope(|sc| -> Result<_> {
         let builder = field_to_write
             .as_ref()
             .map(|f| sc.spawn(|| prep.world.cost_to_go_file(f)));
@@ -137,7 +137,6 @@ pub fn run_sweep_prepared(
                 on_gpu: gpu_eval.is_some(),
                 seed: scn.planner.seed,
             };
-            let mut stages = Stages::default();
             let (lines, mut edges) = plan(&step, opts, &todo, mine.len(), resumed, &mut journal)?;
             stages.done("plan", tp);
             let mut all = std::mem::take(&mut done_lines);
@@ -157,13 +156,11 @@ pub fn run_sweep_prepared(
                 // Profiles from the stored paths, so a run, a resumed run and a merge
                 // of shards compute them from the same arcs.
                 let t = Instant::now();
-                let missing = all.iter().any(|l| l.path.is_some() && l.profile.is_none());
-                super::exchange::fill_profiles(&prep.world, &mut all)?;
-                if missing {
+                if super::exchange::fill_profiles(&prep.world, &mut all)? {
                     stages.done("profiles", t);
                 }
             }
-            Ok((all, edges, tp, exchange, stages))
+            Ok((all, edges, tp, exchange))
         })();
         if let Some(b) = builder {
             b.join()
@@ -172,7 +169,6 @@ pub fn run_sweep_prepared(
         planned
     })?;
     let planning_seconds = tp.elapsed().as_secs_f64();
-    stages.0.extend(planned_stages.0);
     let planned_now = lines.len() - resumed;
     let all_lines = lines;
     let summary = if all_lines.len() == mine.len() {
