@@ -234,3 +234,73 @@ fn too_many_obstacle_classes_is_a_clear_error() {
     let e = CpuEvaluator::new(&fields, &CostParams::default()).unwrap_err();
     assert!(e.to_string().contains("obstacle classes"), "{e}");
 }
+
+#[test]
+fn a_capped_evaluation_stops_only_above_its_cap_and_is_exact_otherwise() {
+    let scn = synthetic_scenario();
+    let (world, _, _) = synthetic_world(&scn);
+    let eval = CpuEvaluator::new(&world.fields, &scn.cost).unwrap();
+    let mut rng = Pcg64Mcg::seed_from_u64(1709);
+    let (mut stopped, mut kept, mut saved) = (0, 0, 0u64);
+    for round in 0..40 {
+        let queries: Vec<EdgeQuery> = (0..100)
+            .map(|_| {
+                let len = 2.0 + 60.0 * rng.random::<f64>();
+                EdgeQuery {
+                    arc: rand_arc(&mut rng, len),
+                    s0: rng.random::<f64>() * 40.0,
+                    l_min: 40.0 + 40.0 * rng.random::<f64>(),
+                }
+            })
+            .collect();
+        let mut full = Vec::new();
+        eval.evaluate(&queries, &mut full).unwrap();
+        // Caps around the true costs: below, at and above them, and none.
+        let caps: Vec<f64> = full
+            .iter()
+            .map(|r| {
+                let c = if r.cost.is_finite() { r.cost } else { 1.0 };
+                match rng.random_range(0..4u32) {
+                    0 => c * rng.random_range(0.0..1.0),
+                    1 => c,
+                    2 => c * rng.random_range(1.0..2.0),
+                    _ => f64::INFINITY,
+                }
+            })
+            .collect();
+        let mut capped = Vec::new();
+        eval.evaluate_capped(&queries, &caps, &mut capped).unwrap();
+        assert_eq!(capped.len(), queries.len());
+        for ((f, c), &cap) in full.iter().zip(&capped).zip(&caps) {
+            if !c.collides && !c.cost.is_finite() {
+                // Stopped: the full cost is above the cap, or the edge collides further on.
+                assert!(
+                    f.collides || f.cost > cap,
+                    "round {round}: stopped at cap {cap}, cost {}",
+                    f.cost
+                );
+                assert!(c.elements <= f.elements || f.collides);
+                stopped += 1;
+                saved += u64::from(f.elements.saturating_sub(c.elements));
+            } else {
+                assert_eq!(
+                    f, c,
+                    "round {round}: an edge not stopped is evaluated exactly"
+                );
+                kept += 1;
+            }
+        }
+    }
+    assert!(
+        stopped > 200 && kept > 1000,
+        "stopped {stopped}, kept {kept}"
+    );
+    assert!(saved > 0, "stopping early saved no element");
+    // Mismatched lengths are an error, not a silent truncation.
+    let q = EdgeQuery {
+        arc: rand_arc(&mut rng, 10.0),
+        s0: 0.0,
+        l_min: 50.0,
+    };
+    assert!(eval.evaluate_capped(&[q], &[], &mut Vec::new()).is_err());
+}

@@ -422,3 +422,169 @@ fn the_neighbour_exchange_never_raises_a_cost_and_does_not_depend_on_entry_order
     assert_eq!(after, back);
     assert_eq!(rep.rounds, rep2.rounds);
 }
+
+#[test]
+fn the_split_walk_checks_fine_points_only_and_agrees_with_the_fine_walk() {
+    use needleplan::geometry::Arc;
+    use needleplan::planner::map::{walk_arc, walk_arc_split};
+    let scn = synthetic_scenario();
+    let (world, s, _) = synthetic_world(&scn);
+    let shared = MapShared::new(&world, MapParams::for_world(&world));
+    let (lo, hi) = shared.ctg.goal_box;
+    let fine = world.element_spacing;
+    let coarse = 2.0 * fine;
+    let kmax = world.needle.kappa_max;
+    let mut rng = Pcg64Mcg::seed_from_u64(2117);
+    let (mut reached, mut blocked, mut split_only) = (0, 0, 0);
+    for _ in 0..3000 {
+        // Arcs from random points around the target, most of them aimed near it, of
+        // random curvature and length (goal connections reach 60 mm).
+        let start = s.target
+            + DVec3::new(
+                rng.random_range(-30.0..30.0),
+                rng.random_range(-30.0..30.0),
+                rng.random_range(-30.0..30.0),
+            );
+        let aim = (s.target - start).normalize_or_zero();
+        let head = (aim
+            + 0.5
+                * DVec3::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                ))
+        .normalize();
+        let mut normal = DVec3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        normal = (normal - normal.dot(head) * head).normalize();
+        let kappa = if rng.random_bool(0.2) {
+            0.0
+        } else {
+            rng.random_range(0.0..kmax)
+        };
+        let arc = Arc {
+            start,
+            head,
+            kappa,
+            length: rng.random_range(1.0..60.0),
+            normal: if kappa == 0.0 { DVec3::ZERO } else { normal },
+        };
+        // The part of the arc that cannot be in a goal voxel's cell.
+        let gap = (lo - start).max(start - hi).max(DVec3::ZERO).length();
+        let fine_walk = walk_arc(&world, &arc, fine);
+        let split = walk_arc_split(&world, &arc, gap, coarse, fine);
+        match fine_walk {
+            // Every point the split walk checks is a point of the fine walk, and the
+            // fine walk finds no goal before `gap`: where the fine walk passes, the
+            // split walk passes and enters the goal at the same arc length.
+            Some(e) => {
+                assert_eq!(split, Some(e), "arc {arc:?}, gap {gap}");
+                reached += usize::from(e.is_some());
+            }
+            // It may miss a blocked point before `gap` (it checks fewer there), never one
+            // after it.
+            None => match split {
+                None => blocked += 1,
+                Some(Some(_)) => {
+                    panic!("the split walk entered the goal past a blocked point: {arc:?}")
+                }
+                Some(None) => {
+                    split_only += 1;
+                    // Then every point from `gap` on is free: the blocked fine point lies
+                    // before `gap`.
+                    let n = (arc.length / fine).ceil().max(1.0) as usize;
+                    let first_bad = (1..=n)
+                        .map(|k| arc.length * k as f64 / n as f64)
+                        .find(|&t| {
+                            world
+                                .voxel_index(arc.point_at(t))
+                                .is_none_or(|i| !world.free[i])
+                        })
+                        .expect("the fine walk was blocked");
+                    assert!(
+                        first_bad < gap,
+                        "blocked at {first_bad} ≥ gap {gap}: {arc:?}"
+                    );
+                }
+            },
+        }
+    }
+    assert!(
+        reached > 100 && blocked > 20,
+        "reached {reached}, blocked {blocked}"
+    );
+    eprintln!("reached {reached}, blocked {blocked}, passed only by the split walk {split_only}");
+}
+
+/// An evaluator that ignores cost caps (as the GPU evaluator does).
+struct Uncapped<'a>(&'a CpuEvaluator<'a>);
+
+impl EdgeEvaluator for Uncapped<'_> {
+    fn evaluate(
+        &self,
+        edges: &[EdgeQuery],
+        out: &mut Vec<needleplan::cost::EdgeEval>,
+    ) -> needleplan::error::Result<()> {
+        self.0.evaluate(edges, out)
+    }
+}
+
+/// The CPU evaluator, counting the edges it stopped at their cap.
+struct Counting<'a>(&'a CpuEvaluator<'a>, std::sync::atomic::AtomicUsize);
+
+impl EdgeEvaluator for Counting<'_> {
+    fn evaluate(
+        &self,
+        edges: &[EdgeQuery],
+        out: &mut Vec<needleplan::cost::EdgeEval>,
+    ) -> needleplan::error::Result<()> {
+        self.0.evaluate(edges, out)
+    }
+    fn evaluate_capped(
+        &self,
+        edges: &[EdgeQuery],
+        caps: &[f64],
+        out: &mut Vec<needleplan::cost::EdgeEval>,
+    ) -> needleplan::error::Result<()> {
+        self.0.evaluate_capped(edges, caps, out)?;
+        let n = out
+            .iter()
+            .filter(|r| !r.collides && !r.cost.is_finite())
+            .count();
+        self.1.fetch_add(n, std::sync::atomic::Ordering::Relaxed);
+        Ok(())
+    }
+}
+
+#[test]
+fn capped_goal_edges_change_no_answer_of_the_map_search() {
+    let scn = synthetic_scenario();
+    let (world, s, _) = synthetic_world(&scn);
+    let eval = CpuEvaluator::new(&world.fields, &scn.cost).unwrap();
+    let shared = MapShared::new(&world, MapParams::for_world(&world));
+    let mut rng = Pcg64Mcg::seed_from_u64(99);
+    let mut poses = vec![(s.entry, DVec3::new(0.0, 0.0, -1.0))];
+    while poses.len() < 40 {
+        let e = s.target + 38.0 * rand_unit(&mut rng);
+        if world.voxel_index(e).is_some_and(|i| world.free[i]) {
+            let h = ((s.target - e).normalize() + 0.4 * rand_unit(&mut rng)).normalize();
+            poses.push((e, h));
+        }
+    }
+    let counting = Counting(&eval, Default::default());
+    let capped = search_lockstep(&world, &shared, &counting, &poses, 8).unwrap();
+    let stopped = counting.1.into_inner();
+    assert!(stopped > 0, "no goal edge was stopped at its cap");
+    let full = search_lockstep(&world, &shared, &Uncapped(&eval), &poses, 8).unwrap();
+    let with_path = capped.iter().filter(|o| o.path.is_some()).count();
+    assert!(with_path >= 10, "only {with_path} entries found a path");
+    for (k, (a, b)) in capped.iter().zip(&full).enumerate() {
+        assert_eq!(
+            a, b,
+            "entry {k}: stopping goal edges at their cap changed the outcome"
+        );
+    }
+}

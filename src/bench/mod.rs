@@ -167,6 +167,19 @@ impl EdgeEvaluator for Recorder<'_> {
             .extend_from_slice(edges);
         self.inner.evaluate(edges, out)
     }
+
+    fn evaluate_capped(
+        &self,
+        edges: &[EdgeQuery],
+        caps: &[f64],
+        out: &mut Vec<EdgeEval>,
+    ) -> Result<()> {
+        self.log
+            .lock()
+            .map_err(|_| Error::Input("edge recorder poisoned".into()))?
+            .extend_from_slice(edges);
+        self.inner.evaluate_capped(edges, caps, out)
+    }
 }
 
 /// Runs the benchmark of `scn` (checked scenario). `gpu`: the context to measure, or

@@ -132,8 +132,17 @@ impl<'a> CpuEvaluator<'a> {
 
     /// Evaluates one edge (the per-edge body of [`EdgeEvaluator::evaluate`]).
     pub fn evaluate_one(&self, q: &EdgeQuery) -> EdgeEval {
+        self.evaluate_one_capped(q, f64::INFINITY)
+    }
+
+    /// [`Self::evaluate_one`] that stops once the edge's cost is certain to exceed
+    /// `cap` ([`EdgeEvaluator::evaluate_capped`]; the exact model only: the bound model
+    /// evaluates in full). After each element the cost so far plus the rest of the edge
+    /// at g = 1 (g ≥ 1 everywhere) bounds the edge's cost from below; the evaluation
+    /// stops when that bound exceeds `cap` by more than 1e-12 relative (rounding).
+    pub fn evaluate_one_capped(&self, q: &EdgeQuery, cap: f64) -> EdgeEval {
         match &self.exact {
-            Some(x) => self.evaluate_exact(x, q),
+            Some(x) => self.evaluate_exact(x, q, cap),
             None => self.evaluate_bound(q),
         }
     }
@@ -150,7 +159,7 @@ impl<'a> CpuEvaluator<'a> {
     }
 
     /// The exact model (module docs).
-    fn evaluate_exact(&self, x: &ExactDistance, q: &EdgeQuery) -> EdgeEval {
+    fn evaluate_exact(&self, x: &ExactDistance, q: &EdgeQuery, cap: f64) -> EdgeEval {
         let n_o = self.fields.classes();
         let h = self.h;
         let mut min_dist = [FAR; MAX_CLASSES];
@@ -158,7 +167,17 @@ impl<'a> CpuEvaluator<'a> {
         let l = q.arc.length;
         let (k0, k1) = cells(q.s0, l, h);
         let elements = (k1 - k0) as u32;
+        // The cap on Σ w·ḡ (before the division by L_min): cost = (a1·l + a2·Σ w·ḡ)/L_min.
+        let capped = cap.is_finite() && self.a2 > 0.0;
+        let sum_cap = if capped {
+            ((cap * (1.0 + 1e-12)) * q.l_min - self.a1 * l) / self.a2
+        } else {
+            f64::INFINITY
+        };
+        let mut w_done = 0.0f64;
+        let mut seen = 0u32;
         for (s_local, w) in elements_of(q, h) {
+            seen += 1;
             let p = q.arc.point_at(s_local);
             let s = self.sample(p);
             let v = x.voxel(p);
@@ -204,6 +223,13 @@ impl<'a> CpuEvaluator<'a> {
                 gsum += self.g(d);
             }
             sum_wg += w * gsum / n_o as f64;
+            if capped {
+                w_done += w;
+                // The rest of the edge adds at least its length (ḡ ≥ 1).
+                if sum_wg + (l - w_done).max(0.0) > sum_cap {
+                    return crate::cost::capped_eval(seen);
+                }
+            }
         }
         let f_d = sum_wg / q.l_min;
         EdgeEval {
@@ -459,6 +485,37 @@ impl EdgeEvaluator for CpuEvaluator<'_> {
                 .collect_into_vec(out);
         } else {
             out.extend(edges.iter().map(|q| self.evaluate_one(q)));
+        }
+        Ok(())
+    }
+
+    fn evaluate_capped(
+        &self,
+        edges: &[EdgeQuery],
+        caps: &[f64],
+        out: &mut Vec<EdgeEval>,
+    ) -> Result<()> {
+        if caps.len() != edges.len() {
+            return Err(Error::Input(format!(
+                "{} caps for {} edges",
+                caps.len(),
+                edges.len()
+            )));
+        }
+        out.clear();
+        if edges.len() >= PARALLEL_MIN_EDGES {
+            edges
+                .par_iter()
+                .zip(caps)
+                .map(|(q, &c)| self.evaluate_one_capped(q, c))
+                .collect_into_vec(out);
+        } else {
+            out.extend(
+                edges
+                    .iter()
+                    .zip(caps)
+                    .map(|(q, &c)| self.evaluate_one_capped(q, c)),
+            );
         }
         Ok(())
     }

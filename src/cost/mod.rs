@@ -64,4 +64,33 @@ pub struct EdgeEval {
 pub trait EdgeEvaluator {
     /// Clears `out` and fills it with one [`EdgeEval`] per query, in order.
     fn evaluate(&self, edges: &[EdgeQuery], out: &mut Vec<EdgeEval>) -> Result<()>;
+
+    /// [`EdgeEvaluator::evaluate`] with a cost cap per edge (`caps[i]`, cost units; `∞`
+    /// for none): an evaluator may stop an edge once its cost is certain to exceed its
+    /// cap, and then returns it *capped*: not colliding, with `cost = f_d = ∞`. A caller
+    /// gives a cap only where any cost above it means the same to it as no edge (the map
+    /// search: a goal edge that cannot beat the best path), so the answers do not depend
+    /// on whether the evaluator stops early. The default evaluates every edge in full
+    /// (the GPU evaluator; the CPU evaluator stops early).
+    fn evaluate_capped(
+        &self,
+        edges: &[EdgeQuery],
+        caps: &[f64],
+        out: &mut Vec<EdgeEval>,
+    ) -> Result<()> {
+        debug_assert_eq!(edges.len(), caps.len());
+        self.evaluate(edges, out)
+    }
+}
+
+/// The result of an edge whose evaluation stopped at its cap
+/// ([`EdgeEvaluator::evaluate_capped`]) after `elements` elements.
+pub fn capped_eval(elements: u32) -> EdgeEval {
+    EdgeEval {
+        cost: f64::INFINITY,
+        f_d: f64::INFINITY,
+        min_dist: [crate::field::FAR; MAX_CLASSES],
+        collides: false,
+        elements,
+    }
 }

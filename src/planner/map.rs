@@ -29,12 +29,15 @@
 //!    two-arc paths of a resolution-complete planner). A child whose arc enters the goal
 //!    is cut where it enters. Children are lazy: queued on g(parent) plus
 //!    (a1 + a2)·ℓ/L_min plus the child's pose estimate, their edge is evaluated (exactly,
-//!    in a batch: D9) only when taken from the queue; a child whose floor (the same with
+//!    in a batch: D9) only when taken from the queue (a goal edge with a cost cap,
+//!    [`MapPlanner::propose_capped`]: above it, it could not become the best); a child whose floor (the same with
 //!    the position-only field) is not below the best cost is dropped. Poses are merged per (cell, heading bin), cells
 //!    being cubes of ℓ/4 mm in world space (the same lattice on any voxel grid) and bins
 //!    16·2^level per face of the heading cube: a pose is dropped when its cell and bin
 //!    already hold a cheaper one. Every walked point of every arc must be free (inside
-//!    the brain, not an obstacle voxel).
+//!    the brain, not an obstacle voxel): at the voxel spacing where the arc cannot be in
+//!    the goal, at the element spacing after ([`walk_arc_split`]), and a child far from
+//!    the goal is walked only after the cheaper tests kept it.
 //! 3. **Ending.** The search of an entry stops when its best path costs at most (1 + δ)
 //!    × the smallest floor still queued (*settled*; on the real 2 mm case, half the
 //!    turning term in the floor took 12 % off the planning for a mean cost 0.07 %
@@ -337,10 +340,46 @@ impl MapShared {
 /// Walks `arc` at (at most) `spacing` mm, from its first step to its end: `None` when a
 /// point is not free before the goal is reached; else the arc length at which it first
 /// enters the goal (if it does). Points outside the grid are not free.
-pub(crate) fn walk_arc(world: &World, arc: &Arc, spacing: f64) -> Option<Option<f64>> {
+pub fn walk_arc(world: &World, arc: &Arc, spacing: f64) -> Option<Option<f64>> {
     let n = (arc.length / spacing).ceil().max(1.0) as usize;
     for k in 1..=n {
         let s = arc.length * k as f64 / n as f64;
+        let i = world.voxel_index(arc.point_at(s))?;
+        if world.goal[i] && world.free[i] {
+            return Some(Some(s));
+        }
+        if !world.free[i] {
+            return None;
+        }
+    }
+    Some(None)
+}
+
+/// [`walk_arc`] at `fine` mm, except over the first `far` mm of `arc` (a part that
+/// cannot be in the goal): there only enough of its points are checked to be free that
+/// consecutive checked points are at most `coarse` mm apart. The points from `far` on,
+/// and so the arc length at which the arc enters the goal, are those of `walk_arc` at
+/// `fine`. A goal connection, which ends in the goal, is walked finely only near it.
+pub fn walk_arc_split(
+    world: &World,
+    arc: &Arc,
+    far: f64,
+    coarse: f64,
+    fine: f64,
+) -> Option<Option<f64>> {
+    let l = arc.length;
+    let n = (l / fine).ceil().max(1.0) as usize;
+    let at = |k: usize| l * k as f64 / n as f64;
+    let mut last = 0.0;
+    for k in 1..=n {
+        let s = at(k);
+        if k < n && s < far {
+            let next = at(k + 1);
+            if next < far && next - last <= coarse {
+                continue;
+            }
+        }
+        last = s;
         let i = world.voxel_index(arc.point_at(s))?;
         if world.goal[i] && world.free[i] {
             return Some(Some(s));
@@ -534,28 +573,34 @@ impl MapPlanner {
         cell(v.x) | cell(v.y) << 24 | cell(v.z) << 48 | face << 72 | bin(u) << 75 | bin(w) << 91
     }
 
-    /// Walks `arc` at the walk spacing: `None` when a point is not free before the goal
-    /// is reached; else the arc length at which it first enters the goal (if it does).
-    fn walk(world: &World, shared: &MapShared, arc: &Arc) -> Option<Option<f64>> {
-        // Points outside the goal cells' box cannot be in the goal: far from it, a walk
-        // at the voxel spacing checks that the points are free.
+    /// The distance (mm) from the start of `arc` to the goal cells' box: no point of the
+    /// arc within that arc length of its start can lie in a goal voxel's cell.
+    fn goal_gap(shared: &MapShared, arc: &Arc) -> f64 {
         let (lo, hi) = shared.ctg.goal_box;
-        let gap = (lo - arc.start)
+        (lo - arc.start)
             .max(arc.start - hi)
             .max(DVec3::ZERO)
-            .length();
-        let spacing = if gap > arc.length {
-            shared.coarse_walk
-        } else {
-            shared.walk
-        };
-        walk_arc(world, arc, spacing)
+            .length()
     }
 
     /// Queues a lazy child along `arc` from `parent` (cut where it enters the goal).
+    ///
+    /// Every walked point must be free ([`walk_arc_split`]: at the voxel spacing where
+    /// the arc cannot be in the goal, at the element spacing after). An arc that may
+    /// reach the goal is walked first, since the walk finds where it enters the goal.
+    /// Any other arc cannot enter the goal, so the cheap tests (duplicate key, bound)
+    /// come first and only a child that passes them is walked: the same children are
+    /// queued either way.
     fn push_child(&mut self, world: &World, shared: &MapShared, parent: u32, arc: Arc) {
-        let Some(entered) = Self::walk(world, shared, &arc) else {
-            return;
+        let gap = Self::goal_gap(shared, &arc);
+        let far = gap > arc.length;
+        let entered = if far {
+            None
+        } else {
+            match walk_arc_split(world, &arc, gap, shared.coarse_walk, shared.walk) {
+                Some(e) => e,
+                None => return,
+            }
         };
         let arc = match entered {
             Some(s) if s < arc.length => arc.split_at(s).0,
@@ -586,6 +631,9 @@ impl MapPlanner {
         };
         let lb = pn.g + lb_edge;
         if self.best.is_some_and(|(_, b)| lb + h0 >= b) {
+            return;
+        }
+        if far && walk_arc(world, &arc, shared.coarse_walk).is_none() {
             return;
         }
         let id = self.nodes.len() as u32;
@@ -683,6 +731,22 @@ impl MapPlanner {
 
     /// Gathers the next batch of edges into `out`; false when the search has ended.
     pub fn propose(&mut self, world: &World, shared: &MapShared, out: &mut Vec<EdgeQuery>) -> bool {
+        let mut caps = Vec::new();
+        self.propose_capped(world, shared, out, &mut caps)
+    }
+
+    /// [`MapPlanner::propose`] with a cost cap per edge for
+    /// [`crate::cost::EdgeEvaluator::evaluate_capped`]: a goal edge is a solution, and
+    /// one whose cost exceeds the best path's less its parent's cost (plus 1e-9 of it,
+    /// for rounding) would not become the best, so the evaluator may stop it there;
+    /// every other edge is uncapped (its cost decides which poses survive).
+    pub fn propose_capped(
+        &mut self,
+        world: &World,
+        shared: &MapShared,
+        out: &mut Vec<EdgeQuery>,
+        caps: &mut Vec<f64>,
+    ) -> bool {
         if self.end.is_some() {
             return false;
         }
@@ -788,6 +852,11 @@ impl MapPlanner {
                 arc: n.arc,
                 s0: parent_s,
                 l_min: self.l_min,
+            });
+            caps.push(match self.best {
+                // `g` of a lazy node is its parent's cost.
+                Some((_, b)) if n.goal => (b - n.g) + 1e-9 * b,
+                _ => f64::INFINITY,
             });
         }
         true
@@ -976,10 +1045,10 @@ fn search_pass(
             .iter()
             .map(|&(e, h)| MapPlanner::new_with(world, shared, e, h, plain))
             .collect();
-        batch.run(
+        batch.run_capped(
             &mut planners,
             eval,
-            |p, q| p.propose(world, shared, q),
+            |p, q, caps| p.propose_capped(world, shared, q, caps),
             |p, r| p.accept(world, shared, r),
         )?;
         out.extend(planners.iter().map(|p| p.finish(world)));

@@ -5,6 +5,7 @@
 //! centroid when its nearest voxel is a goal voxel, else the goal voxel centre nearest
 //! to the centroid (so non-convex goals such as shells still get a point inside).
 
+mod batch;
 pub mod cost_to_go;
 pub mod curve;
 pub mod exchange;
@@ -17,13 +18,14 @@ pub mod policy;
 pub mod profile;
 pub mod rrt_star;
 mod site_tree;
+pub(crate) use batch::Batch;
 pub mod tree;
 
 use glam::{DMat4, DVec3};
 
 pub use rrt_star::EntryPlanner;
 
-use crate::cost::{EdgeEval, EdgeEvaluator, EdgeQuery, MAX_CLASSES};
+use crate::cost::{EdgeEval, EdgeEvaluator, MAX_CLASSES};
 use crate::error::{Error, Result};
 use crate::field::DistanceFields;
 use crate::geometry::Arc;
@@ -595,60 +597,6 @@ pub(crate) fn single_path(
             .map(|&d| d as f64)
             .collect(),
     })
-}
-
-/// The buffers of lockstep planning (D9): per round, every planner still proposing adds
-/// its edges to one batch, the batch goes to the evaluator, and each planner takes back
-/// its slice of the results. A planner that proposes nothing is done.
-#[derive(Default)]
-pub(crate) struct Batch {
-    queries: Vec<EdgeQuery>,
-    results: Vec<EdgeEval>,
-    ranges: Vec<(usize, usize, usize)>,
-    active: Vec<bool>,
-}
-
-impl Batch {
-    /// Steps `planners` until none proposes an edge.
-    pub(crate) fn run<P>(
-        &mut self,
-        planners: &mut [P],
-        eval: &dyn EdgeEvaluator,
-        mut propose: impl FnMut(&mut P, &mut Vec<EdgeQuery>) -> bool,
-        mut accept: impl FnMut(&mut P, &[EdgeEval]),
-    ) -> Result<()> {
-        self.active.clear();
-        self.active.resize(planners.len(), true);
-        loop {
-            self.queries.clear();
-            self.ranges.clear();
-            for (i, p) in planners.iter_mut().enumerate() {
-                if !self.active[i] {
-                    continue;
-                }
-                let start = self.queries.len();
-                if propose(p, &mut self.queries) {
-                    self.ranges.push((i, start, self.queries.len()));
-                } else {
-                    self.active[i] = false;
-                }
-            }
-            if self.ranges.is_empty() {
-                return Ok(());
-            }
-            eval.evaluate(&self.queries, &mut self.results)?;
-            if self.results.len() != self.queries.len() {
-                return Err(Error::Input(format!(
-                    "edge evaluator returned {} results for {} edges",
-                    self.results.len(),
-                    self.queries.len()
-                )));
-            }
-            for &(i, a, b) in &self.ranges {
-                accept(&mut planners[i], &self.results[a..b]);
-            }
-        }
-    }
 }
 
 /// Plans many entries, `group` at a time in lockstep: per round the edges of every
