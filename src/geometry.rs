@@ -221,6 +221,22 @@ pub fn biarc(p0: DVec3, t0: DVec3, p1: DVec3, t1: DVec3, kappa_max: f64) -> Opti
             continue;
         }
         let pm = q0 + alpha * tm;
+        // Curvature pre-checks before any arc is built (most tangent pairs fail here): the
+        // first arc's κ = 2‖c⊥‖/‖c‖² as `Arc::curve` computes it; the second's with the
+        // joint tangent `tm` (the first arc's end tangent up to rounding), skipped for a
+        // chord under 0.01 mm. The margins (1e-9 relative, 1e-12 /mm) exceed rounding, so
+        // a pair rejected here fails the checks on the built arcs too.
+        let too_bent = |from: DVec3, h: DVec3, to: DVec3, min_chord2: f64| {
+            let c = to - from;
+            let c2 = c.length_squared();
+            let along = c.dot(h);
+            along > 0.0
+                && c2 > min_chord2
+                && 2.0 * (c - along * h).length() / c2 > kappa_max * (1.0 + 1e-9) + 1e-12
+        };
+        if too_bent(p0, t0, pm, 0.0) || too_bent(pm, tm, p1, 1e-4) {
+            continue;
+        }
         let Some(a1) = Arc::curve(p0, t0, pm) else {
             continue;
         };

@@ -168,3 +168,96 @@ fn biarcs_join_two_poses_g1_within_the_curvature_bound() {
     assert_eq!(easy, 2000);
     assert!(found > 2000, "{found}");
 }
+
+/// The biarc of `geometry::biarc`'s documented construction, built for every λ with no
+/// shortcut: the reference its curvature pre-checks must not change.
+fn biarc_reference(p0: DVec3, t0: DVec3, p1: DVec3, t1: DVec3, kmax: f64) -> Option<(Arc, Arc)> {
+    let (t0, t1) = (t0.normalize(), t1.normalize());
+    let v = p1 - p0;
+    let mut best: Option<(f64, (Arc, Arc))> = None;
+    for lambda in [1.0, 0.5, 2.0, 0.25, 4.0] {
+        let a = 2.0 * lambda * (1.0 - t0.dot(t1));
+        let b = v.dot(t0 + lambda * t1);
+        let alpha = if a <= 1e-12 {
+            if b > 0.0 {
+                v.length_squared() / (2.0 * b)
+            } else {
+                continue;
+            }
+        } else {
+            (-b + (b * b + a * v.length_squared()).sqrt()) / a
+        };
+        if !(alpha > 0.0 && alpha.is_finite()) {
+            continue;
+        }
+        let q0 = p0 + alpha * t0;
+        let Some(tm) = (p1 - lambda * alpha * t1 - q0).try_normalize() else {
+            continue;
+        };
+        if t0.dot(tm) <= -1.0 + 1e-9 || tm.dot(t1) <= -1.0 + 1e-9 {
+            continue;
+        }
+        let pm = q0 + alpha * tm;
+        let Some(a1) = Arc::curve(p0, t0, pm) else {
+            continue;
+        };
+        let Some(a2) = Arc::curve(pm, a1.end_heading(), p1) else {
+            continue;
+        };
+        if a1.kappa > kmax || a2.kappa > kmax || a2.end_heading().dot(t1) < 1.0 - 1e-9 {
+            continue;
+        }
+        let len = a1.length + a2.length;
+        if best.as_ref().is_none_or(|(l, _)| len < *l) {
+            best = Some((len, (a1, a2)));
+        }
+    }
+    best.map(|(_, b)| b)
+}
+
+#[test]
+fn the_biarcs_curvature_prechecks_change_no_biarc() {
+    // Pairs of every kind: random, nearly aligned, and bent near the curvature bound
+    // (where the pre-checks reject some λ and keep others).
+    let mut rng = Pcg64Mcg::seed_from_u64(188);
+    let (mut some, mut none) = (0, 0);
+    for i in 0..20000 {
+        let p0 = rand_point(&mut rng, 30.0);
+        let t0 = rand_unit(&mut rng);
+        let (p1, t1) = match i % 3 {
+            0 => (rand_point(&mut rng, 60.0), rand_unit(&mut rng)),
+            1 => {
+                let p1 = p0
+                    + t0 * rng.random_range(5.0..70.0)
+                    + rand_unit(&mut rng) * rng.random_range(0.0..8.0);
+                (
+                    p1,
+                    (t0 + rand_unit(&mut rng) * rng.random_range(0.0..0.6)).normalize(),
+                )
+            }
+            _ => {
+                // Along a circle of curvature near the bound, then a small perturbation.
+                let k = 0.025 * rng.random_range(0.8..1.2);
+                let n = rand_unit(&mut rng);
+                let n = (n - n.dot(t0) * t0).normalize();
+                let arc = Arc {
+                    start: p0,
+                    head: t0,
+                    kappa: k,
+                    length: rng.random_range(5.0..60.0),
+                    normal: n,
+                };
+                (arc.end() + rand_unit(&mut rng) * 0.3, arc.end_heading())
+            }
+        };
+        let got = needleplan::geometry::biarc(p0, t0, p1, t1, 0.025);
+        let want = biarc_reference(p0, t0, p1, t1, 0.025);
+        assert_eq!(got, want, "pair {p0} {t0} → {p1} {t1}");
+        if got.is_some() {
+            some += 1
+        } else {
+            none += 1
+        }
+    }
+    assert!(some > 3000 && none > 3000, "{some} biarcs, {none} without");
+}

@@ -54,6 +54,9 @@ use glam::{DMat3, DMat4, DVec3};
 /// Batches at least this large are spread over rayon's threads.
 const PARALLEL_MIN_EDGES: usize = 64;
 
+/// Elements of a capped edge whose points and g floors are kept between the two passes.
+const FLOOR_ELEMENTS: usize = 256;
+
 /// Largest g(d): distances at or below r_c (colliding elements) are capped here.
 const G_MAX: f64 = 1.0e3;
 
@@ -158,6 +161,41 @@ impl<'a> CpuEvaluator<'a> {
         }
     }
 
+    /// A lower bound on the mean over classes of g at point `p`, as the exact model
+    /// evaluates g there: the candidate distance it uses is at most the distance from `p`
+    /// to the obstacle voxel centre nearest to `p`'s nearest voxel centre `v` (a corner of
+    /// the candidate's cell), so at most `D(v) + ‖p − v‖` (inflated by 1e-5 relative and
+    /// 1e-6 mm for the field's f32 rounding), and g falls with the distance.
+    fn g_floor(&self, p: DVec3) -> f64 {
+        let va = self.voxel_from_world.transform_point3(p).to_array();
+        let mut ijk = [0usize; 3];
+        let mut c = [0.0f64; 3];
+        for a in 0..3 {
+            let n = self.dims[a];
+            let x = if va[a].is_finite() {
+                va[a].clamp(0.0, (n - 1) as f64)
+            } else {
+                0.0
+            };
+            // The nearer of floor(x) and floor(x) + 1 (x ≥ 0: truncation is floor): a
+            // corner of the candidate's cell either way.
+            let i = ((x + 0.5) as usize).min(n - 1);
+            ijk[a] = i;
+            c[a] = i as f64;
+        }
+        let off =
+            (self.world_from_voxel3 * (DVec3::from_array(va) - DVec3::from_array(c))).length();
+        let i = ijk[0] + self.dims[0] * (ijk[1] + self.dims[1] * ijk[2]);
+        let n_o = self.fields.classes();
+        let mut gsum = 0.0;
+        for c in 0..n_o {
+            let d = self.fields.fields[c][i] as f64;
+            let ub = d * (1.0 + 1e-5) + 1e-6 + off;
+            gsum += if ub.is_finite() { self.g(ub) } else { 1.0 };
+        }
+        gsum / n_o as f64
+    }
+
     /// The exact model (module docs).
     fn evaluate_exact(&self, x: &ExactDistance, q: &EdgeQuery, cap: f64) -> EdgeEval {
         let n_o = self.fields.classes();
@@ -174,11 +212,38 @@ impl<'a> CpuEvaluator<'a> {
         } else {
             f64::INFINITY
         };
-        let mut w_done = 0.0f64;
-        let mut seen = 0u32;
+        // With a cap: Σ w·ḡ_floor over the elements not yet evaluated, where ḡ_floor ≤ ḡ
+        // at each element ([`Self::g_floor`]); the edge stops as soon as the sum so far
+        // plus this rest exceeds the cap (before any element when the floors alone do).
+        // The points and floors of the first [`FLOOR_ELEMENTS`] elements are kept for
+        // the loop below; past them (a rare, very long edge) the floor is g = 1.
+        let mut rest = 0.0f64;
+        let mut kept: Vec<(DVec3, f64)> = Vec::new();
+        if capped {
+            let n_kept = (elements as usize).min(FLOOR_ELEMENTS);
+            kept.reserve_exact(n_kept);
+            for (k, (s_local, w)) in elements_of(q, h).enumerate() {
+                if k < n_kept {
+                    let p = q.arc.point_at(s_local);
+                    let wg = w * self.g_floor(p);
+                    kept.push((p, wg));
+                    rest += wg;
+                } else {
+                    rest += w;
+                }
+            }
+            if rest > sum_cap {
+                return crate::cost::capped_eval(0);
+            }
+        }
+        let mut seen = 0usize;
         for (s_local, w) in elements_of(q, h) {
+            let (p, floor_wg) = if seen < kept.len() {
+                kept[seen]
+            } else {
+                (q.arc.point_at(s_local), w)
+            };
             seen += 1;
-            let p = q.arc.point_at(s_local);
             let s = self.sample(p);
             let v = x.voxel(p);
             let (base, st) = s.cell(self.dims);
@@ -224,10 +289,9 @@ impl<'a> CpuEvaluator<'a> {
             }
             sum_wg += w * gsum / n_o as f64;
             if capped {
-                w_done += w;
-                // The rest of the edge adds at least its length (ḡ ≥ 1).
-                if sum_wg + (l - w_done).max(0.0) > sum_cap {
-                    return crate::cost::capped_eval(seen);
+                rest -= floor_wg;
+                if sum_wg + rest.max(0.0) > sum_cap {
+                    return crate::cost::capped_eval(seen as u32);
                 }
             }
         }

@@ -367,21 +367,38 @@ pub fn exchange(
         // 3. Evaluate the connectors from each entry, in one batch; re-rank by their
         //    exact cost plus the source's cost after the joint; evaluate the suffixes of
         //    the best `FINALS` (continuing the entry's arc length), in a second batch.
+        //    A connector whose estimate reaches the entry's bound is dropped, so each
+        //    connector arc goes with a cap: the bound, less the source's cost after the
+        //    joint and the other connector arc's lower bound (a1 + a2)·length / L_min
+        //    (g ≥ 1), plus 1e-9 of the bound for rounding. An arc stopped there is dropped
+        //    as it would have been ([`EdgeEvaluator::evaluate_capped`]).
         let mut queries = Vec::new();
+        let mut caps = Vec::new();
+        let dens_min = world.cost.a1 + world.cost.a2;
         for (b, cs) in cands.iter().enumerate() {
+            let bound = paths[b]
+                .as_ref()
+                .map_or(f64::INFINITY, |p| p.cost * (1.0 - prm.tolerance));
             for c in cs {
                 let mut s = 0.0;
-                for a in &c.arcs[..c.head] {
+                let head = &c.arcs[..c.head];
+                let floor: f64 = head
+                    .iter()
+                    .map(|a| dens_min * a.length / l_min[b] * (1.0 - 1e-9))
+                    .sum();
+                for a in head {
                     queries.push(EdgeQuery {
                         arc: *a,
                         s0: s,
                         l_min: l_min[b],
                     });
+                    let own = dens_min * a.length / l_min[b] * (1.0 - 1e-9);
+                    caps.push(bound - c.after / l_min[b] - (floor - own) + 1e-9 * bound);
                     s += a.length;
                 }
             }
         }
-        eval.evaluate(&queries, &mut evals)?;
+        eval.evaluate_capped(&queries, &caps, &mut evals)?;
         let heads = std::mem::take(&mut evals);
         let mut finals: Vec<Vec<usize>> = vec![Vec::new(); n];
         let mut queries = Vec::new();

@@ -78,31 +78,65 @@ pub fn prepare_with(
     gpu: Option<&GpuContext>,
     control: &Control,
 ) -> Result<Prepared> {
+    prepare_fields(scn, gpu, control, false)
+}
+
+/// [`prepare_with`]; with `map_field` (and the map search as the scenario's method),
+/// the map search's cost-to-go field (D17) is built too, on a thread of its own while
+/// the sulcal depth and the entries are computed (the build is serial). A sweep asks for
+/// it when it will not read the field from a file.
+pub fn prepare_fields(
+    scn: &Scenario,
+    gpu: Option<&GpuContext>,
+    control: &Control,
+    map_field: bool,
+) -> Result<Prepared> {
     let given = scn.clone();
     let (eff, vol, own) = scn.load_model_grids()?;
     control.check()?;
     let scn = &eff;
     let t = Instant::now();
     let fields: DistanceFields = field::compute_fields(scn, &vol, gpu)?;
-    control.check()?;
-    let brain: Vec<bool> = vol
-        .data
-        .iter()
-        .map(|l| !scn.labels.outside.contains(l))
-        .collect();
-    let sulcal_depth = field::derived::sulcal_depth(
-        &brain,
-        &vol.grid,
-        field::derived::HULL_CLOSING_RADIUS_MM,
-        gpu,
-    )?;
     let fields_seconds = t.elapsed().as_secs_f64();
     control.check()?;
     let goal = planner::target_goal_mask(scn, &vol, gpu)?;
     let classes = fields.names.clone();
     let mut world = planner::build_world(scn, &vol, fields, Some(goal))?;
     planner::multigrid::attach_own_grids(&mut world, &own, gpu)?;
-    let (entries, filters) = entries::find_entries(scn, &vol, &sulcal_depth, world.goal_centroid)?;
+    let map_field = map_field && world.planner.method == crate::scenario::PlanMethod::Map;
+    let (sulcal_depth, found) = std::thread::scope(|sc| -> Result<_> {
+        let builder = map_field.then(|| {
+            sc.spawn(|| {
+                world.map_shared();
+            })
+        });
+        let depth = (|| -> Result<_> {
+            let brain: Vec<bool> = vol
+                .data
+                .iter()
+                .map(|l| !scn.labels.outside.contains(l))
+                .collect();
+            let t = Instant::now();
+            let d = field::derived::sulcal_depth(
+                &brain,
+                &vol.grid,
+                field::derived::HULL_CLOSING_RADIUS_MM,
+                gpu,
+            )?;
+            let depth_seconds = t.elapsed().as_secs_f64();
+            control.check()?;
+            let found = entries::find_entries(scn, &vol, &d, world.goal_centroid)?;
+            Ok((d, (found, depth_seconds)))
+        })();
+        if let Some(b) = builder {
+            b.join()
+                .map_err(|_| Error::Input("the cost-to-go builder panicked".into()))?;
+        }
+        depth
+    })?;
+    let ((entries, filters), depth_seconds) = found;
+    // The distance fields and the sulcal depth (not the world, the entries or the field).
+    let fields_seconds = fields_seconds + depth_seconds;
     Ok(Prepared {
         scn: eff.clone(),
         vol,

@@ -24,8 +24,8 @@ use std::time::Instant;
 
 use super::maps::write_maps_from;
 use super::{
-    manifest, plan_entries_profiled, prepare_with, results, Entry, JournalLine, Manifest, Prepared,
-    Scenario, SweepOptions, SweepReport,
+    manifest, plan_entries_profiled, prepare_fields, results, Entry, JournalLine, Manifest,
+    Prepared, Scenario, SweepOptions, SweepReport,
 };
 use crate::cost::{EdgeEvaluator, GpuEvaluator};
 use crate::error::{Error, Result};
@@ -54,6 +54,21 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
 /// folder when `--resume` finds one there (a field built for another world is refused).
 /// Otherwise returns the file the field is to be written to: the caller builds and
 /// writes it beside the planning (a fresh run first removes an old one from its folder).
+/// True when [`map_field`] will read the field from a file (given with
+/// `--cost-to-go`, or the sweep folder's on `--resume`) rather than build it.
+fn field_is_read(opts: &SweepOptions) -> bool {
+    match &opts.cost_to_go {
+        Some(f) => f.exists(),
+        None => {
+            opts.resume
+                && opts
+                    .out
+                    .join(crate::planner::cost_to_go::FILE_NAME)
+                    .exists()
+        }
+    }
+}
+
 fn map_field(prep: &Prepared, opts: &SweepOptions) -> Result<Option<PathBuf>> {
     if prep.world.planner.method != crate::scenario::PlanMethod::Map {
         return Ok(None);
@@ -104,7 +119,7 @@ pub fn run_sweep_prepared(
         Some(p) => p,
         None => {
             let t = Instant::now();
-            owned = prepare_with(scn, gpu, &opts.control)?;
+            owned = prepare_fields(scn, gpu, &opts.control, !field_is_read(opts))?;
             stages.done("prepare", t);
             &owned
         }
