@@ -437,11 +437,13 @@ pub struct ProfileRecord {
     pub closest: Vec<Option<usize>>,
 }
 
+/// `v` to the nearest multiple k·10⁻ᵈ of `unit` = 10⁻ᵈ, as the double nearest to that
+/// decimal (so it prints in its shortest form): k / 10ᵈ, a correctly rounded division of
+/// two exact doubles, is that double (what printing k·unit with d decimals and parsing
+/// it back gives; a unit test compares the two).
 fn round_to(v: f64, unit: f64) -> f64 {
-    let r = (v / unit).round() * unit;
-    // Shortest decimal form: parse the value printed at the unit's precision.
-    let digits = (-unit.log10()).ceil().max(0.0) as usize;
-    format!("{r:.digits$}").parse().unwrap_or(r)
+    let digits = (-unit.log10()).ceil().max(0.0) as i32;
+    (v / unit).round() / 10f64.powi(digits)
 }
 
 impl ProfileRecord {
@@ -516,4 +518,48 @@ pub fn profiles_json(classes: &[String], items: &[(usize, &ProfileRecord)]) -> S
     }
     s.push_str("]}\n");
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::round_to;
+
+    /// The rule `round_to` replaced: print at the unit's precision and parse back.
+    fn printed(v: f64, unit: f64) -> f64 {
+        let r = (v / unit).round() * unit;
+        let digits = (-unit.log10()).ceil().max(0.0) as usize;
+        format!("{r:.digits$}").parse().unwrap_or(r)
+    }
+
+    #[test]
+    fn rounding_equals_printing_and_parsing_back() {
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for unit in [1e-3, 1e-7] {
+            for i in 0..200_000 {
+                // Values of every size the profiles hold, and exact ties k + ½ units.
+                let u = (next() >> 11) as f64 / (1u64 << 53) as f64;
+                let v = match i % 4 {
+                    0 => (u - 0.5) * 400.0,
+                    1 => u * 0.05,
+                    2 => ((next() % 2_000_000) as f64 - 1e6 + 0.5) * unit,
+                    _ => (u - 0.5) * 1e-5,
+                };
+                let (a, b) = (round_to(v, unit), printed(v, unit));
+                assert!(a.to_bits() == b.to_bits(), "{v} at {unit}: {a} against {b}");
+            }
+            for v in [0.0, -0.0, f64::NAN, f64::INFINITY, -f64::INFINITY] {
+                let (a, b) = (round_to(v, unit), printed(v, unit));
+                assert!(
+                    a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                    "{v}"
+                );
+            }
+        }
+    }
 }
