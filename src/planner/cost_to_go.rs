@@ -186,13 +186,10 @@ impl CostToGo {
     fn index(&self, p: DVec3) -> Option<usize> {
         let v = self
             .voxel_from_world
-            .transform_point3(p + DVec3::splat(super::TIE_NUDGE_MM))
-            .round();
+            .transform_point3(p + DVec3::splat(super::TIE_NUDGE_MM));
         let d = self.dims;
-        if !(v.x >= 0.0 && v.y >= 0.0 && v.z >= 0.0) {
-            return None;
-        }
-        let (i, j, k) = (v.x as usize, v.y as usize, v.z as usize);
+        let r = super::round_index;
+        let (i, j, k) = (r(v.x)?, r(v.y)?, r(v.z)?);
         if i >= d[0] || j >= d[1] || k >= d[2] {
             return None;
         }

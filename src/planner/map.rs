@@ -391,6 +391,14 @@ pub fn walk_arc_split(
     Some(None)
 }
 
+/// `x.floor() as i64` (saturating, NaN → 0) without the library call that `floor` is on
+/// the baseline x86-64 target: truncation, less one where it rounded up.
+#[inline]
+fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    t.saturating_sub(i64::from((t as f64) > x))
+}
+
 /// The heading frame of a direction: two unit vectors perpendicular to `h` and each
 /// other, from the world axis least aligned with `h` (a fixed rule: deterministic).
 fn frame(h: DVec3) -> (DVec3, DVec3) {
@@ -558,7 +566,7 @@ impl MapPlanner {
         // heading bins per cube face.
         let scale = f64::from(1u32 << self.level);
         let v = p / (0.25 * self.step(shared));
-        let cell = |x: f64| ((x.floor() as i64 + (1 << 23)).clamp(0, (1 << 24) - 1)) as u128;
+        let cell = |x: f64| ((floor_i64(x) + (1 << 23)).clamp(0, (1 << 24) - 1)) as u128;
         let m = 16.0 * scale;
         let a = h.abs();
         let (face, u, w) = if a.x >= a.y && a.x >= a.z {
@@ -568,7 +576,8 @@ impl MapPlanner {
         } else {
             (4 + u128::from(h.z < 0.0), h.x / a.z, h.y / a.z)
         };
-        let bin = |t: f64| (((t + 1.0) * 0.5 * m).floor().clamp(0.0, m - 1.0)) as u128;
+        let bins = m as i64;
+        let bin = |t: f64| floor_i64((t + 1.0) * 0.5 * m).clamp(0, bins - 1) as u128;
         // 24 bits per cell coordinate, 3 for the cube face, 16 per face bin.
         cell(v.x) | cell(v.y) << 24 | cell(v.z) << 48 | face << 72 | bin(u) << 75 | bin(w) << 91
     }
@@ -1054,4 +1063,29 @@ fn search_pass(
         out.extend(planners.iter().map(|p| p.finish(world)));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::floor_i64;
+
+    #[test]
+    fn floor_i64_is_floor_then_cast() {
+        let mut s = 0x9E37_79B9_7F4A_7C15u64;
+        for i in 0..400_000u64 {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            let u = (s >> 11) as f64 / (1u64 << 53) as f64;
+            let x = match i % 3 {
+                0 => (u - 0.5) * 2e4,
+                1 => ((s % 2001) as f64) - 1000.0,
+                _ => f64::from_bits((((s % 200) as f64) - 100.0).to_bits() ^ (s >> 62)),
+            };
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
+        for x in [-0.0, 0.0, -0.5, 0.5, -1.0, f64::NAN, 1e300, -1e300] {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
+    }
 }

@@ -37,6 +37,21 @@ use crate::volume::LabelVolume;
 /// for any storage of the volume ([`World::voxel_index`]).
 pub const TIE_NUDGE_MM: f64 = 1e-7;
 
+/// `x.round()` as an index when it is not negative (`x > −½`; NaN and values from 1e15
+/// on give `None`): the same value as `f64::round` (halves away from zero), without the
+/// library call that `round` is on the baseline x86-64 target.
+#[inline]
+pub(crate) fn round_index(x: f64) -> Option<usize> {
+    if !(x > -0.5 && x < 1e15) {
+        return None;
+    }
+    // x > −½: truncation toward zero is floor for x ≥ 0, and 0 for −½ < x < 0 (whose
+    // round is −0); the fraction is exact below 2^52.
+    let t = x as u64;
+    let up = x - t as f64 >= 0.5;
+    Some((t + u64::from(up)) as usize)
+}
+
 /// Which planner produced a path.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Method {
@@ -387,13 +402,9 @@ impl World {
         // side, whatever the voxel order (rounding in voxel space would not).
         let v = self
             .voxel_from_world
-            .transform_point3(p + DVec3::splat(TIE_NUDGE_MM))
-            .round();
+            .transform_point3(p + DVec3::splat(TIE_NUDGE_MM));
         let d = self.fields.grid.dims;
-        if !(v.x >= 0.0 && v.y >= 0.0 && v.z >= 0.0) {
-            return None;
-        }
-        let (i, j, k) = (v.x as usize, v.y as usize, v.z as usize);
+        let (i, j, k) = (round_index(v.x)?, round_index(v.y)?, round_index(v.z)?);
         (i < d[0] && j < d[1] && k < d[2]).then(|| i + d[0] * (j + d[1] * k))
     }
 
@@ -639,4 +650,47 @@ pub fn plan_lockstep(
         }
     }
     Ok(outcomes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::round_index;
+
+    #[test]
+    fn round_index_is_round_for_every_index() {
+        // The old rule: round, then an index when not negative.
+        let old = |x: f64| {
+            let r = x.round();
+            (r >= 0.0 && r < 1e15).then_some(r as usize)
+        };
+        let mut s = 0x2545_F491_4F6C_DD1Du64;
+        for i in 0..400_000u64 {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            let u = (s >> 11) as f64 / (1u64 << 53) as f64;
+            let x = match i % 4 {
+                0 => (u - 0.1) * 600.0,
+                // Halves and their neighbours, where rounding rules differ.
+                1 => ((s % 1000) as f64 - 2.0) + 0.5,
+                2 => f64::from_bits((((s % 1000) as f64) + 0.5).to_bits() ^ (s >> 60)),
+                _ => (u - 0.5) * 2.0,
+            };
+            assert_eq!(round_index(x), old(x), "{x}");
+        }
+        for x in [
+            -0.5,
+            -0.49999999999999994,
+            -0.0,
+            0.0,
+            0.49999999999999994,
+            0.5,
+            f64::NAN,
+            f64::INFINITY,
+            -f64::INFINITY,
+            1e300,
+        ] {
+            assert_eq!(round_index(x), old(x), "{x}");
+        }
+    }
 }
