@@ -184,7 +184,12 @@ impl Journal {
 
     /// Appends a batch of lines and makes them durable.
     pub fn append(&mut self, lines: &[JournalLine]) -> Result<()> {
-        for l in lines {
+        self.append_groups(&[lines])
+    }
+
+    /// Appends several groups of lines, then flushes and syncs once.
+    pub fn append_groups(&mut self, groups: &[&[JournalLine]]) -> Result<()> {
+        for l in groups.iter().flat_map(|g| g.iter()) {
             let mut s = serde_json::to_string(l).map_err(|e| Error::Input(e.to_string()))?;
             s.push('\n');
             self.file

@@ -7,8 +7,9 @@
 //!    ([`open_journal`]);
 //! 4. **evaluators**: edges on the GPU when one was handed over and takes the fields,
 //!    else on the CPU ([`gpu_evaluator`]);
-//! 5. **plan**: the entries left, chunk by chunk, each chunk appended to the journal
-//!    ([`plan`]);
+//! 5. **plan**: the entries left, in lockstep groups; on the CPU every group goes to the
+//!    thread pool at once and finished groups are appended to the journal as they come
+//!    ([`plan_streamed`]), on the GPU chunk by chunk ([`plan`]);
 //! 6. **write** and **maps**, once every entry of the run is done: `results.*`,
 //!    `paths.json`, `summary.json` ([`results::write_final`]) and the NIfTI maps
 //!    ([`write_maps_from`]);
@@ -407,6 +408,20 @@ fn plan(
     } else {
         Some(ProfileIndex::new(&step.prep.world)?)
     };
+    if !step.on_gpu {
+        let (planned, edges) = plan_streamed(
+            step,
+            opts,
+            todo,
+            group,
+            chunk,
+            profiles.as_ref(),
+            journal,
+            &bar,
+        )?;
+        bar.finish_and_clear();
+        return Ok((planned, edges));
+    }
     for c in todo.chunks(chunk) {
         let c = match opts.stop_after {
             Some(s) if planned.len() >= s => break,
@@ -434,6 +449,116 @@ fn plan(
         planned.extend(lines);
     }
     bar.finish_and_clear();
+    Ok((planned, edges))
+}
+
+/// Stage **plan** on the CPU, without a wait at the end of each chunk: every lockstep
+/// group of `todo` (its first `--stop-after` entries) goes to the thread pool at once, a
+/// thread taking the next group as it finishes one, and this thread appends finished
+/// groups to the journal as they come, `chunk` entries or more at a time. The lines
+/// return in `todo`'s order (the journal's order, which only `--resume` reads, follows
+/// the finishing order).
+#[allow(clippy::too_many_arguments)]
+fn plan_streamed(
+    step: &Step,
+    opts: &SweepOptions,
+    todo: &[Entry],
+    group: usize,
+    chunk: usize,
+    profiles: Option<&ProfileIndex>,
+    journal: &mut results::Journal,
+    bar: &indicatif::ProgressBar,
+) -> Result<(Vec<JournalLine>, u64)> {
+    use rayon::prelude::*;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let todo = match opts.stop_after {
+        Some(s) => &todo[..s.min(todo.len())],
+        None => todo,
+    };
+    let groups: Vec<&[Entry]> = todo.chunks(group.max(1)).collect();
+    let mut done: Vec<Option<Vec<JournalLine>>> = (0..groups.len()).map(|_| None).collect();
+    // Set when this thread fails (a journal write): the groups not yet started stop.
+    let stop = AtomicBool::new(false);
+    let (tx, rx) = std::sync::mpsc::channel::<(usize, Result<Vec<JournalLine>>)>();
+    let mut failed: Option<Error> = None;
+    let real_failure =
+        |f: &Option<Error>| f.as_ref().is_some_and(|e| !matches!(e, Error::Cancelled));
+    std::thread::scope(|sc| {
+        let (groups, stop) = (&groups, &stop);
+        sc.spawn(move || {
+            groups
+                .par_iter()
+                .enumerate()
+                .for_each_with(tx, |tx, (gi, c)| {
+                    let r = if stop.load(Ordering::SeqCst) {
+                        Err(Error::Cancelled)
+                    } else {
+                        opts.control.check().and_then(|()| {
+                            plan_entries_profiled(
+                                &step.prep.world,
+                                profiles,
+                                step.eval,
+                                c,
+                                step.seed,
+                                group,
+                                &opts.control,
+                            )
+                        })
+                    };
+                    // The receiver lives until every group has reported.
+                    let _ = tx.send((gi, r));
+                });
+        });
+        let mut unsaved: Vec<usize> = Vec::new();
+        let mut unsaved_entries = 0;
+        let mut save = |unsaved: &mut Vec<usize>, done: &[Option<Vec<JournalLine>>]| {
+            let parts: Vec<&[JournalLine]> =
+                unsaved.iter().filter_map(|&g| done[g].as_deref()).collect();
+            let r = journal.append_groups(&parts);
+            unsaved.clear();
+            r
+        };
+        for (gi, r) in rx {
+            match r {
+                Ok(lines) if !real_failure(&failed) => {
+                    bar.inc(lines.len() as u64);
+                    opts.control.add_done(lines.len());
+                    unsaved_entries += lines.len();
+                    done[gi] = Some(lines);
+                    unsaved.push(gi);
+                    if unsaved_entries >= chunk {
+                        unsaved_entries = 0;
+                        if let Err(e) = save(&mut unsaved, &done) {
+                            stop.store(true, Ordering::SeqCst);
+                            failed = Some(e);
+                        }
+                    }
+                }
+                Ok(_) => {}
+                Err(e) => {
+                    stop.store(true, Ordering::SeqCst);
+                    // A real failure wins over a cancellation.
+                    if failed.is_none() || matches!(failed, Some(Error::Cancelled)) {
+                        failed = Some(e);
+                    }
+                }
+            }
+        }
+        // Groups finished before a cancellation are kept for `--resume` too.
+        if !real_failure(&failed) && !unsaved.is_empty() {
+            if let Err(e) = save(&mut unsaved, &done) {
+                failed = Some(e);
+            }
+        }
+    });
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    if let Some(ctx) = step.gpu {
+        ctx.check_errors()?;
+    }
+    let planned: Vec<JournalLine> = done.into_iter().flatten().flatten().collect();
+    let edges = planned.iter().map(|l| l.row.edges_evaluated).sum();
     Ok((planned, edges))
 }
 
