@@ -259,20 +259,23 @@ pub struct AfterSweep {
 pub fn after_sweep(scn: &crate::Scenario, dir: &Path, figures: bool) -> Result<AfterSweep> {
     use crate::render::figures::from_sweep;
     let t = std::time::Instant::now();
-    // Reading back the results, the model and the paths are independent; so are the
-    // figures and the exports, slices and T1 (the report, which embeds the figures and
-    // lists every file, comes last).
+    // Reading back the results, the model (then its cortex mesh) and the paths are
+    // independent; so are the figures and the exports, slices and T1 (the report, which
+    // embeds the figures and lists every file, comes last).
     let (res, (model, (paths, profiles))) = rayon::join(
         || results::read_results(dir),
         || {
             rayon::join(
-                || scn.load_model(),
+                || -> Result<_> {
+                    let (eff, vol) = scn.load_model()?;
+                    let cortex = from_sweep::cortex_mesh(&eff, &vol)?;
+                    Ok((eff, vol, cortex))
+                },
                 || rayon::join(|| read_paths(dir), || read_profiles(dir)),
             )
         },
     );
-    let (res, (eff, vol), paths, profiles) = (res?, model?, paths?, profiles?);
-    let cortex = from_sweep::cortex_mesh(&eff, &vol)?;
+    let (res, (eff, vol, cortex), paths, profiles) = (res?, model?, paths?, profiles?);
     log::info!(
         "results read back, volume and cortex mesh in {:.2} s",
         t.elapsed().as_secs_f64()
