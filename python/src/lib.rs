@@ -431,60 +431,20 @@ fn plan(
     heading: Option<[f64; 3]>,
     sweep_dir: Option<PathBuf>,
 ) -> PyResult<String> {
-    use needleplan::planner::{self, export};
-    use needleplan::sweep::exchange::{sweep_entry, take_sweep_path};
+    use needleplan::planner::export;
+    use needleplan::sweep::single::{plan_entry, EntryRequest};
     let given = scn.inner.clone();
     run_detached(py, move || {
-        let (given, from) = match &sweep_dir {
-            Some(d) => (
-                needleplan::sweep::manifest::check_provenance(d, &given)?,
-                Some((d.clone(), sweep_entry(d, entry)?)),
-            ),
-            None => (given, None),
+        let req = EntryRequest {
+            entry,
+            heading,
+            sweep: sweep_dir,
+            cost_to_go: None,
+            cli: false,
         };
-        if !given.targets.is_empty() {
-            return Err(Error::Input(format!(
-                "plan: scenario {:?} has [[targets]]; plan with a scenario of one [target]",
-                given.name
-            )));
-        }
-        if entry.iter().any(|v| !v.is_finite()) {
-            return Err(Error::Input(format!("entry {entry:?} mm is not finite")));
-        }
-        let (scn, vol, own) = given.load_model_grids()?;
-        let e = DVec3::from_array(entry);
-        if vol.grid.nearest_voxel(e).is_none() {
-            return Err(Error::Input(format!(
-                "entry {entry:?} mm lies outside the volume of scenario {:?}",
-                scn.name
-            )));
-        }
-        let fields = needleplan::field::compute_fields(&scn, &vol, None)?;
-        let mut world = planner::build_world(&scn, &vol, fields, None)?;
-        planner::multigrid::attach_own_grids(&mut world, &own, None)?;
-        if let Some((d, _)) = &from {
-            let f = d.join(planner::cost_to_go::FILE_NAME);
-            if f.exists() {
-                world.cost_to_go_file(&f)?;
-            }
-        }
-        let h = match (heading, &from) {
-            (Some(h), _) => DVec3::from_array(h)
-                .try_normalize()
-                .ok_or_else(|| Error::Input("heading must not be the zero vector".into()))?,
-            (None, Some((_, se))) => DVec3::from_array(se.row.heading),
-            (None, None) => (world.goal_point - e)
-                .try_normalize()
-                .ok_or_else(|| Error::Input("the entry coincides with the target point".into()))?,
-        };
-        let eval = planner::multigrid::evaluator(&world)?;
-        let mut out = planner::plan_by_method(&world, &*eval, &[(e, h, scn.planner.seed)], 1)?
-            .pop()
-            .expect("one outcome per entry");
-        if let Some((_, se)) = &from {
-            take_sweep_path(&world, &*eval, se, h, &mut out)?;
-        }
-        let doc = export::outcome_json(e, h, &out, &world.fields);
+        let p = plan_entry(&given, &req)?;
+        let (e, h, out, world) = (p.entry, p.heading, &p.outcome, &p.world);
+        let doc = export::outcome_json(e, h, out, &world.fields);
         let markups = out
             .best_path()
             .map(|b| export::slicer_markups(b, b.method.name()));

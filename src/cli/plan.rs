@@ -1,7 +1,8 @@
 //! `needleplan plan`: line, arc and the map search (D17) or RRT* from one entry, with why
 //! when nothing is found.
 
-use anyhow::{bail, Context, Result};
+use anyhow::Result;
+use needleplan::sweep::single::{load_entry, EntryPlan, EntryRequest};
 
 use super::common::{
     finish_output, one_target, out_or_default, scenario_with, start_output, Overrides,
@@ -9,7 +10,6 @@ use super::common::{
 use super::PlanArgs;
 
 pub fn run(a: PlanArgs) -> Result<()> {
-    use glam::DVec3;
     use needleplan::planner::{self, export};
     use std::time::Instant;
 
@@ -20,48 +20,39 @@ pub fn run(a: PlanArgs) -> Result<()> {
     let out_dir = out_or_default(a.out.clone(), &scn, "plan")?;
     one_target(&scn, "plan")?;
     // A sweep to take the entry's pose, field and path from: of this scenario only (its
-    // seed and N when not given).
-    let (given, from) = match &a.from {
-        Some(d) => {
-            let scn = needleplan::sweep::manifest::check_provenance(d, &scn)?;
-            let row = needleplan::sweep::exchange::sweep_entry(d, a.entry)
-                .with_context(|| "--from".to_string())?;
-            (scn, Some((d.clone(), row)))
-        }
-        None => (scn, None),
+    // seed and N when not given). The request is checked and the model loaded before the
+    // output folder is claimed, so a bad one writes nothing.
+    let req = EntryRequest {
+        entry: a.entry,
+        heading: a.heading,
+        sweep: a.from.clone(),
+        cost_to_go: a.cost_to_go.clone(),
+        cli: true,
     };
-    let (scn, vol, own) = given.load_model_grids()?;
-    if vol.grid.nearest_voxel(DVec3::from_array(a.entry)).is_none() {
-        bail!(
-            "--entry {:?} mm lies outside the volume of scenario {:?}",
-            a.entry,
-            scn.name
-        );
-    }
+    let model = load_entry(&scn, &req)?;
     let t_run = Instant::now();
     let (_lock, manifest) = start_output(
         &out_dir,
         "plan",
-        &given,
+        model.given(),
         needleplan::gpu::Backend::Cpu,
         &format!("CPU ({} threads)", rayon::current_num_threads()),
     )?;
-    let t = Instant::now();
-    let fields = needleplan::field::compute_fields(&scn, &vol, None)?;
-    let mut world = planner::build_world(&scn, &vol, fields, None)?;
-    planner::multigrid::attach_own_grids(&mut world, &own, None)?;
-    let sweep_field = from
-        .as_ref()
-        .map(|(d, _)| d.join(planner::cost_to_go::FILE_NAME))
-        .filter(|f| f.exists());
-    if let Some(f) = a.cost_to_go.as_ref().or(sweep_field.as_ref()) {
-        world.cost_to_go_file(f)?;
-    }
-    eprintln!(
-        "distance fields and world: {:.2} s",
-        t.elapsed().as_secs_f64()
-    );
-    let entry = DVec3::from_array(a.entry);
+    let EntryPlan {
+        scn,
+        vol,
+        world,
+        entry,
+        heading,
+        outcome: out,
+        from_sweep,
+        own_map_cost,
+        taken,
+        world_seconds,
+        plan_seconds: t_all,
+        ..
+    } = model.plan(&req)?;
+    eprintln!("distance fields and world: {world_seconds:.2} s");
     // Say why nothing can be found when the entry itself is too close to an obstacle.
     let v = world.fields.grid.voxel_from_world().transform_point3(entry);
     for (c, name) in world.fields.names.iter().enumerate() {
@@ -73,15 +64,6 @@ pub fn run(a: PlanArgs) -> Result<()> {
             );
         }
     }
-    let heading = match (a.heading, &from) {
-        (Some(h), _) => DVec3::from_array(h)
-            .try_normalize()
-            .context("--heading must not be the zero vector")?,
-        (None, Some((_, e))) => DVec3::from_array(e.row.heading),
-        (None, None) => (world.goal_point - entry)
-            .try_normalize()
-            .context("the entry coincides with the target point")?,
-    };
     let eval = planner::multigrid::evaluator(&world)?;
     // Line + curve alone, for their timing.
     let t = Instant::now();
@@ -90,26 +72,16 @@ pub fn run(a: PlanArgs) -> Result<()> {
     let mut tmp = Vec::new();
     eval.evaluate(&qs, &mut tmp)?;
     let t_lc = t.elapsed().as_secs_f64();
-    let t = Instant::now();
-    let mut out =
-        planner::plan_by_method(&world, &*eval, &[(entry, heading, scn.planner.seed)], 1)?
-            .pop()
-            .expect("one outcome per entry");
-    let t_all = t.elapsed().as_secs_f64();
-    if let Some((dir, e)) = &from {
-        let own = out.map.as_ref().map(|m| m.cost);
-        let taken =
-            needleplan::sweep::exchange::take_sweep_path(&world, &*eval, e, heading, &mut out)
-                .with_context(|| format!("--from {}", dir.display()))?;
-        if let Some(c) = taken {
-            println!(
-                "map       the sweep's path of entry {} ({}): cost {c:.4} here, against {} from this entry's own search",
-                e.row.id,
-                if e.row.map_exchange { "from its neighbour exchange" } else { "the sweep's own search" },
-                own.map_or("none".to_string(), |o| format!("{o:.4}"))
-            );
-        }
+    drop(eval);
+    if let (Some(e), Some(c)) = (&from_sweep, taken) {
+        println!(
+            "map       the sweep's path of entry {} ({}): cost {c:.4} here, against {} from this entry's own search",
+            e.row.id,
+            if e.row.map_exchange { "from its neighbour exchange" } else { "the sweep's own search" },
+            own_map_cost.map_or("none".to_string(), |o| format!("{o:.4}"))
+        );
     }
+
     println!(
         "entry {entry:?} heading {heading:?} target point {:?}",
         world.goal_point

@@ -9,6 +9,7 @@ mod maps;
 mod merge;
 pub mod results;
 mod run;
+pub mod single;
 pub mod tolerance;
 
 use std::path::PathBuf;
