@@ -172,11 +172,7 @@ impl<'a> CpuEvaluator<'a> {
         let mut c = [0.0f64; 3];
         for a in 0..3 {
             let n = self.dims[a];
-            let x = if va[a].is_finite() {
-                va[a].clamp(0.0, (n - 1) as f64)
-            } else {
-                0.0
-            };
+            let x = self.clamp_axis(va[a], a);
             // The nearer of floor(x) and floor(x) + 1 (x ≥ 0: truncation is floor): a
             // corner of the candidate's cell either way.
             let i = ((x + 0.5) as usize).min(n - 1);
@@ -399,6 +395,17 @@ impl<'a> CpuEvaluator<'a> {
         }
     }
 
+    /// Voxel coordinate `x` along axis `a` clamped to the voxel-centre box (0 when not
+    /// finite).
+    #[inline]
+    fn clamp_axis(&self, x: f64, a: usize) -> f64 {
+        if x.is_finite() {
+            x.clamp(0.0, (self.dims[a] - 1) as f64)
+        } else {
+            0.0
+        }
+    }
+
     fn sample(&self, p: DVec3) -> Sample {
         let v = self.voxel_from_world.transform_point3(p);
         let va = v.to_array();
@@ -407,11 +414,7 @@ impl<'a> CpuEvaluator<'a> {
         let mut t = [0.0f64; 3];
         for a in 0..3 {
             let n = self.dims[a];
-            let x = if va[a].is_finite() {
-                va[a].clamp(0.0, (n - 1) as f64)
-            } else {
-                0.0
-            };
+            let x = self.clamp_axis(va[a], a);
             vc[a] = x;
             if n == 1 {
                 i0[a] = 0;

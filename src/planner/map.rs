@@ -341,18 +341,7 @@ impl MapShared {
 /// point is not free before the goal is reached; else the arc length at which it first
 /// enters the goal (if it does). Points outside the grid are not free.
 pub fn walk_arc(world: &World, arc: &Arc, spacing: f64) -> Option<Option<f64>> {
-    let n = (arc.length / spacing).ceil().max(1.0) as usize;
-    for k in 1..=n {
-        let s = arc.length * k as f64 / n as f64;
-        let i = world.voxel_index(arc.point_at(s))?;
-        if world.goal[i] && world.free[i] {
-            return Some(Some(s));
-        }
-        if !world.free[i] {
-            return None;
-        }
-    }
-    Some(None)
+    walk_arc_split(world, arc, 0.0, spacing, spacing)
 }
 
 /// [`walk_arc`] at `fine` mm, except over the first `far` mm of `arc` (a part that
