@@ -421,6 +421,14 @@ fn the_neighbour_exchange_never_raises_a_cost_and_does_not_depend_on_entry_order
     back.reverse();
     assert_eq!(after, back);
     assert_eq!(rep.rounds, rep2.rounds);
+    // An evaluator that ignores the connectors' cost caps (as the GPU's does): the same
+    // paths and the same report.
+    let poses: Vec<(DVec3, DVec3)> = items.iter().map(|x| x.0).collect();
+    let mut full: Vec<Option<PathResult>> = items.iter().map(|x| x.1.clone()).collect();
+    let blocked = vec![false; poses.len()];
+    let rep3 = exchange(&world, &Uncapped(&eval), &poses, &mut full, &blocked, &prm).unwrap();
+    assert_eq!(after, full);
+    assert_eq!(rep, rep3);
 }
 
 #[test]
