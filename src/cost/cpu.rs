@@ -140,9 +140,11 @@ impl<'a> CpuEvaluator<'a> {
 
     /// [`Self::evaluate_one`] that stops once the edge's cost is certain to exceed
     /// `cap` ([`EdgeEvaluator::evaluate_capped`]; the exact model only: the bound model
-    /// evaluates in full). After each element the cost so far plus the rest of the edge
-    /// at g = 1 (g ≥ 1 everywhere) bounds the edge's cost from below; the evaluation
-    /// stops when that bound exceeds `cap` by more than 1e-12 relative (rounding).
+    /// evaluates in full). Before the first element and after each one, the cost so far
+    /// plus the rest of the edge at its g floors ([`Self::g_floor`]; g = 1 past
+    /// [`FLOOR_ELEMENTS`] elements) bounds the edge's cost from below; the evaluation
+    /// stops when that bound exceeds `cap` by more than 1e-12 relative (rounding). An
+    /// edge not stopped is evaluated exactly as without a cap.
     pub fn evaluate_one_capped(&self, q: &EdgeQuery, cap: f64) -> EdgeEval {
         match &self.exact {
             Some(x) => self.evaluate_exact(x, q, cap),

@@ -30,8 +30,9 @@
 //!    is cut where it enters. Children are lazy: queued on g(parent) plus
 //!    (a1 + a2)·ℓ/L_min plus the child's pose estimate, their edge is evaluated (exactly,
 //!    in a batch: D9) only when taken from the queue (a goal edge with a cost cap,
-//!    [`MapPlanner::propose_capped`]: above it, it could not become the best); a child whose floor (the same with
-//!    the position-only field) is not below the best cost is dropped. Poses are merged per (cell, heading bin), cells
+//!    [`MapPlanner::propose_capped`]: above it, it could not become the best); a child
+//!    whose floor (the same with the position-only field) is not below the best cost is
+//!    dropped. Poses are merged per (cell, heading bin), cells
 //!    being cubes of ℓ/4 mm in world space (the same lattice on any voxel grid) and bins
 //!    16·2^level per face of the heading cube: a pose is dropped when its cell and bin
 //!    already hold a cheaper one. Every walked point of every arc must be free (inside
