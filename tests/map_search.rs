@@ -426,7 +426,8 @@ fn the_neighbour_exchange_never_raises_a_cost_and_does_not_depend_on_entry_order
     let poses: Vec<(DVec3, DVec3)> = items.iter().map(|x| x.0).collect();
     let mut full: Vec<Option<PathResult>> = items.iter().map(|x| x.1.clone()).collect();
     let blocked = vec![false; poses.len()];
-    let rep3 = exchange(&world, &Uncapped(&eval), &poses, &mut full, &blocked, &prm).unwrap();
+    let uncapped = Probe::new(&eval, false);
+    let rep3 = exchange(&world, &uncapped, &poses, &mut full, &blocked, &prm).unwrap();
     assert_eq!(after, full);
     assert_eq!(rep, rep3);
 }
@@ -527,29 +528,31 @@ fn the_split_walk_checks_fine_points_only_and_agrees_with_the_fine_walk() {
     eprintln!("reached {reached}, blocked {blocked}, passed only by the split walk {split_only}");
 }
 
-/// An evaluator that ignores cost caps (as the GPU evaluator does).
-struct Uncapped<'a>(&'a CpuEvaluator<'a>);
+/// The CPU evaluator, forwarding cost caps (and counting the edges it stopped at
+/// theirs) or ignoring them as the GPU evaluator does.
+struct Probe<'a> {
+    eval: &'a CpuEvaluator<'a>,
+    caps: bool,
+    stopped: std::sync::atomic::AtomicUsize,
+}
 
-impl EdgeEvaluator for Uncapped<'_> {
-    fn evaluate(
-        &self,
-        edges: &[EdgeQuery],
-        out: &mut Vec<needleplan::cost::EdgeEval>,
-    ) -> needleplan::error::Result<()> {
-        self.0.evaluate(edges, out)
+impl<'a> Probe<'a> {
+    fn new(eval: &'a CpuEvaluator<'a>, caps: bool) -> Probe<'a> {
+        Probe {
+            eval,
+            caps,
+            stopped: Default::default(),
+        }
     }
 }
 
-/// The CPU evaluator, counting the edges it stopped at their cap.
-struct Counting<'a>(&'a CpuEvaluator<'a>, std::sync::atomic::AtomicUsize);
-
-impl EdgeEvaluator for Counting<'_> {
+impl EdgeEvaluator for Probe<'_> {
     fn evaluate(
         &self,
         edges: &[EdgeQuery],
         out: &mut Vec<needleplan::cost::EdgeEval>,
     ) -> needleplan::error::Result<()> {
-        self.0.evaluate(edges, out)
+        self.eval.evaluate(edges, out)
     }
     fn evaluate_capped(
         &self,
@@ -557,12 +560,16 @@ impl EdgeEvaluator for Counting<'_> {
         caps: &[f64],
         out: &mut Vec<needleplan::cost::EdgeEval>,
     ) -> needleplan::error::Result<()> {
-        self.0.evaluate_capped(edges, caps, out)?;
+        if !self.caps {
+            return self.eval.evaluate(edges, out);
+        }
+        self.eval.evaluate_capped(edges, caps, out)?;
         let n = out
             .iter()
             .filter(|r| !r.collides && !r.cost.is_finite())
             .count();
-        self.1.fetch_add(n, std::sync::atomic::Ordering::Relaxed);
+        self.stopped
+            .fetch_add(n, std::sync::atomic::Ordering::Relaxed);
         Ok(())
     }
 }
@@ -582,11 +589,11 @@ fn capped_goal_edges_change_no_answer_of_the_map_search() {
             poses.push((e, h));
         }
     }
-    let counting = Counting(&eval, Default::default());
+    let counting = Probe::new(&eval, true);
     let capped = search_lockstep(&world, &shared, &counting, &poses, 8).unwrap();
-    let stopped = counting.1.into_inner();
+    let stopped = counting.stopped.into_inner();
     assert!(stopped > 0, "no goal edge was stopped at its cap");
-    let full = search_lockstep(&world, &shared, &Uncapped(&eval), &poses, 8).unwrap();
+    let full = search_lockstep(&world, &shared, &Probe::new(&eval, false), &poses, 8).unwrap();
     let with_path = capped.iter().filter(|o| o.path.is_some()).count();
     assert!(with_path >= 10, "only {with_path} entries found a path");
     for (k, (a, b)) in capped.iter().zip(&full).enumerate() {

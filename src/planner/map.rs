@@ -1058,15 +1058,14 @@ fn search_pass(
 #[cfg(test)]
 mod tests {
     use super::floor_i64;
+    use rand::{RngExt, SeedableRng};
 
     #[test]
     fn floor_i64_is_floor_then_cast() {
-        let mut s = 0x9E37_79B9_7F4A_7C15u64;
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(1064);
         for i in 0..400_000u64 {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            let u = (s >> 11) as f64 / (1u64 << 53) as f64;
+            let s: u64 = rng.random();
+            let u: f64 = rng.random();
             let x = match i % 3 {
                 0 => (u - 0.5) * 2e4,
                 1 => ((s % 2001) as f64) - 1000.0,

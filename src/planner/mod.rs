@@ -655,6 +655,7 @@ pub fn plan_lockstep(
 #[cfg(test)]
 mod tests {
     use super::round_index;
+    use rand::{RngExt, SeedableRng};
 
     #[test]
     fn round_index_is_round_for_every_index() {
@@ -663,12 +664,10 @@ mod tests {
             let r = x.round();
             (r >= 0.0 && r < 1e15).then_some(r as usize)
         };
-        let mut s = 0x2545_F491_4F6C_DD1Du64;
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(666);
         for i in 0..400_000u64 {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            let u = (s >> 11) as f64 / (1u64 << 53) as f64;
+            let s: u64 = rng.random();
+            let u: f64 = rng.random();
             let x = match i % 4 {
                 0 => (u - 0.1) * 600.0,
                 // Halves and their neighbours, where rounding rules differ.

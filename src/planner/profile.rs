@@ -533,21 +533,16 @@ mod tests {
 
     #[test]
     fn rounding_equals_printing_and_parsing_back() {
-        let mut x = 0x9E37_79B9_7F4A_7C15u64;
-        let mut next = || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            x
-        };
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(446);
         for unit in [1e-3, 1e-7] {
             for i in 0..200_000 {
                 // Values of every size the profiles hold, and exact ties k + ½ units.
-                let u = (next() >> 11) as f64 / (1u64 << 53) as f64;
+                let u: f64 = rng.random();
                 let v = match i % 4 {
                     0 => (u - 0.5) * 400.0,
                     1 => u * 0.05,
-                    2 => ((next() % 2_000_000) as f64 - 1e6 + 0.5) * unit,
+                    2 => (rng.random_range(0..2_000_000u64) as f64 - 1e6 + 0.5) * unit,
                     _ => (u - 0.5) * 1e-5,
                 };
                 let (a, b) = (round_to(v, unit), printed(v, unit));
