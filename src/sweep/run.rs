@@ -50,40 +50,33 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
     run_sweep_prepared(scn, opts, gpu.as_ref(), None)
 }
 
+/// The field file of a map sweep: `--cost-to-go`, else `cost_to_go.bin` in the sweep
+/// folder.
+fn field_file(opts: &SweepOptions) -> PathBuf {
+    opts.cost_to_go
+        .clone()
+        .unwrap_or_else(|| opts.out.join(crate::planner::cost_to_go::FILE_NAME))
+}
+
+/// True when [`map_field`] will read the field from a file (given with
+/// `--cost-to-go`, or the sweep folder's on `--resume`) rather than build it.
+fn field_is_read(opts: &SweepOptions) -> bool {
+    (opts.cost_to_go.is_some() || opts.resume) && field_file(opts).exists()
+}
+
 /// Stage **map field** (D17): the map search's cost-to-go field from
 /// `opts.cost_to_go` when that file exists, else from `cost_to_go.bin` in the sweep
 /// folder when `--resume` finds one there (a field built for another world is refused).
 /// Otherwise returns the file the field is to be written to: the caller builds and
 /// writes it beside the planning (a fresh run first removes an old one from its folder).
-/// True when [`map_field`] will read the field from a file (given with
-/// `--cost-to-go`, or the sweep folder's on `--resume`) rather than build it.
-fn field_is_read(opts: &SweepOptions) -> bool {
-    match &opts.cost_to_go {
-        Some(f) => f.exists(),
-        None => {
-            opts.resume
-                && opts
-                    .out
-                    .join(crate::planner::cost_to_go::FILE_NAME)
-                    .exists()
-        }
-    }
-}
-
 fn map_field(prep: &Prepared, opts: &SweepOptions) -> Result<Option<PathBuf>> {
     if prep.world.planner.method != crate::scenario::PlanMethod::Map {
         return Ok(None);
     }
-    let file = match &opts.cost_to_go {
-        Some(f) => f.clone(),
-        None => {
-            let f = opts.out.join(crate::planner::cost_to_go::FILE_NAME);
-            if !opts.resume && f.exists() {
-                std::fs::remove_file(&f).map_err(|e| Error::io(&f, e))?;
-            }
-            f
-        }
-    };
+    let file = field_file(opts);
+    if opts.cost_to_go.is_none() && !opts.resume && file.exists() {
+        std::fs::remove_file(&file).map_err(|e| Error::io(&file, e))?;
+    }
     if file.exists() {
         prep.world.cost_to_go_file(&file)?;
         return Ok(None);
