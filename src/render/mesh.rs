@@ -3,6 +3,7 @@
 //! (spheres, tubes along polylines, boxes).
 
 use glam::{DVec3, Vec3};
+use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::volume::Grid;
@@ -273,18 +274,17 @@ pub fn smooth_taubin(mesh: &mut Mesh, iterations: usize) {
     let mut next = mesh.positions.clone();
     for _ in 0..iterations {
         for factor in [0.5f32, -0.53] {
-            for v in 0..n {
+            let pos = &mesh.positions;
+            next.par_iter_mut().enumerate().for_each(|(v, out)| {
                 let ns = &nbr[start[v]..start[v + 1]];
-                if ns.is_empty() {
-                    next[v] = mesh.positions[v];
-                    continue;
-                }
-                let mean = ns
-                    .iter()
-                    .fold(Vec3::ZERO, |acc, &u| acc + mesh.positions[u as usize])
-                    / ns.len() as f32;
-                next[v] = mesh.positions[v] + factor * (mean - mesh.positions[v]);
-            }
+                *out = if ns.is_empty() {
+                    pos[v]
+                } else {
+                    let mean = ns.iter().fold(Vec3::ZERO, |acc, &u| acc + pos[u as usize])
+                        / ns.len() as f32;
+                    pos[v] + factor * (mean - pos[v])
+                };
+            });
             std::mem::swap(&mut mesh.positions, &mut next);
         }
     }

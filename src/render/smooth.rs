@@ -4,6 +4,7 @@
 //! anatomy instead of the voxel staircase: no rings or terraces).
 
 use glam::{DMat3, DVec3};
+use rayon::prelude::*;
 
 use super::mesh::{check_mask, smooth_taubin, surface_nets, Mesh};
 use crate::error::Result;
@@ -35,52 +36,65 @@ pub fn smooth_surface(
     if mesh.positions.is_empty() {
         return Ok(mesh);
     }
-    let raw = mesh.positions.clone();
-    smooth_taubin(&mut mesh, iterations);
     let vfw = g.voxel_from_world();
     let wfv = g.world_from_voxel;
     let dims = g.dims;
-    for (p, r) in mesh.positions.iter_mut().zip(&raw) {
-        let pv = vfw.transform_point3(p.as_dvec3());
-        if boundary_distance_vox(&m, dims, pv) <= MAX_OFFSET_VOX {
-            continue;
-        }
-        // Back along the smoothing move towards the raw surface-nets vertex (which lies
-        // on the boundary's cells) until the bound holds.
-        let rv = vfw.transform_point3(r.as_dvec3());
-        let (mut lo, mut hi) = (0.0f64, 1.0f64);
-        for _ in 0..12 {
-            let t = 0.5 * (lo + hi);
-            if boundary_distance_vox(&m, dims, rv + (pv - rv) * t) <= MAX_OFFSET_VOX {
-                lo = t;
-            } else {
-                hi = t;
+    // The smoothing and the blurred signed distance (for the normals) are independent.
+    let (_, sdf) = rayon::join(
+        || {
+            let raw = mesh.positions.clone();
+            smooth_taubin(&mut mesh, iterations);
+            mesh.positions.par_iter_mut().zip(&raw).for_each(|(p, r)| {
+                let pv = vfw.transform_point3(p.as_dvec3());
+                if boundary_distance_vox(&m, dims, pv) <= MAX_OFFSET_VOX {
+                    return;
+                }
+                // Back along the smoothing move towards the raw surface-nets vertex
+                // (which lies on the boundary's cells) until the bound holds.
+                let rv = vfw.transform_point3(r.as_dvec3());
+                let (mut lo, mut hi) = (0.0f64, 1.0f64);
+                for _ in 0..12 {
+                    let t = 0.5 * (lo + hi);
+                    if boundary_distance_vox(&m, dims, rv + (pv - rv) * t) <= MAX_OFFSET_VOX {
+                        lo = t;
+                    } else {
+                        hi = t;
+                    }
+                }
+                *p = wfv.transform_point3(rv + (pv - rv) * lo).as_vec3();
+            });
+        },
+        || -> Result<Vec<f32>> {
+            // Normals: outward = −∇(signed distance, positive inside), in world
+            // coordinates.
+            let mut sdf = signed_distance(&m, &g)?;
+            for _ in 0..BLUR_PASSES {
+                sdf = blur(&sdf, dims);
             }
-        }
-        *p = wfv.transform_point3(rv + (pv - rv) * lo).as_vec3();
-    }
-    // Normals: outward = −∇(signed distance, positive inside), in world coordinates.
-    let mut sdf = signed_distance(&m, &g)?;
-    for _ in 0..BLUR_PASSES {
-        sdf = blur(&sdf, dims);
-    }
+            Ok(sdf)
+        },
+    );
+    let sdf = sdf?;
     let a = DMat3::from_mat4(wfv);
     let inv_t = a.inverse().transpose();
-    let fallback = mesh.normals.clone();
-    for ((n, p), f) in mesh.normals.iter_mut().zip(&mesh.positions).zip(fallback) {
-        let v = vfw.transform_point3(p.as_dvec3());
-        let mut gv = DVec3::ZERO;
-        for ax in 0..3 {
-            let mut e = DVec3::ZERO;
-            e[ax] = 1.0;
-            gv[ax] = (sample(&sdf, dims, v + e) - sample(&sdf, dims, v - e)) / 2.0;
-        }
-        let gw = -(inv_t * gv);
-        *n = match gw.try_normalize() {
-            Some(u) => u.as_vec3(),
-            None => f,
-        };
-    }
+    let positions = &mesh.positions;
+    mesh.normals
+        .par_iter_mut()
+        .zip(positions)
+        .for_each(|(n, p)| {
+            let v = vfw.transform_point3(p.as_dvec3());
+            let mut gv = DVec3::ZERO;
+            for ax in 0..3 {
+                let mut e = DVec3::ZERO;
+                e[ax] = 1.0;
+                gv[ax] = (sample(&sdf, dims, v + e) - sample(&sdf, dims, v - e)) / 2.0;
+            }
+            let gw = -(inv_t * gv);
+            // Where the gradient vanishes, the surface-nets normal stays.
+            if let Some(u) = gw.try_normalize() {
+                *n = u.as_vec3();
+            }
+        });
     Ok(mesh)
 }
 
@@ -164,26 +178,33 @@ fn signed_distance(mask: &[bool], grid: &Grid) -> Result<Vec<f32>> {
 }
 
 /// Separable binomial blur [1 4 6 4 1]/16 along each axis (σ = 1 voxel), borders
-/// replicated.
+/// replicated; the planes of each pass in parallel.
 fn blur(f: &[f32], dims: [usize; 3]) -> Vec<f32> {
     const K: [f32; 5] = [1.0 / 16.0, 4.0 / 16.0, 6.0 / 16.0, 4.0 / 16.0, 1.0 / 16.0];
+    let [nx, ny, _] = dims;
+    let plane = nx * ny;
     let mut cur = f.to_vec();
-    let strides = [1, dims[0], dims[0] * dims[1]];
+    let mut next = vec![0f32; cur.len()];
+    let strides = [1, nx, plane];
     for ax in 0..3 {
         let n = dims[ax] as i64;
         let st = strides[ax];
-        let mut next = vec![0f32; cur.len()];
-        for (idx, o) in next.iter_mut().enumerate() {
-            let pos = ((idx / st) % dims[ax]) as i64;
-            let base = idx - pos as usize * st;
-            let mut s = 0.0;
-            for (t, w) in K.iter().enumerate() {
-                let q = (pos + t as i64 - 2).clamp(0, n - 1) as usize;
-                s += w * cur[base + q * st];
+        let src = &cur;
+        next.par_chunks_mut(plane).enumerate().for_each(|(k, out)| {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let pos = [i, j, k][ax] as i64;
+                    let base = i + nx * (j + ny * k) - pos as usize * st;
+                    let mut s = 0.0;
+                    for (t, w) in K.iter().enumerate() {
+                        let q = (pos + t as i64 - 2).clamp(0, n - 1) as usize;
+                        s += w * src[base + q * st];
+                    }
+                    out[i + nx * j] = s;
+                }
             }
-            *o = s;
-        }
-        cur = next;
+        });
+        std::mem::swap(&mut cur, &mut next);
     }
     cur
 }
