@@ -420,59 +420,60 @@ pub fn write_final(
     surface: Option<&SurfaceGraph>,
 ) -> Result<(Summary, ResultsFile)> {
     lines.sort_by_key(|l| l.row.id);
-    let mut rows: Vec<EntryRow> = lines.iter().map(|l| l.row.clone()).collect();
-    if let Some(surface) = surface {
-        let t = surface.placement_tolerance(&rows);
-        for (r, t) in rows.iter_mut().zip(t) {
-            r.placement_tolerance_mm = t;
+    // The rows (after the placement tolerances) go to three files; the paths and the
+    // profiles, which do not depend on them, to two more: all written (each through a
+    // temporary file) in parallel.
+    let rows_files = || -> Result<(Summary, ResultsFile)> {
+        let mut rows: Vec<EntryRow> = lines.iter().map(|l| l.row.clone()).collect();
+        if let Some(surface) = surface {
+            let t = surface.placement_tolerance(&rows);
+            for (r, t) in rows.iter_mut().zip(t) {
+                r.placement_tolerance_mm = t;
+            }
         }
-    }
-    let summary = Summary::of(&rows, classes);
-    let results = ResultsFile {
-        obstacle_classes: classes.to_vec(),
-        entries: rows,
+        let summary = Summary::of(&rows, classes);
+        let results = ResultsFile {
+            obstacle_classes: classes.to_vec(),
+            entries: rows,
+        };
+        let (csv, (json, summary_file)) = rayon::join(
+            || {
+                write_atomic(
+                    &dir.join("results.csv"),
+                    to_csv(&results.entries, classes).as_bytes(),
+                )
+            },
+            || {
+                rayon::join(
+                    || write_atomic(&dir.join("results.json"), pretty(&results).as_bytes()),
+                    || write_atomic(&dir.join("summary.json"), pretty(&summary).as_bytes()),
+                )
+            },
+        );
+        csv?;
+        json?;
+        summary_file?;
+        Ok((summary, results))
     };
-    let paths = paths_json(&lines);
-    let profiles: Vec<(usize, &crate::planner::profile::ProfileRecord)> = lines
-        .iter()
-        .filter_map(|l| l.profile.as_ref().map(|p| (l.row.id, p)))
-        .collect();
-    // Five independent files, written (each through a temporary file) in parallel.
-    let ((csv, json), (paths, (profiles, summary_file))) = rayon::join(
-        || {
-            rayon::join(
-                || {
-                    write_atomic(
-                        &dir.join("results.csv"),
-                        to_csv(&results.entries, classes).as_bytes(),
-                    )
-                },
-                || write_atomic(&dir.join("results.json"), pretty(&results).as_bytes()),
-            )
-        },
-        || {
-            rayon::join(
-                || write_atomic(&dir.join("paths.json"), paths.as_bytes()),
-                || {
-                    rayon::join(
-                        || {
-                            write_atomic(
-                                &dir.join(crate::planner::profile::PROFILES_FILE),
-                                crate::planner::profile::profiles_json(classes, &profiles)
-                                    .as_bytes(),
-                            )
-                        },
-                        || write_atomic(&dir.join("summary.json"), pretty(&summary).as_bytes()),
-                    )
-                },
-            )
-        },
-    );
-    csv?;
-    json?;
+    let path_files = || {
+        rayon::join(
+            || write_atomic(&dir.join("paths.json"), paths_json(&lines).as_bytes()),
+            || {
+                let profiles: Vec<(usize, &crate::planner::profile::ProfileRecord)> = lines
+                    .iter()
+                    .filter_map(|l| l.profile.as_ref().map(|p| (l.row.id, p)))
+                    .collect();
+                write_atomic(
+                    &dir.join(crate::planner::profile::PROFILES_FILE),
+                    crate::planner::profile::profiles_json(classes, &profiles).as_bytes(),
+                )
+            },
+        )
+    };
+    let (rows, (paths, profiles)) = rayon::join(rows_files, path_files);
     paths?;
     profiles?;
-    summary_file?;
+    let (summary, results) = rows?;
     Ok((summary, results))
 }
 
