@@ -33,8 +33,9 @@ enum SiteNode {
 }
 
 impl SiteTree {
-    /// Most sites in a leaf.
-    const LEAF: usize = 8;
+    /// Most sites in a leaf: 32 profiled the 883 best paths of the real 2 mm case in
+    /// 0.22 s on one thread, against 0.25 s with 8 or 64 and 0.29 s with 4 or 128.
+    const LEAF: usize = 32;
 
     pub(crate) fn new(mut sites: Vec<(DVec3, [u32; 3])>) -> SiteTree {
         // Splits on the axis of the widest extent at the median (ties broken by voxel
