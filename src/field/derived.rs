@@ -57,6 +57,17 @@ pub fn sulcal_depth(
     closing_radius_mm: f64,
     gpu: Option<&GpuContext>,
 ) -> Result<Vec<f32>> {
+    Ok(sulcal_depth_with_hull(brain, grid, closing_radius_mm, gpu)?.0)
+}
+
+/// [`sulcal_depth`] and the [`ClosedHull`] it measured from (the same closing; entry
+/// selection needs both, and the closing is most of the work).
+pub fn sulcal_depth_with_hull(
+    brain: &[bool],
+    grid: &Grid,
+    closing_radius_mm: f64,
+    gpu: Option<&GpuContext>,
+) -> Result<(Vec<f32>, ClosedHull)> {
     check_closing(brain, grid, closing_radius_mm)?;
     let pipeline = gpu.map(EdtPipeline::new).transpose()?;
     let gpu = gpu.zip(pipeline.as_ref());
@@ -82,7 +93,13 @@ pub fn sulcal_depth(
             }
         }
     }
-    Ok(out)
+    let hull = ClosedHull {
+        outside: outside_hull,
+        pad,
+        dims: pd,
+        spacing,
+    };
+    Ok((out, hull))
 }
 
 /// The voxels of the grid padded by `pad` (dims `pd`) outside the brain's closed hull.

@@ -200,6 +200,19 @@ pub fn find_entries(
     sulcal_depth: &[f32],
     target_point: DVec3,
 ) -> Result<(Vec<Entry>, FilterReport)> {
+    find_entries_with(scn, vol, sulcal_depth, None, target_point)
+}
+
+/// [`find_entries`] with the brain's closed hull of radius
+/// [`HULL_CLOSING_RADIUS_MM`] when the caller has it (from
+/// [`crate::field::derived::sulcal_depth_with_hull`]); `None` builds it here.
+pub fn find_entries_with(
+    scn: &Scenario,
+    vol: &LabelVolume,
+    sulcal_depth: &[f32],
+    hull: Option<&ClosedHull>,
+    target_point: DVec3,
+) -> Result<(Vec<Entry>, FilterReport)> {
     let grid = &vol.grid;
     let brain = brain_mask(scn, vol);
     let obstacle = vol.mask_of(&scn.obstacle_labels());
@@ -246,7 +259,14 @@ pub fn find_entries(
         !obstacle[idx] && !no_entry[idx]
     });
     let max_depth = scn.entry.max_sulcal_depth_mm as f32;
-    let hull = ClosedHull::new(&brain, grid, HULL_CLOSING_RADIUS_MM)?;
+    let built;
+    let hull = match hull {
+        Some(h) => h,
+        None => {
+            built = ClosedHull::new(&brain, grid, HULL_CLOSING_RADIUS_MM)?;
+            &built
+        }
+    };
     let radius = (4.0 / grid.spacing().min_element()).ceil().max(2.0) as i64;
     let normal_of = |v: [usize; 3]| {
         let n = inward_normal(grid, &brain, v, radius);

@@ -118,7 +118,7 @@ pub fn prepare_fields(
                 .map(|l| !scn.labels.outside.contains(l))
                 .collect();
             let t = Instant::now();
-            let d = field::derived::sulcal_depth(
+            let (d, hull) = field::derived::sulcal_depth_with_hull(
                 &brain,
                 &vol.grid,
                 field::derived::HULL_CLOSING_RADIUS_MM,
@@ -126,7 +126,10 @@ pub fn prepare_fields(
             )?;
             let depth_seconds = t.elapsed().as_secs_f64();
             control.check()?;
-            let found = entries::find_entries(scn, &vol, &d, world.goal_centroid)?;
+            // The entries take the depth's hull when the CPU built it (as they would
+            // build it themselves); a device's hull is left to them.
+            let hull = gpu.is_none().then_some(&hull);
+            let found = entries::find_entries_with(scn, &vol, &d, hull, world.goal_centroid)?;
             Ok((d, (found, depth_seconds)))
         })();
         if let Some(b) = builder {
