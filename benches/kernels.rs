@@ -202,7 +202,7 @@ fn tree_queries(c: &mut Criterion) {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(9);
         let queries: Vec<DVec3> = (0..256)
             .map(|_| {
-                let k = world.free_voxels[rng.random_range(0..world.free_voxels.len())];
+                let k = world.free_voxels()[rng.random_range(0..world.free_count)];
                 world.fields.grid.world(world.fields.grid.ijk(k as usize))
             })
             .collect();

@@ -183,7 +183,7 @@ fn the_cost_to_go_is_zero_in_the_goal_and_at_least_the_straight_cost_elsewhere()
         }
     }
     assert!(
-        finite > world.free_voxels.len() / 2,
+        finite > world.free_count / 2,
         "the goal reaches most free voxels"
     );
 }
@@ -227,7 +227,7 @@ fn the_pose_estimate_adds_the_turning_excess_along_the_fields_direction() {
         let turn = ctg.at_pose(p, side, r, w);
         assert!((turn - v - w * r * (th - 1.0)).abs() < 1e-3 * (v + w * r));
     }
-    assert!(aimed > world.free_voxels.len() / 2);
+    assert!(aimed > world.free_count / 2);
     assert!(
         ahead * 10 >= aimed * 9,
         "the direction leads downhill at {ahead} of {aimed} voxels"

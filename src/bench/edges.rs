@@ -372,7 +372,7 @@ fn exact_agreement(
         let mut errs = Vec::new();
         let t = std::time::Instant::now();
         for _ in 0..n_pts {
-            let vi = world.free_voxels[rng.random_range(0..world.free_voxels.len())] as usize;
+            let vi = world.free_voxels()[rng.random_range(0..world.free_count)] as usize;
             let [i, j, k] = g.ijk(vi);
             let v = DVec3::new(
                 i as f64 + rng.random::<f64>() - 0.5,

@@ -2,6 +2,7 @@
 //! target, shared by every entry.
 
 use glam::{DMat3, DMat4, DVec3};
+use rayon::prelude::*;
 
 use super::World;
 
@@ -57,6 +58,7 @@ impl CostToGo {
         // obstacle has no clear point in its cell: closed. Centres nearer than r_c but
         // open take g at r_c + 0.1 mm (finite, large).
         let density: Vec<f32> = (0..n)
+            .into_par_iter()
             .map(|i| {
                 if !world.free[i] {
                     return f32::INFINITY;
@@ -82,50 +84,61 @@ impl CostToGo {
                 (di, l as f32)
             })
             .collect();
-        let mut values = vec![f32::INFINITY; n];
+        // (value, density) side by side: a step reads both of its neighbour, one cache
+        // line instead of two (the search is bound by memory latency on fine grids).
+        let mut vd: Vec<[f32; 2]> = density.iter().map(|&d| [f32::INFINITY, d]).collect();
+        drop(density);
         let mut parent = vec![u32::MAX; n];
         // Queue items pack (value bits, voxel) into one u64: an f32 ≥ 0 orders as its
         // bits, and ties go to the lower voxel index.
         let pack = |v: f32, i: u32| (u64::from(v.to_bits()) << 32) | u64::from(i);
         let mut heap = RadixHeap::default();
         for &gv in &world.goal_voxels {
-            if density[gv as usize].is_finite() {
-                values[gv as usize] = 0.0;
+            if vd[gv as usize][1].is_finite() {
+                vd[gv as usize][0] = 0.0;
                 heap.push(pack(0.0, gv));
             }
         }
         while let Some(item) = heap.pop() {
             let (vi, i) = (f32::from_bits((item >> 32) as u32), item as u32);
             let i = i as usize;
-            if vi > values[i] {
+            if vi > vd[i][0] {
                 continue;
             }
             let [x, y, z] = g.ijk(i);
-            let rho_i = density[i];
+            let rho_i = vd[i][1];
+            // Away from the grid's faces every neighbour exists: no per-step test.
+            let interior =
+                x > 0 && y > 0 && z > 0 && x + 1 < dims[0] && y + 1 < dims[1] && z + 1 < dims[2];
             for (k, o) in offs.iter().enumerate() {
-                let (xx, yy, zz) = (x as i64 + o[0], y as i64 + o[1], z as i64 + o[2]);
-                if xx < 0
-                    || yy < 0
-                    || zz < 0
-                    || xx >= dims[0] as i64
-                    || yy >= dims[1] as i64
-                    || zz >= dims[2] as i64
-                {
-                    continue;
+                if !interior {
+                    let (xx, yy, zz) = (x as i64 + o[0], y as i64 + o[1], z as i64 + o[2]);
+                    if xx < 0
+                        || yy < 0
+                        || zz < 0
+                        || xx >= dims[0] as i64
+                        || yy >= dims[1] as i64
+                        || zz >= dims[2] as i64
+                    {
+                        continue;
+                    }
                 }
                 let j = (i as i64 + steps[k].0) as usize;
-                if !density[j].is_finite() {
+                let [vj, rho_j] = vd[j];
+                if !rho_j.is_finite() {
                     continue;
                 }
                 // The step costs its length times the smaller of its ends' densities.
-                let nv = vi + steps[k].1 * density[j].min(rho_i);
-                if nv < values[j] {
-                    values[j] = nv;
+                let nv = vi + steps[k].1 * rho_j.min(rho_i);
+                if nv < vj {
+                    vd[j][0] = nv;
                     parent[j] = i as u32;
                     heap.push(pack(nv, j as u32));
                 }
             }
         }
+        let values: Vec<f32> = vd.iter().map(|v| v[0]).collect();
+        drop(vd);
         let half = DVec3::new(
             0.5 * (w3.x_axis.x.abs() + w3.y_axis.x.abs() + w3.z_axis.x.abs()),
             0.5 * (w3.x_axis.y.abs() + w3.y_axis.y.abs() + w3.z_axis.y.abs()),
@@ -141,6 +154,7 @@ impl CostToGo {
         // own parent).
         let hops = (LOOKAHEAD_MM / g.spacing().min_element()).round().max(1.0) as usize;
         let mut anc: Vec<u32> = (0..n)
+            .into_par_iter()
             .map(|i| {
                 if parent[i] == u32::MAX {
                     i as u32
@@ -151,7 +165,7 @@ impl CostToGo {
             .collect();
         for _ in 1..hops {
             anc = anc
-                .iter()
+                .par_iter()
                 .map(|&a| {
                     let p = parent[a as usize];
                     if p == u32::MAX {
@@ -163,6 +177,7 @@ impl CostToGo {
                 .collect();
         }
         let ahead = (0..n)
+            .into_par_iter()
             .map(|i| {
                 if !values[i].is_finite() || anc[i] as usize == i {
                     u32::MAX

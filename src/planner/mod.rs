@@ -214,8 +214,12 @@ pub struct World {
     /// Element spacing h (mm).
     pub element_spacing: f64,
     /// Linear indices of the free voxels (SampleFree draws from these), sorted by
-    /// world position so that sampling does not depend on the voxel order (D6).
-    pub free_voxels: Vec<u32>,
+    /// world position so that sampling does not depend on the voxel order (D6): built
+    /// on first use ([`World::free_voxels`]), since only RRT* samples (the sort took
+    /// 0.2 s of a 1 mm map sweep's preparation, in its critical path).
+    free_voxels: std::sync::OnceLock<Vec<u32>>,
+    /// The number of free voxels.
+    pub free_count: usize,
     /// Linear indices of the goal voxels (goal bias draws from these), sorted likewise.
     pub goal_voxels: Vec<u32>,
     /// The voxel axes in world mm, each pointed along its largest world component and
@@ -325,9 +329,8 @@ impl World {
                 "the goal region lies entirely inside obstacles".into(),
             ));
         }
-        let mut free_voxels: Vec<u32> = (0..n).filter(|&i| free[i]).map(|i| i as u32).collect();
-        sort_by_world(&grid, &mut free_voxels);
-        if free_voxels.is_empty() {
+        let free_count = free.iter().filter(|&&f| f).count();
+        if free_count == 0 {
             return Err(Error::Input(
                 "there is no free space inside the brain".into(),
             ));
@@ -343,7 +346,7 @@ impl World {
             Some(g) => g,
             None => {
                 // Footnote a: γ > 2 (1 + 1/d)^{1/d} (μ(X_free)/ζ_d)^{1/d}, d = 3.
-                let mu = free_voxels.len() as f64 * voxel_volume;
+                let mu = free_count as f64 * voxel_volume;
                 let zeta = 4.0 / 3.0 * std::f64::consts::PI;
                 2.0 * (4.0f64 / 3.0).cbrt() * (mu / zeta).cbrt()
             }
@@ -373,7 +376,8 @@ impl World {
             gamma,
             diagonal: grid.diagonal_mm().max(sp.max_element()),
             element_spacing: scn.cost.element_spacing_vox * sp.min_element(),
-            free_voxels,
+            free_voxels: std::sync::OnceLock::new(),
+            free_count,
             goal_voxels,
             class_fields: Vec::new(),
             voxel_from_world: grid.voxel_from_world(),
@@ -406,6 +410,19 @@ impl World {
         let d = self.fields.grid.dims;
         let (i, j, k) = (round_index(v.x)?, round_index(v.y)?, round_index(v.z)?);
         (i < d[0] && j < d[1] && k < d[2]).then(|| i + d[0] * (j + d[1] * k))
+    }
+
+    /// Linear indices of the free voxels, sorted by world position (SampleFree draws
+    /// from these; built on the first call).
+    pub fn free_voxels(&self) -> &[u32] {
+        self.free_voxels.get_or_init(|| {
+            let mut v: Vec<u32> = (0..self.free.len())
+                .filter(|&i| self.free[i])
+                .map(|i| i as u32)
+                .collect();
+            sort_by_world(&self.fields.grid, &mut v);
+            v
+        })
     }
 
     /// Goal test: the nearest voxel is a goal voxel.

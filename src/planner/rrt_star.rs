@@ -366,7 +366,7 @@ impl EntryPlanner {
         let list = if use_goal {
             &world.goal_voxels
         } else {
-            &world.free_voxels
+            world.free_voxels()
         };
         let idx = list[self.rng.random_range(0..list.len())] as usize;
         let g = &world.fields.grid;
