@@ -25,7 +25,7 @@
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::site_tree::SiteTree;
+use super::site_tree::{class_sites, nearest_in_class, orthogonal_axes, Found, SiteTree};
 use super::World;
 use crate::error::{Error, Result};
 use crate::field::exact::ExactDistance;
@@ -163,105 +163,6 @@ pub struct ProfileIndex<'a> {
     /// Per class, the tree of all its voxels, for points in an obstacle voxel's cell.
     full: Vec<std::sync::OnceLock<SiteTree>>,
     queries: Vec<(ExactDistance<'a>, usize)>,
-}
-
-/// The obstacle voxel centres of class field `f` (0 at its voxels) on `g`: all of them,
-/// or (`boundary`) those with a face neighbour outside the class or the grid.
-fn class_sites(f: &[f32], g: &Grid, boundary: bool) -> Vec<(DVec3, [u32; 3])> {
-    let d = g.dims;
-    let inside = |ijk: [usize; 3], a: usize, up: bool| -> bool {
-        let mut q = ijk;
-        if up {
-            if q[a] + 1 >= d[a] {
-                return false;
-            }
-            q[a] += 1;
-        } else {
-            if q[a] == 0 {
-                return false;
-            }
-            q[a] -= 1;
-        }
-        f[g.index(q[0], q[1], q[2])] == 0.0
-    };
-    (0..g.len())
-        .filter(|&i| f[i] == 0.0)
-        .filter(|&i| {
-            let ijk = g.ijk(i);
-            !boundary || !(0..3).all(|a| inside(ijk, a, false) && inside(ijk, a, true))
-        })
-        .map(|i| {
-            let ijk = g.ijk(i);
-            (g.world(ijk), ijk.map(|v| v as u32))
-        })
-        .collect()
-}
-
-/// True when the voxel axes of `g` are mutually orthogonal in world space.
-fn orthogonal_axes(g: &Grid) -> bool {
-    let m = glam::DMat3::from_mat4(g.world_from_voxel);
-    let cols = [m.x_axis, m.y_axis, m.z_axis];
-    (0..3).all(|a| {
-        (a + 1..3).all(|b| cols[a].dot(cols[b]).abs() <= 1e-9 * cols[a].length() * cols[b].length())
-    })
-}
-
-/// True when `p` lies in (or on) the cell of a voxel of class field `f` on `g` (with a
-/// little slack for rounding).
-fn in_class_cell(f: &[f32], g: &Grid, p: DVec3) -> bool {
-    let u = g.voxel_from_world().transform_point3(p);
-    // A voxel whose cell holds p is within a cell diagonal of p's nearest centre v0: a
-    // distance field above that at v0 rules every one out.
-    let v0: [i64; 3] = std::array::from_fn(|a| u[a].round() as i64);
-    if (0..3).all(|a| v0[a] >= 0 && (v0[a] as usize) < g.dims[a])
-        && f64::from(f[g.index(v0[0] as usize, v0[1] as usize, v0[2] as usize)])
-            > g.spacing().length() * (1.0 + 1e-6) + 1e-6
-    {
-        return false;
-    }
-    let mut lo = [0i64; 3];
-    let mut hi = [0i64; 3];
-    for a in 0..3 {
-        lo[a] = ((u[a] - 0.5 - 1e-9).ceil() as i64).max(0);
-        hi[a] = ((u[a] + 0.5 + 1e-9).floor() as i64).min(g.dims[a] as i64 - 1);
-        if lo[a] > hi[a] {
-            return false;
-        }
-    }
-    for k in lo[2]..=hi[2] {
-        for j in lo[1]..=hi[1] {
-            for i in lo[0]..=hi[0] {
-                if f[g.index(i as usize, j as usize, k as usize)] == 0.0 {
-                    return true;
-                }
-            }
-        }
-    }
-    false
-}
-
-/// A nearest site: (squared distance mm², the tree that holds it, its index there,
-/// whether that tree is the class's first one, whose indices serve as hints).
-type Found<'t> = (f64, &'t SiteTree, usize, bool);
-
-/// The nearest voxel centre of class field `f` on `g` to `p`, from `tree` (the class's
-/// boundary voxels when its flag is set, else all of them), or from `full` (all of
-/// them, built on first use) when `p` lies in or on a class voxel's cell. `hint`: a
-/// site of `tree` near `p`.
-fn nearest_in_class<'t>(
-    tree: &'t (SiteTree, bool),
-    full: &'t std::sync::OnceLock<SiteTree>,
-    f: &[f32],
-    g: &Grid,
-    p: DVec3,
-    hint: Option<usize>,
-) -> Option<Found<'t>> {
-    let (t, boundary) = tree;
-    if *boundary && in_class_cell(f, g, p) {
-        let full = full.get_or_init(|| SiteTree::new(class_sites(f, g, false)));
-        return full.nearest(p, None).map(|(d2, i)| (d2, full, i, false));
-    }
-    t.nearest(p, hint).map(|(d2, i)| (d2, t, i, true))
 }
 
 impl<'a> ProfileIndex<'a> {
@@ -640,97 +541,13 @@ pub fn profiles_json(classes: &[String], items: &[(usize, &ProfileRecord)]) -> S
 
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use super::round_to;
 
     /// The rule `round_to` replaced: print at the unit's precision and parse back.
     fn printed(v: f64, unit: f64) -> f64 {
         let r = (v / unit).round() * unit;
         let digits = (-unit.log10()).ceil().max(0.0) as usize;
         format!("{r:.digits$}").parse().unwrap_or(r)
-    }
-
-    /// The boundary tree (with the full tree for points in a class cell) finds the
-    /// brute-force nearest distance over all class voxels, on axis-aligned, anisotropic
-    /// and rotated grids, for points anywhere (inside obstacles too), over many seeds.
-    #[test]
-    fn boundary_sites_give_the_nearest_distance_of_all_sites() {
-        use rand::{RngExt, SeedableRng};
-        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(23);
-        for seed in 0..40u32 {
-            let dims = [
-                rng.random_range(3..12usize),
-                rng.random_range(3..12usize),
-                rng.random_range(3..12usize),
-            ];
-            let sp = glam::DVec3::new(
-                rng.random_range(0.5..2.5),
-                rng.random_range(0.5..2.5),
-                rng.random_range(0.5..2.5),
-            );
-            let rot = glam::DMat4::from_rotation_z(if seed % 3 == 0 {
-                0.0
-            } else {
-                rng.random_range(0.0..6.0)
-            }) * glam::DMat4::from_rotation_x(if seed % 2 == 0 { 0.0 } else { 0.7 });
-            let world_from_voxel = glam::DMat4::from_translation(glam::DVec3::new(-3.0, 4.0, 1.0))
-                * rot
-                * glam::DMat4::from_scale(sp);
-            let g = Grid {
-                dims,
-                world_from_voxel,
-            };
-            // Blobs (mostly interior voxels) or scattered voxels; 0 marks the class.
-            let blob = seed % 2 == 0;
-            let c = glam::DVec3::new(dims[0] as f64, dims[1] as f64, dims[2] as f64) * 0.5;
-            let f: Vec<f32> = (0..g.len())
-                .map(|i| {
-                    let v = g.ijk(i);
-                    let u = glam::DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64);
-                    let hit = if blob {
-                        u.distance(c) < 0.35 * dims.iter().min().copied().unwrap_or(3) as f64 + 0.6
-                    } else {
-                        rng.random::<f64>() < 0.15
-                    };
-                    if hit {
-                        0.0
-                    } else {
-                        1.0
-                    }
-                })
-                .collect();
-            let all = class_sites(&f, &g, false);
-            if all.is_empty() {
-                continue;
-            }
-            let tree = (SiteTree::new(class_sites(&f, &g, true)), true);
-            assert!(orthogonal_axes(&g));
-            let full = std::sync::OnceLock::new();
-            let mut hint = None;
-            for k in 0..300 {
-                // Inside the grid's box and beyond it; every 7th on a voxel centre or a
-                // cell corner, where ties sit.
-                let mut u = glam::DVec3::new(
-                    rng.random_range(-2.0..dims[0] as f64 + 1.0),
-                    rng.random_range(-2.0..dims[1] as f64 + 1.0),
-                    rng.random_range(-2.0..dims[2] as f64 + 1.0),
-                );
-                if k % 7 == 0 {
-                    u = (u * 2.0).round() * 0.5;
-                }
-                let p = g.world_from_voxel.transform_point3(u);
-                let brute = all
-                    .iter()
-                    .map(|s| s.0.distance_squared(p))
-                    .fold(f64::INFINITY, f64::min);
-                let (d2, t, i, own) =
-                    nearest_in_class(&tree, &full, &f, &g, p, hint).expect("sites");
-                assert_eq!(d2, brute, "seed {seed} query {k}");
-                assert_eq!(t.pts[i].distance_squared(p), brute);
-                if own {
-                    hint = Some(i);
-                }
-            }
-        }
     }
 
     #[test]
