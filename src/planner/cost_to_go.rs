@@ -2,7 +2,6 @@
 //! target, shared by every entry.
 
 use glam::{DMat3, DMat4, DVec3};
-use rayon::prelude::*;
 
 use super::World;
 
@@ -58,7 +57,6 @@ impl CostToGo {
         // obstacle has no clear point in its cell: closed. Centres nearer than r_c but
         // open take g at r_c + 0.1 mm (finite, large).
         let density: Vec<f32> = (0..n)
-            .into_par_iter()
             .map(|i| {
                 if !world.free[i] {
                     return f32::INFINITY;
@@ -154,7 +152,6 @@ impl CostToGo {
         // own parent).
         let hops = (LOOKAHEAD_MM / g.spacing().min_element()).round().max(1.0) as usize;
         let mut anc: Vec<u32> = (0..n)
-            .into_par_iter()
             .map(|i| {
                 if parent[i] == u32::MAX {
                     i as u32
@@ -165,7 +162,7 @@ impl CostToGo {
             .collect();
         for _ in 1..hops {
             anc = anc
-                .par_iter()
+                .iter()
                 .map(|&a| {
                     let p = parent[a as usize];
                     if p == u32::MAX {
@@ -177,7 +174,6 @@ impl CostToGo {
                 .collect();
         }
         let ahead = (0..n)
-            .into_par_iter()
             .map(|i| {
                 if !values[i].is_finite() || anc[i] as usize == i {
                     u32::MAX
