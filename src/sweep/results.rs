@@ -473,8 +473,7 @@ pub fn write_final(
     let (rows, (paths, profiles)) = rayon::join(rows_files, path_files);
     paths?;
     profiles?;
-    let (summary, results) = rows?;
-    Ok((summary, results))
+    rows
 }
 
 /// The `results.json` document.
