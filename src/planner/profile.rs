@@ -25,7 +25,7 @@
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-use super::site_tree::{class_sites, nearest_in_class, orthogonal_axes, Found, SiteTree};
+use super::site_tree::{ClassSites, Found};
 use super::World;
 use crate::error::{Error, Result};
 use crate::field::exact::ExactDistance;
@@ -157,11 +157,8 @@ pub fn path_profile(world: &World, arcs: &[Arc], step_mm: f64) -> Result<Profile
 pub struct ProfileIndex<'a> {
     names: Vec<String>,
     grids: Vec<Grid>,
-    /// Per class: the boundary voxels' tree (every voxel's on a grid whose axes are
-    /// not orthogonal), and whether it holds only the boundary.
-    trees: Vec<(SiteTree, bool)>,
-    /// Per class, the tree of all its voxels, for points in an obstacle voxel's cell.
-    full: Vec<std::sync::OnceLock<SiteTree>>,
+    /// Per class, its voxel centres for nearest-centre queries.
+    sites: Vec<ClassSites>,
     queries: Vec<(ExactDistance<'a>, usize)>,
 }
 
@@ -171,31 +168,23 @@ impl<'a> ProfileIndex<'a> {
     pub fn new(world: &'a World) -> Result<ProfileIndex<'a>> {
         let queries = class_queries(world)?;
         let grids = grids_of(world);
-        let trees = queries
+        let sites = queries
             .iter()
             .zip(&grids)
-            .map(|((x, c), g)| {
-                let boundary = orthogonal_axes(g);
-                let sites = class_sites(&x.fields().fields[*c], g, boundary);
-                (SiteTree::new(sites), boundary)
-            })
+            .map(|((x, c), g)| ClassSites::new(&x.fields().fields[*c], g))
             .collect();
         Ok(ProfileIndex {
             names: world.fields.names.clone(),
-            full: (0..grids.len())
-                .map(|_| std::sync::OnceLock::new())
-                .collect(),
             grids,
-            trees,
+            sites,
             queries,
         })
     }
 
-    /// The nearest obstacle voxel centre of class `c` to `p` ([`nearest_in_class`]).
+    /// The nearest obstacle voxel centre of class `c` to `p` ([`ClassSites::nearest`]).
     fn nearest(&self, c: usize, p: DVec3, hint: Option<usize>) -> Option<Found<'_>> {
         let (x, xc) = &self.queries[c];
-        let f = &x.fields().fields[*xc];
-        nearest_in_class(&self.trees[c], &self.full[c], f, &self.grids[c], p, hint)
+        self.sites[c].nearest(&x.fields().fields[*xc], &self.grids[c], p, hint)
     }
 
     /// The profile of the path `arcs` (in order, entry first), with regular samples
@@ -214,7 +203,7 @@ impl<'a> ProfileIndex<'a> {
         let n_o = queries.len();
         // The previous query's nearest site per class starts the next search (samples
         // are 0.5 mm apart, so it is close to the answer).
-        let hints = std::cell::RefCell::new(vec![None; self.trees.len()]);
+        let hints = std::cell::RefCell::new(vec![None; self.sites.len()]);
         let nearest_at = |p: DVec3| -> Vec<Option<Nearest>> {
             let mut hints = hints.borrow_mut();
             hints

@@ -1,7 +1,7 @@
 //! The obstacle voxel centres of one class in a static k-d tree, for the exact nearest
 //! obstacle voxel centre at the samples of a clearance profile (`planner::profile`):
 //! a tree of the class's boundary voxels, and of all its voxels for points in an
-//! obstacle voxel's cell ([`nearest_in_class`]).
+//! obstacle voxel's cell ([`ClassSites`]).
 
 use glam::DVec3;
 
@@ -156,7 +156,7 @@ impl SiteTree {
 
 /// The obstacle voxel centres of class field `f` (0 at its voxels) on `g`: all of them,
 /// or (`boundary`) those with a face neighbour outside the class or the grid.
-pub(crate) fn class_sites(f: &[f32], g: &Grid, boundary: bool) -> Vec<(DVec3, [u32; 3])> {
+fn class_sites(f: &[f32], g: &Grid, boundary: bool) -> Vec<(DVec3, [u32; 3])> {
     let d = g.dims;
     let inside = |ijk: [usize; 3], a: usize, up: bool| -> bool {
         let mut q = ijk;
@@ -187,7 +187,7 @@ pub(crate) fn class_sites(f: &[f32], g: &Grid, boundary: bool) -> Vec<(DVec3, [u
 }
 
 /// True when the voxel axes of `g` are mutually orthogonal in world space.
-pub(crate) fn orthogonal_axes(g: &Grid) -> bool {
+fn orthogonal_axes(g: &Grid) -> bool {
     let m = glam::DMat3::from_mat4(g.world_from_voxel);
     let cols = [m.x_axis, m.y_axis, m.z_axis];
     (0..3).all(|a| {
@@ -195,62 +195,94 @@ pub(crate) fn orthogonal_axes(g: &Grid) -> bool {
     })
 }
 
-/// True when `p` lies in (or on) the cell of a voxel of class field `f` on `g` (with a
-/// little slack for rounding).
-fn in_class_cell(f: &[f32], g: &Grid, p: DVec3) -> bool {
-    let u = g.voxel_from_world().transform_point3(p);
-    // A voxel whose cell holds p is within a cell diagonal of p's nearest centre v0: a
-    // distance field above that at v0 rules every one out.
-    let v0: [i64; 3] = std::array::from_fn(|a| u[a].round() as i64);
-    if (0..3).all(|a| v0[a] >= 0 && (v0[a] as usize) < g.dims[a])
-        && f64::from(f[g.index(v0[0] as usize, v0[1] as usize, v0[2] as usize)])
-            > g.spacing().length() * (1.0 + 1e-6) + 1e-6
-    {
-        return false;
-    }
-    let mut lo = [0i64; 3];
-    let mut hi = [0i64; 3];
-    for a in 0..3 {
-        lo[a] = ((u[a] - 0.5 - 1e-9).ceil() as i64).max(0);
-        hi[a] = ((u[a] + 0.5 + 1e-9).floor() as i64).min(g.dims[a] as i64 - 1);
-        if lo[a] > hi[a] {
-            return false;
-        }
-    }
-    for k in lo[2]..=hi[2] {
-        for j in lo[1]..=hi[1] {
-            for i in lo[0]..=hi[0] {
-                if f[g.index(i as usize, j as usize, k as usize)] == 0.0 {
-                    return true;
-                }
-            }
-        }
-    }
-    false
+/// The obstacle voxel centres of one class for exact nearest-centre queries: a tree of
+/// its boundary voxels (every voxel on a grid whose axes are not orthogonal) and, built
+/// on first use, a tree of all its voxels for points in or on a class voxel's cell
+/// (see `ProfileIndex`). The grid's inverse affine and the cell-diagonal reach are kept
+/// so a query does not recompute them.
+#[derive(Clone, Debug)]
+pub(crate) struct ClassSites {
+    tree: SiteTree,
+    /// `tree` holds only the boundary voxels.
+    boundary: bool,
+    full: std::sync::OnceLock<SiteTree>,
+    voxel_from_world: glam::DMat4,
+    /// A distance field value above which no class voxel's cell holds a point whose
+    /// nearest voxel centre has that value: the cell diagonal, with slack.
+    reach_mm: f64,
 }
 
 /// A nearest site: (squared distance mm², the tree that holds it, its index there,
-/// whether that tree is the class's first one, whose indices serve as hints).
+/// whether that tree is the boundary one, whose indices serve as hints).
 pub(crate) type Found<'t> = (f64, &'t SiteTree, usize, bool);
 
-/// The nearest voxel centre of class field `f` on `g` to `p`, from `tree` (the class's
-/// boundary voxels when its flag is set, else all of them), or from `full` (all of
-/// them, built on first use) when `p` lies in or on a class voxel's cell. `hint`: a
-/// site of `tree` near `p`.
-pub(crate) fn nearest_in_class<'t>(
-    tree: &'t (SiteTree, bool),
-    full: &'t std::sync::OnceLock<SiteTree>,
-    f: &[f32],
-    g: &Grid,
-    p: DVec3,
-    hint: Option<usize>,
-) -> Option<Found<'t>> {
-    let (t, boundary) = tree;
-    if *boundary && in_class_cell(f, g, p) {
-        let full = full.get_or_init(|| SiteTree::new(class_sites(f, g, false)));
-        return full.nearest(p, None).map(|(d2, i)| (d2, full, i, false));
+impl ClassSites {
+    /// The sites of class field `f` (0 at its voxels) on `g`.
+    pub(crate) fn new(f: &[f32], g: &Grid) -> ClassSites {
+        let boundary = orthogonal_axes(g);
+        ClassSites {
+            tree: SiteTree::new(class_sites(f, g, boundary)),
+            boundary,
+            full: std::sync::OnceLock::new(),
+            voxel_from_world: g.voxel_from_world(),
+            reach_mm: g.spacing().length() * (1.0 + 1e-6) + 1e-6,
+        }
     }
-    t.nearest(p, hint).map(|(d2, i)| (d2, t, i, true))
+
+    /// The nearest voxel centre of the class to `p` (`f` and `g` as given to
+    /// [`ClassSites::new`]): from the boundary tree, or from the tree of all voxels when
+    /// `p` lies in or on a class voxel's cell. `hint`: a site of the boundary tree near
+    /// `p`.
+    pub(crate) fn nearest(
+        &self,
+        f: &[f32],
+        g: &Grid,
+        p: DVec3,
+        hint: Option<usize>,
+    ) -> Option<Found<'_>> {
+        if self.boundary && self.in_class_cell(f, g, p) {
+            let full = self
+                .full
+                .get_or_init(|| SiteTree::new(class_sites(f, g, false)));
+            return full.nearest(p, None).map(|(d2, i)| (d2, full, i, false));
+        }
+        self.tree
+            .nearest(p, hint)
+            .map(|(d2, i)| (d2, &self.tree, i, true))
+    }
+
+    /// True when `p` lies in (or on) the cell of a class voxel (with a little slack for
+    /// rounding).
+    fn in_class_cell(&self, f: &[f32], g: &Grid, p: DVec3) -> bool {
+        let u = self.voxel_from_world.transform_point3(p);
+        // A voxel whose cell holds p is within a cell diagonal of p's nearest centre v0:
+        // a distance field above that at v0 rules every one out.
+        let v0: [i64; 3] = std::array::from_fn(|a| u[a].round() as i64);
+        if (0..3).all(|a| v0[a] >= 0 && (v0[a] as usize) < g.dims[a])
+            && f64::from(f[g.index(v0[0] as usize, v0[1] as usize, v0[2] as usize)]) > self.reach_mm
+        {
+            return false;
+        }
+        let mut lo = [0i64; 3];
+        let mut hi = [0i64; 3];
+        for a in 0..3 {
+            lo[a] = ((u[a] - 0.5 - 1e-9).ceil() as i64).max(0);
+            hi[a] = ((u[a] + 0.5 + 1e-9).floor() as i64).min(g.dims[a] as i64 - 1);
+            if lo[a] > hi[a] {
+                return false;
+            }
+        }
+        for k in lo[2]..=hi[2] {
+            for j in lo[1]..=hi[1] {
+                for i in lo[0]..=hi[0] {
+                    if f[g.index(i as usize, j as usize, k as usize)] == 0.0 {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
 }
 
 #[cfg(test)]
@@ -360,9 +392,8 @@ mod tests {
             if all.is_empty() {
                 continue;
             }
-            let tree = (SiteTree::new(class_sites(&f, &g, true)), true);
-            assert!(orthogonal_axes(&g));
-            let full = std::sync::OnceLock::new();
+            let sites = ClassSites::new(&f, &g);
+            assert!(sites.boundary, "the test's grids have orthogonal axes");
             let mut hint = None;
             for k in 0..300 {
                 // Inside the grid's box and beyond it; every 7th on a voxel centre or a
@@ -380,8 +411,7 @@ mod tests {
                     .iter()
                     .map(|s| s.0.distance_squared(p))
                     .fold(f64::INFINITY, f64::min);
-                let (d2, t, i, own) =
-                    nearest_in_class(&tree, &full, &f, &g, p, hint).expect("sites");
+                let (d2, t, i, own) = sites.nearest(&f, &g, p, hint).expect("sites");
                 assert_eq!(d2, brute, "seed {seed} query {k}");
                 assert_eq!(t.pts[i].distance_squared(p), brute);
                 if own {
