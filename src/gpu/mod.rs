@@ -99,41 +99,62 @@ pub fn headless_runtime_dir() {
     }
 }
 
-impl GpuContext {
-    /// Creates a headless context. `validation` turns on API validation (tests).
-    pub fn new(validation: bool) -> Result<Self> {
-        static RUNTIME_DIR: std::sync::Once = std::sync::Once::new();
-        RUNTIME_DIR.call_once(headless_runtime_dir);
-        let want = std::env::var("NEEDLEPLAN_ADAPTER")
-            .ok()
-            .map(|w| w.to_lowercase());
-        let mut found = None;
-        for backends in backend_tiers() {
-            let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
-            desc.backends = backends;
-            desc.flags = if validation {
-                wgpu::InstanceFlags::VALIDATION | wgpu::InstanceFlags::DEBUG
-            } else {
-                wgpu::InstanceFlags::empty()
-            };
-            let instance = wgpu::Instance::new(desc);
-            let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
-            if let Some(want) = &want {
-                adapters.retain(|a| a.get_info().name.to_lowercase().contains(want));
-            }
-            adapters.sort_by_key(|a| rank(&a.get_info()));
-            if let Some(a) = adapters.into_iter().next() {
-                found = Some(a);
-                break;
-            }
+/// The adapter a context opens: among those of the first backend tier that offers any
+/// ([`backend_tiers`]), the one `NEEDLEPLAN_ADAPTER` names (a case-insensitive part of
+/// its name) if set, else the best by [`rank`] (discrete GPUs first, software last).
+fn best_adapter(validation: bool) -> Result<wgpu::Adapter> {
+    static RUNTIME_DIR: std::sync::Once = std::sync::Once::new();
+    RUNTIME_DIR.call_once(headless_runtime_dir);
+    let want = std::env::var("NEEDLEPLAN_ADAPTER")
+        .ok()
+        .map(|w| w.to_lowercase());
+    for backends in backend_tiers() {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        desc.backends = backends;
+        desc.flags = if validation {
+            wgpu::InstanceFlags::VALIDATION | wgpu::InstanceFlags::DEBUG
+        } else {
+            wgpu::InstanceFlags::empty()
+        };
+        let instance = wgpu::Instance::new(desc);
+        let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
+        if let Some(want) = &want {
+            adapters.retain(|a| a.get_info().name.to_lowercase().contains(want));
         }
-        let adapter = found.ok_or_else(|| {
-            Error::Gpu(
-                "no GPU adapter found; install a Vulkan or GL driver (Debian: apt-get install \
-                 libvulkan1 mesa-vulkan-drivers libegl1 libegl-mesa0 libgl1-mesa-dri)"
-                    .into(),
-            )
-        })?;
+        adapters.sort_by_key(|a| rank(&a.get_info()));
+        if let Some(a) = adapters.into_iter().next() {
+            return Ok(a);
+        }
+    }
+    Err(Error::Gpu(
+        "no GPU adapter found; install a Vulkan or GL driver (Debian: apt-get install \
+         libvulkan1 mesa-vulkan-drivers libegl1 libegl-mesa0 libgl1-mesa-dri)"
+            .into(),
+    ))
+}
+
+/// True for software rasterisers (lavapipe, llvmpipe, SwiftShader, WARP).
+fn is_software(info: &wgpu::AdapterInfo) -> bool {
+    info.device_type == wgpu::DeviceType::Cpu
+        || ["llvmpipe", "lavapipe", "swiftshader", "warp"]
+            .iter()
+            .any(|s| info.name.to_lowercase().contains(s))
+}
+
+/// One line naming an adapter, its kind, backend and driver.
+fn describe_info(info: &wgpu::AdapterInfo) -> String {
+    format!("{} ({:?}, {:?})", info.name, info.device_type, info.backend)
+}
+
+impl GpuContext {
+    /// Creates a headless context on the best adapter ([`best_adapter`]). `validation`
+    /// turns on API validation (tests).
+    pub fn new(validation: bool) -> Result<Self> {
+        Self::open(best_adapter(validation)?)
+    }
+
+    /// Opens a device on `adapter`.
+    fn open(adapter: wgpu::Adapter) -> Result<Self> {
         let info = adapter.get_info();
         let limits = adapter.limits();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
@@ -173,18 +194,12 @@ impl GpuContext {
 
     /// True for software rasterisers (lavapipe, llvmpipe, SwiftShader, WARP).
     pub fn is_software(&self) -> bool {
-        self.info.device_type == wgpu::DeviceType::Cpu
-            || ["llvmpipe", "lavapipe", "swiftshader", "warp"]
-                .iter()
-                .any(|s| self.info.name.to_lowercase().contains(s))
+        is_software(&self.info)
     }
 
     /// One line describing the adapter, for logs and manifests.
     pub fn describe(&self) -> String {
-        format!(
-            "{} ({:?}, {:?})",
-            self.info.name, self.info.device_type, self.info.backend
-        )
+        describe_info(&self.info)
     }
 
     /// Largest storage buffer binding in bytes.
@@ -255,12 +270,14 @@ pub fn select_compute(backend: Backend) -> Result<Option<GpuContext>> {
     match backend {
         Backend::Cpu => Ok(None),
         Backend::Gpu => GpuContext::new(false).map(Some),
-        Backend::Auto => match GpuContext::new(false) {
-            Ok(ctx) if !ctx.is_software() => Ok(Some(ctx)),
-            Ok(ctx) => {
+        // A software adapter is only named: no device is opened on it (that alone took
+        // tens of ms on lavapipe).
+        Backend::Auto => match best_adapter(false) {
+            Ok(a) if !is_software(&a.get_info()) => GpuContext::open(a).map(Some),
+            Ok(a) => {
                 log::info!(
                     "software adapter {}: bulk compute runs on the CPU (faster here, D8)",
-                    ctx.describe()
+                    describe_info(&a.get_info())
                 );
                 Ok(None)
             }

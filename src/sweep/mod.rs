@@ -92,8 +92,27 @@ pub fn prepare_fields(
     control: &Control,
     map_field: bool,
 ) -> Result<Prepared> {
+    prepare_fields_from(scn, scn.load_model_grids()?, gpu, control, map_field)
+}
+
+/// A scenario's model as [`Scenario::load_model_grids`] reads it: the effective
+/// scenario, the label volume and the obstacle classes' own grids.
+pub type Model = (
+    Scenario,
+    LabelVolume,
+    Vec<Option<crate::volume::compose::ClassGrid>>,
+);
+
+/// [`prepare_fields`] from `model`, read from `scn` by [`Scenario::load_model_grids`].
+pub fn prepare_fields_from(
+    scn: &Scenario,
+    model: Model,
+    gpu: Option<&GpuContext>,
+    control: &Control,
+    map_field: bool,
+) -> Result<Prepared> {
     let given = scn.clone();
-    let (eff, vol, own) = scn.load_model_grids()?;
+    let (eff, vol, own) = model;
     control.check()?;
     let scn = &eff;
     let t = Instant::now();

@@ -25,8 +25,8 @@ use std::time::Instant;
 
 use super::maps::write_maps_from;
 use super::{
-    manifest, plan_entries_profiled, prepare_fields, results, Entry, JournalLine, Manifest,
-    Prepared, Scenario, SweepOptions, SweepReport,
+    manifest, plan_entries_profiled, prepare_fields_from, results, Entry, JournalLine, Manifest,
+    Model, Prepared, Scenario, SweepOptions, SweepReport,
 };
 use crate::cost::{EdgeEvaluator, GpuEvaluator};
 use crate::error::{Error, Result};
@@ -41,13 +41,20 @@ const GPU_GROUP: usize = 512;
 /// Runs a sweep into `opts.out`.
 pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
     check_shard(opts.shard)?;
-    let t = Instant::now();
-    let gpu = crate::gpu::select_compute(opts.backend)?;
+    let t0 = Instant::now();
+    // The adapter probe (it loads the drivers: tens of ms) and the reading of the model
+    // are independent.
+    let (gpu, model) = std::thread::scope(|sc| {
+        let probe = sc.spawn(|| crate::gpu::select_compute(opts.backend));
+        let model = scn.load_model_grids();
+        (probe.join(), model)
+    });
+    let gpu = gpu.map_err(|_| Error::Gpu("the adapter probe panicked".into()))??;
     log::info!(
-        "stage compute selection: {:.3} s",
-        t.elapsed().as_secs_f64()
+        "stage compute selection and model: {:.3} s",
+        t0.elapsed().as_secs_f64()
     );
-    run_sweep_prepared(scn, opts, gpu.as_ref(), None)
+    run_sweep_from(scn, opts, gpu.as_ref(), Source::Loaded(model?), t0)
 }
 
 /// The field file of a map sweep: `--cost-to-go`, else `cost_to_go.bin` in the sweep
@@ -105,15 +112,47 @@ pub fn run_sweep_prepared(
     gpu: Option<&GpuContext>,
     prep: Option<&Prepared>,
 ) -> Result<SweepReport> {
-    let t0 = Instant::now();
+    let source = match prep {
+        Some(p) => Source::Prepared(p),
+        None => Source::Scenario,
+    };
+    run_sweep_from(scn, opts, gpu, source, Instant::now())
+}
+
+/// Where a sweep's prepared world comes from.
+enum Source<'p> {
+    /// Prepared by the caller, for exactly this scenario.
+    Prepared(&'p Prepared),
+    /// Prepared here from the scenario's model, already read.
+    Loaded(Model),
+    /// Prepared here from the scenario.
+    Scenario,
+}
+
+/// [`run_sweep_prepared`] from `source`, its wall time counted from `t0`.
+fn run_sweep_from(
+    scn: &Scenario,
+    opts: &SweepOptions,
+    gpu: Option<&GpuContext>,
+    source: Source<'_>,
+    t0: Instant,
+) -> Result<SweepReport> {
     let mut stages = Stages::default();
-    let mut run = open(scn, opts, gpu, prep)?;
+    let given = match &source {
+        Source::Prepared(p) => Some(*p),
+        _ => None,
+    };
+    let mut run = open(scn, opts, gpu, given)?;
     let owned;
-    let prep = match prep {
-        Some(p) => p,
-        None => {
+    let prep = match source {
+        Source::Prepared(p) => p,
+        other => {
             let t = Instant::now();
-            owned = prepare_fields(scn, gpu, &opts.control, !field_is_read(opts))?;
+            let model = match other {
+                Source::Loaded(m) => m,
+                _ => scn.load_model_grids()?,
+            };
+            owned = prepare_fields_from(scn, model, gpu, &opts.control, !field_is_read(opts))?;
             stages.done("prepare", t);
             &owned
         }
