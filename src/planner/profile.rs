@@ -101,9 +101,10 @@ impl Profile {
     }
 }
 
-/// A piece between two breakpoints of one arc: (arc, local a, local b, nearest per
-/// class at a, at b).
-type Piece = (usize, f64, f64, Vec<Option<Nearest>>, Vec<Option<Nearest>>);
+/// A piece between two breakpoints of one arc: (arc, local a, local b, index of the
+/// breakpoint at a, at b: their nearest centres per class are at `index × classes` in
+/// the profile's flat table of breakpoints).
+type Piece = (usize, f64, f64, usize, usize);
 
 /// The exact-distance queries of each class of a world: (fields, class index in them).
 fn class_queries(world: &World) -> Result<Vec<(ExactDistance<'_>, usize)>> {
@@ -203,36 +204,35 @@ impl<'a> ProfileIndex<'a> {
         let n_o = queries.len();
         // The previous query's nearest site per class starts the next search (samples
         // are 0.5 mm apart, so it is close to the answer).
-        let hints = std::cell::RefCell::new(vec![None; self.sites.len()]);
-        let nearest_at = |p: DVec3| -> Vec<Option<Nearest>> {
-            let mut hints = hints.borrow_mut();
-            hints
-                .iter_mut()
-                .enumerate()
-                .map(|(c, h)| {
-                    self.nearest(c, p, *h).map(|(d2, t, i, own)| {
-                        if own {
-                            *h = Some(i);
-                        }
-                        Nearest {
-                            dist_mm: d2.sqrt(),
-                            ijk: t.ijk[i],
-                            world_mm: t.pts[i],
-                        }
-                    })
-                })
-                .collect()
+        let mut hints = vec![None; self.sites.len()];
+        let mut nearest_into = |p: DVec3, out: &mut Vec<Option<Nearest>>| {
+            for (c, h) in hints.iter_mut().enumerate() {
+                out.push(self.nearest(c, p, *h).map(|(d2, t, i, own)| {
+                    if own {
+                        *h = Some(i);
+                    }
+                    Nearest {
+                        dist_mm: d2.sqrt(),
+                        ijk: t.ijk[i],
+                        world_mm: t.pts[i],
+                    }
+                }));
+            }
         };
         let total: f64 = arcs.iter().map(|a| a.length).sum();
         // Breakpoints per arc: local arc lengths of the regular samples inside it, and its
-        // two ends; pieces between them: (arc, a, b, nearest at a, nearest at b).
-        let mut samples = Vec::new();
-        let mut pieces: Vec<Piece> = Vec::new();
+        // two ends; their nearest centres in one flat table (`n_o` per breakpoint);
+        // pieces between them: (arc, a, b, breakpoint at a, at b).
+        let expect = (total / step_mm) as usize + 2 * arcs.len() + 2;
+        let mut samples = Vec::with_capacity(expect + n_o);
+        let mut pieces: Vec<Piece> = Vec::with_capacity(expect);
+        let mut table: Vec<Option<Nearest>> = Vec::with_capacity(expect * n_o);
+        let mut locals: Vec<(f64, Option<SampleKind>)> = Vec::new();
         let mut s0 = 0.0;
         let last = arcs.len() - 1;
         for (ai, arc) in arcs.iter().enumerate() {
             // (local s, the sample it is: None for a joint that is no sample).
-            let mut locals: Vec<(f64, Option<SampleKind>)> = Vec::new();
+            locals.clear();
             let mut k = (s0 / step_mm).ceil() as i64;
             loop {
                 let local = k as f64 * step_mm - s0;
@@ -250,10 +250,11 @@ impl<'a> ProfileIndex<'a> {
             if locals.last().is_none_or(|l| l.0 < arc.length) {
                 locals.push((arc.length, (ai == last).then_some(SampleKind::End)));
             }
-            let mut prev: Option<(f64, Vec<Option<Nearest>>)> = None;
+            let mut prev: Option<(f64, usize)> = None;
             for &(local, kind) in &locals {
                 let p = arc.point_at(local);
-                let near = nearest_at(p);
+                let bp = table.len() / n_o.max(1);
+                nearest_into(p, &mut table);
                 if let Some(kind) = kind {
                     samples.push(ProfileSample {
                         depth_mm: if kind == SampleKind::End {
@@ -264,18 +265,19 @@ impl<'a> ProfileIndex<'a> {
                         point: p,
                         curvature: arc.kappa,
                         kind,
-                        nearest: near.clone(),
+                        nearest: table[bp * n_o..].to_vec(),
                     });
                 }
-                if let Some((a, na)) = prev.take() {
+                if let Some((a, ba)) = prev.take() {
                     if local > a {
-                        pieces.push((ai, a, local, na, near.clone()));
+                        pieces.push((ai, a, local, ba, bp));
                     }
                 }
-                prev = Some((local, near));
+                prev = Some((local, bp));
             }
             s0 += arc.length;
         }
+        let at = |bp: usize, c: usize| table[bp * n_o + c];
         // The arc-length start of each arc.
         let starts: Vec<f64> = arcs
             .iter()
@@ -291,8 +293,8 @@ impl<'a> ProfileIndex<'a> {
             // The best breakpoint: an upper bound attained by a real voxel centre.
             let mut best: Option<(f64, usize, f64)> = None;
             for (pi, p) in pieces.iter().enumerate() {
-                for (s, n) in [(p.1, &p.3), (p.2, &p.4)] {
-                    if let Some(n) = n[c] {
+                for (s, n) in [(p.1, at(p.3, c)), (p.2, at(p.4, c))] {
+                    if let Some(n) = n {
                         if best.is_none_or(|b| n.dist_mm < b.0) {
                             best = Some((n.dist_mm, pi, s));
                         }
@@ -304,7 +306,7 @@ impl<'a> ProfileIndex<'a> {
                 .iter()
                 .enumerate()
                 .filter_map(|(pi, p)| {
-                    let (da, db) = (p.3[c]?.dist_mm, p.4[c]?.dist_mm);
+                    let (da, db) = (at(p.3, c)?.dist_mm, at(p.4, c)?.dist_mm);
                     Some((0.5 * (da + db - (p.2 - p.1)), pi))
                 })
                 .collect();
@@ -323,7 +325,8 @@ impl<'a> ProfileIndex<'a> {
             let (_, pi, s) = best;
             let ai = pieces[pi].0;
             let point = arcs[ai].point_at(s);
-            let mut near = nearest_at(point);
+            let mut near = Vec::with_capacity(n_o);
+            nearest_into(point, &mut near);
             // The closed form on the piece and the point query measure the same pair up to
             // rounding; keep the smaller, so that the profile's minimum is the path's.
             if let (Some(n), true) = (near[c].as_mut(), best.0 < f64::INFINITY) {
@@ -485,11 +488,11 @@ impl ProfileRecord {
                 .collect(),
             nearest_ijk: (0..n_o)
                 .map(|c| {
-                    p.samples
-                        .iter()
-                        .filter_map(|s| s.nearest[c].map(|n| n.ijk))
-                        .flatten()
-                        .collect()
+                    let mut v = Vec::with_capacity(3 * p.samples.len());
+                    for n in p.samples.iter().filter_map(|s| s.nearest[c]) {
+                        v.extend_from_slice(&n.ijk);
+                    }
+                    v
                 })
                 .collect(),
             closest: p.closest.clone(),
