@@ -14,6 +14,7 @@ pub mod error;
 pub mod field;
 pub mod geometry;
 pub mod gpu;
+pub mod idle;
 pub mod planner;
 pub mod render;
 pub mod report;

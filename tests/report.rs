@@ -361,6 +361,66 @@ fn report_rebuilds_with_the_report_command() {
     assert!(stderr(&o).starts_with("error: "), "{}", stderr(&o));
 }
 
+/// The report's model built ahead (as `sweep` builds it in idle time) gives the same
+/// files as the model built by the report itself, byte for byte but for the report's
+/// generation time; a model of another scenario is not used.
+#[test]
+fn a_model_built_ahead_gives_the_same_report_files() {
+    let (fx, out) = swept();
+    let scn = needleplan::sweep::manifest::scenario_of_run(out).unwrap();
+    let copy = |name: &str| {
+        let d = fx.p(name);
+        std::fs::create_dir_all(&d).unwrap();
+        for e in std::fs::read_dir(out).unwrap() {
+            let e = e.unwrap();
+            if e.file_type().unwrap().is_file() {
+                std::fs::copy(e.path(), d.join(e.file_name())).unwrap();
+            }
+        }
+        d
+    };
+    let (now, ahead, other) = (copy("model-now"), copy("model-ahead"), copy("model-other"));
+    needleplan::report::after_sweep(&scn, &now, false).unwrap();
+    let model = needleplan::report::ReportModel::build(&scn).unwrap();
+    needleplan::report::after_sweep_with(&scn, &ahead, false, Some(model)).unwrap();
+    // A model of another scenario (CSF no longer carved out of the cortex, so another
+    // mesh) is not used.
+    let mut renamed = scn.clone();
+    assert!(!renamed.labels.no_entry.is_empty());
+    renamed.labels.no_entry.clear();
+    let foreign = needleplan::report::ReportModel::build(&renamed).unwrap();
+    needleplan::report::after_sweep_with(&scn, &other, false, Some(foreign)).unwrap();
+    let strip = |t: String| {
+        t.lines()
+            .map(|l| match l.find("report generated ") {
+                Some(i) => l[..i].to_string(),
+                None => l.to_string(),
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    for f in [
+        "report.html",
+        "cortex_map.vtk",
+        "cortex_map.ply",
+        "best_paths.mrk.json",
+    ] {
+        let a = std::fs::read(now.join(f)).unwrap();
+        for d in [&ahead, &other] {
+            let b = std::fs::read(d.join(f)).unwrap();
+            if f == "report.html" {
+                let (a, b) = (
+                    String::from_utf8(a.clone()).unwrap(),
+                    String::from_utf8(b).unwrap(),
+                );
+                assert!(strip(a) == strip(b), "{f} differs in {}", d.display());
+            } else {
+                assert!(a == b, "{f} differs in {}", d.display());
+            }
+        }
+    }
+}
+
 #[test]
 fn markups_parse_as_slicer_markups_in_ras() {
     let (fx, out) = swept();

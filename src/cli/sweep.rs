@@ -32,6 +32,11 @@ pub fn run(a: SweepArgs) -> Result<()> {
     if !scn.targets.is_empty() {
         return sweep_targets(&scn, &opts, a.no_figures);
     }
+    // The report's model (volume and cortex mesh) depends only on the scenario: it is
+    // built in the sweep's idle time when the sweep is to finish here.
+    let model = (opts.shard.is_none() && opts.stop_after.is_none())
+        .then(|| needleplan::report::ReportModel::in_idle_time(&scn))
+        .flatten();
     let rep = needleplan::sweep::run_sweep(&scn, &opts)
         .with_context(|| format!("sweep of scenario {:?}", scn.name))?;
     eprintln!("entry filters: {}", rep.filters);
@@ -61,7 +66,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
     match &rep.summary {
         Some(s) => {
             println!("{s}");
-            after_sweep(&scn, &out, !a.no_figures)?;
+            after_sweep_with(&scn, &out, !a.no_figures, model)?;
             eprintln!("results in {}", out.display());
         }
         None => eprintln!(
@@ -134,7 +139,20 @@ fn sweep_targets(
 /// GPU adapter only skips them with a warning), then the cortex map meshes, the
 /// best-path markups and `report.html` ([`needleplan::report::after_sweep`]).
 pub fn after_sweep(scn: &Scenario, dir: &std::path::Path, figures: bool) -> Result<()> {
-    let done = needleplan::report::after_sweep(scn, dir, figures)?;
+    after_sweep_with(scn, dir, figures, None)
+}
+
+/// [`after_sweep`] with the report's model built ahead
+/// ([`needleplan::report::ReportModel::in_idle_time`]).
+fn after_sweep_with(
+    scn: &Scenario,
+    dir: &std::path::Path,
+    figures: bool,
+    model: Option<needleplan::idle::IdleJob<needleplan::Result<needleplan::report::ReportModel>>>,
+) -> Result<()> {
+    // The model built in idle time is used only if it is ready (and built without error).
+    let ahead = model.and_then(|job| job.ready()).and_then(|m| m.ok());
+    let done = needleplan::report::after_sweep_with(scn, dir, figures, ahead)?;
     report_written(&done.figures);
     if let Some(e) = &done.figures_skipped {
         eprintln!("warning: Fig. 7 and 8 skipped: {e}");

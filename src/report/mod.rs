@@ -253,12 +253,67 @@ pub struct AfterSweep {
     pub files: Vec<PathBuf>,
 }
 
+/// The model a report draws on, which depends only on the scenario: its effective form,
+/// the label volume and the cortex mesh ([`crate::render::figures::from_sweep::cortex_mesh`]).
+pub struct ReportModel {
+    scenario: crate::Scenario,
+    /// The scenario the model was built from (a model is used only for that one).
+    eff: crate::Scenario,
+    vol: crate::LabelVolume,
+    cortex: Mesh,
+}
+
+impl ReportModel {
+    /// Loads the model of `scn` and builds its cortex mesh.
+    pub fn build(scn: &crate::Scenario) -> Result<ReportModel> {
+        let (eff, vol) = scn.load_model()?;
+        let cortex = crate::render::figures::from_sweep::cortex_mesh(&eff, &vol)?;
+        Ok(ReportModel {
+            scenario: scn.clone(),
+            eff,
+            vol,
+            cortex,
+        })
+    }
+
+    /// Builds the model of `scn` in idle time ([`crate::idle`]) while a sweep runs; take
+    /// it with [`crate::idle::IdleJob::ready`] for [`after_sweep_with`] (which builds it
+    /// itself when it was not ready).
+    pub fn in_idle_time(
+        scn: &crate::Scenario,
+    ) -> Option<crate::idle::IdleJob<Result<ReportModel>>> {
+        let scn = scn.clone();
+        crate::idle::spawn("needleplan-model", move || ReportModel::build(&scn))
+    }
+}
+
 /// What follows a finished sweep (or merge) in `dir`, as `needleplan sweep` does it:
 /// Fig. 7 and 8 (with `figures`; a missing GPU adapter only skips them, saying why),
 /// then the cortex map meshes, the best-path markups and `report.html`.
 pub fn after_sweep(scn: &crate::Scenario, dir: &Path, figures: bool) -> Result<AfterSweep> {
+    after_sweep_with(scn, dir, figures, None)
+}
+
+/// [`after_sweep`] with the report's model of `scn` built ahead (e.g. in idle time by
+/// [`ReportModel::in_idle_time`]); a model built for another scenario is built again
+/// here. The files written are the same either way.
+pub fn after_sweep_with(
+    scn: &crate::Scenario,
+    dir: &Path,
+    figures: bool,
+    ahead: Option<ReportModel>,
+) -> Result<AfterSweep> {
     use crate::render::figures::from_sweep;
     let t = std::time::Instant::now();
+    let ahead = ahead.filter(|m| m.scenario == *scn);
+    log::info!(
+        "report model {}",
+        if ahead.is_some() {
+            "built ahead"
+        } else {
+            "built now"
+        }
+    );
     // Reading back the results, the model (then its cortex mesh) and the paths are
     // independent; so are the figures and the exports, slices and T1 (the report, which
     // embeds the figures and lists every file, comes last).
@@ -266,16 +321,18 @@ pub fn after_sweep(scn: &crate::Scenario, dir: &Path, figures: bool) -> Result<A
         || results::read_results(dir),
         || {
             rayon::join(
-                || -> Result<_> {
-                    let (eff, vol) = scn.load_model()?;
-                    let cortex = from_sweep::cortex_mesh(&eff, &vol)?;
-                    Ok((eff, vol, cortex))
+                || match ahead {
+                    Some(m) => Ok(m),
+                    None => ReportModel::build(scn),
                 },
                 || rayon::join(|| read_paths(dir), || read_profiles(dir)),
             )
         },
     );
-    let (res, (eff, vol, cortex), paths, profiles) = (res?, model?, paths?, profiles?);
+    let (res, model, paths, profiles) = (res?, model?, paths?, profiles?);
+    let ReportModel {
+        eff, vol, cortex, ..
+    } = model;
     log::info!(
         "results read back, volume and cortex mesh in {:.2} s",
         t.elapsed().as_secs_f64()
