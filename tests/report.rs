@@ -421,6 +421,50 @@ fn a_model_built_ahead_gives_the_same_report_files() {
     }
 }
 
+/// The page's data written in parallel parts is the text of the whole object written
+/// at once, on a real sweep folder (rows, paths with profiles, the cortex view and the
+/// needle's-eye volumes).
+#[test]
+fn the_page_data_in_parallel_parts_is_the_whole_object() {
+    use needleplan::report::{html, mesh_export, read_paths, read_profiles, slices};
+    let (_, out) = swept();
+    let scn = needleplan::sweep::manifest::scenario_of_run(out).unwrap();
+    let res = needleplan::sweep::results::read_results(out).unwrap();
+    let paths = read_paths(out).unwrap();
+    let profiles = read_profiles(out).unwrap();
+    assert!(!paths.is_empty() && !profiles.is_empty());
+    let (eff, vol) = scn.load_model().unwrap();
+    let mesh = needleplan::render::figures::from_sweep::cortex_mesh(&eff, &vol).unwrap();
+    let (positions, triangles) = mesh_export::decimate(&mesh, needleplan::report::VIEW_CELL_MM);
+    let view = html::CortexView {
+        positions,
+        triangles,
+    };
+    let sv = slices::slice_volume(&eff, &vol, None, &paths).unwrap();
+    assert!(sv.is_some());
+    let manifest = needleplan::sweep::Manifest::read(out).ok();
+    assert!(manifest.is_some());
+    let files = vec![("results.csv".to_string(), "the table".to_string())];
+    let inp = html::ReportInput {
+        results: &res,
+        paths: &paths,
+        profiles: &profiles,
+        manifest: manifest.as_ref(),
+        run: None,
+        figures: &[],
+        files: &files,
+        generated_utc: "now".into(),
+        cortex: Some(&view),
+        slices: sv.as_ref(),
+    };
+    let whole = html::script_json(&html::page_data(&inp));
+    assert!(html::page_data_script(&inp) == whole);
+    let v: Value = serde_json::from_str(&whole).unwrap();
+    assert_eq!(v["rows"].as_array().unwrap().len(), res.entries.len());
+    assert_eq!(v["paths"].as_object().unwrap().len(), paths.len());
+    assert!(v["mesh"]["pos"].is_string() && v["slices"]["labels"]["data"].is_string());
+}
+
 #[test]
 fn markups_parse_as_slicer_markups_in_ras() {
     let (fx, out) = swept();

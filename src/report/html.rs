@@ -109,63 +109,116 @@ fn num(v: Option<f64>, digits: usize) -> String {
     v.map_or_else(|| "–".into(), |x| format!("{x:.digits$}"))
 }
 
+/// One part of [`page_data`]: its key and how to build its value.
+type PagePart<'a> = (&'static str, Box<dyn Fn() -> Value + Send + Sync + 'a>);
+
+/// The parts of [`page_data`], each built on its own.
+fn page_parts<'a>(inp: &'a ReportInput<'a>) -> Vec<PagePart<'a>> {
+    let paths = move || -> Value {
+        let m: serde_json::Map<String, Value> = inp
+            .paths
+            .iter()
+            .map(|(id, p)| {
+                (
+                    id.to_string(),
+                    json!({
+                        "method": p.method,
+                        "cost": p.cost,
+                        "length_mm": p.length_mm,
+                        "arcs": p.arcs.iter().map(|a| json!([a.curvature, a.length])).collect::<Vec<_>>(),
+                        // Each arc's start and initial heading: with the next arc's start
+                        // (or `end`) they fix its plane, so the page can walk the path.
+                        // (rounded to 1e-7: the page's path moves by < 1e-5 mm at 100 mm).
+                        "geom": p.arcs.iter().map(|a| {
+                            let r = |x: f64| (x * 1e7).round() / 1e7;
+                            json!([r(a.start[0]), r(a.start[1]), r(a.start[2]), r(a.heading[0]), r(a.heading[1]), r(a.heading[2])])
+                        }).collect::<Vec<_>>(),
+                        "end": p.polyline.last(),
+                        "profile": inp.profiles.get(id).map(page_profile),
+                    }),
+                )
+            })
+            .collect();
+        Value::Object(m)
+    };
+    let m = inp.manifest;
+    let mesh = move || -> Value {
+        json!(inp.cortex.map(|c| {
+            let pos: Vec<u8> = c
+                .positions
+                .iter()
+                .flatten()
+                .flat_map(|v| v.to_le_bytes())
+                .collect();
+            let idx: Vec<u8> = c.triangles.iter().flat_map(|v| v.to_le_bytes()).collect();
+            json!({"pos": base64(&pos), "idx": base64(&idx)})
+        }))
+    };
+    let slices = move || -> Value {
+        let compact = |c: &Compact| json!({"dims": c.dims, "affine": c.world_from_voxel, "data": base64(&c.bytes)});
+        json!(inp.slices.map(|s| {
+            json!({
+                "labels": compact(&s.labels),
+                "t1": s.t1.as_ref().map(compact),
+                "classes": s.classes,
+                "r_c": s.r_c,
+            })
+        }))
+    };
+    vec![
+        ("mesh", Box::new(mesh)),
+        ("slices", Box::new(slices)),
+        (
+            "classes",
+            Box::new(move || json!(inp.results.obstacle_classes)),
+        ),
+        ("rows", Box::new(move || json!(inp.results.entries))),
+        ("paths", Box::new(paths)),
+        (
+            "iterations",
+            Box::new(move || json!(m.map(|m| m.iterations))),
+        ),
+        (
+            "scenario_arg",
+            Box::new(move || json!(m.and_then(|m| scenario_arg(&m.command_line)))),
+        ),
+        (
+            "files",
+            Box::new(move || json!(inp.files.iter().map(|(f, _)| f).collect::<Vec<_>>())),
+        ),
+    ]
+}
+
 /// The data the page's script reads: rows as written, compact paths (method, cost,
 /// length and each arc's curvature and length), classes and settings.
 pub fn page_data(inp: &ReportInput) -> Value {
-    let paths: serde_json::Map<String, Value> = inp
-        .paths
+    Value::Object(
+        page_parts(inp)
+            .into_iter()
+            .map(|(k, f)| (k.to_string(), f()))
+            .collect(),
+    )
+}
+
+/// [`script_json`] of [`page_data`], its parts built and written in parallel (the same
+/// text: the parts are joined in the order the JSON object writes its keys).
+pub fn page_data_script(inp: &ReportInput) -> String {
+    use rayon::prelude::*;
+    let parts = page_parts(inp);
+    let order: serde_json::Map<String, Value> = parts
         .iter()
-        .map(|(id, p)| {
-            (
-                id.to_string(),
-                json!({
-                    "method": p.method,
-                    "cost": p.cost,
-                    "length_mm": p.length_mm,
-                    "arcs": p.arcs.iter().map(|a| json!([a.curvature, a.length])).collect::<Vec<_>>(),
-                    // Each arc's start and initial heading: with the next arc's start
-                    // (or `end`) they fix its plane, so the page can walk the path.
-                    // (rounded to 1e-7: the page's path moves by < 1e-5 mm at 100 mm).
-                    "geom": p.arcs.iter().map(|a| {
-                        let r = |x: f64| (x * 1e7).round() / 1e7;
-                        json!([r(a.start[0]), r(a.start[1]), r(a.start[2]), r(a.heading[0]), r(a.heading[1]), r(a.heading[2])])
-                    }).collect::<Vec<_>>(),
-                    "end": p.polyline.last(),
-                    "profile": inp.profiles.get(id).map(page_profile),
-                }),
-            )
+        .map(|(k, _)| (k.to_string(), Value::Null))
+        .collect();
+    let texts: Vec<String> = order
+        .keys()
+        .collect::<Vec<_>>()
+        .par_iter()
+        .map(|k| {
+            let (_, f) = parts.iter().find(|(n, _)| n == k).expect("a part per key");
+            format!("{}:{}", script_json(&json!(k)), script_json(&f()))
         })
         .collect();
-    let m = inp.manifest;
-    let mesh = inp.cortex.map(|c| {
-        let pos: Vec<u8> = c
-            .positions
-            .iter()
-            .flatten()
-            .flat_map(|v| v.to_le_bytes())
-            .collect();
-        let idx: Vec<u8> = c.triangles.iter().flat_map(|v| v.to_le_bytes()).collect();
-        json!({"pos": base64(&pos), "idx": base64(&idx)})
-    });
-    let compact = |c: &Compact| json!({"dims": c.dims, "affine": c.world_from_voxel, "data": base64(&c.bytes)});
-    let slices = inp.slices.map(|s| {
-        json!({
-            "labels": compact(&s.labels),
-            "t1": s.t1.as_ref().map(compact),
-            "classes": s.classes,
-            "r_c": s.r_c,
-        })
-    });
-    json!({
-        "mesh": mesh,
-        "slices": slices,
-        "classes": inp.results.obstacle_classes,
-        "rows": inp.results.entries,
-        "paths": paths,
-        "iterations": m.map(|m| m.iterations),
-        "scenario_arg": m.and_then(|m| scenario_arg(&m.command_line)),
-        "files": inp.files.iter().map(|(f, _)| f).collect::<Vec<_>>(),
-    })
+    format!("{{{}}}", texts.join(","))
 }
 
 /// A profile as the page's chart reads it: `step` (mm); `d`, per class, base64 of
@@ -448,7 +501,7 @@ pub fn render(inp: &ReportInput) -> String {
         "</main><pre id=\"np-selfcheck\" hidden></pre><pre id=\"np-errors\" hidden></pre>\
 <script type=\"application/json\" id=\"np-data\">{}</script>\
 <script>/*! regl 2.1.1, MIT licence: see \"Third-party code in this report\" */\n{REGL}</script><script>{JS}</script></body></html>\n",
-        script_json(&page_data(inp))
+        page_data_script(inp)
     );
     o
 }
