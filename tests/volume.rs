@@ -437,3 +437,24 @@ fn malformed_files_give_errors_naming_the_problem() {
         "{m}"
     );
 }
+
+/// A signed voxel index is the linear index inside the grid and `None` one step outside
+/// any face (and far outside), on every voxel of an anisotropic grid and its neighbours.
+#[test]
+fn signed_indices_are_inside_or_none() {
+    let g = Grid::axis_aligned([4, 3, 5], DVec3::new(1.0, 2.0, 0.5), DVec3::ZERO);
+    let mut inside = 0;
+    for k in -1..=5i64 {
+        for j in -1..=3i64 {
+            for i in -1..=4i64 {
+                let want = (i >= 0 && j >= 0 && k >= 0 && i < 4 && j < 3 && k < 5)
+                    .then(|| g.index(i as usize, j as usize, k as usize));
+                assert_eq!(g.index_signed([i, j, k]), want, "{i} {j} {k}");
+                inside += usize::from(want.is_some());
+            }
+        }
+    }
+    assert_eq!(inside, g.len());
+    assert_eq!(g.index_signed([i64::MIN, 0, 0]), None);
+    assert_eq!(g.index_signed([0, i64::MAX, 0]), None);
+}

@@ -109,17 +109,11 @@ impl CostToGo {
             let interior =
                 x > 0 && y > 0 && z > 0 && x + 1 < dims[0] && y + 1 < dims[1] && z + 1 < dims[2];
             for (k, o) in offs.iter().enumerate() {
-                if !interior {
-                    let (xx, yy, zz) = (x as i64 + o[0], y as i64 + o[1], z as i64 + o[2]);
-                    if xx < 0
-                        || yy < 0
-                        || zz < 0
-                        || xx >= dims[0] as i64
-                        || yy >= dims[1] as i64
-                        || zz >= dims[2] as i64
-                    {
-                        continue;
-                    }
+                if !interior
+                    && g.index_signed([x as i64 + o[0], y as i64 + o[1], z as i64 + o[2]])
+                        .is_none()
+                {
+                    continue;
                 }
                 let j = (i as i64 + steps[k].0) as usize;
                 let [vj, rho_j] = vd[j];

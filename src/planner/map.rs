@@ -291,7 +291,6 @@ impl MapShared {
     /// [`CostToGo::build`], or read back after [`CostToGo::fingerprint`] matched).
     pub fn with_field(world: &World, params: MapParams, ctg: CostToGo) -> MapShared {
         let g = &world.fields.grid;
-        let d = g.dims;
         // Boundary goal voxels (a 6-neighbour outside the goal), in world order.
         let boundary: Vec<u32> = world
             .goal_voxels
@@ -304,9 +303,7 @@ impl MapShared {
                     [-1i64, 1].iter().any(|&s| {
                         let mut q = c;
                         q[a] += s;
-                        q[a] < 0
-                            || q[a] >= d[a] as i64
-                            || !world.goal[g.index(q[0] as usize, q[1] as usize, q[2] as usize)]
+                        !g.index_signed(q).is_some_and(|j| world.goal[j])
                     })
                 })
             })

@@ -66,24 +66,14 @@ fn load_mask(scn: &Scenario, spec: &MaskSpec, grid: &Grid, what: &str) -> Result
 fn inward_normal(grid: &Grid, brain: &[bool], v: [usize; 3], radius: i64) -> DVec3 {
     let lin = glam::DMat3::from_mat4(grid.world_from_voxel);
     let mut acc = DVec3::ZERO;
-    let d = grid.dims;
     for dz in -radius..=radius {
         for dy in -radius..=radius {
             for dx in -radius..=radius {
                 if dx * dx + dy * dy + dz * dz > radius * radius {
                     continue;
                 }
-                let (x, y, z) = (v[0] as i64 + dx, v[1] as i64 + dy, v[2] as i64 + dz);
-                if x < 0
-                    || y < 0
-                    || z < 0
-                    || x >= d[0] as i64
-                    || y >= d[1] as i64
-                    || z >= d[2] as i64
-                {
-                    continue;
-                }
-                if brain[grid.index(x as usize, y as usize, z as usize)] {
+                let q = [v[0] as i64 + dx, v[1] as i64 + dy, v[2] as i64 + dz];
+                if grid.index_signed(q).is_some_and(|i| brain[i]) {
                     acc += lin * DVec3::new(dx as f64, dy as f64, dz as f64);
                 }
             }
@@ -118,16 +108,13 @@ fn surface_point(grid: &Grid, brain: &[bool], v: [usize; 3], inward: DVec3) -> D
         }
     }
     let first_exit = t_max.iter().copied().fold(f64::INFINITY, f64::min);
-    let d = grid.dims;
     for _ in 0..16 {
         let a = (0..3)
             .min_by(|&x, &y| t_max[x].total_cmp(&t_max[y]))
             .unwrap_or(0);
         let t = t_max[a];
         q[a] += step[a];
-        let outside = (0..3).any(|b| q[b] < 0 || q[b] >= d[b] as i64)
-            || !brain[grid.index(q[0] as usize, q[1] as usize, q[2] as usize)];
-        if outside {
+        if !grid.index_signed(q).is_some_and(|i| brain[i]) {
             return p0 + u * t;
         }
         t_max[a] += t_delta[a];

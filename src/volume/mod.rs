@@ -78,6 +78,14 @@ impl Grid {
         i + self.dims[0] * (j + self.dims[1] * k)
     }
 
+    /// Linear index of voxel `v` given with signed indices (a voxel plus an offset),
+    /// `None` when it lies outside the grid.
+    #[inline]
+    pub fn index_signed(&self, v: [i64; 3]) -> Option<usize> {
+        let inside = (0..3).all(|a| v[a] >= 0 && (v[a] as u64) < self.dims[a] as u64);
+        inside.then(|| self.index(v[0] as usize, v[1] as usize, v[2] as usize))
+    }
+
     /// Voxel (i, j, k) of a linear index.
     #[inline]
     pub fn ijk(&self, idx: usize) -> [usize; 3] {
