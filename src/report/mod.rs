@@ -254,25 +254,36 @@ pub struct AfterSweep {
 }
 
 /// The model a report draws on, which depends only on the scenario: its effective form,
-/// the label volume and the cortex mesh ([`crate::render::figures::from_sweep::cortex_mesh`]).
+/// the label volume, the cortex mesh ([`crate::render::figures::from_sweep::cortex_mesh`])
+/// and the T1 image when the scenario names one.
 pub struct ReportModel {
-    scenario: crate::Scenario,
     /// The scenario the model was built from (a model is used only for that one).
+    scenario: crate::Scenario,
     eff: crate::Scenario,
     vol: crate::LabelVolume,
     cortex: Mesh,
+    t1: Option<crate::FloatVolume>,
 }
 
 impl ReportModel {
-    /// Loads the model of `scn` and builds its cortex mesh.
+    /// Loads the model of `scn`, builds its cortex mesh and reads its T1 image.
     pub fn build(scn: &crate::Scenario) -> Result<ReportModel> {
         let (eff, vol) = scn.load_model()?;
-        let cortex = crate::render::figures::from_sweep::cortex_mesh(&eff, &vol)?;
+        let (cortex, t1) = rayon::join(
+            || crate::render::figures::from_sweep::cortex_mesh(&eff, &vol),
+            || -> Result<_> {
+                match &eff.volume.t1 {
+                    Some(p) => Ok(Some(crate::volume::nifti_io::read_float(&eff.resolve(p))?)),
+                    None => Ok(None),
+                }
+            },
+        );
         Ok(ReportModel {
             scenario: scn.clone(),
+            cortex: cortex?,
+            t1: t1?,
             eff,
             vol,
-            cortex,
         })
     }
 
@@ -331,7 +342,11 @@ pub fn after_sweep_with(
     );
     let (res, model, paths, profiles) = (res?, model?, paths?, profiles?);
     let ReportModel {
-        eff, vol, cortex, ..
+        eff,
+        vol,
+        cortex,
+        t1,
+        ..
     } = model;
     log::info!(
         "results read back, volume and cortex mesh in {:.2} s",
@@ -355,13 +370,7 @@ pub fn after_sweep_with(
         || -> Result<_> {
             let (files, slices) = rayon::join(
                 || write_exports(dir, &scn.name, &cortex, &res, &paths),
-                || -> Result<_> {
-                    let t1 = match &eff.volume.t1 {
-                        Some(p) => Some(crate::volume::nifti_io::read_float(&eff.resolve(p))?),
-                        None => None,
-                    };
-                    slices::slice_volume(&eff, &vol, t1.as_ref(), &paths)
-                },
+                || -> Result<_> { slices::slice_volume(&eff, &vol, t1.as_ref(), &paths) },
             );
             Ok((files?, slices?))
         },
