@@ -603,3 +603,133 @@ fn capped_goal_edges_change_no_answer_of_the_map_search() {
         );
     }
 }
+
+#[test]
+fn the_second_look_returns_only_paths_below_its_bound_and_each_passes_every_check() {
+    use needleplan::planner::map::search_second_look;
+    let scn = synthetic_scenario();
+    let (world, s, pts) = synthetic_world(&scn);
+    let eval = CpuEvaluator::new(&world.fields, &scn.cost).unwrap();
+    let shared = MapShared::new(&world, MapParams::for_world(&world));
+    let mut rng = Pcg64Mcg::seed_from_u64(1212);
+    let mut tasks = Vec::new();
+    while tasks.len() < 16 {
+        let e = s.target + rand_unit(&mut rng) * rng.random_range(30.0..45.0);
+        if !world.is_free(e) {
+            continue;
+        }
+        let h = ((s.target - e).normalize() + 0.6 * rand_unit(&mut rng)).normalize();
+        tasks.push((e, h));
+    }
+    let first = search_lockstep(&world, &shared, &eval, &tasks, 4).unwrap();
+    let prm = &shared.params;
+    let share = prm.max_edges / (u64::from(prm.max_level) + 1);
+    // A loose bound (twice the first pass's cost, or none without a path), then a
+    // bound nothing can beat.
+    let loose: Vec<f64> = first
+        .iter()
+        .map(|o| o.path.as_ref().map_or(f64::INFINITY, |p| 2.0 * p.cost))
+        .collect();
+    let outs = search_second_look(&world, &shared, &eval, &tasks, &loose).unwrap();
+    let mut found = 0;
+    for ((o, &(e, h)), &b) in outs.iter().zip(&tasks).zip(&loose) {
+        assert!(
+            o.edges_evaluated <= share,
+            "{} > {share}",
+            o.edges_evaluated
+        );
+        if let Some(p) = &o.path {
+            assert!(p.cost < b, "{} is not below its bound {b}", p.cost);
+            check_path(&world, &eval, p, &pts, e, h);
+            found += 1;
+        }
+    }
+    assert!(
+        found >= 10,
+        "paths below twice the first cost for {found} of 16"
+    );
+    // The same entries in reverse order: the same outcomes.
+    let (mut rt, mut rb) = (tasks.clone(), loose.clone());
+    rt.reverse();
+    rb.reverse();
+    let mut back = search_second_look(&world, &shared, &eval, &rt, &rb).unwrap();
+    back.reverse();
+    assert_eq!(outs, back);
+    // A bound of zero settles every search before its first edge.
+    let zero = vec![0.0; tasks.len()];
+    for o in search_second_look(&world, &shared, &eval, &tasks, &zero).unwrap() {
+        assert!(o.path.is_none());
+        assert_eq!(o.edges_evaluated, 0);
+        assert!(
+            matches!(o.end, SearchEnd::Settled | SearchEnd::BlockedAtEntry),
+            "{:?}",
+            o.end
+        );
+    }
+}
+
+/// The case behind the second look (D17): entry 21 of the real 2 mm STN case starts
+/// 2.2 mm from a vessel; the first pass settles in a corridor that costs 3.90, and the
+/// greedier order of the second look finds one that is at least 15 % cheaper. Its path
+/// is checked by brute force against every obstacle voxel centre of the volume: the
+/// start pose, κ, G1, clearance every 0.1 mm, the end in the target, and the cost.
+#[test]
+fn real_anatomy_the_second_look_finds_entry_21s_cheaper_corridor_checked_by_brute_force() {
+    use needleplan::cost::brute::BruteEvaluator;
+    use needleplan::planner::map::search_second_look;
+    use needleplan::scenario::Scenario;
+    let Some(_) = mni_dir() else {
+        return;
+    };
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/mni-stn-left-2mm.toml");
+    let scn = Scenario::load(&path).unwrap();
+    let prep = needleplan::sweep::prepare(&scn, None).unwrap();
+    let w = &prep.world;
+    let e = prep.entries.iter().find(|e| e.id == 21).expect("entry 21");
+    let pose = (e.pos, e.headings[0]);
+    let eval = CpuEvaluator::new(&w.fields, &w.cost).unwrap();
+    let shared = w.map_shared();
+    let first = search_lockstep(w, shared, &eval, &[pose], 1).unwrap();
+    let c1 = first[0].path.as_ref().expect("a first path").cost;
+    let look = search_second_look(w, shared, &eval, &[pose], &[c1]).unwrap();
+    let p = look[0].path.as_ref().expect("a cheaper corridor");
+    assert!(p.cost < 0.85 * c1, "{} against {c1}", p.cost);
+    let brute = BruteEvaluator::new(&scn, &prep.vol, &scn.cost).unwrap();
+    let first_arc = p.arcs.first().unwrap();
+    assert!((first_arc.start - pose.0).length() < 1e-9);
+    assert!(first_arc.head.angle_between(pose.1) < 1e-6);
+    let (mut s0, mut cost) = (0.0, 0.0);
+    let l_min = w.l_min(pose.0);
+    for (i, a) in p.arcs.iter().enumerate() {
+        assert!(
+            a.kappa <= w.needle.kappa_max + 1e-12,
+            "κ {} on arc {i}",
+            a.kappa
+        );
+        if let Some(b) = p.arcs.get(i + 1) {
+            assert!((a.end() - b.start).length() < 1e-9, "continuous at {i}");
+            assert!(a.end_heading().angle_between(b.head) < 1e-6, "G1 at {i}");
+        }
+        let r = brute.evaluate_one(&EdgeQuery { arc: *a, s0, l_min });
+        assert!(!r.eval.collides, "arc {i} collides by brute force");
+        cost += r.eval.cost;
+        s0 += a.length;
+    }
+    assert!(
+        (cost - p.cost).abs() <= 1e-9 * cost,
+        "brute-force cost {cost} against {}",
+        p.cost
+    );
+    for c in 0..brute.classes() {
+        let d = brute.sampled_min(c, &p.arcs, 0.1, 50.0);
+        assert!(
+            d > w.cost.r_c,
+            "class {c}: {d} mm from an obstacle voxel centre"
+        );
+    }
+    assert!(
+        w.in_goal(p.arcs.last().unwrap().end()),
+        "ends in the target"
+    );
+}

@@ -756,6 +756,7 @@ fn ten_thousand_entries_in_headless_chromium() {
             map_cost: None,
             search_end: None,
             map_exchange: false,
+            map_second_look: false,
             method: feasible.then(|| "curve".to_string()),
             cost,
             length_mm: feasible.then_some(70.0),

@@ -716,12 +716,66 @@ fn entries_improved_by_the_neighbour_exchange_are_marked_and_report_their_map_pa
             (None, Some(_)) => panic!("entry {} lost its path", a.id),
             _ => {}
         }
-        if !a.map_exchange {
+        if !a.map_exchange && !a.map_second_look {
             assert_eq!(
                 a.cost, b.cost,
                 "entry {} changed without the exchange",
                 a.id
             );
+        }
+    }
+}
+
+#[test]
+fn entries_improved_by_the_second_look_are_marked_and_cost_less_than_without_it() {
+    // On the real 2 mm STN case entry 21 costs more than twice its cheapest neighbour,
+    // and its second look finds a corridor 21 % cheaper (D17).
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    if !root
+        .join("../shared/data/mni-dbs/dbs_labels_2mm.nii.gz")
+        .exists()
+    {
+        eprintln!("skipping: ../shared/data/mni-dbs not found beside the crate");
+        return;
+    }
+    let mut scn = Scenario::load(&root.join("scenarios/mni-stn-left-2mm.toml")).expect("scenario");
+    let on = tmp();
+    run_in_pool(2, &scn, &opts(on.path()));
+    let res = results::read_results(on.path()).expect("results");
+    let looked: Vec<_> = res.entries.iter().filter(|r| r.map_second_look).collect();
+    assert!(
+        looked.iter().any(|r| r.id == 21),
+        "entry 21 had no second look"
+    );
+    for r in &looked {
+        assert_eq!(r.method.as_deref(), Some("map"), "entry {}", r.id);
+        assert!(r.map_feasible && r.map_cost == r.cost, "entry {}", r.id);
+        assert!(!r.map_exchange, "entry {}", r.id);
+    }
+    let d = tmp();
+    scn.planner.map_second_look = 0.0;
+    run_in_pool(2, &scn, &opts(d.path()));
+    let off = results::read_results(d.path()).expect("results");
+    assert!(off.entries.iter().all(|r| !r.map_second_look));
+    for (a, b) in res.entries.iter().zip(&off.entries) {
+        assert_eq!(a.id, b.id);
+        match (a.cost, b.cost) {
+            (Some(x), Some(y)) => {
+                assert!(x <= y, "entry {}: {x} > {y}", a.id);
+                if a.map_second_look {
+                    assert!(x < y, "entry {}: {x} is not below {y}", a.id);
+                }
+                if a.id == 21 {
+                    assert!(x < 0.85 * y, "entry 21: {x} against {y}");
+                }
+            }
+            (None, Some(_)) => panic!("entry {} lost its path", a.id),
+            _ => {}
+        }
+        // Up to the second look the two runs are the same run.
+        if !a.map_exchange && !a.map_second_look {
+            assert_eq!(a.cost, b.cost, "entry {}", a.id);
+            assert_eq!(a.map_exchange, b.map_exchange, "entry {}", a.id);
         }
     }
 }

@@ -77,7 +77,13 @@ pub fn run(a: PlanArgs) -> Result<()> {
         println!(
             "map       the sweep's path of entry {} ({}): cost {c:.4} here, against {} from this entry's own search",
             e.row.id,
-            if e.row.map_exchange { "from its neighbour exchange" } else { "the sweep's own search" },
+            if e.row.map_exchange {
+                "from its neighbour exchange"
+            } else if e.row.map_second_look {
+                "from its second look"
+            } else {
+                "the sweep's own search"
+            },
             own_map_cost.map_or("none".to_string(), |o| format!("{o:.4}"))
         );
     }

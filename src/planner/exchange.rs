@@ -211,6 +211,52 @@ pub fn exchange(
     blocked: &[bool],
     prm: &ExchangeParams,
 ) -> Result<ExchangeReport> {
+    let fresh: Vec<bool> = paths.iter().map(Option::is_some).collect();
+    exchange_from(world, eval, poses, paths, blocked, prm, fresh)
+}
+
+/// The `eligible` entries (ascending) with a path whose cost exceeds `ratio` times the
+/// cheapest path of their neighbours (the entries within `radius_mm`, eligible or not;
+/// blocked ones have none), at most `most` of them: those with the largest ratio (ties to the lower index).
+/// The integrand of the cost is the same for every entry and L_min varies little over
+/// a few millimetres, so such a gap points at a corridor the entry's search missed.
+pub fn outliers(
+    poses: &[(DVec3, DVec3)],
+    paths: &[Option<PathResult>],
+    eligible: &[bool],
+    radius_mm: f64,
+    ratio: f64,
+    most: usize,
+) -> Vec<usize> {
+    let nb = neighbours(&poses.iter().map(|p| p.0).collect::<Vec<_>>(), radius_mm);
+    let mut out: Vec<(f64, usize)> = (0..poses.len())
+        .filter_map(|i| {
+            let c = paths[i].as_ref().filter(|_| eligible[i])?.cost;
+            let low = nb[i]
+                .iter()
+                .filter_map(|&j| paths[j as usize].as_ref().map(|p| p.cost))
+                .fold(f64::INFINITY, f64::min);
+            (c > ratio * low).then_some((c / low, i))
+        })
+        .collect();
+    out.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    out.truncate(most);
+    let mut ids: Vec<usize> = out.into_iter().map(|(_, i)| i).collect();
+    ids.sort_unstable();
+    ids
+}
+
+/// [`exchange`] whose first round offers only the paths of the entries marked `fresh`
+/// (the later rounds, as always, those that changed in the round before).
+pub fn exchange_from(
+    world: &World,
+    eval: &dyn EdgeEvaluator,
+    poses: &[(DVec3, DVec3)],
+    paths: &mut [Option<PathResult>],
+    blocked: &[bool],
+    prm: &ExchangeParams,
+    mut fresh: Vec<bool>,
+) -> Result<ExchangeReport> {
     let n = poses.len();
     let kmax = world.needle.kappa_max;
     let l_min: Vec<f64> = poses.iter().map(|p| world.l_min(p.0)).collect();
@@ -223,7 +269,6 @@ pub fn exchange(
         changed: vec![false; n],
         ..ExchangeReport::default()
     };
-    let mut fresh: Vec<bool> = paths.iter().map(Option::is_some).collect();
     let mut evals: Vec<EdgeEval> = Vec::new();
     for _round in 0..prm.rounds {
         if !fresh.iter().any(|&f| f) {

@@ -442,7 +442,22 @@ pub struct MapPlanner {
     max_level: u32,
     /// [`MapParams::floor_turning`].
     floor_turning: f64,
+    /// Weight of the turning term in the queue's order (1; [`SECOND_LOOK_TURNING`] in a
+    /// second look). Settling and pruning never see it.
+    turn: f64,
+    /// A cost already reached from this pose by another search (a second look's
+    /// incumbent; infinite otherwise): it prunes, caps and settles like a best path (the
+    /// no-gain window, counted from the start, is then the widest:
+    /// `settle_edges × settle_growth`), and a path is kept only below it.
+    bound: f64,
 }
+
+/// The weight of the turning term in a second look's queue order
+/// ([`search_second_look`]): a greedier order than the first pass's (weight 1), which
+/// follows the field's direction before it widens. On the real 2 mm STN case, entry 21
+/// found its 2.8 mm-clear corridor (3.07 against 3.90) after 14 617 edges at weight 1,
+/// 7 721 at 2, 4 089 at 4, 2 361 at 8 and 1 289 at 16 (`docs/map-search.md`, stop 12).
+pub const SECOND_LOOK_TURNING: f64 = 16.0;
 
 impl MapPlanner {
     /// A planner for `entry` with start `heading` (a zero heading points at the goal).
@@ -459,6 +474,27 @@ impl MapPlanner {
         heading: DVec3,
         plain: bool,
     ) -> MapPlanner {
+        let pass = if plain { Pass::Fallback } else { Pass::First };
+        MapPlanner::for_pass(world, shared, entry, heading, pass)
+    }
+
+    /// A planner for one of the passes of [`search_lockstep`] and
+    /// [`search_second_look`].
+    fn for_pass(
+        world: &World,
+        shared: &MapShared,
+        entry: DVec3,
+        heading: DVec3,
+        pass: Pass,
+    ) -> MapPlanner {
+        let plain = pass == Pass::Fallback;
+        // The fallback pass and the second look get a level's share of the budget, at
+        // the first level only.
+        let short = pass != Pass::First;
+        let (turn, bound) = match pass {
+            Pass::SecondLook(b) => (SECOND_LOOK_TURNING, b),
+            _ => (1.0, f64::INFINITY),
+        };
         let heading = heading
             .try_normalize()
             .or_else(|| (world.goal_point - entry).try_normalize())
@@ -482,13 +518,15 @@ impl MapPlanner {
             settled_from: 0,
             conn: Vec::new(),
             plain,
-            max_edges: if plain {
+            max_edges: if short {
                 shared.params.max_edges / (u64::from(shared.params.max_level) + 1)
             } else {
                 shared.params.max_edges
             },
-            max_level: if plain { 0 } else { shared.params.max_level },
+            max_level: if short { 0 } else { shared.params.max_level },
             floor_turning: shared.params.floor_turning,
+            turn,
+            bound,
         };
         if world.obstacle_within(entry, world.cost.r_c).is_some() {
             p.end = Some(SearchEnd::BlockedAtEntry);
@@ -508,11 +546,22 @@ impl MapPlanner {
             (v, v)
         } else {
             let c = &world.cost;
-            shared
+            let (v, w) = shared
                 .ctg
-                .at_and_pose(p, head, 1.0 / world.needle.kappa_max, c.a1 + c.a2)
+                .at_and_pose(p, head, 1.0 / world.needle.kappa_max, c.a1 + c.a2);
+            if self.turn == 1.0 {
+                (v, w)
+            } else {
+                (v, v + self.turn * (w - v))
+            }
         };
         (h0 / self.l_min, h / self.l_min)
+    }
+
+    /// The cost a new path must beat: the best path's, or the bound when lower.
+    fn incumbent(&self) -> Option<f64> {
+        let b = self.best.map_or(self.bound, |(_, b)| b.min(self.bound));
+        b.is_finite().then_some(b)
     }
 
     fn step(&self, shared: &MapShared) -> f64 {
@@ -626,7 +675,7 @@ impl MapPlanner {
             (key, h, h0)
         };
         let lb = pn.g + lb_edge;
-        if self.best.is_some_and(|(_, b)| lb + h0 >= b) {
+        if self.incumbent().is_some_and(|b| lb + h0 >= b) {
             return;
         }
         if far && walk_arc(world, &arc, shared.coarse_walk).is_none() {
@@ -652,7 +701,8 @@ impl MapPlanner {
 
     /// Queues node `id` on `f` (order) and `f0` (floor).
     fn enqueue(&mut self, id: u32, f: f64, f0: f64) {
-        let floor = f0 + self.floor_turning * (f - f0);
+        // `f − f0` is the turning term times `turn`; the floor counts it unweighted.
+        let floor = f0 + self.floor_turning * (f - f0) / self.turn;
         let n = &mut self.nodes[id as usize];
         n.gen += 1;
         n.queued = true;
@@ -748,10 +798,16 @@ impl MapPlanner {
         }
         let prm = &shared.params;
         self.pending.clear();
-        let window = self.best.map(|(_, b)| {
-            let r = (b / self.h_root.max(1e-9))
-                .powi(2)
-                .clamp(1.0, prm.settle_growth);
+        let window = self.incumbent().map(|b| {
+            // A second look has the widest window: it is given only to entries whose
+            // cost already stands far above their neighbours'.
+            let r = if self.bound.is_finite() {
+                prm.settle_growth
+            } else {
+                (b / self.h_root.max(1e-9))
+                    .powi(2)
+                    .clamp(1.0, prm.settle_growth)
+            };
             (prm.settle_edges as f64 * r) as u64
         });
         if window.is_some_and(|w| self.edges - self.settled_from >= w) {
@@ -800,7 +856,7 @@ impl MapPlanner {
                 });
                 return false;
             };
-            if let Some((_, b)) = self.best {
+            if let Some(b) = self.incumbent() {
                 let fl = self.floor_min().unwrap_or(top.f);
                 if b <= (1.0 + prm.tolerance) * fl {
                     if !self.pending.is_empty() {
@@ -849,9 +905,9 @@ impl MapPlanner {
                 s0: parent_s,
                 l_min: self.l_min,
             });
-            caps.push(match self.best {
+            caps.push(match self.incumbent() {
                 // `g` of a lazy node is its parent's cost.
-                Some((_, b)) if n.goal => (b - n.g) + 1e-9 * b,
+                Some(b) if n.goal => (b - n.g) + 1e-9 * b,
                 _ => f64::INFINITY,
             });
         }
@@ -874,14 +930,15 @@ impl MapPlanner {
             n.min_dist = r.min_dist;
             if n.goal {
                 n.state = State::Solution;
-                if self.best.is_none_or(|(_, b)| n.g < b) {
+                let g = n.g;
+                if self.incumbent().is_none_or(|b| g < b) {
                     let big = self
-                        .best
-                        .is_none_or(|(_, b)| n.g < b * (1.0 - shared.params.tolerance));
+                        .incumbent()
+                        .is_none_or(|b| g < b * (1.0 - shared.params.tolerance));
                     if big {
                         self.settled_from = self.edges;
                     }
-                    self.best = Some((id, n.g));
+                    self.best = Some((id, g));
                 }
                 continue;
             }
@@ -895,7 +952,7 @@ impl MapPlanner {
             let nd = self.nodes[id as usize];
             let (h0, h) = self.estimates(world, shared, nd.pos, nd.head);
             self.nodes[id as usize].state = State::Ready;
-            if self.best.is_none_or(|(_, b)| g + h0 < b) {
+            if self.incumbent().is_none_or(|b| g + h0 < b) {
                 self.enqueue(id, g + h, g + h0);
             }
         }
@@ -1025,6 +1082,45 @@ pub fn search_lockstep_with(
     Ok(out)
 }
 
+/// The *second look* (D17) from each of `entries`: the map search once more, at the first
+/// level with a level's share of the budget, with the queue ordered by a greedier
+/// estimate (the turning term weighted [`SECOND_LOOK_TURNING`]) and the cost the entry
+/// already has, `bounds[i]`, as its incumbent (it prunes and settles as a path of that
+/// cost would, and the no-gain window is the widest, `settle_edges × settle_growth`,
+/// counted from the start). An outcome holds a path only when it is
+/// cheaper than its bound. The exchange stage gives a second look to the entries whose
+/// cost stands far above their neighbours' (`sweep::exchange`). They are few, so each
+/// searches on its own (in parallel: rayon) rather than in lockstep groups.
+pub fn search_second_look(
+    world: &World,
+    shared: &MapShared,
+    eval: &(dyn crate::cost::EdgeEvaluator + Sync),
+    entries: &[(DVec3, DVec3)],
+    bounds: &[f64],
+) -> crate::error::Result<Vec<MapOutcome>> {
+    use rayon::prelude::*;
+    let one = |k: usize| {
+        let pass = [Pass::SecondLook(bounds[k])];
+        search_passes(world, shared, eval, &entries[k..=k], &pass, 1)
+    };
+    let outs: Vec<Vec<MapOutcome>> = (0..entries.len())
+        .into_par_iter()
+        .map(one)
+        .collect::<crate::error::Result<_>>()?;
+    Ok(outs.into_iter().flatten().collect())
+}
+
+/// Which search a planner runs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Pass {
+    /// The pose estimate's order, every level, the whole budget.
+    First,
+    /// The position-only field's order (the fallback pass of [`search_lockstep`]).
+    Fallback,
+    /// [`search_second_look`] below this cost.
+    SecondLook(f64),
+}
+
 fn search_pass(
     world: &World,
     shared: &MapShared,
@@ -1033,13 +1129,33 @@ fn search_pass(
     group: usize,
     plain: bool,
 ) -> crate::error::Result<Vec<MapOutcome>> {
+    let pass = if plain { Pass::Fallback } else { Pass::First };
+    search_passes(
+        world,
+        shared,
+        eval,
+        entries,
+        &vec![pass; entries.len()],
+        group,
+    )
+}
+
+fn search_passes(
+    world: &World,
+    shared: &MapShared,
+    eval: &dyn crate::cost::EdgeEvaluator,
+    entries: &[(DVec3, DVec3)],
+    passes: &[Pass],
+    group: usize,
+) -> crate::error::Result<Vec<MapOutcome>> {
     let group = group.max(1);
     let mut out = Vec::with_capacity(entries.len());
     let mut batch = super::Batch::default();
-    for chunk in entries.chunks(group) {
+    for (chunk, kinds) in entries.chunks(group).zip(passes.chunks(group)) {
         let mut planners: Vec<MapPlanner> = chunk
             .iter()
-            .map(|&(e, h)| MapPlanner::new_with(world, shared, e, h, plain))
+            .zip(kinds)
+            .map(|(&(e, h), &k)| MapPlanner::for_pass(world, shared, e, h, k))
             .collect();
         batch.run_capped(
             &mut planners,

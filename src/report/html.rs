@@ -556,6 +556,7 @@ mod tests {
             map_cost: None,
             search_end: None,
             map_exchange: false,
+            map_second_look: false,
             method: cost.map(|_| "curve".into()),
             cost,
             length_mm: cost.map(|_| 60.0),

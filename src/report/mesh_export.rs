@@ -247,6 +247,7 @@ mod tests {
             map_cost: None,
             search_end: None,
             map_exchange: false,
+            map_second_look: false,
             method: cost.map(|_| "rrt".to_string()),
             cost,
             length_mm: cost.map(|_| 50.0),

@@ -60,6 +60,9 @@ impl Scenario {
         finite_in("planner.map_tolerance", p.map_tolerance, 0.0, 1.0)?;
         finite_in("planner.map_settle_growth", p.map_settle_growth, 1.0, 1e4)?;
         finite_in("planner.map_floor_turning", p.map_floor_turning, 0.0, 1.0)?;
+        if p.map_second_look != 0.0 {
+            finite_in("planner.map_second_look", p.map_second_look, 1.0, 1e3)?;
+        }
         let int_in = |name: &'static str, v: u64, lo: u64, hi: u64| {
             if v < lo || v > hi {
                 return Err(Error::Param {

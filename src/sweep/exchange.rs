@@ -65,7 +65,13 @@ pub struct ExchangeSummary {
     /// Entries whose path the exchange made cheaper, and those of them that had none.
     pub improved: usize,
     pub gained: usize,
+    /// Edges of the exchange's rounds.
     pub edges: u64,
+    /// Entries given a second look, those it made cheaper (their path still its own
+    /// at the end), and its edges.
+    pub looked: usize,
+    pub look_improved: usize,
+    pub look_edges: u64,
     pub seconds: f64,
 }
 
@@ -73,8 +79,15 @@ impl std::fmt::Display for ExchangeSummary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "map exchange: {} entries took a cheaper path from a neighbour's ({} of them had none), {} rounds, {} edges, {:.2} s",
-            self.improved, self.gained, self.rounds, self.edges, self.seconds
+            "map exchange: {} entries took a cheaper path from a neighbour's ({} of them had none), {} rounds, {} edges; second look: {} of {} entries cheaper, {} edges; {:.2} s",
+            self.improved,
+            self.gained,
+            self.rounds,
+            self.edges,
+            self.look_improved,
+            self.looked,
+            self.look_edges,
+            self.seconds
         )
     }
 }
@@ -84,7 +97,7 @@ impl std::fmt::Display for ExchangeSummary {
 /// it off (`planner.map_exchange_candidates = 0`) or does not plan by the map search.
 pub fn apply(
     world: &World,
-    eval: &dyn EdgeEvaluator,
+    eval: &(dyn EdgeEvaluator + Sync),
     lines: &mut [JournalLine],
 ) -> Result<Option<ExchangeSummary>> {
     if !enabled(&world.planner) {
@@ -92,14 +105,9 @@ pub fn apply(
     }
     let t = std::time::Instant::now();
     lines.sort_by_key(|l| l.row.id);
-    let rep = apply_with(world, eval, lines)?;
-    Ok(Some(ExchangeSummary {
-        rounds: rep.rounds,
-        improved: rep.improved(),
-        gained: rep.gained,
-        edges: rep.edges.iter().sum(),
-        seconds: t.elapsed().as_secs_f64(),
-    }))
+    let mut summary = apply_with(world, eval, lines)?;
+    summary.seconds = t.elapsed().as_secs_f64();
+    Ok(Some(summary))
 }
 
 /// The planner parameters plan by the map search with the exchange on.
@@ -267,9 +275,9 @@ pub fn fill_profiles(world: &World, lines: &mut [JournalLine]) -> Result<bool> {
 
 fn apply_with(
     world: &World,
-    eval: &dyn EdgeEvaluator,
+    eval: &(dyn EdgeEvaluator + Sync),
     lines: &mut [JournalLine],
-) -> Result<ExchangeReport> {
+) -> Result<ExchangeSummary> {
     let poses: Vec<(DVec3, DVec3)> = lines
         .iter()
         .map(|l| {
@@ -287,14 +295,47 @@ fn apply_with(
         .iter()
         .map(|p| world.obstacle_within(p.0, world.cost.r_c).is_some())
         .collect();
-    let rep = exchange(
-        world,
-        eval,
-        &poses,
-        &mut paths,
-        &blocked,
-        &ExchangeParams::for_world(world),
+    let prm = ExchangeParams::for_world(world);
+    let mut rep = exchange(world, eval, &poses, &mut paths, &blocked, &prm)?;
+    // Per entry: its path came from the exchange (else from its own search or RRT*).
+    let mut joined = rep.changed.clone();
+    // The second look is for entries whose own search found a corridor and stopped.
+    let found = |l: &JournalLine| {
+        use crate::planner::map::SearchEnd;
+        let ended = |e: SearchEnd| l.row.search_end.as_deref() == Some(e.label().as_str());
+        ended(SearchEnd::Settled) || ended(SearchEnd::NoGain { edges: 0 })
+    };
+    let eligible: Vec<bool> = lines.iter().map(found).collect();
+    let look = second_look(
+        world, eval, &poses, &mut paths, &blocked, &eligible, &prm, &mut rep,
     )?;
+    for (i, &c) in look.changed.iter().enumerate() {
+        if c {
+            joined[i] = false;
+        }
+    }
+    if let Some(again) = look.exchange {
+        rep.rounds += again.rounds;
+        rep.gained += again.gained;
+        for i in 0..rep.edges.len() {
+            rep.edges[i] += again.edges[i];
+            if again.changed[i] {
+                joined[i] = true;
+            }
+        }
+    }
+    let summary = ExchangeSummary {
+        rounds: rep.rounds,
+        improved: joined.iter().filter(|&&j| j).count(),
+        gained: rep.gained,
+        edges: rep.edges.iter().sum::<u64>() - look.edges,
+        looked: look.entries,
+        look_improved: (0..joined.len())
+            .filter(|&i| look.changed[i] && !joined[i])
+            .count(),
+        look_edges: look.edges,
+        seconds: 0.0,
+    };
     let exact = planner::exact_evaluators(world)?;
     // The changed entries' exact clearance and profile, in parallel.
     lines
@@ -303,7 +344,7 @@ fn apply_with(
         .enumerate()
         .try_for_each(|(i, (l, p))| -> Result<()> {
             l.row.edges_evaluated += rep.edges[i];
-            if !rep.changed[i] {
+            if !(joined[i] || look.changed[i]) {
                 return Ok(());
             }
             let mut p = p.take().expect("a changed entry has a path");
@@ -312,7 +353,8 @@ fn apply_with(
             }
             let r = &mut l.row;
             r.map_feasible = true;
-            r.map_exchange = true;
+            r.map_exchange = joined[i];
+            r.map_second_look = !joined[i];
             r.map_cost = Some(p.cost);
             r.method = Some("map".into());
             r.cost = Some(p.cost);
@@ -324,5 +366,86 @@ fn apply_with(
             l.path = Some(path_record(&p));
             Ok(())
         })?;
-    Ok(rep)
+    Ok(summary)
+}
+
+/// What [`second_look`] did.
+struct Look {
+    /// Entries searched again, and their edges.
+    entries: usize,
+    edges: u64,
+    /// Per entry: the second look gave it a cheaper path.
+    changed: Vec<bool>,
+    /// The exchange run again from the entries it changed.
+    exchange: Option<ExchangeReport>,
+}
+
+/// The map search's *second look* (D17), after the exchange: the entries whose cost is
+/// more than `planner.map_second_look` times their cheapest neighbour's
+/// ([`planner::exchange::outliers`]), among those whose own search ended with a path
+/// (`eligible`: settled or no gain; one that spent its budget without a path has had
+/// its fallback pass already, and on the phantom 1 of 92 such improved against 12 of
+/// 91), at most 1 % of the entries with a path (the largest ratios first: a cap on the
+/// time, as each search may take a level's share of the budget; the phantom has 190
+/// entries above the ratio, whose second looks took 330 000 edges, 8 % of its
+/// planning), are searched again
+/// ([`planner::map::search_second_look`], their cost as the bound); an entry takes the
+/// path it finds (cheaper than its own by construction), and the exchange runs again
+/// from the entries that changed, so that their neighbours may join the new corridor.
+/// The second look's edges are counted in `rep.edges`.
+fn second_look(
+    world: &World,
+    eval: &(dyn EdgeEvaluator + Sync),
+    poses: &[(DVec3, DVec3)],
+    paths: &mut [Option<PathResult>],
+    blocked: &[bool],
+    eligible: &[bool],
+    prm: &ExchangeParams,
+    rep: &mut ExchangeReport,
+) -> Result<Look> {
+    let n = poses.len();
+    let mut look = Look {
+        entries: 0,
+        edges: 0,
+        changed: vec![false; n],
+        exchange: None,
+    };
+    let ratio = world.planner.map_second_look;
+    if ratio <= 0.0 || world.planner.method != crate::scenario::PlanMethod::Map {
+        return Ok(look);
+    }
+    let with_path = paths.iter().filter(|p| p.is_some()).count();
+    let most = with_path.div_ceil(100);
+    let ids = planner::exchange::outliers(poses, paths, eligible, prm.radius_mm, ratio, most);
+    if ids.is_empty() {
+        return Ok(look);
+    }
+    let entries: Vec<(DVec3, DVec3)> = ids.iter().map(|&i| poses[i]).collect();
+    let bounds: Vec<f64> = ids
+        .iter()
+        .map(|&i| paths[i].as_ref().map_or(f64::INFINITY, |p| p.cost))
+        .collect();
+    let outs =
+        planner::map::search_second_look(world, world.map_shared(), eval, &entries, &bounds)?;
+    look.entries = ids.len();
+    for (&i, o) in ids.iter().zip(outs) {
+        rep.edges[i] += o.edges_evaluated;
+        look.edges += o.edges_evaluated;
+        if let Some(p) = o.path {
+            paths[i] = Some(p);
+            look.changed[i] = true;
+        }
+    }
+    if look.changed.iter().any(|&c| c) {
+        look.exchange = Some(planner::exchange::exchange_from(
+            world,
+            eval,
+            poses,
+            paths,
+            blocked,
+            prm,
+            look.changed.clone(),
+        )?);
+    }
+    Ok(look)
 }

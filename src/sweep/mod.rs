@@ -377,6 +377,7 @@ fn entry_line(
         map_cost: o.map.as_ref().map(|p| p.cost),
         search_end: o.map_end.map(|e| e.label()),
         map_exchange: false,
+        map_second_look: false,
         method: best.map(|p| method_name(p.method).to_string()),
         cost: best.map(|p| p.cost),
         length_mm: best.map(|p| p.length),

@@ -61,6 +61,11 @@ pub struct EntryRow {
     /// neighbour's corridor, joined by a biarc from this entry.
     #[serde(default)]
     pub map_exchange: bool,
+    /// The chosen path came from the map search's second look (D17): the entry's own
+    /// search once more, with a greedier order, because its cost stood far above its
+    /// neighbours'.
+    #[serde(default)]
+    pub map_second_look: bool,
     /// `line`, `curve`, `rrt`, `map`, or None when no path is feasible.
     pub method: Option<String>,
     pub cost: Option<f64>,
@@ -128,6 +133,7 @@ pub(crate) fn test_line_row(id: usize, position: [f64; 3], cost: Option<f64>) ->
         map_cost: None,
         search_end: None,
         map_exchange: false,
+        map_second_look: false,
         method: cost.map(|_| "line".to_string()),
         cost,
         length_mm: cost.map(|_| 70.0),
@@ -239,7 +245,7 @@ pub fn to_csv(rows: &[EntryRow], classes: &[String]) -> String {
     for c in classes {
         s.push_str(&format!(",min_dist_{c}_mm"));
     }
-    s.push_str(",placement_tolerance_mm,rrt_first_iteration,iterations_used,edges_evaluated,closest_goal_mm,tree_extent_mm,start_blocked,heading_blocked,search_end,map_exchange\n");
+    s.push_str(",placement_tolerance_mm,rrt_first_iteration,iterations_used,edges_evaluated,closest_goal_mm,tree_extent_mm,start_blocked,heading_blocked,search_end,map_exchange,map_second_look\n");
     for r in rows {
         s.push_str(&format!(
             "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
@@ -283,9 +289,10 @@ pub fn to_csv(rows: &[EntryRow], classes: &[String]) -> String {
             None => s.push_str(",,,,"),
         }
         s.push_str(&format!(
-            ",{},{}\n",
+            ",{},{},{}\n",
             r.search_end.as_deref().unwrap_or(""),
-            r.map_exchange
+            r.map_exchange,
+            r.map_second_look
         ));
     }
     s

@@ -199,7 +199,7 @@ fn run_sweep_from(
                     if exchange.is_some() {
                         stages.done("exchange", t);
                     }
-                    edges += exchange.as_ref().map_or(0, |x| x.edges);
+                    edges += exchange.as_ref().map_or(0, |x| x.edges + x.look_edges);
                 }
                 // Profiles from the stored paths, so a run, a resumed run and a merge
                 // of shards compute them from the same arcs.
