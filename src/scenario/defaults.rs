@@ -160,7 +160,7 @@ impl Default for PlannerParams {
             map_directions: 8,
             map_levels: 2,
             map_tolerance: 0.01,
-            map_settle_edges: 250,
+            map_settle_edges: 300,
             map_settle_growth: 8.0,
             map_floor_turning: 0.5,
             map_max_edges: 6_000,
