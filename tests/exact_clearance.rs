@@ -6,7 +6,8 @@
 mod common;
 
 use common::{
-    brute_edt, centres, exact_dist, mni_dir, rand_unit, synthetic_scenario, synthetic_world,
+    brute_edt, centres, exact_dist, mni_stn_left_2mm, rand_unit, synthetic_scenario,
+    synthetic_world,
 };
 use glam::{DMat4, DVec3, DVec4};
 use needleplan::cost::brute::BruteEvaluator;
@@ -315,13 +316,9 @@ fn exact_clearance_refuses_fields_without_features() {
 /// force: exact distance to every obstacle voxel centre at 0.1 mm samples of the line.
 #[test]
 fn real_anatomy_straight_feasibility_equals_brute_force_recount() {
-    let Some(_) = mni_dir() else {
+    let Some((scn, prep)) = mni_stn_left_2mm() else {
         return;
     };
-    let path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/mni-stn-left-2mm.toml");
-    let scn = Scenario::load(&path).unwrap();
-    let prep = needleplan::sweep::prepare(&scn, None).unwrap();
     let w = &prep.world;
     let eval = CpuEvaluator::new(&w.fields, &w.cost).unwrap();
     let brute = BruteEvaluator::new(&scn, &prep.vol, &scn.cost).unwrap();

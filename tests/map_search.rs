@@ -677,14 +677,9 @@ fn the_second_look_returns_only_paths_below_its_bound_and_each_passes_every_chec
 fn real_anatomy_the_second_look_finds_entry_21s_cheaper_corridor_checked_by_brute_force() {
     use needleplan::cost::brute::BruteEvaluator;
     use needleplan::planner::map::search_second_look;
-    use needleplan::scenario::Scenario;
-    let Some(_) = mni_dir() else {
+    let Some((scn, prep)) = mni_stn_left_2mm() else {
         return;
     };
-    let path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/mni-stn-left-2mm.toml");
-    let scn = Scenario::load(&path).unwrap();
-    let prep = needleplan::sweep::prepare(&scn, None).unwrap();
     let w = &prep.world;
     let e = prep.entries.iter().find(|e| e.id == 21).expect("entry 21");
     let pose = (e.pos, e.headings[0]);

@@ -201,6 +201,10 @@ struct Candidate {
 /// after the joint).
 const FINALS: usize = 2;
 
+/// A fresh source path's connection points: (entry, its first query, the points as
+/// `(arc, local, sigma)`).
+type Span = (usize, usize, Vec<(usize, f64, f64)>);
+
 /// Runs the exchange over `poses` (entry, heading) and their best paths `paths`
 /// (updated in place). `blocked` entries (within r_c of an obstacle) are left alone.
 pub fn exchange(
@@ -279,7 +283,7 @@ pub fn exchange_from(
         //    per point, to the next point (every joint is a point, so a piece lies on
         //    one arc).
         let mut queries = Vec::new();
-        let mut spans: Vec<(usize, usize, Vec<(usize, f64, f64)>)> = Vec::new();
+        let mut spans: Vec<Span> = Vec::new();
         for i in 0..n {
             let Some(p) = paths[i].as_ref().filter(|_| fresh[i]) else {
                 continue;

@@ -59,7 +59,7 @@ mod tests {
         // The old rule: round, then an index when not negative.
         let old = |x: f64| {
             let r = x.round();
-            (r >= 0.0 && r < 1e15).then_some(r as usize)
+            (0.0..1e15).contains(&r).then_some(r as usize)
         };
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(666);
         for i in 0..400_000u64 {

@@ -118,7 +118,6 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary> {
         .collect();
     // A map sweep's neighbour exchange needs every entry, so the shards left it here
     // (the same stage as a whole run's: the merge equals one run).
-    let mut lines = lines;
     let (model, vol) = if super::exchange::enabled(&scn.planner) {
         let prep = super::prepare_with(&scn, None, &super::Control::default())?;
         let eval = crate::planner::multigrid::evaluator(&prep.world)?;

@@ -54,7 +54,13 @@ pub fn run_sweep(scn: &Scenario, opts: &SweepOptions) -> Result<SweepReport> {
         "stage compute selection and model: {:.3} s",
         t0.elapsed().as_secs_f64()
     );
-    run_sweep_from(scn, opts, gpu.as_ref(), Source::Loaded(model?), t0)
+    run_sweep_from(
+        scn,
+        opts,
+        gpu.as_ref(),
+        Source::Loaded(Box::new(model?)),
+        t0,
+    )
 }
 
 /// The field file of a map sweep: `--cost-to-go`, else `cost_to_go.bin` in the sweep
@@ -124,7 +130,7 @@ enum Source<'p> {
     /// Prepared by the caller, for exactly this scenario.
     Prepared(&'p Prepared),
     /// Prepared here from the scenario's model, already read.
-    Loaded(Model),
+    Loaded(Box<Model>),
     /// Prepared here from the scenario.
     Scenario,
 }
@@ -149,7 +155,7 @@ fn run_sweep_from(
         other => {
             let t = Instant::now();
             let model = match other {
-                Source::Loaded(m) => m,
+                Source::Loaded(m) => *m,
                 _ => scn.load_model_grids()?,
             };
             owned = prepare_fields_from(scn, model, gpu, &opts.control, !field_is_read(opts))?;

@@ -1,5 +1,6 @@
 //! Shared test helpers: brute-force exact EDT (the oracle), exact point distances to
-//! obstacle voxel centres, a synthetic phantom-like world and the MNI data folder.
+//! obstacle voxel centres, a synthetic phantom-like world, the MNI data folder and the
+//! real 2 mm case prepared.
 #![allow(dead_code, reason = "each test binary uses a subset of the helpers")]
 
 use std::path::PathBuf;
@@ -143,6 +144,17 @@ pub fn synthetic_world(scn: &Scenario) -> (World, Synthetic, Vec<Vec<DVec3>>) {
     let pts = masks.iter().map(|m| centres(m, &s.vol.grid)).collect();
     let w = needleplan::planner::build_world(scn, &s.vol, fields, None).expect("world");
     (w, s, pts)
+}
+
+/// The real 2 mm STN-left case (`scenarios/mni-stn-left-2mm.toml`), prepared: its
+/// scenario and volume, fields, world and entries; `None` (with the reason printed)
+/// when `../shared/data/mni-dbs/` is not there.
+pub fn mni_stn_left_2mm() -> Option<(Scenario, needleplan::sweep::Prepared)> {
+    mni_dir()?;
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios/mni-stn-left-2mm.toml");
+    let scn = Scenario::load(&path).expect("scenario");
+    let prep = needleplan::sweep::prepare(&scn, None).expect("prepare");
+    Some((scn, prep))
 }
 
 /// `../shared/data/mni-dbs/` beside the crate (CI) or two levels up (worktrees).
