@@ -455,8 +455,9 @@ pub struct MapPlanner {
 /// The weight of the turning term in a second look's queue order
 /// ([`search_second_look`]): a greedier order than the first pass's (weight 1), which
 /// follows the field's direction before it widens. On the real 2 mm STN case, entry 21
-/// found its corridor, 2.9 mm from the nearest vessel (3.07 against 3.90), after 14 617 edges at weight 1,
-/// 7 721 at 2, 4 089 at 4, 2 361 at 8 and 1 289 at 16 (`docs/map-search.md`, stop 12).
+/// found its corridor, 2.9 mm from the nearest vessel (3.07 against 3.90), after 14 617
+/// edges at weight 1, 7 721 at 2, 4 089 at 4, 2 361 at 8 and 1 289 at 16
+/// (`docs/map-search.md`, stop 12).
 pub const SECOND_LOOK_TURNING: f64 = 16.0;
 
 impl MapPlanner {
