@@ -384,7 +384,7 @@ struct Look {
 /// more than `planner.map_second_look` times their cheapest neighbour's
 /// ([`planner::exchange::outliers`]), among those whose own search ended with a path
 /// (`eligible`: settled or no gain; one that spent its budget without a path has had
-/// its fallback pass already, and on the phantom 1 of 92 such improved against 12 of
+/// its fallback pass already, and on the phantom 1 of 99 such improved against 12 of
 /// 91), at most 1 % of the entries with a path (the largest ratios first: a cap on the
 /// time, as each search may take a level's share of the budget; the phantom has 190
 /// entries above the ratio, whose second looks took 330 000 edges, 8 % of its
