@@ -41,6 +41,22 @@ fn check_path(
     );
 }
 
+/// `n` random free entries on a shell 30–45 mm around `target`, each with a random
+/// heading roughly toward it (seeded).
+fn shell_tasks(world: &World, target: DVec3, seed: u64, n: usize) -> Vec<(DVec3, DVec3)> {
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
+    let mut tasks = Vec::new();
+    while tasks.len() < n {
+        let e = target + rand_unit(&mut rng) * rng.random_range(30.0..45.0);
+        if !world.is_free(e) {
+            continue;
+        }
+        let h = ((target - e).normalize() + 0.6 * rand_unit(&mut rng)).normalize();
+        tasks.push((e, h));
+    }
+    tasks
+}
+
 #[test]
 fn map_paths_are_feasible_by_brute_force_and_cost_their_forward_evaluation() {
     let scn = synthetic_scenario();
@@ -56,17 +72,7 @@ fn map_paths_are_feasible_by_brute_force_and_cost_their_forward_evaluation() {
         .expect("a curved path around the ventricle");
     check_path(&world, &eval, p, &pts, s.entry, down);
     assert!(p.arcs.iter().any(|a| a.kappa > 0.0), "the path bends");
-    // Random entries on a shell around the target, with random headings toward it.
-    let mut rng = Pcg64Mcg::seed_from_u64(21);
-    let mut tasks = Vec::new();
-    while tasks.len() < 24 {
-        let e = s.target + rand_unit(&mut rng) * rng.random_range(30.0..45.0);
-        if !world.is_free(e) {
-            continue;
-        }
-        let h = ((s.target - e).normalize() + 0.6 * rand_unit(&mut rng)).normalize();
-        tasks.push((e, h));
-    }
+    let tasks = shell_tasks(&world, s.target, 21, 24);
     let outs = search_lockstep(&world, &shared, &eval, &tasks, 5).unwrap();
     let mut found = 0;
     for (o, &(e, h)) in outs.iter().zip(&tasks) {
@@ -611,16 +617,7 @@ fn the_second_look_returns_only_paths_below_its_bound_and_each_passes_every_chec
     let (world, s, pts) = synthetic_world(&scn);
     let eval = CpuEvaluator::new(&world.fields, &scn.cost).unwrap();
     let shared = MapShared::new(&world, MapParams::for_world(&world));
-    let mut rng = Pcg64Mcg::seed_from_u64(1212);
-    let mut tasks = Vec::new();
-    while tasks.len() < 16 {
-        let e = s.target + rand_unit(&mut rng) * rng.random_range(30.0..45.0);
-        if !world.is_free(e) {
-            continue;
-        }
-        let h = ((s.target - e).normalize() + 0.6 * rand_unit(&mut rng)).normalize();
-        tasks.push((e, h));
-    }
+    let tasks = shell_tasks(&world, s.target, 1212, 16);
     let first = search_lockstep(&world, &shared, &eval, &tasks, 4).unwrap();
     let prm = &shared.params;
     let share = prm.max_edges / (u64::from(prm.max_level) + 1);

@@ -221,7 +221,8 @@ pub fn exchange(
 
 /// The `eligible` entries (ascending) with a path whose cost exceeds `ratio` times the
 /// cheapest path of their neighbours (the entries within `radius_mm`, eligible or not;
-/// blocked ones have none), at most `most` of them: those with the largest ratio (ties to the lower index).
+/// blocked ones have none), at most `most` of them: those with the largest ratio (ties
+/// to the lower index).
 /// The integrand of the cost is the same for every entry and L_min varies little over
 /// a few millimetres, so such a gap points at a corridor the entry's search missed.
 pub fn outliers(

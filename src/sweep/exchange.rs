@@ -411,7 +411,7 @@ fn second_look(
         exchange: None,
     };
     let ratio = world.planner.map_second_look;
-    if ratio <= 0.0 || world.planner.method != crate::scenario::PlanMethod::Map {
+    if ratio <= 0.0 {
         return Ok(look);
     }
     let with_path = paths.iter().filter(|p| p.is_some()).count();
