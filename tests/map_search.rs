@@ -612,7 +612,7 @@ fn capped_goal_edges_change_no_answer_of_the_map_search() {
 
 #[test]
 fn the_second_look_returns_only_paths_below_its_bound_and_each_passes_every_check() {
-    use needleplan::planner::map::search_second_look;
+    use needleplan::planner::map::{search_second_look, SECOND_LOOK_ORDERS};
     let scn = synthetic_scenario();
     let (world, s, pts) = synthetic_world(&scn);
     let eval = CpuEvaluator::new(&world.fields, &scn.cost).unwrap();
@@ -620,7 +620,8 @@ fn the_second_look_returns_only_paths_below_its_bound_and_each_passes_every_chec
     let tasks = shell_tasks(&world, s.target, 1212, 16);
     let first = search_lockstep(&world, &shared, &eval, &tasks, 4).unwrap();
     let prm = &shared.params;
-    let share = prm.max_edges / (u64::from(prm.max_level) + 1);
+    // One level's share of the budget per order.
+    let share = SECOND_LOOK_ORDERS.len() as u64 * prm.max_edges / (u64::from(prm.max_level) + 1);
     // A loose bound (twice the first pass's cost, or none without a path), then a
     // bound nothing can beat.
     let loose: Vec<f64> = first
@@ -665,29 +666,56 @@ fn the_second_look_returns_only_paths_below_its_bound_and_each_passes_every_chec
     }
 }
 
-/// The case behind the second look (D17): entry 21 of the real 2 mm STN case starts
-/// 2.2 mm from a vessel; the first pass settles in a corridor that costs 3.90, and the
-/// greedier order of the second look finds one that is at least 15 % cheaper. Its path
-/// is checked by brute force against every obstacle voxel centre of the volume: the
-/// start pose, κ, G1, clearance every 0.1 mm, the end in the target, and the cost.
+/// The cases behind the second look (D17), on the real 2 mm STN case. Entry 21 starts
+/// 2.2 mm from a vessel; its first pass settles in a corridor that costs 3.90, and the
+/// greediest order of the second look finds one that is at least 15 % cheaper. Entry
+/// 1286's first pass settles at 2.82; the milder order finds a path at least 5 %
+/// cheaper, which the greediest misses. Each path is checked by brute force against
+/// every obstacle voxel centre of the volume: the start pose, κ, G1, clearance every
+/// 0.1 mm and the end in the target. Its cost recounted with exact distances is at
+/// least the search's (whose distances are upper bounds: `cost::COST_MODEL_NOTE`) and
+/// still below the fraction of the first pass's cost (itself at most its recount).
 #[test]
-fn real_anatomy_the_second_look_finds_entry_21s_cheaper_corridor_checked_by_brute_force() {
+fn real_anatomy_the_second_look_finds_cheaper_corridors_for_entries_21_and_1286_checked_by_brute_force(
+) {
     use needleplan::cost::brute::BruteEvaluator;
     use needleplan::planner::map::search_second_look;
     let Some((scn, prep)) = mni_stn_left_2mm() else {
         return;
     };
     let w = &prep.world;
-    let e = prep.entries.iter().find(|e| e.id == 21).expect("entry 21");
-    let pose = (e.pos, e.headings[0]);
+    let brute = BruteEvaluator::new(&scn, &prep.vol, &scn.cost).unwrap();
     let eval = CpuEvaluator::new(&w.fields, &w.cost).unwrap();
     let shared = w.map_shared();
-    let first = search_lockstep(w, shared, &eval, &[pose], 1).unwrap();
-    let c1 = first[0].path.as_ref().expect("a first path").cost;
-    let look = search_second_look(w, shared, &eval, &[pose], &[c1]).unwrap();
-    let p = look[0].path.as_ref().expect("a cheaper corridor");
-    assert!(p.cost < 0.85 * c1, "{} against {c1}", p.cost);
-    let brute = BruteEvaluator::new(&scn, &prep.vol, &scn.cost).unwrap();
+    for (id, factor) in [(21, 0.85), (1286, 0.95)] {
+        let e = prep.entries.iter().find(|e| e.id == id).expect("the entry");
+        let pose = (e.pos, e.headings[0]);
+        let first = search_lockstep(w, shared, &eval, &[pose], 1).unwrap();
+        let c1 = first[0].path.as_ref().expect("a first path").cost;
+        let look = search_second_look(w, shared, &eval, &[pose], &[c1]).unwrap();
+        let p = look[0].path.as_ref().expect("a cheaper corridor");
+        assert!(p.cost < factor * c1, "entry {id}: {} against {c1}", p.cost);
+        let exact = check_by_brute_force(w, &brute, p, pose);
+        assert!(
+            exact >= p.cost * (1.0 - 1e-12),
+            "entry {id}: recount {exact} below the search's cost {}",
+            p.cost
+        );
+        assert!(
+            exact < factor * c1,
+            "entry {id}: recount {exact} against {c1}"
+        );
+    }
+}
+
+/// The checks of a real-anatomy path by brute force (see above); returns the path's cost
+/// with exact distances.
+fn check_by_brute_force(
+    w: &World,
+    brute: &needleplan::cost::brute::BruteEvaluator,
+    p: &PathResult,
+    pose: (DVec3, DVec3),
+) -> f64 {
     let first_arc = p.arcs.first().unwrap();
     assert!((first_arc.start - pose.0).length() < 1e-9);
     assert!(first_arc.head.angle_between(pose.1) < 1e-6);
@@ -708,11 +736,6 @@ fn real_anatomy_the_second_look_finds_entry_21s_cheaper_corridor_checked_by_brut
         cost += r.eval.cost;
         s0 += a.length;
     }
-    assert!(
-        (cost - p.cost).abs() <= 1e-9 * cost,
-        "brute-force cost {cost} against {}",
-        p.cost
-    );
     for c in 0..brute.classes() {
         let d = brute.sampled_min(c, &p.arcs, 0.1, 50.0);
         assert!(
@@ -724,4 +747,5 @@ fn real_anatomy_the_second_look_finds_entry_21s_cheaper_corridor_checked_by_brut
         w.in_goal(p.arcs.last().unwrap().end()),
         "ends in the target"
     );
+    cost
 }

@@ -787,6 +787,7 @@ fn ten_thousand_entries_in_headless_chromium() {
     }
     let feasible = rows.iter().filter(|r| r.feasible()).count();
     let res = ResultsFile {
+        cost_model: String::new(),
         obstacle_classes: vec!["ventricles".into(), "vessels".into()],
         entries: rows,
     };

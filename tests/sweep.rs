@@ -319,6 +319,13 @@ fn every_reported_path_meets_the_planner_invariants() {
         })
         .collect();
     let res = results::read_results(baseline()).expect("results");
+    // The files say what a cost is (an estimate of eq. 3: `cost::COST_MODEL_NOTE`).
+    assert_eq!(res.cost_model, needleplan::cost::COST_MODEL_NOTE);
+    let summary: results::Summary = serde_json::from_str(
+        &std::fs::read_to_string(baseline().join("summary.json")).expect("summary.json"),
+    )
+    .expect("summary.json parses");
+    assert_eq!(summary.cost_model, needleplan::cost::COST_MODEL_NOTE);
     let text = std::fs::read_to_string(baseline().join("paths.json")).expect("paths.json");
     #[derive(serde::Deserialize)]
     struct Item {

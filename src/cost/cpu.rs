@@ -229,9 +229,11 @@ impl<'a> CpuEvaluator<'a> {
                 } else {
                     rest += w;
                 }
-            }
-            if rest > sum_cap {
-                return crate::cost::capped_eval(0);
+                // The floors are positive, so a partial sum above the cap is the
+                // whole sum's verdict already.
+                if rest > sum_cap {
+                    return crate::cost::capped_eval(0);
+                }
             }
         }
         let mut seen = 0usize;

@@ -442,8 +442,8 @@ pub struct MapPlanner {
     max_level: u32,
     /// [`MapParams::floor_turning`].
     floor_turning: f64,
-    /// Weight of the turning term in the queue's order (1; [`SECOND_LOOK_TURNING`] in a
-    /// second look). Settling and pruning never see it.
+    /// Weight of the turning term in the queue's order (1; one of
+    /// [`SECOND_LOOK_ORDERS`] in a second look). Settling and pruning never see it.
     turn: f64,
     /// A cost already reached from this pose by another search (a second look's
     /// incumbent; infinite otherwise): it prunes, caps and settles like a best path (the
@@ -452,13 +452,18 @@ pub struct MapPlanner {
     bound: f64,
 }
 
-/// The weight of the turning term in a second look's queue order
-/// ([`search_second_look`]): a greedier order than the first pass's (weight 1), which
-/// follows the field's direction before it widens. On the real 2 mm STN case, entry 21
-/// found its corridor, 2.9 mm from the nearest vessel (3.07 against 3.90), after 14 617
-/// edges at weight 1, 7 721 at 2, 4 089 at 4, 2 361 at 8 and 1 289 at 16
-/// (`docs/map-search.md`, stop 12).
-pub const SECOND_LOOK_TURNING: f64 = 16.0;
+/// The weights of the turning term in the queue orders of a second look
+/// ([`search_second_look`]): two orders greedier than the first pass's (weight 1), each
+/// a search of its own. The greedier an order, the sooner it follows the field's
+/// direction, and the sooner it leaves a corridor that needs a wider turn first; no one
+/// weight served both entries of the real 2 mm STN case that needed a second look
+/// (`docs/map-search.md`, stops 12 and 13):
+/// - entry 21 found its corridor, 2.9 mm from the nearest vessel (3.07 against 3.90),
+///   from scratch after 14 617 edges at weight 1, 7 721 at 2, 4 089 at 4, 2 361 at 8
+///   and 1 289 at 16; with its cost as the incumbent and 2000 edges, at 8 and 16 only;
+/// - entry 1286 found a path 2.61 (against 2.82) at weight 3 within 1500 edges, and
+///   none cheaper at 2, 5, 6, 8 or 16 within 3000.
+pub const SECOND_LOOK_ORDERS: [f64; 2] = [16.0, 3.0];
 
 impl MapPlanner {
     /// A planner for `entry` with start `heading` (a zero heading points at the goal).
@@ -493,7 +498,7 @@ impl MapPlanner {
         // the first level only.
         let short = pass != Pass::First;
         let (turn, bound) = match pass {
-            Pass::SecondLook(b) => (SECOND_LOOK_TURNING, b),
+            Pass::SecondLook { bound, turn } => (turn, bound),
             _ => (1.0, f64::INFINITY),
         };
         let heading = heading
@@ -1083,15 +1088,19 @@ pub fn search_lockstep_with(
     Ok(out)
 }
 
-/// The *second look* (D17) from each of `entries`: the map search once more, at the first
-/// level with a level's share of the budget, with the queue ordered by a greedier
-/// estimate (the turning term weighted [`SECOND_LOOK_TURNING`]) and the cost the entry
-/// already has, `bounds[i]`, as its incumbent (it prunes and settles as a path of that
-/// cost would, and the no-gain window is the widest, `settle_edges × settle_growth`,
-/// counted from the start). An outcome holds a path only when it is
-/// cheaper than its bound. The exchange stage gives a second look to the entries whose
-/// cost stands far above their neighbours' (`sweep::exchange`). They are few, so each
-/// searches on its own (in parallel: rayon) rather than in lockstep groups.
+/// The *second look* (D17) from each of `entries`: the map search twice more, once per
+/// queue order of [`SECOND_LOOK_ORDERS`] (the turning term weighted greedier than the
+/// first pass's), each at the first level with a level's share of the budget and the
+/// cost the entry already has, `bounds[i]`, as its incumbent (it prunes and settles as a
+/// path of that cost would, and the no-gain window is the widest,
+/// `settle_edges × settle_growth`, counted from the start). The two searches of an entry
+/// are independent; its outcome is the cheaper of their paths (the first order's on a
+/// tie), and it holds a path only when that is cheaper than its bound. Its edge count
+/// is that of both; its ending and level are those of the search whose path it holds
+/// (of the first order's when neither found one). The exchange stage gives a second
+/// look to the entries whose cost stands far above their neighbours'
+/// (`sweep::exchange`). They are few, so each search runs on its own (in parallel:
+/// rayon) rather than in lockstep groups.
 pub fn search_second_look(
     world: &World,
     shared: &MapShared,
@@ -1100,15 +1109,39 @@ pub fn search_second_look(
     bounds: &[f64],
 ) -> crate::error::Result<Vec<MapOutcome>> {
     use rayon::prelude::*;
-    let one = |k: usize| {
-        let pass = [Pass::SecondLook(bounds[k])];
+    let orders = SECOND_LOOK_ORDERS.len();
+    let one = |t: usize| {
+        let (k, turn) = (t / orders, SECOND_LOOK_ORDERS[t % orders]);
+        let pass = [Pass::SecondLook {
+            bound: bounds[k],
+            turn,
+        }];
         search_passes(world, shared, eval, &entries[k..=k], &pass, 1)
     };
-    let outs: Vec<Vec<MapOutcome>> = (0..entries.len())
+    let outs: Vec<MapOutcome> = (0..entries.len() * orders)
         .into_par_iter()
         .map(one)
-        .collect::<crate::error::Result<_>>()?;
-    Ok(outs.into_iter().flatten().collect())
+        .collect::<crate::error::Result<Vec<Vec<MapOutcome>>>>()?
+        .into_iter()
+        .flatten()
+        .collect();
+    Ok(outs.chunks(orders).map(cheaper_of).collect())
+}
+
+/// One outcome from the searches of one entry ([`search_second_look`]): the cheapest
+/// path (the earliest on a tie), with the edges of all.
+fn cheaper_of(outs: &[MapOutcome]) -> MapOutcome {
+    let cost = |o: &MapOutcome| o.path.as_ref().map_or(f64::INFINITY, |p| p.cost);
+    let mut k = 0;
+    for (i, o) in outs.iter().enumerate() {
+        if cost(o) < cost(&outs[k]) {
+            k = i;
+        }
+    }
+    let mut out = outs[k].clone();
+    out.edges_evaluated = outs.iter().map(|o| o.edges_evaluated).sum();
+    out.expansions = outs.iter().map(|o| o.expansions).sum();
+    out
 }
 
 /// Which search a planner runs.
@@ -1118,8 +1151,8 @@ enum Pass {
     First,
     /// The position-only field's order (the fallback pass of [`search_lockstep`]).
     Fallback,
-    /// [`search_second_look`] below this cost.
-    SecondLook(f64),
+    /// [`search_second_look`] below cost `bound`, with the turning term weighted `turn`.
+    SecondLook { bound: f64, turn: f64 },
 }
 
 fn search_pass(

@@ -528,19 +528,78 @@ pub fn target_goal_mask(
 }
 
 /// Plans entries by the world's method (`planner.method`): the default policy (D17,
-/// [`policy::plan_default_lockstep`]) or the paper's Alg. 1 ([`plan_lockstep`]).
+/// [`policy::plan_default_lockstep`]) or the paper's Alg. 1 ([`plan_lockstep`]), with
+/// the clearance of every path measured.
 pub fn plan_by_method(
     world: &World,
     eval: &dyn EdgeEvaluator,
     entries: &[(DVec3, DVec3, u64)],
     group: usize,
 ) -> Result<Vec<PlanOutcome>> {
+    plan_by_method_with(world, eval, entries, group, Clearances::Every)
+}
+
+/// [`plan_by_method`], measuring the clearances of `which` paths.
+pub fn plan_by_method_with(
+    world: &World,
+    eval: &dyn EdgeEvaluator,
+    entries: &[(DVec3, DVec3, u64)],
+    group: usize,
+    which: Clearances,
+) -> Result<Vec<PlanOutcome>> {
     match world.planner.method {
         crate::scenario::PlanMethod::Map => {
-            policy::plan_default_lockstep(world, world.map_shared(), eval, entries, group)
+            policy::plan_default_lockstep(world, world.map_shared(), eval, entries, group, which)
         }
-        crate::scenario::PlanMethod::Paper => plan_lockstep(world, eval, entries, group),
+        crate::scenario::PlanMethod::Paper => {
+            plan_lockstep_with(world, eval, entries, group, which)
+        }
     }
+}
+
+/// Which paths of a [`PlanOutcome`] get their exact clearance (D2) measured.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Clearances {
+    /// Every path of every method (what `plan` prints).
+    Every,
+    /// MinimumCost's choice only, the one path a sweep reports; the other paths'
+    /// `min_dist` is left empty (not measured). On the real 2 mm STN case this measures
+    /// 883 paths instead of about 2000.
+    Best,
+}
+
+/// Measures the exact clearance (D2) of `which` paths of `o` with `exact` (the
+/// bound-only model: nothing to measure) and sets its MinimumCost choice. `rrt` is
+/// measured only when `with_rrt` (the default policy's RRT* paths come measured).
+pub(crate) fn measure_clearances(
+    exact: Option<&[crate::cost::CpuEvaluator<'_>]>,
+    o: &mut PlanOutcome,
+    which: Clearances,
+    with_rrt: bool,
+) -> Result<()> {
+    o.best = minimum_cost(o);
+    let Some(ev) = exact else {
+        return Ok(());
+    };
+    let best = o.best;
+    let slots = [
+        (Method::Line, &mut o.line),
+        (Method::Curve, &mut o.curve),
+        (Method::RrtStar, &mut o.rrt),
+        (Method::Map, &mut o.map),
+    ];
+    for (m, slot) in slots {
+        let Some(p) = slot.as_mut() else { continue };
+        if m == Method::RrtStar && !with_rrt {
+            continue;
+        }
+        if which == Clearances::Every || best == Some(m) {
+            p.min_dist = multigrid::path_min_dist(ev, &p.arcs)?;
+        } else {
+            p.min_dist.clear();
+        }
+    }
+    Ok(())
 }
 
 /// Plans one entry (Alg. 1), evaluating each round's edges with `eval`.
@@ -594,6 +653,17 @@ pub fn plan_lockstep(
     entries: &[(DVec3, DVec3, u64)],
     group: usize,
 ) -> Result<Vec<PlanOutcome>> {
+    plan_lockstep_with(world, eval, entries, group, Clearances::Every)
+}
+
+/// [`plan_lockstep`], measuring the clearances of `which` paths.
+pub fn plan_lockstep_with(
+    world: &World,
+    eval: &dyn EdgeEvaluator,
+    entries: &[(DVec3, DVec3, u64)],
+    group: usize,
+    which: Clearances,
+) -> Result<Vec<PlanOutcome>> {
     let group = group.max(1);
     // Reported clearances are exact (D2): re-measured over each returned path.
     // (Per class on its own grid when the world has such classes, see `multigrid`.)
@@ -613,14 +683,9 @@ pub fn plan_lockstep(
         )?;
         for p in planners {
             let mut o = p.finish(world);
-            if let Some(ev) = &exact {
-                for path in [&mut o.line, &mut o.curve, &mut o.rrt]
-                    .into_iter()
-                    .flatten()
-                {
-                    path.min_dist = multigrid::path_min_dist(ev, &path.arcs)?;
-                }
-            }
+            let chosen = o.best;
+            measure_clearances(exact.as_deref(), &mut o, which, true)?;
+            debug_assert_eq!(o.best, chosen);
             outcomes.push(o);
         }
     }

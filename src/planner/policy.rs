@@ -19,18 +19,23 @@
 use glam::DVec3;
 
 use super::map::{self, MapShared, SearchEnd};
-use super::{curve, linear, multigrid, plan_lockstep, Method, PathResult, PlanOutcome, World};
+use super::{
+    curve, linear, measure_clearances, plan_lockstep_with, Clearances, Method, PathResult,
+    PlanOutcome, World,
+};
 use crate::cost::{EdgeEvaluator, EdgeQuery};
 use crate::error::Result;
 
 /// Plans `entries` (position, heading, seed) by the default policy, `group` at a time
-/// in lockstep (D9). Results do not depend on `group`, threads or entry order.
+/// in lockstep (D9), measuring the clearances of `which` paths. Results do not depend
+/// on `group`, threads or entry order.
 pub fn plan_default_lockstep(
     world: &World,
     shared: &MapShared,
     eval: &dyn EdgeEvaluator,
     entries: &[(DVec3, DVec3, u64)],
     group: usize,
+    which: Clearances,
 ) -> Result<Vec<PlanOutcome>> {
     // LinearPath and CurvePath of every entry that is not blocked (within r_c of an
     // obstacle voxel centre: the map search settles those at once), in one batch.
@@ -101,7 +106,7 @@ pub fn plan_default_lockstep(
         .collect();
     if !rerun.is_empty() {
         let tasks: Vec<(DVec3, DVec3, u64)> = rerun.iter().map(|&i| entries[i]).collect();
-        let rrts = plan_lockstep(world, eval, &tasks, group)?;
+        let rrts = plan_lockstep_with(world, eval, &tasks, group, Clearances::Every)?;
         for (&i, r) in rerun.iter().zip(rrts) {
             let o = &mut outs[i];
             o.rrt = r.rrt;
@@ -119,18 +124,16 @@ pub fn plan_default_lockstep(
             }
         }
     }
-    // Exact clearance (D2) over every path that RRT*'s run did not already measure.
+    // Exact clearance (D2) over the paths that RRT*'s run did not already measure.
     let exact = super::exact_evaluators(world)?;
     for o in &mut outs {
-        if let Some(ev) = &exact {
-            for p in [&mut o.line, &mut o.curve, &mut o.map]
-                .into_iter()
-                .flatten()
-            {
-                p.min_dist = multigrid::path_min_dist(ev, &p.arcs)?;
+        measure_clearances(exact.as_deref(), o, which, false)?;
+        if which == Clearances::Best {
+            // RRT*'s path came measured; it keeps its clearance only as the choice.
+            if let Some(p) = o.rrt.as_mut().filter(|_| o.best != Some(Method::RrtStar)) {
+                p.min_dist.clear();
             }
         }
-        o.best = super::minimum_cost(o);
         if o.best.is_some() {
             o.failure = None;
         }

@@ -322,6 +322,7 @@ fn summary_html(inp: &ReportInput, s: &Summary, o: &mut String) {
         "best / median cost",
         &format!("{} / {}", num(s.best_cost, 4), num(s.median_cost, 4)),
     );
+    row(o, "what a cost is", &esc(crate::cost::COST_MODEL_NOTE));
     for (name, d) in &s.min_clearance_mm {
         row(
             o,
@@ -568,6 +569,7 @@ mod tests {
             edges_evaluated: 5,
         };
         let res = ResultsFile {
+            cost_model: String::new(),
             obstacle_classes: vec!["vessels".into()],
             entries: vec![row(3, Some(1.5)), row(8, None), row(9, Some(1.25))],
         };

@@ -275,6 +275,7 @@ mod tests {
     #[test]
     fn vertices_take_the_nearest_entry_within_the_radius() {
         let res = ResultsFile {
+            cost_model: String::new(),
             obstacle_classes: vec!["vessels".into()],
             entries: vec![
                 row(4, [1.0, 0.0, 0.0], Some(1.25)),
@@ -320,6 +321,7 @@ mod tests {
     #[test]
     fn vtk_and_ply_have_the_declared_sizes() {
         let res = ResultsFile {
+            cost_model: String::new(),
             obstacle_classes: vec!["vessels".into()],
             entries: vec![row(0, [0.0, 0.0, 0.0], Some(1.0))],
         };

@@ -165,7 +165,7 @@ impl Default for PlannerParams {
             map_floor_turning: 0.5,
             map_max_edges: 6_000,
             map_exchange_candidates: 16,
-            map_second_look: 2.0,
+            map_second_look: 1.75,
         }
     }
 }

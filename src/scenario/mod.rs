@@ -474,8 +474,9 @@ pub struct PlannerParams {
     /// (`planner::exchange`); 0 turns the exchange off.
     pub map_exchange_candidates: usize,
     /// Map search: after the exchange, an entry whose best cost is more than this many
-    /// times the cheapest of its neighbours' is searched once more with a greedier
-    /// order (the *second look*, `planner::map::search_second_look`); 0 turns it off.
+    /// times the cheapest of its neighbours' is searched twice more, with two greedier
+    /// orders (the *second look*, `planner::map::search_second_look`; default 1.75); 0
+    /// turns it off.
     pub map_second_look: f64,
 }
 

@@ -489,6 +489,7 @@ mod tests {
                 median_cost: Some(1.2),
                 min_clearance_mm: vec![],
                 chosen: vec![],
+                cost_model: String::new(),
             },
             median_clearance_mm: vec![("vessels".into(), Some(4.0)), ("ventricles".into(), None)],
             wall_seconds: 1.0,

@@ -25,7 +25,7 @@ use crate::error::{Error, Result};
 use crate::field::{self, DistanceFields};
 use crate::gpu::{Backend, GpuContext};
 use crate::planner::profile::{ProfileIndex, ProfileRecord, PROFILE_STEP_MM};
-use crate::planner::{self, Method, PathResult, PlanOutcome, World};
+use crate::planner::{self, Clearances, Method, PathResult, PlanOutcome, World};
 use crate::scenario::Scenario;
 use crate::volume::LabelVolume;
 
@@ -498,7 +498,7 @@ fn plan_entries_inner(
             .par_chunks(group)
             .map(|c| {
                 control.check()?;
-                planner::plan_by_method(world, eval, c, group)
+                planner::plan_by_method_with(world, eval, c, group, Clearances::Best)
             })
             .collect();
         let mut v = Vec::with_capacity(tasks.len());
@@ -508,7 +508,7 @@ fn plan_entries_inner(
         v
     } else {
         control.check()?;
-        planner::plan_by_method(world, eval, &tasks, group)?
+        planner::plan_by_method_with(world, eval, &tasks, group, Clearances::Best)?
     };
     let mut starts = Vec::with_capacity(entries.len());
     let mut k = 0;

@@ -314,6 +314,9 @@ pub struct Summary {
     /// Smallest clearance (mm) over all chosen paths, per class.
     pub min_clearance_mm: Vec<(String, Option<f64>)>,
     pub chosen: Vec<(String, usize)>,
+    /// What the costs are ([`crate::cost::COST_MODEL_NOTE`]).
+    #[serde(default)]
+    pub cost_model: String,
 }
 
 impl Summary {
@@ -358,6 +361,7 @@ impl Summary {
                 .iter()
                 .map(|m| (m.to_string(), count(m)))
                 .collect(),
+            cost_model: crate::cost::COST_MODEL_NOTE.to_string(),
         }
     }
 }
@@ -399,7 +403,7 @@ impl std::fmt::Display for Summary {
         let c = |v: Option<f64>| v.map(|x| format!("{x:.4}")).unwrap_or_else(|| "-".into());
         writeln!(
             f,
-            "best / median cost:       {} / {}",
+            "best / median cost:       {} / {} (at most eq. 3 with exact distances: summary.json, cost_model)",
             c(self.best_cost),
             c(self.median_cost)
         )?;
@@ -441,6 +445,7 @@ pub fn write_final(
         let summary = Summary::of(&rows, classes);
         let results = ResultsFile {
             obstacle_classes: classes.to_vec(),
+            cost_model: crate::cost::COST_MODEL_NOTE.to_string(),
             entries: rows,
         };
         let (csv, (json, summary_file)) = rayon::join(
@@ -487,6 +492,9 @@ pub fn write_final(
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ResultsFile {
     pub obstacle_classes: Vec<String>,
+    /// What the costs are ([`crate::cost::COST_MODEL_NOTE`]).
+    #[serde(default)]
+    pub cost_model: String,
     pub entries: Vec<EntryRow>,
 }
 
