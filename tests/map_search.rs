@@ -41,6 +41,42 @@ fn check_path(
     );
 }
 
+/// The checks of a path the planner reports ([`needleplan::planner::plan_by_method`]):
+/// the geometry ([`check_g1_path`]), and its cost recounted by the literal eq. 3
+/// (`brute`, every obstacle voxel centre) to 1e-9 relative; the evaluator's forward
+/// evaluation, the searches' estimate, is at most that.
+fn check_reported(
+    world: &World,
+    eval: &CpuEvaluator,
+    brute: &needleplan::cost::brute::BruteEvaluator,
+    p: &PathResult,
+    pts: &[Vec<DVec3>],
+    entry: DVec3,
+    heading: DVec3,
+) {
+    check_g1_path(world, &p.arcs, p.length, pts, entry, Some(heading));
+    let (mut s0, mut est, mut literal) = (0.0, 0.0, 0.0);
+    let l_min = world.l_min(entry);
+    let mut out = Vec::new();
+    for a in &p.arcs {
+        let q = EdgeQuery { arc: *a, s0, l_min };
+        eval.evaluate(&[q], &mut out).unwrap();
+        est += out[0].cost;
+        literal += brute.evaluate_one(&q).eval.cost;
+        s0 += a.length;
+    }
+    assert!(
+        (literal - p.cost).abs() <= 1e-9 * literal,
+        "cost {} is not eq. 3's {literal}",
+        p.cost
+    );
+    assert!(
+        est <= p.cost * (1.0 + 1e-12),
+        "estimate {est} above {}",
+        p.cost
+    );
+}
+
 /// `n` random free entries on a shell 30–45 mm around `target`, each with a random
 /// heading roughly toward it (seeded).
 fn shell_tasks(world: &World, target: DVec3, seed: u64, n: usize) -> Vec<(DVec3, DVec3)> {
@@ -247,6 +283,7 @@ fn the_default_policy_takes_the_cheapest_method_and_settles_blocked_entries_at_o
     assert_eq!(scn.planner.method, needleplan::scenario::PlanMethod::Map);
     let (world, s, pts) = synthetic_world(&scn);
     let eval = CpuEvaluator::new(&world.fields, &scn.cost).unwrap();
+    let brute = needleplan::cost::brute::BruteEvaluator::new(&scn, &s.vol, &scn.cost).unwrap();
     let ventricle = pts[world
         .fields
         .names
@@ -270,7 +307,7 @@ fn the_default_policy_takes_the_cheapest_method_and_settles_blocked_entries_at_o
             assert!(o.failure.is_none());
         }
         if let Some(m) = &o.map {
-            check_path(&world, &eval, m, &pts, e, h);
+            check_reported(&world, &eval, &brute, m, &pts, e, h);
             assert_eq!(m.method, Method::Map);
         }
     }

@@ -340,6 +340,11 @@ fn every_reported_path_meets_the_planner_invariants() {
     );
     let mut methods = HashMap::new();
     let mut joints = 0usize;
+    // Costs recounted by the literal eq. 3 (every obstacle voxel centre): each reported
+    // cost is the exact one (`planner::recount`), not the evaluator's estimate.
+    let brute = needleplan::cost::brute::BruteEvaluator::new(&scn, &prep.vol, &scn.cost)
+        .expect("brute-force evaluator");
+    let mut worst_cost = 0.0f64;
     for it in &paths {
         let row = rows[&it.id];
         let p = &it.path;
@@ -398,6 +403,23 @@ fn every_reported_path_meets_the_planner_invariants() {
             }
         }
         assert!((len - p.length_mm).abs() < 1e-6 * len.max(1.0));
+        let l_min = prep.world.l_min(start);
+        let mut s0 = 0.0;
+        let mut literal = 0.0;
+        for a in &arcs {
+            let q = needleplan::cost::EdgeQuery { arc: *a, s0, l_min };
+            literal += brute.evaluate_one(&q).eval.cost;
+            s0 += a.length;
+        }
+        let rel = (literal - p.cost).abs() / literal;
+        worst_cost = worst_cost.max(rel);
+        assert!(
+            rel <= 1e-9,
+            "entry {}: cost {} against {literal} by brute force",
+            it.id,
+            p.cost
+        );
+        assert_eq!(row.cost, Some(p.cost), "entry {}: row and path cost", it.id);
         let last = arcs.last().expect("arcs");
         let end = last.point_at(last.length);
         assert!(
@@ -407,7 +429,7 @@ fn every_reported_path_meets_the_planner_invariants() {
         );
     }
     eprintln!(
-        "checked {} paths, {joints} joints: {methods:?}",
+        "checked {} paths, {joints} joints: {methods:?}; largest cost difference to brute force {worst_cost:e}",
         paths.len()
     );
     assert!(joints > 0, "no multi-arc path, so G1 was not checked");

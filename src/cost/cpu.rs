@@ -8,12 +8,14 @@
 //!   done; elsewhere the exact minimum over the edge's part of that cell is found
 //!   ([`ExactDistance::piece_min`]) and compared with r_c. f_D uses, at each element
 //!   point, the feature-transform candidate distance ([`ExactDistance::candidate`]:
-//!   the distance to a real obstacle voxel centre, exact for nearly every point; its
-//!   measured error is in `needleplan bench`); where the bound proves d ≥ ε_d, g = 1
-//!   and no candidate is needed. `min_dist` holds the smallest candidate distance at
-//!   the element points, capped at ε_d; the planner replaces it by the exact minimum
-//!   over the continuous path for every path it reports
-//!   ([`CpuEvaluator::path_min_dist`]).
+//!   the distance to a real obstacle voxel centre, an upper bound on the exact one and
+//!   equal to it for most points; its measured error is in `needleplan bench`); where
+//!   the bound proves d ≥ ε_d, g = 1 and no candidate is needed. So an edge's cost is
+//!   at most eq. 3 with exact distances: the searches' estimate, which the planner
+//!   replaces by the exact recount for every path it reports (`planner::recount`).
+//!   `min_dist` holds the smallest candidate distance at the element points, capped at
+//!   ε_d; the planner replaces it by the exact minimum over the continuous path for
+//!   every path it reports ([`CpuEvaluator::path_min_dist`]).
 //!   A colliding edge has no cost: `cost = f_d = ∞` (evaluation stops at the first
 //!   colliding element).
 //! * `bound`: the trilinear bound alone decides (conservative: it never accepts a

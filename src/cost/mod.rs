@@ -84,14 +84,14 @@ pub trait EdgeEvaluator {
 }
 
 /// What a reported cost is, as `summary.json`, `results.json` and `report.html` say it.
-/// f_D takes d at each element point from the evaluator: with exact clearance, the
-/// nearest of the features of the 8 voxels around the point, a real obstacle voxel
-/// centre and so an upper bound on the exact distance (equal to it where the 8 share one
-/// feature, and for most points elsewhere). g falls with d, so a cost is at most eq. 3
-/// with exact distances, and a recount with exact distances (brute force, `score`) can
-/// be higher; the search exploits points where the bound is loose, near obstacles. The
-/// clearances (`min_dist_*`) are exact.
-pub const COST_MODEL_NOTE: &str = "cost = eq. 1-3 on the D5 element grid with d at each element point = the nearest of the obstacle voxel centres that are features of the 8 voxels around it: an upper bound on the exact distance (equal to it where the 8 share one feature). A cost is therefore at most eq. 3 with exact distances, and an exact recount (brute force, `needleplan score`) may be higher; see README, Method. Clearances min_dist_* are exact.";
+/// The edge evaluators take d at each element point from the feature-transform
+/// candidate (with exact clearance: the nearest of the features of the 8 voxels around
+/// the point, an upper bound on the exact distance), so an edge's cost is at most eq. 3
+/// with exact distances; the searches rank and prune with it. Every reported cost is
+/// then recounted with the exact distance at every element point
+/// (`planner::recount`), the number a brute-force recount gives. The RRT* convergence
+/// curves stay in the search's own numbers.
+pub const COST_MODEL_NOTE: &str = "cost = eq. 1-3 on the D5 element grid with the exact distance to the nearest obstacle voxel centre at every element point: every reported cost is recounted so (a brute-force recount gives the same number to rounding). The searches rank with a faster estimate (the nearest feature of the 8 voxels around each point, an upper bound on the distance, so a cost at most the exact one); RRT* convergence curves show that estimate. Clearances min_dist_* are exact. With cost.clearance = bound, costs and clearances are the trilinear bound's.";
 
 /// The result of an edge whose evaluation stopped at its cap
 /// ([`EdgeEvaluator::evaluate_capped`]) after `elements` elements.

@@ -6,6 +6,7 @@
 //! to the centroid (so non-convex goals such as shells still get a point inside).
 
 mod batch;
+pub use recount::Clearances;
 pub mod cost_to_go;
 pub mod curve;
 pub mod exchange;
@@ -16,6 +17,7 @@ pub mod map;
 pub mod multigrid;
 pub mod policy;
 pub mod profile;
+pub mod recount;
 pub mod rrt_star;
 mod site_tree;
 mod voxel_order;
@@ -225,6 +227,29 @@ pub struct World {
     voxel_from_world: DMat4,
     /// The map search's shared part (D17), built on first use ([`World::map_shared`]).
     map_shared: MapCache,
+    /// The exact recount of reported costs, built on first use ([`World::recount`]).
+    recount: RecountCache,
+}
+
+/// The lazily built [`recount::Recount`] of a world (an error message when it cannot
+/// be built). A clone starts empty, like [`MapCache`].
+#[derive(Default)]
+struct RecountCache(std::sync::OnceLock<std::result::Result<recount::Recount, String>>);
+
+impl Clone for RecountCache {
+    fn clone(&self) -> Self {
+        RecountCache::default()
+    }
+}
+
+impl std::fmt::Debug for RecountCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.get().is_some() {
+            "RecountCache(built)"
+        } else {
+            "RecountCache(empty)"
+        })
+    }
 }
 
 /// The lazily built [`map::MapShared`] of a world. A clone starts empty, so that a
@@ -324,6 +349,7 @@ impl World {
         }
         let mut w = World {
             map_shared: MapCache::default(),
+            recount: RecountCache::default(),
             jitter_axes: jitter_axes(&grid.world_from_voxel),
             bounds: (lo, hi),
             goal_point: goal_centroid,
@@ -428,6 +454,17 @@ impl World {
             }
         }
         best
+    }
+
+    /// The exact recount of reported costs ([`recount::Recount`]), built once per world
+    /// on first use (after [`multigrid::attach_own_grids`], which a sweep's preparation
+    /// runs before any planning).
+    pub fn recount(&self) -> Result<&recount::Recount> {
+        self.recount
+            .0
+            .get_or_init(|| recount::Recount::new(self).map_err(|e| e.to_string()))
+            .as_ref()
+            .map_err(|e| Error::Input(format!("the exact recount of costs: {e}")))
     }
 
     /// The cost-to-go field and goal points of the map search (D17), built once per
@@ -557,51 +594,6 @@ pub fn plan_by_method_with(
     }
 }
 
-/// Which paths of a [`PlanOutcome`] get their exact clearance (D2) measured.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Clearances {
-    /// Every path of every method (what `plan` prints).
-    Every,
-    /// MinimumCost's choice only, the one path a sweep reports; the other paths'
-    /// `min_dist` is left empty (not measured). On the real 2 mm STN case this measures
-    /// 883 paths instead of about 2000.
-    Best,
-}
-
-/// Measures the exact clearance (D2) of `which` paths of `o` with `exact` (the
-/// bound-only model: nothing to measure) and sets its MinimumCost choice. `rrt` is
-/// measured only when `with_rrt` (the default policy's RRT* paths come measured).
-pub(crate) fn measure_clearances(
-    exact: Option<&[crate::cost::CpuEvaluator<'_>]>,
-    o: &mut PlanOutcome,
-    which: Clearances,
-    with_rrt: bool,
-) -> Result<()> {
-    o.best = minimum_cost(o);
-    let Some(ev) = exact else {
-        return Ok(());
-    };
-    let best = o.best;
-    let slots = [
-        (Method::Line, &mut o.line),
-        (Method::Curve, &mut o.curve),
-        (Method::RrtStar, &mut o.rrt),
-        (Method::Map, &mut o.map),
-    ];
-    for (m, slot) in slots {
-        let Some(p) = slot.as_mut() else { continue };
-        if m == Method::RrtStar && !with_rrt {
-            continue;
-        }
-        if which == Clearances::Every || best == Some(m) {
-            p.min_dist = multigrid::path_min_dist(ev, &p.arcs)?;
-        } else {
-            p.min_dist.clear();
-        }
-    }
-    Ok(())
-}
-
 /// Plans one entry (Alg. 1), evaluating each round's edges with `eval`.
 pub fn plan_one(
     world: &World,
@@ -683,9 +675,7 @@ pub fn plan_lockstep_with(
         )?;
         for p in planners {
             let mut o = p.finish(world);
-            let chosen = o.best;
-            measure_clearances(exact.as_deref(), &mut o, which, true)?;
-            debug_assert_eq!(o.best, chosen);
+            recount::measure(world, exact.as_deref(), &mut o, which, true)?;
             outcomes.push(o);
         }
     }

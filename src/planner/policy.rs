@@ -20,8 +20,7 @@ use glam::DVec3;
 
 use super::map::{self, MapShared, SearchEnd};
 use super::{
-    curve, linear, measure_clearances, plan_lockstep_with, Clearances, Method, PathResult,
-    PlanOutcome, World,
+    curve, linear, plan_lockstep_with, recount, Clearances, Method, PathResult, PlanOutcome, World,
 };
 use crate::cost::{EdgeEvaluator, EdgeQuery};
 use crate::error::Result;
@@ -127,7 +126,7 @@ pub fn plan_default_lockstep(
     // Exact clearance (D2) over the paths that RRT*'s run did not already measure.
     let exact = super::exact_evaluators(world)?;
     for o in &mut outs {
-        measure_clearances(exact.as_deref(), o, which, false)?;
+        recount::measure(world, exact.as_deref(), o, which, false)?;
         if which == Clearances::Best {
             // RRT*'s path came measured; it keeps its clearance only as the choice.
             if let Some(p) = o.rrt.as_mut().filter(|_| o.best != Some(Method::RrtStar)) {

@@ -107,7 +107,7 @@ impl Profile {
 type Piece = (usize, f64, f64, usize, usize);
 
 /// The exact-distance queries of each class of a world: (fields, class index in them).
-fn class_queries(world: &World) -> Result<Vec<(ExactDistance<'_>, usize)>> {
+pub(crate) fn class_queries(world: &World) -> Result<Vec<(ExactDistance<'_>, usize)>> {
     fn make(f: &DistanceFields) -> Result<ExactDistance<'_>> {
         ExactDistance::new(f)
             .ok_or_else(|| Error::Input("the distance fields carry no feature transform".into()))
@@ -126,7 +126,7 @@ fn class_queries(world: &World) -> Result<Vec<(ExactDistance<'_>, usize)>> {
     }
 }
 
-fn grids_of(world: &World) -> Vec<Grid> {
+pub(crate) fn grids_of(world: &World) -> Vec<Grid> {
     if world.has_own_grids() {
         world.class_fields.iter().map(|f| f.grid.clone()).collect()
     } else {

@@ -72,6 +72,9 @@ pub struct ExchangeSummary {
     pub looked: usize,
     pub look_improved: usize,
     pub look_edges: u64,
+    /// Paths the exchange or the second look took whose exact recount was not below
+    /// the entry's reported cost: the entry kept its path.
+    pub reverted: usize,
     pub seconds: f64,
 }
 
@@ -79,7 +82,7 @@ impl std::fmt::Display for ExchangeSummary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "map exchange: {} entries took a cheaper path from a neighbour's ({} of them had none), {} rounds, {} edges; second look: {} of {} entries cheaper, {} edges; {:.2} s",
+            "map exchange: {} entries took a cheaper path from a neighbour's ({} of them had none), {} rounds, {} edges; second look: {} of {} entries cheaper, {} edges; {} taken paths not cheaper when recounted exactly (kept the old); {:.2} s",
             self.improved,
             self.gained,
             self.rounds,
@@ -87,6 +90,7 @@ impl std::fmt::Display for ExchangeSummary {
             self.look_improved,
             self.looked,
             self.look_edges,
+            self.reverted,
             self.seconds
         )
     }
@@ -132,9 +136,10 @@ pub fn path_result(rec: &super::PathRecord, min_dist_mm: &[Option<f64>]) -> Opti
 }
 
 /// A stored path evaluated again in `world`: forward from its entry (D5, its own s0 and
-/// L_min) by `eval`, with its exact clearance (D2) under the exact model. `None` when
-/// one of its arcs collides, or for an unknown method name. `plan --from` takes a
-/// sweep's path this way, so the cost it reports is measured, not copied.
+/// L_min) by `eval`, with its exact clearance (D2) and its exactly recounted cost
+/// ([`planner::recount`]) under the exact model. `None` when one of its arcs collides,
+/// or for an unknown method name. `plan --from` takes a sweep's path this way, so the
+/// cost it reports is measured, not copied.
 pub fn evaluate_stored(
     world: &World,
     eval: &dyn EdgeEvaluator,
@@ -160,8 +165,12 @@ pub fn evaluate_stored(
         return Ok(None);
     }
     let n_o = world.fields.classes();
+    let mut cost: f64 = evals.iter().map(|e| e.cost).sum();
     let min_dist = match planner::exact_evaluators(world)? {
-        Some(ev) => planner::multigrid::path_min_dist(&ev, &arcs)?,
+        Some(ev) => {
+            cost = world.recount()?.path_cost(world, &arcs)?;
+            planner::multigrid::path_min_dist(&ev, &arcs)?
+        }
         None => (0..n_o)
             .map(|c| {
                 evals
@@ -174,7 +183,7 @@ pub fn evaluate_stored(
     Ok(Some(PathResult {
         method,
         arcs,
-        cost: evals.iter().map(|e| e.cost).sum(),
+        cost,
         length: s0,
         min_dist,
     }))
@@ -306,7 +315,7 @@ fn apply_with(
         ended(SearchEnd::Settled) || ended(SearchEnd::NoGain { edges: 0 })
     };
     let eligible: Vec<bool> = lines.iter().map(found).collect();
-    let look = second_look(
+    let mut look = second_look(
         world, eval, &poses, &mut paths, &blocked, &eligible, &prm, &mut rep,
     )?;
     for (i, &c) in look.changed.iter().enumerate() {
@@ -324,6 +333,33 @@ fn apply_with(
             }
         }
     }
+    // The exchange and the second look compare the evaluator's costs, which may be
+    // below the exact ones (`planner::recount`): a path they took is kept only when its
+    // exact recount is below the entry's reported cost (itself recounted).
+    let mut reverted = 0;
+    if world.cost.clearance == crate::scenario::Clearance::Exact {
+        let rc = world.recount()?;
+        let exact: Vec<Option<f64>> = (0..lines.len())
+            .into_par_iter()
+            .map(|i| -> Result<Option<f64>> {
+                if !(joined[i] || look.changed[i]) {
+                    return Ok(None);
+                }
+                let p = paths[i].as_ref().expect("a changed entry has a path");
+                Ok(Some(rc.path_cost(world, &p.arcs)?))
+            })
+            .collect::<Result<_>>()?;
+        for (i, e) in exact.into_iter().enumerate() {
+            let Some(e) = e else { continue };
+            if lines[i].row.cost.is_some_and(|old| e >= old) {
+                joined[i] = false;
+                look.changed[i] = false;
+                reverted += 1;
+            } else if let Some(p) = paths[i].as_mut() {
+                p.cost = e;
+            }
+        }
+    }
     let summary = ExchangeSummary {
         rounds: rep.rounds,
         improved: joined.iter().filter(|&&j| j).count(),
@@ -334,6 +370,7 @@ fn apply_with(
             .filter(|&i| look.changed[i] && !joined[i])
             .count(),
         look_edges: look.edges,
+        reverted,
         seconds: 0.0,
     };
     let exact = planner::exact_evaluators(world)?;

@@ -403,7 +403,7 @@ impl std::fmt::Display for Summary {
         let c = |v: Option<f64>| v.map(|x| format!("{x:.4}")).unwrap_or_else(|| "-".into());
         writeln!(
             f,
-            "best / median cost:       {} / {} (at most eq. 3 with exact distances: summary.json, cost_model)",
+            "best / median cost:       {} / {}",
             c(self.best_cost),
             c(self.median_cost)
         )?;
