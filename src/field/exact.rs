@@ -139,6 +139,43 @@ impl<'a> ExactDistance<'a> {
         self.candidate_cell(c, v, base, st)
     }
 
+    /// [`Self::candidate`], and whether it is certainly the exact distance: `v` lies in
+    /// the voxel-centre box and all 8 corners of its cell have one and the same
+    /// feature. That feature is then a nearest obstacle voxel centre of every point of
+    /// the cell (the closed Voronoi region of a site is convex and holds the corners, so
+    /// it holds the cell).
+    pub fn candidate_certified(&self, c: usize, v: DVec3) -> (f64, bool) {
+        let d = self.dims;
+        let va = v.to_array();
+        let mut i0 = [0usize; 3];
+        let mut st = [0usize; 3];
+        let mut inside = true;
+        let strides = [1usize, d[0] as usize, (d[0] * d[1]) as usize];
+        for a in 0..3 {
+            let n = d[a];
+            inside &= va[a] >= 0.0 && va[a] <= (n - 1) as f64;
+            if n > 1 {
+                let x = if va[a].is_finite() {
+                    va[a].clamp(0.0, (n - 1) as f64)
+                } else {
+                    0.0
+                };
+                i0[a] = (x as usize).min(n as usize - 2); // x ≥ 0: truncation is floor
+                st[a] = strides[a];
+            }
+        }
+        let base = i0[0] + strides[1] * i0[1] + strides[2] * i0[2];
+        let feat = &self.fields.features[c];
+        let [sx, sy, sz] = st;
+        let first = feat[base];
+        let one = inside
+            && first != NO_FEATURE
+            && [sx, sy, sx + sy, sz, sx + sz, sy + sz, sx + sy + sz]
+                .iter()
+                .all(|&o| feat[base + o] == first);
+        (self.candidate_cell(c, v, base, st), one)
+    }
+
     /// [`Self::candidate`] for the cell whose lowest corner has linear index `base` and
     /// whose steps to the upper neighbours are `st` (0 along an axis of one voxel).
     #[inline]

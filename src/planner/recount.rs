@@ -11,19 +11,29 @@
 //! (`docs/map-search.md`, stop 13).
 //!
 //! So every path that is reported gets its cost recounted here, with the exact distance
-//! to the nearest obstacle voxel centre of each class at every element point (the
-//! k-d trees of `planner::site_tree`, on each class's own grid where the world has one:
-//! the numbers a brute-force scan over every obstacle voxel centre gives). The elements,
+//! to the nearest obstacle voxel centre of each class at every element point, on each
+//! class's own grid where the world has one: the numbers a brute-force scan over every
+//! obstacle voxel centre gives. Per element point and class, the first that applies:
+//! 1. the distance field at the point's nearest voxel centre, less the point's offset
+//!    from it, is at least ε_d (distance is 1-Lipschitz): g = 1;
+//! 2. the candidate is certainly exact ([`ExactDistance::candidate_certified`]: all 8
+//!    corners of the point's cell share one feature);
+//! 3. otherwise the k-d tree of the class's obstacle voxel centres (`planner::site_tree`).
+//!
+//! The elements,
 //! weights, L_min and g are those of the evaluators, so the recount differs from the
 //! evaluator's cost only where a candidate was not the exact distance. MinimumCost
 //! chooses on the recounted costs ([`measure`]), and the exact clearance of the chosen
 //! path (or of every path) is measured with it.
+
+use glam::DVec3;
 
 use super::profile::{class_queries, grids_of};
 use super::site_tree::ClassSites;
 use super::{minimum_cost, multigrid, Method, PlanOutcome, World};
 use crate::cost::{cpu::elements, EdgeQuery};
 use crate::error::Result;
+use crate::field::exact::ExactDistance;
 use crate::geometry::Arc;
 use crate::volume::Grid;
 
@@ -89,6 +99,10 @@ impl Recount {
                 for (k, hint) in hints.iter_mut().enumerate() {
                     let (x, xc) = &queries[k];
                     let f = &x.fields().fields[*xc];
+                    if let Some(d) = quick_distance(x, *xc, &self.grids[k], f, p, c.epsilon_d) {
+                        gsum += g(d);
+                        continue;
+                    }
                     gsum += match self.sites[k].nearest(f, &self.grids[k], p, *hint) {
                         Some((d2, _, i, own)) => {
                             if own {
@@ -106,6 +120,37 @@ impl Recount {
         }
         Ok(cost)
     }
+}
+
+/// The exact distance (mm) at `p` of class `xc` of `x` (field `f` on grid `g`) when
+/// steps 1 or 2 of the module docs give it (step 1 as ε_d, where g is 1); `None`
+/// otherwise.
+fn quick_distance(
+    x: &ExactDistance<'_>,
+    xc: usize,
+    g: &Grid,
+    f: &[f32],
+    p: DVec3,
+    eps: f64,
+) -> Option<f64> {
+    let v = x.voxel(p);
+    let d = g.dims;
+    let mut ijk = [0usize; 3];
+    for a in 0..3 {
+        let r = v[a].round();
+        if !(r >= 0.0 && r <= (d[a] - 1) as f64) {
+            return None;
+        }
+        ijk[a] = r as usize;
+    }
+    let centre = g.world(ijk);
+    // The field is f32: its value is taken a little low.
+    let at = f[g.index(ijk[0], ijk[1], ijk[2])] as f64;
+    if at * (1.0 - 1e-6) - 1e-6 - (p - centre).length() >= eps {
+        return Some(eps);
+    }
+    let (cand, exact) = x.candidate_certified(xc, v);
+    exact.then_some(cand)
 }
 
 /// Which paths of a [`PlanOutcome`] get their exact clearance (D2) measured.
