@@ -118,33 +118,15 @@ impl<'a> ExactDistance<'a> {
     /// voxel.
     #[inline]
     pub fn candidate(&self, c: usize, v: DVec3) -> f64 {
-        let d = self.dims;
-        let va = v.to_array();
-        let mut i0 = [0usize; 3];
-        let mut st = [0usize; 3];
-        let strides = [1usize, d[0] as usize, (d[0] * d[1]) as usize];
-        for a in 0..3 {
-            let n = d[a];
-            if n > 1 {
-                let x = if va[a].is_finite() {
-                    va[a].clamp(0.0, (n - 1) as f64)
-                } else {
-                    0.0
-                };
-                i0[a] = (x as usize).min(n as usize - 2); // x ≥ 0: truncation is floor
-                st[a] = strides[a];
-            }
-        }
-        let base = i0[0] + strides[1] * i0[1] + strides[2] * i0[2];
+        let (base, st, _) = self.cell_of(v);
         self.candidate_cell(c, v, base, st)
     }
 
-    /// [`Self::candidate`], and whether it is certainly the exact distance: `v` lies in
-    /// the voxel-centre box and all 8 corners of its cell have one and the same
-    /// feature. That feature is then a nearest obstacle voxel centre of every point of
-    /// the cell (the closed Voronoi region of a site is convex and holds the corners, so
-    /// it holds the cell).
-    pub fn candidate_certified(&self, c: usize, v: DVec3) -> (f64, bool) {
+    /// The trilinear cell of voxel point `v` ([`Self::candidate`]): the linear index of
+    /// its lowest corner, the steps to its upper neighbours (0 along an axis of one
+    /// voxel), and whether `v` lies in the voxel-centre box (unclamped).
+    #[inline]
+    fn cell_of(&self, v: DVec3) -> (usize, [usize; 3], bool) {
         let d = self.dims;
         let va = v.to_array();
         let mut i0 = [0usize; 3];
@@ -164,7 +146,16 @@ impl<'a> ExactDistance<'a> {
                 st[a] = strides[a];
             }
         }
-        let base = i0[0] + strides[1] * i0[1] + strides[2] * i0[2];
+        (i0[0] + strides[1] * i0[1] + strides[2] * i0[2], st, inside)
+    }
+
+    /// [`Self::candidate`], and whether it is certainly the exact distance: `v` lies in
+    /// the voxel-centre box and all 8 corners of its cell have one and the same
+    /// feature. That feature is then a nearest obstacle voxel centre of every point of
+    /// the cell (the closed Voronoi region of a site is convex and holds the corners, so
+    /// it holds the cell).
+    pub fn candidate_certified(&self, c: usize, v: DVec3) -> (f64, bool) {
+        let (base, st, inside) = self.cell_of(v);
         let feat = &self.fields.features[c];
         let [sx, sy, sz] = st;
         let first = feat[base];

@@ -126,6 +126,21 @@ pub(crate) fn class_queries(world: &World) -> Result<Vec<(ExactDistance<'_>, usi
     }
 }
 
+/// Per class of `world`, its grid and the k-d trees of its obstacle voxel centres
+/// (`queries`: [`class_queries`] of the world).
+pub(crate) fn class_sites(
+    world: &World,
+    queries: &[(ExactDistance<'_>, usize)],
+) -> (Vec<Grid>, Vec<ClassSites>) {
+    let grids = grids_of(world);
+    let sites = queries
+        .iter()
+        .zip(&grids)
+        .map(|((x, c), g)| ClassSites::new(&x.fields().fields[*c], g))
+        .collect();
+    (grids, sites)
+}
+
 pub(crate) fn grids_of(world: &World) -> Vec<Grid> {
     if world.has_own_grids() {
         world.class_fields.iter().map(|f| f.grid.clone()).collect()
@@ -168,12 +183,7 @@ impl<'a> ProfileIndex<'a> {
     /// has one, else on the working grid).
     pub fn new(world: &'a World) -> Result<ProfileIndex<'a>> {
         let queries = class_queries(world)?;
-        let grids = grids_of(world);
-        let sites = queries
-            .iter()
-            .zip(&grids)
-            .map(|((x, c), g)| ClassSites::new(&x.fields().fields[*c], g))
-            .collect();
+        let (grids, sites) = class_sites(world, &queries);
         Ok(ProfileIndex {
             names: world.fields.names.clone(),
             grids,

@@ -28,7 +28,7 @@
 
 use glam::DVec3;
 
-use super::profile::{class_queries, grids_of};
+use super::profile::{class_queries, class_sites};
 use super::site_tree::ClassSites;
 use super::{minimum_cost, multigrid, Method, PlanOutcome, World};
 use crate::cost::{cpu::elements, EdgeQuery};
@@ -52,13 +52,7 @@ impl Recount {
     /// The recount of `world`'s exact clearance model (an error when its fields carry
     /// no feature transform).
     pub fn new(world: &World) -> Result<Recount> {
-        let queries = class_queries(world)?;
-        let grids = grids_of(world);
-        let sites = queries
-            .iter()
-            .zip(&grids)
-            .map(|((x, c), g)| ClassSites::new(&x.fields().fields[*c], g))
-            .collect();
+        let (grids, sites) = class_sites(world, &class_queries(world)?);
         Ok(Recount { sites, grids })
     }
 
