@@ -77,6 +77,8 @@ pub struct CpuEvaluator<'a> {
     r_c: f64,
     /// Exact queries (`cost.clearance = "exact"`); `None` for the bound-only model.
     exact: Option<ExactDistance<'a>>,
+    /// [`CpuEvaluator::tightened`]: infinite (off) unless set.
+    tight: f64,
 }
 
 impl<'a> CpuEvaluator<'a> {
@@ -118,7 +120,19 @@ impl<'a> CpuEvaluator<'a> {
             a2: cost.a2,
             eps: cost.epsilon_d,
             r_c: cost.r_c,
+            tight: f64::INFINITY,
         })
+    }
+
+    /// This evaluator, with the exact distance taken at every element point where g could
+    /// differ by more than `tau` (relative) between the exact distance's bounds, the
+    /// trilinear lower bound and the candidate (exact clearance only). Its costs are then
+    /// within `tau` of eq. 3 per element, and still at most it. On the real 2 mm STN case
+    /// `tau` = 0.05 planned 1.5× slower than the plain estimate, so only the second look
+    /// of an entry whose search the estimate fooled uses it (`sweep::exchange`).
+    pub fn tightened(mut self, tau: f64) -> Self {
+        self.tight = tau;
+        self
     }
 
     /// Element spacing h (mm).
@@ -284,7 +298,15 @@ impl<'a> CpuEvaluator<'a> {
                 let d = if lb - s.clamp_mm >= self.eps {
                     self.eps
                 } else {
-                    cand.unwrap_or_else(|| x.candidate_cell(c, v, base, st))
+                    let d = cand.unwrap_or_else(|| x.candidate_cell(c, v, base, st));
+                    // Tightened: the exact distance lies in [lb − clamp, d].
+                    if self.tight.is_finite()
+                        && self.g((lb - s.clamp_mm).max(0.0)) > self.g(d) * (1.0 + self.tight)
+                    {
+                        x.exact(c, v, d, d)
+                    } else {
+                        d
+                    }
                 };
                 min_dist[c] = min_dist[c].min(d.min(self.eps) as f32);
                 gsum += self.g(d);

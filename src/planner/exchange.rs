@@ -89,6 +89,10 @@ pub struct ExchangeReport {
     pub edges: Vec<u64>,
     /// Per entry: its path came from the exchange.
     pub changed: Vec<bool>,
+    /// Per entry: the evaluator's cost of the path it had when it was first offered as
+    /// a source (the sum of its pieces), which may be below that path's reported,
+    /// recounted cost (`planner::recount`).
+    pub estimates: Vec<Option<f64>>,
 }
 
 impl ExchangeReport {
@@ -272,6 +276,7 @@ pub fn exchange_from(
     let mut rep = ExchangeReport {
         edges: vec![0; n],
         changed: vec![false; n],
+        estimates: vec![None; n],
         ..ExchangeReport::default()
     };
     let mut evals: Vec<EdgeEval> = Vec::new();
@@ -318,6 +323,7 @@ pub fn exchange_from(
                 .map(|r| r.cost * l_min[i])
                 .collect();
             let total: f64 = raw.iter().sum();
+            rep.estimates[i].get_or_insert(total / l_min[i]);
             let mut before = 0.0;
             let mut joints = Vec::new();
             for (&(ai, local, sigma), &piece) in js.iter().zip(&raw) {

@@ -63,10 +63,20 @@ pub fn attach_own_grids(
 /// The CPU evaluator of a world: the plain [`CpuEvaluator`] when every class lies on
 /// the working grid, else a [`MultiGridEvaluator`].
 pub fn evaluator(world: &World) -> Result<Box<dyn EdgeEvaluator + Sync + '_>> {
+    evaluator_tightened(world, f64::INFINITY)
+}
+
+/// [`evaluator`] with every CPU evaluator [`CpuEvaluator::tightened`] by `tau`
+/// (infinite: not tightened).
+pub fn evaluator_tightened(world: &World, tau: f64) -> Result<Box<dyn EdgeEvaluator + Sync + '_>> {
     if world.has_own_grids() {
-        Ok(Box::new(MultiGridEvaluator::new(world)?))
+        let mut m = MultiGridEvaluator::new(world)?;
+        m.evals = m.evals.into_iter().map(|e| e.tightened(tau)).collect();
+        Ok(Box::new(m))
     } else {
-        Ok(Box::new(CpuEvaluator::new(&world.fields, &world.cost)?))
+        Ok(Box::new(
+            CpuEvaluator::new(&world.fields, &world.cost)?.tightened(tau),
+        ))
     }
 }
 

@@ -305,9 +305,15 @@ fn apply_with(
         .map(|p| world.obstacle_within(p.0, world.cost.r_c).is_some())
         .collect();
     let prm = ExchangeParams::for_world(world);
+    let original = paths.clone();
     let mut rep = exchange(world, eval, &poses, &mut paths, &blocked, &prm)?;
+    // The exchange and the second look compare the evaluator's costs, which may be
+    // below the exact ones (`planner::recount`): a path they took is kept only when its
+    // exact recount is below the cost the entry had before (itself recounted).
+    let mut reverted = keep_cheaper(world, &mut paths, &original, &mut rep.changed)?;
     // Per entry: its path came from the exchange (else from its own search or RRT*).
     let mut joined = rep.changed.clone();
+    let mid = paths.clone();
     // The second look is for entries whose own search found a corridor and stopped.
     let found = |l: &JournalLine| {
         use crate::planner::map::SearchEnd;
@@ -323,41 +329,24 @@ fn apply_with(
             joined[i] = false;
         }
     }
-    if let Some(again) = look.exchange {
+    let mut later = look.changed.clone();
+    if let Some(again) = &look.exchange {
         rep.rounds += again.rounds;
         rep.gained += again.gained;
         for i in 0..rep.edges.len() {
             rep.edges[i] += again.edges[i];
             if again.changed[i] {
                 joined[i] = true;
+                later[i] = true;
             }
         }
     }
-    // The exchange and the second look compare the evaluator's costs, which may be
-    // below the exact ones (`planner::recount`): a path they took is kept only when its
-    // exact recount is below the entry's reported cost (itself recounted).
-    let mut reverted = 0;
-    if world.cost.clearance == crate::scenario::Clearance::Exact {
-        let rc = world.recount()?;
-        let exact: Vec<Option<f64>> = (0..lines.len())
-            .into_par_iter()
-            .map(|i| -> Result<Option<f64>> {
-                if !(joined[i] || look.changed[i]) {
-                    return Ok(None);
-                }
-                let p = paths[i].as_ref().expect("a changed entry has a path");
-                Ok(Some(rc.path_cost(world, &p.arcs)?))
-            })
-            .collect::<Result<_>>()?;
-        for (i, e) in exact.into_iter().enumerate() {
-            let Some(e) = e else { continue };
-            if lines[i].row.cost.is_some_and(|old| e >= old) {
-                joined[i] = false;
-                look.changed[i] = false;
-                reverted += 1;
-            } else if let Some(p) = paths[i].as_mut() {
-                p.cost = e;
-            }
+    let touched = later.clone();
+    reverted += keep_cheaper(world, &mut paths, &mid, &mut later)?;
+    for i in 0..later.len() {
+        if touched[i] && !later[i] {
+            look.changed[i] = false;
+            joined[i] = rep.changed[i];
         }
     }
     let summary = ExchangeSummary {
@@ -430,6 +419,70 @@ struct Look {
 /// path it finds (cheaper than its own by construction), and the exchange runs again
 /// from the entries that changed, so that their neighbours may join the new corridor.
 /// The second look's edges are counted in `rep.edges`.
+/// Under the exact model, for each entry marked `changed`: recounts its path's cost
+/// ([`planner::recount`]); when that is not below the cost of its path in `before`, the
+/// entry gets that path back and is unmarked. Returns how many were given back.
+fn keep_cheaper(
+    world: &World,
+    paths: &mut [Option<PathResult>],
+    before: &[Option<PathResult>],
+    changed: &mut [bool],
+) -> Result<usize> {
+    if world.cost.clearance != crate::scenario::Clearance::Exact {
+        return Ok(0);
+    }
+    let rc = world.recount()?;
+    let exact: Vec<Option<f64>> = (0..paths.len())
+        .into_par_iter()
+        .map(|i| -> Result<Option<f64>> {
+            match paths[i].as_ref().filter(|_| changed[i]) {
+                Some(p) => Ok(Some(rc.path_cost(world, &p.arcs)?)),
+                None => Ok(None),
+            }
+        })
+        .collect::<Result<_>>()?;
+    let mut back = 0;
+    for (i, e) in exact.into_iter().enumerate() {
+        let Some(e) = e else { continue };
+        if before[i].as_ref().is_some_and(|b| e >= b.cost) {
+            paths[i] = before[i].clone();
+            changed[i] = false;
+            back += 1;
+        } else if let Some(p) = paths[i].as_mut() {
+            p.cost = e;
+        }
+    }
+    Ok(back)
+}
+
+/// The relative gap between an entry's recounted cost and its search's estimate of the
+/// same path above which the estimate fooled the search, and the tolerance of the
+/// tightened evaluator its second look uses ([`crate::cost::CpuEvaluator::tightened`]).
+/// On the real 2 mm STN case one entry (1257: 2.811 against 3.419) is above 5 %; the
+/// next is at 0.4 %.
+const FOOLED_BY: f64 = 0.05;
+
+/// The entries the estimate fooled (module `planner::recount`): eligible, path not
+/// changed by the exchange, reported (recounted) cost above (1 + [`FOOLED_BY`]) × the
+/// exchange's estimate of it; at most `most`, the largest gaps first (ties by index).
+fn fooled(
+    paths: &[Option<PathResult>],
+    eligible: &[bool],
+    rep: &ExchangeReport,
+    most: usize,
+) -> Vec<usize> {
+    let mut v: Vec<(f64, usize)> = (0..paths.len())
+        .filter(|&i| eligible[i] && !rep.changed[i])
+        .filter_map(|i| {
+            let cost = paths[i].as_ref()?.cost;
+            let est = rep.estimates.get(i).copied().flatten()?;
+            (cost > est * (1.0 + FOOLED_BY)).then_some((cost / est, i))
+        })
+        .collect();
+    v.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    v.into_iter().take(most).map(|x| x.1).collect()
+}
+
 fn second_look(
     world: &World,
     eval: &(dyn EdgeEvaluator + Sync),
@@ -453,17 +506,46 @@ fn second_look(
     }
     let with_path = paths.iter().filter(|p| p.is_some()).count();
     let most = with_path.div_ceil(100);
-    let ids = planner::exchange::outliers(poses, paths, eligible, prm.radius_mm, ratio, most);
-    if ids.is_empty() {
+    // An entry the estimate fooled is searched again as such (below), not as an outlier.
+    let fooled = fooled(paths, eligible, rep, most);
+    let ids: Vec<usize> =
+        planner::exchange::outliers(poses, paths, eligible, prm.radius_mm, ratio, most)
+            .into_iter()
+            .filter(|i| !fooled.contains(i))
+            .collect();
+    if ids.is_empty() && fooled.is_empty() {
         return Ok(look);
     }
-    let entries: Vec<(DVec3, DVec3)> = ids.iter().map(|&i| poses[i]).collect();
-    let bounds: Vec<f64> = ids
-        .iter()
-        .map(|&i| paths[i].as_ref().map_or(f64::INFINITY, |p| p.cost))
-        .collect();
-    let outs =
-        planner::map::search_second_look(world, world.map_shared(), eval, &entries, &bounds)?;
+    let bound = |i: &usize| paths[*i].as_ref().map_or(f64::INFINITY, |p| p.cost);
+    let pose = |i: &usize| poses[*i];
+    let mut outs = planner::map::search_second_look(
+        world,
+        world.map_shared(),
+        eval,
+        &ids.iter().map(pose).collect::<Vec<_>>(),
+        &ids.iter().map(bound).collect::<Vec<_>>(),
+    )?;
+    if !fooled.is_empty() {
+        // The estimate misled the entry's own search: that search once more, with an
+        // evaluator whose costs are within FOOLED_BY of eq. 3 per element. Its path is
+        // kept only when it is cheaper (recounted: `keep_cheaper`).
+        let tight = planner::multigrid::evaluator_tightened(world, FOOLED_BY)?;
+        let redo = planner::map::search_lockstep(
+            world,
+            world.map_shared(),
+            &*tight,
+            &fooled.iter().map(pose).collect::<Vec<_>>(),
+            1,
+        )?;
+        for (o, i) in redo.into_iter().zip(&fooled) {
+            let mut o = o;
+            if o.path.as_ref().is_some_and(|p| p.cost >= bound(i)) {
+                o.path = None;
+            }
+            outs.push(o);
+        }
+    }
+    let ids: Vec<usize> = ids.into_iter().chain(fooled).collect();
     look.entries = ids.len();
     for (&i, o) in ids.iter().zip(outs) {
         rep.edges[i] += o.edges_evaluated;
