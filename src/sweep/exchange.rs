@@ -406,19 +406,6 @@ struct Look {
     exchange: Option<ExchangeReport>,
 }
 
-/// The map search's *second look* (D17), after the exchange: the entries whose cost is
-/// more than `planner.map_second_look` times their cheapest neighbour's
-/// ([`planner::exchange::outliers`]), among those whose own search ended with a path
-/// (`eligible`: settled or no gain; one that spent its budget without a path has had
-/// its fallback pass already, and on the phantom 1 of 99 such improved against 12 of
-/// 91), at most 1 % of the entries with a path (the largest ratios first: a cap on the
-/// time, as each search may take a level's share of the budget; the phantom has 190
-/// entries above the ratio, whose second looks took 330 000 edges, 8 % of its
-/// planning), are searched again
-/// ([`planner::map::search_second_look`], their cost as the bound); an entry takes the
-/// path it finds (cheaper than its own by construction), and the exchange runs again
-/// from the entries that changed, so that their neighbours may join the new corridor.
-/// The second look's edges are counted in `rep.edges`.
 /// Under the exact model, for each entry marked `changed`: recounts its path's cost
 /// ([`planner::recount`]); when that is not below the cost of its path in `before`, the
 /// entry gets that path back and is unmarked. Returns how many were given back.
@@ -483,6 +470,21 @@ fn fooled(
     v.into_iter().take(most).map(|x| x.1).collect()
 }
 
+/// The map search's *second look* (D17), after the exchange: the entries whose cost is
+/// more than `planner.map_second_look` times their cheapest neighbour's
+/// ([`planner::exchange::outliers`]), among those whose own search ended with a path
+/// (`eligible`: settled or no gain; one that spent its budget without a path has had
+/// its fallback pass already, and on the phantom 1 of 99 such improved against 12 of
+/// 91), at most 1 % of the entries with a path (the largest ratios first: a cap on the
+/// time, as each search may take a level's share of the budget; the phantom has 190
+/// entries above the ratio, whose second looks took 330 000 edges, 8 % of its
+/// planning), are searched again
+/// ([`planner::map::search_second_look`], their cost as the bound); an entry takes the
+/// path it finds (cheaper than its own by construction), and the exchange runs again
+/// from the entries that changed, so that their neighbours may join the new corridor.
+/// An entry the estimate fooled ([`fooled`]) is searched again in full with the
+/// tightened evaluator instead, in parallel with the others. The second look's edges
+/// are counted in `rep.edges`.
 fn second_look(
     world: &World,
     eval: &(dyn EdgeEvaluator + Sync),
@@ -518,33 +520,35 @@ fn second_look(
     }
     let bound = |i: &usize| paths[*i].as_ref().map_or(f64::INFINITY, |p| p.cost);
     let pose = |i: &usize| poses[*i];
-    let mut outs = planner::map::search_second_look(
-        world,
-        world.map_shared(),
-        eval,
-        &ids.iter().map(pose).collect::<Vec<_>>(),
-        &ids.iter().map(bound).collect::<Vec<_>>(),
-    )?;
-    if !fooled.is_empty() {
-        // The estimate misled the entry's own search: that search once more, with an
-        // evaluator whose costs are within FOOLED_BY of eq. 3 per element. Its path is
-        // kept only when it is cheaper (recounted: `keep_cheaper`).
-        let tight = planner::multigrid::evaluator_tightened(world, FOOLED_BY)?;
-        let redo = planner::map::search_lockstep(
+    let looks = || {
+        planner::map::search_second_look(
             world,
             world.map_shared(),
-            &*tight,
-            &fooled.iter().map(pose).collect::<Vec<_>>(),
-            1,
-        )?;
-        for (o, i) in redo.into_iter().zip(&fooled) {
-            let mut o = o;
+            eval,
+            &ids.iter().map(pose).collect::<Vec<_>>(),
+            &ids.iter().map(bound).collect::<Vec<_>>(),
+        )
+    };
+    // The estimate misled the entry's own search: that search once more, with an
+    // evaluator whose costs are within FOOLED_BY of eq. 3 per element. Its path is kept
+    // only when it is cheaper (recounted: `keep_cheaper`).
+    let redos = || -> Result<Vec<planner::map::MapOutcome>> {
+        if fooled.is_empty() {
+            return Ok(Vec::new());
+        }
+        let tight = planner::multigrid::evaluator_tightened(world, FOOLED_BY)?;
+        let poses: Vec<(DVec3, DVec3)> = fooled.iter().map(pose).collect();
+        let mut v = planner::map::search_lockstep(world, world.map_shared(), &*tight, &poses, 1)?;
+        for (o, i) in v.iter_mut().zip(&fooled) {
             if o.path.as_ref().is_some_and(|p| p.cost >= bound(i)) {
                 o.path = None;
             }
-            outs.push(o);
         }
-    }
+        Ok(v)
+    };
+    let (outs, redone) = rayon::join(looks, redos);
+    let mut outs = outs?;
+    outs.extend(redone?);
     let ids: Vec<usize> = ids.into_iter().chain(fooled).collect();
     look.entries = ids.len();
     for (&i, o) in ids.iter().zip(outs) {
