@@ -62,6 +62,19 @@ const FLOOR_ELEMENTS: usize = 256;
 /// Largest g(d): distances at or below r_c (colliding elements) are capped here.
 const G_MAX: f64 = 1.0e3;
 
+/// g(d) = (ε_d − r_c)/(min(d, ε_d) − r_c) of eq. (3), capped at [`G_MAX`] (also for
+/// d ≤ r_c). The one definition of the fast evaluator and the exact recount
+/// (`planner::recount`); the brute-force oracle keeps its own.
+#[inline]
+pub(crate) fn g_of(d: f64, eps: f64, r_c: f64) -> f64 {
+    let den = d.min(eps) - r_c;
+    if den > 0.0 {
+        ((eps - r_c) / den).min(G_MAX)
+    } else {
+        G_MAX
+    }
+}
+
 /// Evaluates edges on the CPU against a set of distance fields.
 #[derive(Debug)]
 pub struct CpuEvaluator<'a> {
@@ -171,12 +184,7 @@ impl<'a> CpuEvaluator<'a> {
     /// g(d) of eq. (3), capped at [`G_MAX`].
     #[inline]
     fn g(&self, d: f64) -> f64 {
-        let den = d.min(self.eps) - self.r_c;
-        if den > 0.0 {
-            ((self.eps - self.r_c) / den).min(G_MAX)
-        } else {
-            G_MAX
-        }
+        g_of(d, self.eps, self.r_c)
     }
 
     /// A lower bound on the mean over classes of g at point `p`, as the exact model

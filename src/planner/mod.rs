@@ -6,7 +6,6 @@
 //! to the centroid (so non-convex goals such as shells still get a point inside).
 
 mod batch;
-pub use recount::Clearances;
 pub mod cost_to_go;
 pub mod curve;
 pub mod exchange;
@@ -21,7 +20,9 @@ pub mod recount;
 pub mod rrt_star;
 mod site_tree;
 mod voxel_order;
+
 pub(crate) use batch::Batch;
+pub use recount::Clearances;
 pub(crate) use voxel_order::round_index;
 use voxel_order::{jitter_axes, sort_by_world};
 pub mod tree;

@@ -127,12 +127,6 @@ pub fn plan_default_lockstep(
     let exact = super::exact_evaluators(world)?;
     for o in &mut outs {
         recount::measure(world, exact.as_deref(), o, which, false)?;
-        if which == Clearances::Best {
-            // RRT*'s path came measured; it keeps its clearance only as the choice.
-            if let Some(p) = o.rrt.as_mut().filter(|_| o.best != Some(Method::RrtStar)) {
-                p.min_dist.clear();
-            }
-        }
         if o.best.is_some() {
             o.failure = None;
         }

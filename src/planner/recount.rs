@@ -20,25 +20,22 @@
 //!    corners of the point's cell share one feature);
 //! 3. otherwise the k-d tree of the class's obstacle voxel centres (`planner::site_tree`).
 //!
-//! The elements,
-//! weights, L_min and g are those of the evaluators, so the recount differs from the
-//! evaluator's cost only where a candidate was not the exact distance. MinimumCost
-//! chooses on the recounted costs ([`measure`]), and the exact clearance of the chosen
-//! path (or of every path) is measured with it.
+//! The elements, weights, L_min and g are those of the evaluators, so the recount
+//! differs from the evaluator's cost only where a candidate was not the exact distance.
+//! MinimumCost chooses on the recounted costs ([`measure`]), and the exact clearance of
+//! the chosen path (or of every path) is measured with it.
 
 use glam::DVec3;
 
 use super::profile::{class_queries, class_sites};
 use super::site_tree::ClassSites;
 use super::{minimum_cost, multigrid, Method, PlanOutcome, World};
-use crate::cost::{cpu::elements, EdgeQuery};
+use crate::cost::cpu::{elements, g_of};
+use crate::cost::EdgeQuery;
 use crate::error::Result;
 use crate::field::exact::ExactDistance;
 use crate::geometry::Arc;
 use crate::volume::Grid;
-
-/// Largest g(d), as in the evaluators.
-const G_MAX: f64 = 1.0e3;
 
 /// What a world's recounts need, built once ([`World::recount`]): per class a k-d tree
 /// of its obstacle voxel centres and its grid.
@@ -66,14 +63,7 @@ impl Recount {
         };
         let queries = class_queries(world)?;
         let c = &world.cost;
-        let g = |d: f64| {
-            let den = d.min(c.epsilon_d) - c.r_c;
-            if den > 0.0 {
-                ((c.epsilon_d - c.r_c) / den).min(G_MAX)
-            } else {
-                G_MAX
-            }
-        };
+        let g = |d: f64| g_of(d, c.epsilon_d, c.r_c);
         let n_o = self.sites.len();
         let l_min = world.l_min(first.start);
         let h = world.element_spacing;
@@ -159,11 +149,11 @@ pub enum Clearances {
 }
 
 /// Under the exact clearance model: recounts the cost of every path of `o` (the RRT*
-/// path only when `with_rrt`: the default policy's RRT* paths come recounted), sets
-/// MinimumCost's choice from the recounted costs, and measures the exact clearance of
-/// `which` paths with `exact` (the others' `min_dist` is cleared). Under the bound
-/// model only the choice is set (its costs and clearances are the bound's, as
-/// documented for that model).
+/// path only when `with_rrt`: the default policy's RRT* paths come recounted and
+/// measured), sets MinimumCost's choice from the recounted costs, and measures the
+/// exact clearance of `which` paths with `exact` (the others' `min_dist` is cleared,
+/// an RRT* path that came measured included). Under the bound model only the choice is
+/// set (its costs and clearances are the bound's, as documented for that model).
 pub(crate) fn measure(
     world: &World,
     exact: Option<&[crate::cost::CpuEvaluator<'_>]>,
@@ -176,33 +166,31 @@ pub(crate) fn measure(
         return Ok(());
     };
     let rc = world.recount()?;
-    let skip = |m: Method| m == Method::RrtStar && !with_rrt;
-    for (m, slot) in [
-        (Method::Line, &mut o.line),
-        (Method::Curve, &mut o.curve),
-        (Method::RrtStar, &mut o.rrt),
-        (Method::Map, &mut o.map),
-    ] {
-        if let Some(p) = slot.as_mut().filter(|_| !skip(m)) {
+    let measured = |m: Method| m == Method::RrtStar && !with_rrt;
+    for (m, slot) in paths_of(o) {
+        if let Some(p) = slot.as_mut().filter(|_| !measured(m)) {
             p.cost = rc.path_cost(world, &p.arcs)?;
         }
     }
     o.best = minimum_cost(o);
     let best = o.best;
-    for (m, slot) in [
+    for (m, slot) in paths_of(o) {
+        let Some(p) = slot.as_mut() else { continue };
+        if which == Clearances::Best && best != Some(m) {
+            p.min_dist.clear();
+        } else if !measured(m) {
+            p.min_dist = multigrid::path_min_dist(ev, &p.arcs)?;
+        }
+    }
+    Ok(())
+}
+
+/// The path slots of an outcome, by method.
+fn paths_of(o: &mut PlanOutcome) -> [(Method, &mut Option<super::PathResult>); 4] {
+    [
         (Method::Line, &mut o.line),
         (Method::Curve, &mut o.curve),
         (Method::RrtStar, &mut o.rrt),
         (Method::Map, &mut o.map),
-    ] {
-        let Some(p) = slot.as_mut().filter(|_| !skip(m)) else {
-            continue;
-        };
-        if which == Clearances::Every || best == Some(m) {
-            p.min_dist = multigrid::path_min_dist(ev, &p.arcs)?;
-        } else {
-            p.min_dist.clear();
-        }
-    }
-    Ok(())
+    ]
 }

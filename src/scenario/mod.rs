@@ -476,7 +476,8 @@ pub struct PlannerParams {
     /// Map search: after the exchange, an entry whose best cost is more than this many
     /// times the cheapest of its neighbours' is searched twice more, with two greedier
     /// orders (the *second look*, `planner::map::search_second_look`; default 1.75); 0
-    /// turns it off.
+    /// turns it off, and with it the search again of an entry the estimate fooled
+    /// (`sweep::exchange`).
     pub map_second_look: f64,
 }
 
