@@ -649,7 +649,7 @@ fn capped_goal_edges_change_no_answer_of_the_map_search() {
 
 #[test]
 fn the_second_look_returns_only_paths_below_its_bound_and_each_passes_every_check() {
-    use needleplan::planner::map::{search_second_look, SECOND_LOOK_ORDERS};
+    use needleplan::planner::map::{search_second_look, SECOND_LOOKS};
     let scn = synthetic_scenario();
     let (world, s, pts) = synthetic_world(&scn);
     let eval = CpuEvaluator::new(&world.fields, &scn.cost).unwrap();
@@ -658,7 +658,7 @@ fn the_second_look_returns_only_paths_below_its_bound_and_each_passes_every_chec
     let first = search_lockstep(&world, &shared, &eval, &tasks, 4).unwrap();
     let prm = &shared.params;
     // One level's share of the budget per order.
-    let share = SECOND_LOOK_ORDERS.len() as u64 * prm.max_edges / (u64::from(prm.max_level) + 1);
+    let share = SECOND_LOOKS.len() as u64 * prm.max_edges / (u64::from(prm.max_level) + 1);
     // A loose bound (twice the first pass's cost, or none without a path), then a
     // bound nothing can beat.
     let loose: Vec<f64> = first
@@ -705,9 +705,9 @@ fn the_second_look_returns_only_paths_below_its_bound_and_each_passes_every_chec
 
 /// The cases behind the second look (D17), on the real 2 mm STN case. Entry 21 starts
 /// 2.2 mm from a vessel; its first pass settles in a corridor that costs 3.90, and the
-/// greediest order of the second look finds one that is at least 15 % cheaper. Entry
-/// 1286's first pass settles at 2.82; the milder order finds a path at least 5 %
-/// cheaper, which the greediest misses. Each path is checked by brute force against
+/// second look (two orders on a lattice of 3/4 ℓ) finds one that is at least 15 %
+/// cheaper. Entry 1286's first pass settles at 2.82; the second look finds a path at
+/// least 5 % cheaper. Each path is checked by brute force against
 /// every obstacle voxel centre of the volume: the start pose, κ, G1, clearance every
 /// 0.1 mm and the end in the target. Its cost recounted with exact distances is at
 /// least the search's (whose distances are upper bounds: `cost::COST_MODEL_NOTE`) and

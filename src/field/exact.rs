@@ -167,6 +167,22 @@ impl<'a> ExactDistance<'a> {
         (self.candidate_cell(c, v, base, st), one)
     }
 
+    /// The voxel (i, j, k) of the feature that [`Self::candidate_certified`] certifies at
+    /// `v` (a nearest obstacle voxel centre of class `c` to `v`), or `None` where it
+    /// certifies nothing.
+    #[inline]
+    pub fn certified_feature(&self, c: usize, v: DVec3) -> Option<[u32; 3]> {
+        let (base, [sx, sy, sz], inside) = self.cell_of(v);
+        let feat = &self.fields.features[c];
+        let first = feat[base];
+        let one = inside
+            && first != NO_FEATURE
+            && [sx, sy, sx + sy, sz, sx + sz, sy + sz, sx + sy + sz]
+                .iter()
+                .all(|&o| feat[base + o] == first);
+        one.then(|| self.ijk(first).to_array().map(|x| x as u32))
+    }
+
     /// [`Self::candidate`] for the cell whose lowest corner has linear index `base` and
     /// whose steps to the upper neighbours are `st` (0 along an axis of one voxel).
     #[inline]

@@ -442,9 +442,12 @@ pub struct MapPlanner {
     max_level: u32,
     /// [`MapParams::floor_turning`].
     floor_turning: f64,
-    /// Weight of the turning term in the queue's order (1; one of
-    /// [`SECOND_LOOK_ORDERS`] in a second look). Settling and pruning never see it.
+    /// Weight of the turning term in the queue's order (1; one of [`SECOND_LOOKS`]'s
+    /// in a second look). Settling and pruning never see it.
     turn: f64,
+    /// Factor on the primitive length ℓ of every level (1; one of [`SECOND_LOOKS`]'s
+    /// in a second look).
+    step_scale: f64,
     /// A cost already reached from this pose by another search (a second look's
     /// incumbent; infinite otherwise): it prunes, caps and settles like a best path (the
     /// no-gain window, counted from the start, is then the widest:
@@ -452,18 +455,29 @@ pub struct MapPlanner {
     bound: f64,
 }
 
-/// The weights of the turning term in the queue orders of a second look
-/// ([`search_second_look`]): two orders greedier than the first pass's (weight 1), each
-/// a search of its own. The greedier an order, the sooner it follows the field's
-/// direction, and the sooner it leaves a corridor that needs a wider turn first; no one
-/// weight served both entries of the real 2 mm STN case that needed a second look
-/// (`docs/map-search.md`, stops 12 and 13):
-/// - entry 21 found its corridor, 2.9 mm from the nearest vessel (3.07 against 3.90),
-///   from scratch after 14 617 edges at weight 1, 7 721 at 2, 4 089 at 4, 2 361 at 8
-///   and 1 289 at 16; with its cost as the incumbent and 2000 edges, at 8 and 16 only;
-/// - entry 1286 found a path 2.61 (against 2.82) at weight 3 within 1500 edges, and
-///   none cheaper at 2, 5, 6, 8 or 16 within 3000.
-pub const SECOND_LOOK_ORDERS: [f64; 2] = [16.0, 3.0];
+/// The searches of a second look ([`search_second_look`]), each a search of its own:
+/// (weight of the turning term in its queue order, its primitive length as a share of
+/// the first pass's ℓ).
+///
+/// *Orders.* Both are greedier than the first pass's (weight 1). The greedier an
+/// order, the sooner it follows the field's direction, and the sooner it leaves a
+/// corridor that needs a wider turn first; no one weight served both entries of the
+/// real 2 mm STN case that needed a second look (`docs/map-search.md`, stops 12 and 13):
+/// entry 21 found its corridor from scratch after 14 617 edges at weight 1, 7 721 at 2,
+/// 4 089 at 4, 2 361 at 8 and 1 289 at 16, and with its cost as the incumbent and 2000
+/// edges at 8 and 16 only; entry 1286 found a path 2.61 (against 2.82) at weight 3
+/// within 1500 edges, and none cheaper at 2, 5, 6, 8 or 16 within 3000.
+///
+/// *Lattices.* The greedy search runs on a lattice of 3/4 ℓ, whose turns end where the
+/// first pass's cannot (at ℓ = 8 mm a needle turns for 8, 16 or 24 mm; at 6 mm for 6,
+/// 12, 18 or 24), the milder one on the first pass's. Measured against both on the
+/// first pass's lattice (stop 13), on the real 2 mm STN and 1 mm STN cases and the two
+/// phantom cases (`docs/map-search.md`, stop 14): no entry's cost rose and 4, 9, 12 and
+/// 5 fell (2 mm: entry 21 from 3.067 to 2.917, 1286 from 2.616 to 2.518), with about
+/// as many edges. Both on 3/4 ℓ found as much at 2 mm but raised 6 phantom-fornix
+/// entries and one 1 mm entry (a neighbour's second look that fed its exchange found
+/// another corridor); the weight-3 search alone on 3/4 ℓ left entry 1286 at 2.58.
+pub const SECOND_LOOKS: [(f64, f64); 2] = [(16.0, 0.75), (3.0, 1.0)];
 
 impl MapPlanner {
     /// A planner for `entry` with start `heading` (a zero heading points at the goal).
@@ -497,9 +511,9 @@ impl MapPlanner {
         // The fallback pass and the second look get a level's share of the budget, at
         // the first level only.
         let short = pass != Pass::First;
-        let (turn, bound) = match pass {
-            Pass::SecondLook { bound, turn } => (turn, bound),
-            _ => (1.0, f64::INFINITY),
+        let (turn, bound, step_scale) = match pass {
+            Pass::SecondLook { bound, turn, step } => (turn, bound, step),
+            _ => (1.0, f64::INFINITY, 1.0),
         };
         let heading = heading
             .try_normalize()
@@ -524,6 +538,7 @@ impl MapPlanner {
             settled_from: 0,
             conn: Vec::new(),
             plain,
+            step_scale,
             max_edges: if short {
                 shared.params.max_edges / (u64::from(shared.params.max_level) + 1)
             } else {
@@ -571,7 +586,7 @@ impl MapPlanner {
     }
 
     fn step(&self, shared: &MapShared) -> f64 {
-        shared.params.step_mm / f64::from(1u32 << self.level)
+        self.step_scale * shared.params.step_mm / f64::from(1u32 << self.level)
     }
 
     /// Starts (or restarts, one level finer) from the root.
@@ -1089,8 +1104,9 @@ pub fn search_lockstep_with(
 }
 
 /// The *second look* (D17) from each of `entries`: the map search twice more, once per
-/// queue order of [`SECOND_LOOK_ORDERS`] (the turning term weighted greedier than the
-/// first pass's), each at the first level with a level's share of the budget and the
+/// search of [`SECOND_LOOKS`] (the turning term weighted greedier than the first
+/// pass's, on a lattice of its own), each at the first level with a level's share of
+/// the budget and the
 /// cost the entry already has, `bounds[i]`, as its incumbent (it prunes and settles as a
 /// path of that cost would, and the no-gain window is the widest,
 /// `settle_edges × settle_growth`, counted from the start). The two searches of an entry
@@ -1109,12 +1125,13 @@ pub fn search_second_look(
     bounds: &[f64],
 ) -> crate::error::Result<Vec<MapOutcome>> {
     use rayon::prelude::*;
-    let orders = SECOND_LOOK_ORDERS.len();
+    let orders = SECOND_LOOKS.len();
     let one = |t: usize| {
-        let (k, turn) = (t / orders, SECOND_LOOK_ORDERS[t % orders]);
+        let (k, (turn, step)) = (t / orders, SECOND_LOOKS[t % orders]);
         let pass = [Pass::SecondLook {
             bound: bounds[k],
             turn,
+            step,
         }];
         search_passes(world, shared, eval, &entries[k..=k], &pass, 1)
     };
@@ -1151,8 +1168,9 @@ enum Pass {
     First,
     /// The position-only field's order (the fallback pass of [`search_lockstep`]).
     Fallback,
-    /// [`search_second_look`] below cost `bound`, with the turning term weighted `turn`.
-    SecondLook { bound: f64, turn: f64 },
+    /// [`search_second_look`] below cost `bound`, with the turning term weighted `turn`
+    /// and primitives of `step` × ℓ.
+    SecondLook { bound: f64, turn: f64, step: f64 },
 }
 
 fn search_pass(

@@ -198,6 +198,38 @@ impl<'a> ProfileIndex<'a> {
         self.sites[c].nearest(&x.fields().fields[*xc], &self.grids[c], p, hint)
     }
 
+    /// The nearest obstacle voxel centre of class `c` to `p`, and whether it came from
+    /// the class's boundary tree at index `.1` (a hint for the next query). Where the
+    /// feature transform certifies it ([`ExactDistance::certified_feature`]: the 8
+    /// corners of `p`'s cell share one feature, a nearest centre of the whole cell) that
+    /// feature is the answer with no tree search; else [`Self::nearest`]. Of centres at
+    /// the same distance either may come back; the distance is the same.
+    fn nearest_centre(
+        &self,
+        c: usize,
+        p: DVec3,
+        hint: Option<usize>,
+    ) -> Option<(Nearest, Option<usize>)> {
+        let (x, xc) = &self.queries[c];
+        if let Some(ijk) = x.certified_feature(*xc, x.voxel(p)) {
+            let w = self.grids[c].world(ijk.map(|v| v as usize));
+            let n = Nearest {
+                dist_mm: w.distance_squared(p).sqrt(),
+                ijk,
+                world_mm: w,
+            };
+            return Some((n, None));
+        }
+        self.nearest(c, p, hint).map(|(d2, t, i, own)| {
+            let n = Nearest {
+                dist_mm: d2.sqrt(),
+                ijk: t.ijk[i],
+                world_mm: t.pts[i],
+            };
+            (n, own.then_some(i))
+        })
+    }
+
     /// The profile of the path `arcs` (in order, entry first), with regular samples
     /// every `step_mm` (> 0) of arc length. Errors on an empty path or a bad step.
     pub fn profile(&self, arcs: &[Arc], step_mm: f64) -> Result<Profile> {
@@ -217,15 +249,11 @@ impl<'a> ProfileIndex<'a> {
         let mut hints = vec![None; self.sites.len()];
         let mut nearest_into = |p: DVec3, out: &mut Vec<Option<Nearest>>| {
             for (c, h) in hints.iter_mut().enumerate() {
-                out.push(self.nearest(c, p, *h).map(|(d2, t, i, own)| {
-                    if own {
-                        *h = Some(i);
+                out.push(self.nearest_centre(c, p, *h).map(|(n, own)| {
+                    if own.is_some() {
+                        *h = own;
                     }
-                    Nearest {
-                        dist_mm: d2.sqrt(),
-                        ijk: t.ijk[i],
-                        world_mm: t.pts[i],
-                    }
+                    n
                 }));
             }
         };
