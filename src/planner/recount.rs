@@ -146,6 +146,11 @@ pub enum Clearances {
     /// `min_dist` is left empty (not measured). On the real 2 mm STN case this measures
     /// 883 paths instead of about 2000.
     Best,
+    /// None: every path's `min_dist` is left empty, for a caller that measures the
+    /// clearance of the path it reports another way (a map sweep takes it from the
+    /// chosen path's clearance profile, whose closest approach per class is exact:
+    /// `sweep::exchange::fill_profiles`).
+    Later,
 }
 
 /// Under the exact clearance model: recounts the cost of every path of `o` (the RRT*
@@ -176,7 +181,7 @@ pub(crate) fn measure(
     let best = o.best;
     for (m, slot) in paths_of(o) {
         let Some(p) = slot.as_mut() else { continue };
-        if which == Clearances::Best && best != Some(m) {
+        if which == Clearances::Later || (which == Clearances::Best && best != Some(m)) {
             p.min_dist.clear();
         } else if !measured(m) {
             p.min_dist = multigrid::path_min_dist(ev, &p.arcs)?;

@@ -260,7 +260,11 @@ pub fn take_sweep_path(
 
 /// Gives every line with a path and without a profile its path's clearance profile, in
 /// parallel: a map run's lines after the exchange (its planning leaves them out), or a
-/// journal written before profiles existed. Returns false when no line needed one.
+/// journal written before profiles existed. Under the exact clearance model the line's
+/// clearance per class becomes the profile's closest approach (the path's exact
+/// clearance, D2; [`FAR`](crate::field::FAR) for a class without voxels, as
+/// `CpuEvaluator::path_min_dist` gives it): a map run's planning and exchange leave it
+/// to this stage (`sweep::Profiles::Later`). Returns false when no line needed one.
 pub fn fill_profiles(world: &World, lines: &mut [JournalLine]) -> Result<bool> {
     if !lines
         .iter()
@@ -269,13 +273,17 @@ pub fn fill_profiles(world: &World, lines: &mut [JournalLine]) -> Result<bool> {
         return Ok(false);
     }
     let ix = ProfileIndex::new(world)?;
+    let exact = world.cost.clearance == crate::scenario::Clearance::Exact;
     lines.par_iter_mut().try_for_each(|l| -> Result<()> {
         if let (Some(rec), None) = (&l.path, &l.profile) {
             let arcs = arcs_of(rec);
-            l.profile = Some(ProfileRecord::of(
-                &rec.method,
-                &ix.profile(&arcs, PROFILE_STEP_MM)?,
-            ));
+            let prof = ix.profile(&arcs, PROFILE_STEP_MM)?;
+            if exact {
+                l.row.min_dist_mm = (0..prof.classes.len())
+                    .map(|c| Some(prof.min_dist(c).unwrap_or(crate::field::FAR as f64)))
+                    .collect();
+            }
+            l.profile = Some(ProfileRecord::of(&rec.method, &prof));
         }
         Ok(())
     })?;
@@ -362,8 +370,9 @@ fn apply_with(
         reverted,
         seconds: 0.0,
     };
-    let exact = planner::exact_evaluators(world)?;
-    // The changed entries' exact clearance and profile, in parallel.
+    let exact = world.cost.clearance == crate::scenario::Clearance::Exact;
+    // The changed entries' rows. Their exact clearance comes with their profile
+    // (`fill_profiles`); under the bound model it is the evaluator's.
     lines
         .par_iter_mut()
         .zip(paths.par_iter_mut())
@@ -374,8 +383,8 @@ fn apply_with(
                 return Ok(());
             }
             let mut p = p.take().expect("a changed entry has a path");
-            if let Some(ev) = &exact {
-                p.min_dist = planner::multigrid::path_min_dist(ev, &p.arcs)?;
+            if exact {
+                p.min_dist.clear();
             }
             let r = &mut l.row;
             r.map_feasible = true;
@@ -385,7 +394,9 @@ fn apply_with(
             r.method = Some("map".into());
             r.cost = Some(p.cost);
             r.length_mm = Some(p.length);
-            r.min_dist_mm = p.min_dist.iter().map(|&d| Some(d)).collect();
+            r.min_dist_mm = (0..r.min_dist_mm.len())
+                .map(|c| p.min_dist.get(c).copied())
+                .collect();
             r.failure = None;
             // The profile of the new path comes with the others (`fill_profiles`).
             l.profile = None;

@@ -447,7 +447,7 @@ pub fn plan_entries(
 ) -> Result<Vec<JournalLine>> {
     plan_entries_inner(
         world,
-        None,
+        Profiles::None,
         eval,
         entries,
         seed,
@@ -457,13 +457,28 @@ pub fn plan_entries(
     )
 }
 
+/// Where the lines of [`plan_entries_profiled`] get the clearance profile of their
+/// chosen path (issue 23).
+#[derive(Clone, Copy)]
+pub enum Profiles<'a> {
+    /// Nowhere: the lines carry no profile, and each its path's exact clearance.
+    None,
+    /// From this index (the world's, built once per run), as each line is planned.
+    Now(&'a ProfileIndex<'a>),
+    /// In a later stage ([`exchange::fill_profiles`]), which also gives each line its
+    /// path's exact clearance, the profile's closest approach per class: the lines
+    /// carry neither (a map run with the neighbour exchange, whose paths may still
+    /// change; on the real 2 mm STN case this measures each clearance once instead of
+    /// twice).
+    Later,
+}
+
 /// [`plan_entries`] (in parallel) with the clearance profile of each chosen path (issue
-/// 23) in its line, from `profiles` (the world's index, built once per run; `None`
-/// leaves the profiles to a later stage), checking `control` before each lockstep
-/// group — a cancelled call returns [`Error::Cancelled`] and no lines.
+/// 23) as `profiles` says, checking `control` before each lockstep group — a cancelled
+/// call returns [`Error::Cancelled`] and no lines.
 pub fn plan_entries_profiled(
     world: &World,
-    profiles: Option<&ProfileIndex>,
+    profiles: Profiles<'_>,
     eval: &(dyn EdgeEvaluator + Sync),
     entries: &[Entry],
     seed: u64,
@@ -475,7 +490,7 @@ pub fn plan_entries_profiled(
 
 fn plan_entries_inner(
     world: &World,
-    profiles: Option<&ProfileIndex>,
+    profiles: Profiles<'_>,
     eval: &(dyn EdgeEvaluator + Sync),
     entries: &[Entry],
     seed: u64,
@@ -493,12 +508,20 @@ fn plan_entries_inner(
         })
         .collect();
     let group = group.max(1);
+    let which = match profiles {
+        Profiles::Later => Clearances::Later,
+        _ => Clearances::Best,
+    };
+    let profiles = match profiles {
+        Profiles::Now(ix) => Some(ix),
+        _ => None,
+    };
     let outs: Vec<PlanOutcome> = if parallel {
         let parts: Vec<Result<Vec<PlanOutcome>>> = tasks
             .par_chunks(group)
             .map(|c| {
                 control.check()?;
-                planner::plan_by_method_with(world, eval, c, group, Clearances::Best)
+                planner::plan_by_method_with(world, eval, c, group, which)
             })
             .collect();
         let mut v = Vec::with_capacity(tasks.len());
@@ -508,7 +531,7 @@ fn plan_entries_inner(
         v
     } else {
         control.check()?;
-        planner::plan_by_method_with(world, eval, &tasks, group, Clearances::Best)?
+        planner::plan_by_method_with(world, eval, &tasks, group, which)?
     };
     let mut starts = Vec::with_capacity(entries.len());
     let mut k = 0;

@@ -26,7 +26,7 @@ use std::time::Instant;
 use super::maps::write_maps_from;
 use super::{
     manifest, plan_entries_profiled, prepare_fields_from, results, Entry, JournalLine, Manifest,
-    Model, Prepared, Scenario, SweepOptions, SweepReport,
+    Model, Prepared, Profiles, Scenario, SweepOptions, SweepReport,
 };
 use crate::cost::{EdgeEvaluator, GpuEvaluator};
 use crate::error::{Error, Result};
@@ -439,24 +439,20 @@ fn plan(
     // The clearance profiles of the chosen paths (issue 23) share one index. A map run
     // with the neighbour exchange leaves them until every entry is planned (and, in a
     // whole run, exchanged): the lines without one get theirs then, from the stored
-    // paths (`exchange::fill_profiles`).
+    // paths (`exchange::fill_profiles`), and with it their paths' exact clearance.
     let later = super::exchange::enabled(&step.prep.world.planner);
-    let profiles = if later {
+    let index = if later {
         None
     } else {
         Some(ProfileIndex::new(&step.prep.world)?)
     };
+    let profiles = match &index {
+        Some(ix) => Profiles::Now(ix),
+        None => Profiles::Later,
+    };
     if !step.on_gpu {
-        let (planned, edges) = plan_streamed(
-            step,
-            opts,
-            todo,
-            group,
-            chunk,
-            profiles.as_ref(),
-            journal,
-            &bar,
-        )?;
+        let (planned, edges) =
+            plan_streamed(step, opts, todo, group, chunk, profiles, journal, &bar)?;
         bar.finish_and_clear();
         return Ok((planned, edges));
     }
@@ -468,7 +464,7 @@ fn plan(
         };
         let lines = plan_entries_profiled(
             &step.prep.world,
-            profiles.as_ref(),
+            profiles,
             step.eval,
             c,
             step.seed,
@@ -503,7 +499,7 @@ fn plan_streamed(
     todo: &[Entry],
     group: usize,
     chunk: usize,
-    profiles: Option<&ProfileIndex>,
+    profiles: Profiles<'_>,
     journal: &mut results::Journal,
     bar: &indicatif::ProgressBar,
 ) -> Result<(Vec<JournalLine>, u64)> {
