@@ -156,14 +156,7 @@ impl<'a> ExactDistance<'a> {
     /// it holds the cell).
     pub fn candidate_certified(&self, c: usize, v: DVec3) -> (f64, bool) {
         let (base, st, inside) = self.cell_of(v);
-        let feat = &self.fields.features[c];
-        let [sx, sy, sz] = st;
-        let first = feat[base];
-        let one = inside
-            && first != NO_FEATURE
-            && [sx, sy, sx + sy, sz, sx + sz, sy + sz, sx + sy + sz]
-                .iter()
-                .all(|&o| feat[base + o] == first);
+        let one = inside && self.shared_feature(c, base, st).is_some();
         (self.candidate_cell(c, v, base, st), one)
     }
 
@@ -172,15 +165,23 @@ impl<'a> ExactDistance<'a> {
     /// certifies nothing.
     #[inline]
     pub fn certified_feature(&self, c: usize, v: DVec3) -> Option<[u32; 3]> {
-        let (base, [sx, sy, sz], inside) = self.cell_of(v);
+        let (base, st, inside) = self.cell_of(v);
+        let f = self.shared_feature(c, base, st).filter(|_| inside)?;
+        Some(self.ijk(f).to_array().map(|x| x as u32))
+    }
+
+    /// The feature of class `c` that all 8 corners of the cell (`base`, `st` as
+    /// [`Self::candidate_cell`] takes them) share, if they share one.
+    #[inline]
+    fn shared_feature(&self, c: usize, base: usize, st: [usize; 3]) -> Option<u32> {
         let feat = &self.fields.features[c];
+        let [sx, sy, sz] = st;
         let first = feat[base];
-        let one = inside
-            && first != NO_FEATURE
+        (first != NO_FEATURE
             && [sx, sy, sx + sy, sz, sx + sz, sy + sz, sx + sy + sz]
                 .iter()
-                .all(|&o| feat[base + o] == first);
-        one.then(|| self.ijk(first).to_array().map(|x| x as u32))
+                .all(|&o| feat[base + o] == first))
+        .then_some(first)
     }
 
     /// [`Self::candidate`] for the cell whose lowest corner has linear index `base` and
