@@ -345,6 +345,7 @@ fn every_reported_path_meets_the_planner_invariants() {
     let brute = needleplan::cost::brute::BruteEvaluator::new(&scn, &prep.vol, &scn.cost)
         .expect("brute-force evaluator");
     let mut worst_cost = 0.0f64;
+    let mut near_checked = 0usize;
     for it in &paths {
         let row = rows[&it.id];
         let p = &it.path;
@@ -367,6 +368,8 @@ fn every_reported_path_meets_the_planner_invariants() {
             it.id
         );
         let mut len = 0.0;
+        // Per class, the smallest distance at the 0.1 mm samples below.
+        let mut sampled = vec![f64::INFINITY; buckets.len()];
         for (i, a) in arcs.iter().enumerate() {
             assert!(
                 a.kappa <= scn.needle.kappa_max * (1.0 + 1e-9),
@@ -399,7 +402,24 @@ fn every_reported_path_meets_the_planner_invariants() {
                         "entry {} arc {i}: {d} mm from class {c} (r_c {r_c})",
                         it.id
                     );
+                    sampled[c] = sampled[c].min(d);
                 }
+            }
+        }
+        // The reported clearance is the exact minimum over the continuous path (for a
+        // map sweep, its profile's closest approach): above r_c, and where the samples
+        // come within the buckets' exact reach (r_c + 1 mm), at most their minimum and
+        // at most half a sample step (distance is 1-Lipschitz) below it.
+        for (c, &m) in sampled.iter().enumerate() {
+            let d = row.min_dist_mm[c].expect("a reported clearance");
+            assert!(d > r_c, "entry {} class {c}: clearance {d}", it.id);
+            if m < r_c + 1.0 {
+                assert!(
+                    d <= m + 1e-9 && d >= m - 0.05 - 1e-9,
+                    "entry {} class {c}: clearance {d} against {m} sampled every 0.1 mm",
+                    it.id
+                );
+                near_checked += 1;
             }
         }
         assert!((len - p.length_mm).abs() < 1e-6 * len.max(1.0));
@@ -429,10 +449,14 @@ fn every_reported_path_meets_the_planner_invariants() {
         );
     }
     eprintln!(
-        "checked {} paths, {joints} joints: {methods:?}; largest cost difference to brute force {worst_cost:e}",
+        "checked {} paths, {joints} joints: {methods:?}; largest cost difference to brute force {worst_cost:e}; {near_checked} clearances against the samples",
         paths.len()
     );
     assert!(joints > 0, "no multi-arc path, so G1 was not checked");
+    assert!(
+        near_checked > 0,
+        "no path came within r_c + 1 mm, so no clearance was checked against the samples"
+    );
     assert!(
         methods.len() >= 2,
         "expected several methods among {methods:?}"

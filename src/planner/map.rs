@@ -1106,9 +1106,8 @@ pub fn search_lockstep_with(
 /// The *second look* (D17) from each of `entries`: the map search twice more, once per
 /// search of [`SECOND_LOOKS`] (the turning term weighted greedier than the first
 /// pass's, on a lattice of its own), each at the first level with a level's share of
-/// the budget and the
-/// cost the entry already has, `bounds[i]`, as its incumbent (it prunes and settles as a
-/// path of that cost would, and the no-gain window is the widest,
+/// the budget and the cost the entry already has, `bounds[i]`, as its incumbent (it
+/// prunes and settles as a path of that cost would, and the no-gain window is the widest,
 /// `settle_edges × settle_growth`, counted from the start). The two searches of an entry
 /// are independent; its outcome is the cheaper of their paths (the first order's on a
 /// tie), and it holds a path only when that is cheaper than its bound. Its edge count
