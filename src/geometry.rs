@@ -114,6 +114,31 @@ impl Arc {
         self.start + self.head * (s * sc * ct) + self.normal * (s * st * sc)
     }
 
+    /// The points at arc lengths `first`, `first` + `ds`, `first` + 2·`ds`, … (without
+    /// end: the caller stops), from two sines and cosines for the whole walk: the
+    /// turning angle advances by κ·ds per step by the angle-addition formulas, with
+    /// 1 − cos kept in its own stable form. Each point equals [`Self::point_at`] of its
+    /// arc length to within a few 1e-15 mm per step taken.
+    pub fn walk(&self, first: f64, ds: f64) -> ArcWalk {
+        let d = self.kappa * ds;
+        let h = (0.5 * d).sin();
+        let t = self.kappa * first;
+        let ht = (0.5 * t).sin();
+        ArcWalk {
+            start: self.start,
+            head: self.head,
+            normal: self.normal,
+            kappa: self.kappa,
+            first,
+            ds,
+            k: 0,
+            sin_d: d.sin(),
+            vers_d: 2.0 * h * h,
+            sin: t.sin(),
+            vers: 2.0 * ht * ht,
+        }
+    }
+
     /// Unit tangent at arc length `s`.
     #[inline]
     pub fn tangent_at(&self, s: f64) -> DVec3 {
@@ -256,4 +281,45 @@ pub fn biarc(p0: DVec3, t0: DVec3, p1: DVec3, t1: DVec3, kappa_max: f64) -> Opti
         }
     }
     best.map(|(_, b)| b)
+}
+
+/// The points of [`Arc::walk`].
+#[derive(Clone, Debug)]
+pub struct ArcWalk {
+    start: DVec3,
+    head: DVec3,
+    normal: DVec3,
+    kappa: f64,
+    first: f64,
+    ds: f64,
+    /// Points returned so far.
+    k: u64,
+    /// sin and 1 − cos of the step angle κ·ds.
+    sin_d: f64,
+    vers_d: f64,
+    /// sin and 1 − cos of the angle at the next point.
+    sin: f64,
+    vers: f64,
+}
+
+impl Iterator for ArcWalk {
+    type Item = DVec3;
+
+    #[inline]
+    fn next(&mut self) -> Option<DVec3> {
+        let k = self.k;
+        self.k += 1;
+        if self.kappa == 0.0 {
+            return Some(self.start + self.head * (self.first + self.ds * k as f64));
+        }
+        let r = 1.0 / self.kappa;
+        let p = self.start + self.head * (self.sin * r) + self.normal * (self.vers * r);
+        let (s, v) = (self.sin, self.vers);
+        let cos_d = 1.0 - self.vers_d;
+        // sin(θ + δ) = sin θ cos δ + cos θ sin δ; 1 − cos(θ + δ) = (1 − cos θ) cos δ
+        // + (1 − cos δ) + sin θ sin δ (no cancellation for small angles).
+        self.sin = s * cos_d + (1.0 - v) * self.sin_d;
+        self.vers = v * cos_d + self.vers_d + s * self.sin_d;
+        Some(p)
+    }
 }

@@ -261,3 +261,40 @@ fn the_biarcs_curvature_prechecks_change_no_biarc() {
     }
     assert!(some > 3000 && none > 3000, "{some} biarcs, {none} without");
 }
+
+#[test]
+fn a_walk_along_an_arc_stays_on_its_points() {
+    // `Arc::walk` advances the angle by the addition formulas instead of a sine and
+    // cosine per point; over many seeds (curvatures from 0 to well past κ_max, negative
+    // first arc lengths as the element grid gives them, walks of up to 2000 steps) point
+    // k stays within (k + 1)·2e-15 + 1e-13 mm of `point_at` of its arc length.
+    let mut rng = Pcg64Mcg::seed_from_u64(7);
+    let mut worst = 0.0f64;
+    for seed in 0..400 {
+        let a = rand_point(&mut rng, 50.0);
+        let h = rand_unit(&mut rng);
+        let t = a + h + rand_point(&mut rng, 40.0);
+        let Some(mut arc) = Arc::curve(a, h, t) else {
+            continue;
+        };
+        if seed % 5 == 0 {
+            arc = Arc::line(a, a + h * 30.0);
+        }
+        arc.length = 10.0 + 90.0 * rng.random::<f64>();
+        let ds = 0.05 + rng.random::<f64>();
+        let first = -0.5 * ds + rng.random::<f64>() * ds;
+        let n = (arc.length / ds).ceil() as usize + 1;
+        for (k, p) in arc.walk(first, ds).take(n).enumerate() {
+            let s = first + ds * k as f64;
+            let e = (p - arc.point_at(s)).length();
+            worst = worst.max(e);
+            let tol = (k + 1) as f64 * 2e-15 + 1e-13;
+            assert!(
+                e < tol,
+                "seed {seed}: point {k} of {n} off by {e} mm (κ {})",
+                arc.kappa
+            );
+        }
+    }
+    eprintln!("largest distance to point_at: {worst:e} mm");
+}

@@ -244,9 +244,8 @@ impl<'a> CpuEvaluator<'a> {
         if capped {
             let n_kept = (elements as usize).min(FLOOR_ELEMENTS);
             kept.reserve_exact(n_kept);
-            for (k, (s_local, w)) in elements_of(q, h).enumerate() {
+            for (k, (_, p, w)) in element_points(q, h).enumerate() {
                 if k < n_kept {
-                    let p = q.arc.point_at(s_local);
                     let wg = w * self.g_floor(p);
                     kept.push((p, wg));
                     rest += wg;
@@ -261,11 +260,11 @@ impl<'a> CpuEvaluator<'a> {
             }
         }
         let mut seen = 0usize;
-        for (s_local, w) in elements_of(q, h) {
+        for (s_local, pt, w) in element_points(q, h) {
             let (p, floor_wg) = if seen < kept.len() {
                 kept[seen]
             } else {
-                (q.arc.point_at(s_local), w)
+                (pt, w)
             };
             seen += 1;
             let s = self.sample(p);
@@ -399,8 +398,7 @@ impl<'a> CpuEvaluator<'a> {
         let mut sum_wg = 0.0f64;
         let l = q.arc.length;
         let (k0, k1) = cells(q.s0, l, h);
-        for (s_local, w) in elements_of(q, h) {
-            let p = q.arc.point_at(s_local);
+        for (_, p, w) in element_points(q, h) {
             let s = self.sample(p);
             let mut gsum = 0.0;
             for c in 0..n_o {
@@ -510,6 +508,19 @@ pub fn cell_weight(q: &EdgeQuery, h: f64, k: i64) -> f64 {
 /// evaluator (CPU, GPU packing, brute force) visits exactly these.
 pub fn elements(q: &EdgeQuery, h: f64) -> impl Iterator<Item = (f64, f64)> + '_ {
     elements_of(q, h)
+}
+
+/// The elements of [`elements`] as `(local arc length, point, weight)`, the points from
+/// one walk along the arc ([`Arc::walk`]: no sine or cosine per element).
+#[inline]
+fn element_points(q: &EdgeQuery, h: f64) -> impl Iterator<Item = (f64, DVec3, f64)> + '_ {
+    let (k0, k1) = cells(q.s0, q.arc.length, h);
+    let mut walk = q.arc.walk((k0 as f64 + 0.5) * h - q.s0, h);
+    (k0..k1).filter_map(move |k| {
+        let p = walk.next().expect("a walk has no end");
+        let w = cell_weight(q, h, k);
+        (w > 0.0).then_some(((k as f64 + 0.5) * h - q.s0, p, w))
+    })
 }
 
 #[inline]

@@ -358,8 +358,10 @@ pub fn walk_arc_split(
     let n = (l / fine).ceil().max(1.0) as usize;
     let at = |k: usize| l * k as f64 / n as f64;
     let mut last = 0.0;
+    let mut points = arc.walk(l / n as f64, l / n as f64);
     for k in 1..=n {
         let s = at(k);
+        let p = points.next().expect("an endless walk");
         if k < n && s < far {
             let next = at(k + 1);
             if next < far && next - last <= coarse {
@@ -367,7 +369,7 @@ pub fn walk_arc_split(
             }
         }
         last = s;
-        let i = world.voxel_index(arc.point_at(s))?;
+        let i = world.voxel_index(p)?;
         if world.goal[i] && world.free[i] {
             return Some(Some(s));
         }
