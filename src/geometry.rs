@@ -115,10 +115,11 @@ impl Arc {
     }
 
     /// The points at arc lengths `first`, `first` + `ds`, `first` + 2·`ds`, … (without
-    /// end: the caller stops), from two sines and cosines for the whole walk: the
-    /// turning angle advances by κ·ds per step by the angle-addition formulas, with
-    /// 1 − cos kept in its own stable form. Each point equals [`Self::point_at`] of its
-    /// arc length to within a few 1e-15 mm per step taken.
+    /// end: the caller stops), from four sines for the whole walk (of the step angle, the
+    /// first point's angle and their halves): the turning angle advances by κ·ds per
+    /// step by the angle-addition formulas, with 1 − cos kept in its own stable form.
+    /// Point k equals [`Self::point_at`] of its arc length to within
+    /// (k + 1)·2e-15 + 1e-13 mm (`tests/geometry.rs`).
     pub fn walk(&self, first: f64, ds: f64) -> ArcWalk {
         let d = self.kappa * ds;
         let h = (0.5 * d).sin();
