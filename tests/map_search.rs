@@ -648,6 +648,65 @@ fn capped_goal_edges_change_no_answer_of_the_map_search() {
 }
 
 #[test]
+fn the_turn_refinement_only_lowers_costs_and_each_new_path_passes_every_check() {
+    use needleplan::planner::refine::refine;
+    let scn = synthetic_scenario();
+    let (world, s, pts) = synthetic_world(&scn);
+    let eval = CpuEvaluator::new(&world.fields, &scn.cost).unwrap();
+    let shared = MapShared::new(&world, MapParams::for_world(&world));
+    let tasks = shell_tasks(&world, s.target, 6, 40);
+    let first: Vec<Option<PathResult>> = search_lockstep(&world, &shared, &eval, &tasks, 8)
+        .unwrap()
+        .into_iter()
+        .map(|o| o.path)
+        .collect();
+    let blocked = vec![false; tasks.len()];
+    let tol = 0.001;
+    let run = |tasks: &[(DVec3, DVec3)], paths: &[Option<PathResult>], e: &dyn EdgeEvaluator| {
+        let mut p = paths.to_vec();
+        let rep = refine(&world, &shared, e, tasks, &mut p, &blocked, tol).unwrap();
+        (p, rep)
+    };
+    let (after, rep) = run(&tasks, &first, &eval);
+    let mut changed = 0;
+    for (k, ((b, n), &(e, h))) in first.iter().zip(&after).zip(&tasks).enumerate() {
+        match (b, n) {
+            (Some(b), Some(n)) if rep.changed[k] => {
+                assert!(
+                    n.cost < b.cost * (1.0 - tol),
+                    "entry {k}: {} against {}",
+                    n.cost,
+                    b.cost
+                );
+                check_path(&world, &eval, n, &pts, e, h);
+                // Everything before the last primitive is kept; the primitive grows.
+                let m = b.arcs.len() - 2;
+                assert_eq!(n.arcs.len(), m + 2, "entry {k}");
+                assert_eq!(n.arcs[..m], b.arcs[..m], "entry {k}");
+                assert!(n.arcs[m].length > b.arcs[m].length, "entry {k}");
+                changed += 1;
+            }
+            (b, n) => {
+                assert!(!rep.changed[k]);
+                assert_eq!(b, n, "entry {k} changed unmarked");
+            }
+        }
+    }
+    assert!(changed >= 2, "{changed} paths of 40 refined");
+    // Reverse order, and an evaluator that ignores the caps: the same paths.
+    let (mut rt, mut rp) = (tasks.clone(), first.clone());
+    rt.reverse();
+    rp.reverse();
+    let (mut back, _) = run(&rt, &rp, &eval);
+    back.reverse();
+    assert_eq!(after, back);
+    let uncapped = Probe::new(&eval, false);
+    let (full, rep2) = run(&tasks, &first, &uncapped);
+    assert_eq!(after, full);
+    assert_eq!(rep, rep2);
+}
+
+#[test]
 fn the_second_look_returns_only_paths_below_its_bound_and_each_passes_every_check() {
     use needleplan::planner::map::{search_second_look, SECOND_LOOKS};
     let scn = synthetic_scenario();

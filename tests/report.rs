@@ -757,6 +757,7 @@ fn ten_thousand_entries_in_headless_chromium() {
             search_end: None,
             map_exchange: false,
             map_second_look: false,
+            map_refined: false,
             method: feasible.then(|| "curve".to_string()),
             cost,
             length_mm: feasible.then_some(70.0),

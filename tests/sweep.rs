@@ -769,13 +769,47 @@ fn entries_improved_by_the_neighbour_exchange_are_marked_and_report_their_map_pa
             (None, Some(_)) => panic!("entry {} lost its path", a.id),
             _ => {}
         }
-        if !a.map_exchange && !a.map_second_look {
+        if !a.map_exchange && !a.map_second_look && !a.map_refined {
             assert_eq!(
                 a.cost, b.cost,
                 "entry {} changed without the exchange",
                 a.id
             );
         }
+    }
+}
+
+#[test]
+fn entries_whose_turn_the_refinement_lengthened_are_marked_and_cost_less_than_without_it() {
+    // The lattice turns in whole primitives; the refinement (D17, `planner::refine`)
+    // tries each map path's last primitive at 1.25–2× its length and takes a cheaper
+    // path. It runs last, so the same run without it differs only in the marked rows.
+    let res = results::read_results(baseline()).expect("baseline results");
+    let marked: Vec<_> = res.entries.iter().filter(|r| r.map_refined).collect();
+    assert!(
+        marked.len() >= 5,
+        "only {} entries refined on the phantom",
+        marked.len()
+    );
+    let d = tmp();
+    let mut scn = scenario();
+    scn.planner.map_refine = false;
+    run_in_pool(2, &scn, &opts(d.path()));
+    let off = results::read_results(d.path()).expect("results");
+    assert!(off.entries.iter().all(|r| !r.map_refined));
+    for (a, b) in res.entries.iter().zip(&off.entries) {
+        assert_eq!(a.id, b.id);
+        if a.map_refined {
+            assert_eq!(a.method.as_deref(), Some("map"), "entry {}", a.id);
+            let (x, y) = (a.cost.expect("a cost"), b.cost.expect("a cost"));
+            assert!(x < y, "entry {}: {x} is not below {y}", a.id);
+            assert!(a.map_feasible && a.map_cost == a.cost, "entry {}", a.id);
+        } else {
+            assert_eq!(a.cost, b.cost, "entry {}", a.id);
+            assert_eq!(a.method, b.method, "entry {}", a.id);
+        }
+        assert_eq!(a.map_exchange, b.map_exchange, "entry {}", a.id);
+        assert_eq!(a.map_second_look, b.map_second_look, "entry {}", a.id);
     }
 }
 

@@ -17,6 +17,7 @@ pub mod multigrid;
 pub mod policy;
 pub mod profile;
 pub mod recount;
+pub mod refine;
 pub mod rrt_star;
 mod site_tree;
 mod voxel_order;

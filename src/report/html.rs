@@ -558,6 +558,7 @@ mod tests {
             search_end: None,
             map_exchange: false,
             map_second_look: false,
+            map_refined: false,
             method: cost.map(|_| "curve".into()),
             cost,
             length_mm: cost.map(|_| 60.0),

@@ -248,6 +248,7 @@ mod tests {
             search_end: None,
             map_exchange: false,
             map_second_look: false,
+            map_refined: false,
             method: cost.map(|_| "rrt".to_string()),
             cost,
             length_mm: cost.map(|_| 50.0),

@@ -166,6 +166,7 @@ impl Default for PlannerParams {
             map_max_edges: 6_000,
             map_exchange_candidates: 16,
             map_second_look: 1.75,
+            map_refine: true,
         }
     }
 }

@@ -479,6 +479,9 @@ pub struct PlannerParams {
     /// turns it off, and with it the search again of an entry the estimate fooled
     /// (`sweep::exchange`).
     pub map_second_look: f64,
+    /// Map search: at the end of a sweep, each path's last turn is tried at 1.25–2×
+    /// its primitive's length (`planner::refine`; default true).
+    pub map_refine: bool,
 }
 
 impl Scenario {

@@ -1,6 +1,7 @@
 //! Stage **exchange** (D17): once every entry of a map sweep is planned, the neighbour
-//! exchange ([`planner::exchange`]) runs over the finished lines, and each entry whose
-//! path it improved gets the new path, cost and exact clearance. A map run computes
+//! exchange ([`planner::exchange`]) runs over the finished lines, then the second look
+//! and, last, the turn refinement ([`planner::refine`]); each entry whose path they
+//! improved gets the new path, cost and exact clearance. A map run computes
 //! every profile after that, from the stored paths ([`fill_profiles`]).
 //!
 //! It reads only the lines (the journal), so a resumed run, and the merge of shards,
@@ -72,9 +73,12 @@ pub struct ExchangeSummary {
     pub looked: usize,
     pub look_improved: usize,
     pub look_edges: u64,
-    /// Paths the exchange or the second look took whose exact recount was not below
-    /// the entry's reported cost: the entry kept its path.
+    /// Paths the exchange, the second look or the refinement took whose exact recount
+    /// was not below the entry's reported cost: the entry kept its path.
     pub reverted: usize,
+    /// Entries whose own path the junction refinement made cheaper
+    /// ([`planner::refine`]), and kept so to the end.
+    pub refined: usize,
     pub seconds: f64,
 }
 
@@ -82,7 +86,8 @@ impl std::fmt::Display for ExchangeSummary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "map exchange: {} entries took a cheaper path from a neighbour's ({} of them had none), {} rounds, {} edges; second look: {} of {} entries cheaper, {} edges; {} taken paths not cheaper when recounted exactly (kept the old); {:.2} s",
+            "map exchange: {} entries refined a turn; {} entries took a cheaper path from a neighbour's ({} of them had none), {} rounds, {} edges; second look: {} of {} entries cheaper, {} edges; {} taken paths not cheaper when recounted exactly (kept the old); {:.2} s",
+            self.refined,
             self.improved,
             self.gained,
             self.rounds,
@@ -315,9 +320,10 @@ fn apply_with(
     let prm = ExchangeParams::for_world(world);
     let original = paths.clone();
     let mut rep = exchange(world, eval, &poses, &mut paths, &blocked, &prm)?;
-    // The exchange and the second look compare the evaluator's costs, which may be
-    // below the exact ones (`planner::recount`): a path they took is kept only when its
-    // exact recount is below the cost the entry had before (itself recounted).
+    // The exchange, the refinement and the second look compare the evaluator's costs,
+    // which may be below the exact ones (`planner::recount`): a path they took is kept
+    // only when its exact recount is below the cost the entry had before (itself
+    // recounted).
     let mut reverted = keep_cheaper(world, &mut paths, &original, &mut rep.changed)?;
     // Per entry: its path came from the exchange (else from its own search or RRT*).
     let mut joined = rep.changed.clone();
@@ -329,16 +335,25 @@ fn apply_with(
         ended(SearchEnd::Settled) || ended(SearchEnd::NoGain { edges: 0 })
     };
     let eligible: Vec<bool> = lines.iter().map(found).collect();
-    let mut look = second_look(
-        world, eval, &poses, &mut paths, &blocked, &eligible, &prm, &mut rep,
-    )?;
+    let mut look = second_look(world, eval, &poses, &mut paths, &eligible, &prm, &mut rep)?;
     for (i, &c) in look.changed.iter().enumerate() {
         if c {
             joined[i] = false;
         }
     }
+    // The exchange again, from the entries the second look changed, so that their
+    // neighbours may join the new corridors.
     let mut later = look.changed.clone();
-    if let Some(again) = &look.exchange {
+    if later.iter().any(|&c| c) {
+        let again = planner::exchange::exchange_from(
+            world,
+            eval,
+            &poses,
+            &mut paths,
+            &blocked,
+            &prm,
+            look.changed.clone(),
+        )?;
         rep.rounds += again.rounds;
         rep.gained += again.gained;
         for i in 0..rep.edges.len() {
@@ -357,6 +372,26 @@ fn apply_with(
             joined[i] = rep.changed[i];
         }
     }
+    // Last, every path's last turn off the lattice ([`planner::refine`]): it only
+    // replaces a path by a cheaper one, so it changes nothing that came before.
+    let mut turned = vec![false; paths.len()];
+    if world.planner.map_refine {
+        let before = paths.clone();
+        let refined = planner::refine::refine(
+            world,
+            world.map_shared(),
+            eval,
+            &poses,
+            &mut paths,
+            &blocked,
+            prm.tolerance,
+        )?;
+        for (e, r) in rep.edges.iter_mut().zip(&refined.edges) {
+            *e += r;
+        }
+        turned = refined.changed;
+        reverted += keep_cheaper(world, &mut paths, &before, &mut turned)?;
+    }
     let summary = ExchangeSummary {
         rounds: rep.rounds,
         improved: joined.iter().filter(|&&j| j).count(),
@@ -368,6 +403,7 @@ fn apply_with(
             .count(),
         look_edges: look.edges,
         reverted,
+        refined: turned.iter().filter(|&&t| t).count(),
         seconds: 0.0,
     };
     let exact = world.cost.clearance == crate::scenario::Clearance::Exact;
@@ -379,7 +415,7 @@ fn apply_with(
         .enumerate()
         .try_for_each(|(i, (l, p))| -> Result<()> {
             l.row.edges_evaluated += rep.edges[i];
-            if !(joined[i] || look.changed[i]) {
+            if !(joined[i] || look.changed[i] || turned[i]) {
                 return Ok(());
             }
             let mut p = p.take().expect("a changed entry has a path");
@@ -389,7 +425,8 @@ fn apply_with(
             let r = &mut l.row;
             r.map_feasible = true;
             r.map_exchange = joined[i];
-            r.map_second_look = !joined[i];
+            r.map_second_look = look.changed[i] && !joined[i];
+            r.map_refined = turned[i];
             r.map_cost = Some(p.cost);
             r.method = Some("map".into());
             r.cost = Some(p.cost);
@@ -413,8 +450,6 @@ struct Look {
     edges: u64,
     /// Per entry: the second look gave it a cheaper path.
     changed: Vec<bool>,
-    /// The exchange run again from the entries it changed.
-    exchange: Option<ExchangeReport>,
 }
 
 /// Under the exact model, for each entry marked `changed`: recounts its path's cost
@@ -501,7 +536,6 @@ fn second_look(
     eval: &(dyn EdgeEvaluator + Sync),
     poses: &[(DVec3, DVec3)],
     paths: &mut [Option<PathResult>],
-    blocked: &[bool],
     eligible: &[bool],
     prm: &ExchangeParams,
     rep: &mut ExchangeReport,
@@ -511,7 +545,6 @@ fn second_look(
         entries: 0,
         edges: 0,
         changed: vec![false; n],
-        exchange: None,
     };
     let ratio = world.planner.map_second_look;
     if ratio <= 0.0 {
@@ -569,17 +602,6 @@ fn second_look(
             paths[i] = Some(p);
             look.changed[i] = true;
         }
-    }
-    if look.changed.iter().any(|&c| c) {
-        look.exchange = Some(planner::exchange::exchange_from(
-            world,
-            eval,
-            poses,
-            paths,
-            blocked,
-            prm,
-            look.changed.clone(),
-        )?);
     }
     Ok(look)
 }

@@ -378,6 +378,7 @@ fn entry_line(
         search_end: o.map_end.map(|e| e.label()),
         map_exchange: false,
         map_second_look: false,
+        map_refined: false,
         method: best.map(|p| method_name(p.method).to_string()),
         cost: best.map(|p| p.cost),
         length_mm: best.map(|p| p.length),

@@ -66,6 +66,10 @@ pub struct EntryRow {
     /// neighbours'.
     #[serde(default)]
     pub map_second_look: bool,
+    /// The chosen path's last turn was lengthened off the lattice by the map search's
+    /// refinement (D17, `planner::refine`), after any exchange or second look.
+    #[serde(default)]
+    pub map_refined: bool,
     /// `line`, `curve`, `rrt`, `map`, or None when no path is feasible.
     pub method: Option<String>,
     pub cost: Option<f64>,
@@ -134,6 +138,7 @@ pub(crate) fn test_line_row(id: usize, position: [f64; 3], cost: Option<f64>) ->
         search_end: None,
         map_exchange: false,
         map_second_look: false,
+        map_refined: false,
         method: cost.map(|_| "line".to_string()),
         cost,
         length_mm: cost.map(|_| 70.0),
@@ -245,7 +250,7 @@ pub fn to_csv(rows: &[EntryRow], classes: &[String]) -> String {
     for c in classes {
         s.push_str(&format!(",min_dist_{c}_mm"));
     }
-    s.push_str(",placement_tolerance_mm,rrt_first_iteration,iterations_used,edges_evaluated,closest_goal_mm,tree_extent_mm,start_blocked,heading_blocked,search_end,map_exchange,map_second_look\n");
+    s.push_str(",placement_tolerance_mm,rrt_first_iteration,iterations_used,edges_evaluated,closest_goal_mm,tree_extent_mm,start_blocked,heading_blocked,search_end,map_exchange,map_second_look,map_refined\n");
     for r in rows {
         s.push_str(&format!(
             "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
@@ -289,10 +294,11 @@ pub fn to_csv(rows: &[EntryRow], classes: &[String]) -> String {
             None => s.push_str(",,,,"),
         }
         s.push_str(&format!(
-            ",{},{},{}\n",
+            ",{},{},{},{}\n",
             r.search_end.as_deref().unwrap_or(""),
             r.map_exchange,
-            r.map_second_look
+            r.map_second_look,
+            r.map_refined
         ));
     }
     s
