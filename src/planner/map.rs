@@ -335,6 +335,20 @@ impl MapShared {
     }
 }
 
+impl MapShared {
+    /// The search's walk of an arc ([`walk_arc_split`]): at the voxel spacing over the
+    /// part that cannot be in the goal (farther from the goal's box than its start's
+    /// distance), at the element spacing after.
+    pub fn walk(&self, world: &World, arc: &Arc) -> Option<Option<f64>> {
+        let (lo, hi) = self.ctg.goal_box;
+        let gap = (lo - arc.start)
+            .max(arc.start - hi)
+            .max(DVec3::ZERO)
+            .length();
+        walk_arc_split(world, arc, gap, self.coarse_walk, self.walk)
+    }
+}
+
 /// Walks `arc` at (at most) `spacing` mm, from its first step to its end: `None` when a
 /// point is not free before the goal is reached; else the arc length at which it first
 /// enters the goal (if it does). Points outside the grid are not free.
