@@ -828,6 +828,8 @@ fn entries_improved_by_the_second_look_are_marked_and_cost_less_than_without_it(
         return;
     }
     let mut scn = Scenario::load(&root.join("scenarios/mni-stn-left-2mm.toml")).expect("scenario");
+    // The second look alone: the turn refinement, which runs after it, off in both runs.
+    scn.planner.map_refine = false;
     let on = tmp();
     run_in_pool(2, &scn, &opts(on.path()));
     let res = results::read_results(on.path()).expect("results");
