@@ -30,14 +30,14 @@ use crate::cost::{EdgeEval, EdgeEvaluator, EdgeQuery};
 use crate::error::Result;
 use crate::geometry::Arc;
 
-/// The lengths given to the last primitive, as fractions of its own (1 itself is
-/// taken with other goal points only).
+/// The lengths given to the last primitive, as fractions of its own.
 pub const FRACTIONS: [f64; 4] = [1.25, 1.5, 1.75, 2.0];
 
 /// The last primitive's bending plane as it is and turned about its start heading by
-/// ±15° (a third of the spacing of the default 8 directions; ±22.5° and ±10°/±20°
-/// left more entries of the 2 mm case above 1.02× the best known path, ±30° as well
-/// cost 40 % more edges for 5 fewer).
+/// ±15° (a third of the 45° between the default 8 directions). On the 2 mm STN case
+/// ±22.5° left an entry above 1.05× the best known path; ±15° and ±30°, or ±10° and
+/// ±20°, cost 58 % more edges for 5 to 7 fewer entries above 1.02×
+/// (`docs/map-search.md`).
 pub const ROTATIONS_DEG: [f64; 3] = [0.0, 15.0, -15.0];
 
 /// Goal points tried from each end pose besides the path's own end.
@@ -52,7 +52,7 @@ pub struct RefineReport {
     pub changed: Vec<bool>,
 }
 
-/// One candidate of an entry: the fraction's index, the goal arc, and the cost before it.
+/// One candidate of an entry.
 struct Cand {
     /// Index of the base arc in the path, and the base arc at its new length.
     k: usize,
