@@ -75,7 +75,7 @@ pub fn run(a: PlanArgs) -> Result<()> {
     drop(eval);
     if let (Some(e), Some(c)) = (&from_sweep, taken) {
         println!(
-            "map       the sweep's path of entry {} ({}): cost {c:.4} here, against {} from this entry's own search",
+            "map       the sweep's path of entry {} ({}{}): cost {c:.4} here, against {} from this entry's own search",
             e.row.id,
             if e.row.map_exchange {
                 "from its neighbour exchange"
@@ -83,6 +83,11 @@ pub fn run(a: PlanArgs) -> Result<()> {
                 "from its second look"
             } else {
                 "the sweep's own search"
+            },
+            if e.row.map_refined {
+                ", its last turn refined"
+            } else {
+                ""
             },
             own_map_cost.map_or("none".to_string(), |o| format!("{o:.4}"))
         );
