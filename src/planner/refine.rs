@@ -7,7 +7,7 @@
 //! ℓ = 6 mm). For each map path of two or more arcs this step keeps everything before
 //! its last primitive P (the arc before the final one) and gives P the lengths
 //! [`FRACTIONS`] × its own, from the same start and with the same curvature, in its
-//! own bending plane and in the planes turned by [`ROTATIONS_DEG`] about its start
+//! own bending plane and in the planes turned by ±15° about its start
 //! heading. From each end pose one arc (κ ≤ κ_max) goes to the goal: to the path's own
 //! end point and to the [`TARGETS`] nearest goal points (by chord) ahead and within
 //! reach, as the search's goal connections do, cut where it enters the goal.
@@ -33,12 +33,14 @@ use crate::geometry::Arc;
 /// The lengths given to the last primitive, as fractions of its own.
 pub const FRACTIONS: [f64; 4] = [1.25, 1.5, 1.75, 2.0];
 
-/// The last primitive's bending plane as it is and turned about its start heading by
-/// ±15° (a third of the 45° between the default 8 directions). On the 2 mm STN case
-/// ±22.5° left an entry above 1.05× the best known path; ±15° and ±30°, or ±10° and
-/// ±20°, cost 58 % more edges for 5 to 7 fewer entries above 1.02×
+/// The bending planes of the last primitive: its own, and turned about its start
+/// heading by ±15° (a third of the 45° between the default 8 directions), each with
+/// how many of [`FRACTIONS`] it takes (the turned planes the two shortest). On the
+/// 2 mm STN case ±22.5° left an entry above 1.05× the best known path; ±15° and ±30°,
+/// or ±10° and ±20°, cost 58 % more edges for 5 to 7 fewer entries above 1.02×; the
+/// turned planes at all four lengths, 15 % more edges for 2 more entries cheaper
 /// (`docs/map-search.md`).
-pub const ROTATIONS_DEG: [f64; 3] = [0.0, 15.0, -15.0];
+pub const PLANES: [(f64, usize); 3] = [(0.0, 4), (15.0, 2), (-15.0, 2)];
 
 /// Goal points tried from each end pose besides the path's own end.
 pub const TARGETS: usize = 1;
@@ -83,7 +85,6 @@ pub fn refine(
     let dens_min = world.cost.a1 + world.cost.a2;
     let l_min: Vec<f64> = poses.iter().map(|p| world.l_min(p.0)).collect();
     let fr = &FRACTIONS;
-    let fmax = fr[fr.len() - 1];
     let sel: Vec<bool> = (0..n)
         .map(|i| {
             !blocked[i]
@@ -131,12 +132,12 @@ pub fn refine(
             });
             s += a.length;
         }
-        for &v in &ROTATIONS_DEG {
+        for &(v, nf) in &PLANES {
             let Some((k, prim)) = base(p, v) else {
                 continue;
             };
             let mut lo = 0.0;
-            for &f in fr {
+            for &f in &fr[..nf] {
                 let hi = f * prim.length;
                 let whole = Arc { length: hi, ..prim };
                 queries.push(EdgeQuery {
@@ -173,17 +174,17 @@ pub fn refine(
             let end = p.arcs[m].end();
             let mut v = Vec::new();
             let mut at = m;
-            for &var in &ROTATIONS_DEG {
+            for &(var, nf) in &PLANES {
                 let Some((k, prim)) = base(p, var) else {
                     continue;
                 };
-                let pieces = &r[at..at + fr.len()];
-                at += fr.len();
+                let pieces = &r[at..at + nf];
+                at += nf;
                 if r[..k].iter().any(|e| e.collides || !e.cost.is_finite()) {
                     continue;
                 }
                 let ext = Arc {
-                    length: fmax * prim.length,
+                    length: fr[nf - 1] * prim.length,
                     ..prim
                 };
                 // The extension's free walk once; per fraction only where it fails.
