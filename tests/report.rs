@@ -379,17 +379,30 @@ fn a_model_built_ahead_gives_the_same_report_files() {
         }
         d
     };
-    let (now, ahead, other) = (copy("model-now"), copy("model-ahead"), copy("model-other"));
+    let (now, ahead, other, given) = (
+        copy("model-now"),
+        copy("model-ahead"),
+        copy("model-other"),
+        copy("model-given"),
+    );
     needleplan::report::after_sweep(&scn, &now, false).unwrap();
     let model = needleplan::report::ReportModel::build(&scn).unwrap();
-    needleplan::report::after_sweep_with(&scn, &ahead, false, Some(model)).unwrap();
+    needleplan::report::after_sweep_with(&scn, &ahead, false, Some(model), None).unwrap();
+    // The results, paths and profiles handed over in memory, as `sweep` hands over what
+    // it wrote (that they equal the files: `tests/sweep.rs`).
+    let written = needleplan::sweep::results::Written {
+        results: needleplan::sweep::results::read_results(out).unwrap(),
+        paths: needleplan::report::read_paths(out).unwrap(),
+        profiles: needleplan::report::read_profiles(out).unwrap(),
+    };
+    needleplan::report::after_sweep_with(&scn, &given, false, None, Some(written)).unwrap();
     // A model of another scenario (CSF no longer carved out of the cortex, so another
     // mesh) is not used.
     let mut renamed = scn.clone();
     assert!(!renamed.labels.no_entry.is_empty());
     renamed.labels.no_entry.clear();
     let foreign = needleplan::report::ReportModel::build(&renamed).unwrap();
-    needleplan::report::after_sweep_with(&scn, &other, false, Some(foreign)).unwrap();
+    needleplan::report::after_sweep_with(&scn, &other, false, Some(foreign), None).unwrap();
     let strip = |t: String| {
         t.lines()
             .map(|l| match l.find("report generated ") {
@@ -406,7 +419,7 @@ fn a_model_built_ahead_gives_the_same_report_files() {
         "best_paths.mrk.json",
     ] {
         let a = std::fs::read(now.join(f)).unwrap();
-        for d in [&ahead, &other] {
+        for d in [&ahead, &other, &given] {
             let b = std::fs::read(d.join(f)).unwrap();
             if f == "report.html" {
                 let (a, b) = (

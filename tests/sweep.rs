@@ -75,6 +75,24 @@ fn tmp() -> tempfile::TempDir {
 }
 
 #[test]
+fn a_finished_run_hands_over_what_it_wrote() {
+    // The report of a sweep takes the results, paths and profiles from the run instead
+    // of reading them back: they must be the files' contents exactly.
+    let d = tmp();
+    let rep = run_in_pool(2, &scenario(), &opts(d.path()));
+    let w = rep
+        .written
+        .expect("a finished run hands over what it wrote");
+    assert_eq!(w.results, results::read_results(d.path()).unwrap());
+    assert_eq!(w.paths, results::read_paths(d.path()).unwrap());
+    assert_eq!(
+        w.profiles,
+        needleplan::report::read_profiles(d.path()).unwrap()
+    );
+    assert!(!w.paths.is_empty() && !w.profiles.is_empty());
+}
+
+#[test]
 fn one_and_two_threads_give_identical_results() {
     let d = tmp();
     run_in_pool(1, &scenario(), &opts(d.path()));

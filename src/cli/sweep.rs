@@ -66,7 +66,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
     match &rep.summary {
         Some(s) => {
             println!("{s}");
-            after_sweep_with(&scn, &out, !a.no_figures, model)?;
+            after_sweep_with(&scn, &out, !a.no_figures, model, rep.written)?;
             eprintln!("results in {}", out.display());
         }
         None => eprintln!(
@@ -139,7 +139,7 @@ fn sweep_targets(
 /// GPU adapter only skips them with a warning), then the cortex map meshes, the
 /// best-path markups and `report.html` ([`needleplan::report::after_sweep`]).
 pub fn after_sweep(scn: &Scenario, dir: &std::path::Path, figures: bool) -> Result<()> {
-    after_sweep_with(scn, dir, figures, None)
+    after_sweep_with(scn, dir, figures, None, None)
 }
 
 /// [`after_sweep`] with the report's model built ahead
@@ -149,10 +149,11 @@ fn after_sweep_with(
     dir: &std::path::Path,
     figures: bool,
     model: Option<needleplan::idle::IdleJob<needleplan::Result<needleplan::report::ReportModel>>>,
+    written: Option<needleplan::sweep::results::Written>,
 ) -> Result<()> {
     // The model built in idle time is used only if it is ready (and built without error).
     let ahead = model.and_then(|job| job.ready()).and_then(|m| m.ok());
-    let done = needleplan::report::after_sweep_with(scn, dir, figures, ahead)?;
+    let done = needleplan::report::after_sweep_with(scn, dir, figures, ahead, written)?;
     report_written(&done.figures);
     if let Some(e) = &done.figures_skipped {
         eprintln!("warning: Fig. 7 and 8 skipped: {e}");

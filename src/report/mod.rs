@@ -302,17 +302,20 @@ impl ReportModel {
 /// Fig. 7 and 8 (with `figures`; a missing GPU adapter only skips them, saying why),
 /// then the cortex map meshes, the best-path markups and `report.html`.
 pub fn after_sweep(scn: &crate::Scenario, dir: &Path, figures: bool) -> Result<AfterSweep> {
-    after_sweep_with(scn, dir, figures, None)
+    after_sweep_with(scn, dir, figures, None, None)
 }
 
 /// [`after_sweep`] with the report's model of `scn` built ahead (e.g. in idle time by
-/// [`ReportModel::in_idle_time`]); a model built for another scenario is built again
-/// here. The files written are the same either way.
+/// [`ReportModel::in_idle_time`]; a model built for another scenario is built again
+/// here), and with the results, paths and profiles the sweep just wrote into `dir`
+/// (`written`, from [`crate::sweep::SweepReport`]) instead of reading them back. The
+/// files written are the same either way (`tests/report.rs`).
 pub fn after_sweep_with(
     scn: &crate::Scenario,
     dir: &Path,
     figures: bool,
     ahead: Option<ReportModel>,
+    written: Option<results::Written>,
 ) -> Result<AfterSweep> {
     use crate::render::figures::from_sweep;
     let t = std::time::Instant::now();
@@ -328,19 +331,23 @@ pub fn after_sweep_with(
     // Reading back the results, the model (then its cortex mesh) and the paths are
     // independent; so are the figures and the exports, slices and T1 (the report, which
     // embeds the figures and lists every file, comes last).
-    let (res, (model, (paths, profiles))) = rayon::join(
-        || results::read_results(dir),
-        || {
-            rayon::join(
-                || match ahead {
-                    Some(m) => Ok(m),
-                    None => ReportModel::build(scn),
-                },
+    let (read, model) = rayon::join(
+        || -> Result<_> {
+            if let Some(w) = written {
+                return Ok((w.results, w.paths, w.profiles));
+            }
+            let (res, (paths, profiles)) = rayon::join(
+                || results::read_results(dir),
                 || rayon::join(|| read_paths(dir), || read_profiles(dir)),
-            )
+            );
+            Ok((res?, paths?, profiles?))
+        },
+        || match ahead {
+            Some(m) => Ok(m),
+            None => ReportModel::build(scn),
         },
     );
-    let (res, model, paths, profiles) = (res?, model?, paths?, profiles?);
+    let ((res, paths, profiles), model) = (read?, model?);
     let ReportModel {
         eff,
         vol,

@@ -130,8 +130,8 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary> {
         scn.load_model()?
     };
     let surface = super::tolerance::SurfaceGraph::new(&model, &vol);
-    let (summary, res) = results::write_final(out, lines, &classes, Some(&surface))?;
-    write_maps_from(out, &vol, &res)?;
+    let (summary, written) = results::write_final(out, lines, &classes, Some(&surface))?;
+    write_maps_from(out, &vol, &written.results)?;
     let mut m = m0.clone();
     m.shard = None;
     m.subcommand = Some("merge".into());

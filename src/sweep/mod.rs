@@ -281,6 +281,8 @@ pub struct SweepReport {
     pub fields_seconds: f64,
     /// The neighbour exchange of a whole map run (D17), when it ran.
     pub exchange: Option<ExchangeSummary>,
+    /// What a finished run wrote (for its report, without reading it back).
+    pub written: Option<results::Written>,
 }
 
 /// The seed of one planner run (D6): depends only on the global seed, the entry's

@@ -425,9 +425,20 @@ impl std::fmt::Display for Summary {
     }
 }
 
+/// What [`write_final`] wrote, as it wrote it: what the report of the run reads, handed
+/// over in memory instead of read back (`report::after_sweep_with`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Written {
+    /// `results.json`.
+    pub results: ResultsFile,
+    /// `paths.json` ([`read_paths`]).
+    pub paths: Vec<(usize, PathRecord)>,
+    /// `profiles.json` by entry id.
+    pub profiles: std::collections::HashMap<usize, crate::planner::profile::ProfileRecord>,
+}
+
 /// Writes `results.csv`, `results.json`, `paths.json`, `profiles.json` and `summary.json` into `dir`
-/// from journal lines (sorted by id here); returns the summary and the results as
-/// written. With `surface` (the brain surface the entries lie on), `lines` must be
+/// from journal lines (sorted by id here); returns the summary and what was written. With `surface` (the brain surface the entries lie on), `lines` must be
 /// every entry of the sweep and each row gets its placement tolerance
 /// ([`super::tolerance`]); a shard passes `None` and leaves it to the merge.
 pub fn write_final(
@@ -435,7 +446,7 @@ pub fn write_final(
     mut lines: Vec<JournalLine>,
     classes: &[String],
     surface: Option<&SurfaceGraph>,
-) -> Result<(Summary, ResultsFile)> {
+) -> Result<(Summary, Written)> {
     lines.sort_by_key(|l| l.row.id);
     // The rows (after the placement tolerances) go to three files; the paths and the
     // profiles, which do not depend on them, to two more: all written (each through a
@@ -491,7 +502,21 @@ pub fn write_final(
     let (rows, (paths, profiles)) = rayon::join(rows_files, path_files);
     paths?;
     profiles?;
-    rows
+    let (summary, results) = rows?;
+    let mut written = Written {
+        results,
+        paths: Vec::new(),
+        profiles: Default::default(),
+    };
+    for l in lines {
+        if let Some(p) = l.path {
+            written.paths.push((l.row.id, p));
+        }
+        if let Some(p) = l.profile {
+            written.profiles.insert(l.row.id, p);
+        }
+    }
+    Ok((summary, written))
 }
 
 /// The `results.json` document.

@@ -225,6 +225,7 @@ fn run_sweep_from(
     let planning_seconds = tp.elapsed().as_secs_f64();
     let planned_now = lines.len() - resumed;
     let all_lines = lines;
+    let mut written = None;
     let summary = if all_lines.len() == mine.len() {
         // A shard holds only some entries, so its placement tolerances wait for the merge.
         let surface = opts
@@ -232,13 +233,14 @@ fn run_sweep_from(
             .is_none()
             .then(|| super::tolerance::SurfaceGraph::new(&prep.scn, &prep.vol));
         let t = Instant::now();
-        let (summary, res) =
+        let (summary, w) =
             results::write_final(&opts.out, all_lines, &prep.classes, surface.as_ref())?;
         stages.done("write", t);
         let t = Instant::now();
-        write_maps_from(&opts.out, &prep.vol, &res)?;
+        write_maps_from(&opts.out, &prep.vol, &w.results)?;
         stages.done("maps", t);
         finish(&mut run.manifest, opts, prep, t0, stages.0)?;
+        written = Some(w);
         Some(summary)
     } else {
         None
@@ -255,6 +257,7 @@ fn run_sweep_from(
         filters: prep.filters.clone(),
         fields_seconds: prep.fields_seconds,
         exchange,
+        written,
     })
 }
 
