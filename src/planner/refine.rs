@@ -26,7 +26,7 @@ use rayon::prelude::*;
 
 use super::map::MapShared;
 use super::{Method, PathResult, World};
-use crate::cost::{EdgeEval, EdgeEvaluator, EdgeQuery};
+use crate::cost::{EdgeEval, EdgeEvaluator, EdgeQuery, MAX_CLASSES};
 use crate::error::Result;
 use crate::geometry::Arc;
 
@@ -62,7 +62,7 @@ struct Cand {
     goal: Arc,
     /// Cost of the path up to the goal arc, and its clearance per class there.
     before: f64,
-    min_dist: [f32; crate::cost::MAX_CLASSES],
+    min_dist: [f32; MAX_CLASSES],
 }
 
 /// Refines every path in `paths` (in place) whose entry is not `blocked`; `poses` are the
@@ -189,12 +189,18 @@ pub fn refine(
                 };
                 // The extension's free walk once; per fraction only where it fails.
                 let all_free = shared.walk(world, &ext) == Some(None);
+                // The cost and the clearance per class of the path so far.
+                let low = |m: [f32; MAX_CLASSES], e: &EdgeEval| -> [f32; MAX_CLASSES] {
+                    std::array::from_fn(|o| m[o].min(e.min_dist[o]))
+                };
                 let mut before: f64 = r[..k].iter().map(|e| e.cost).sum();
+                let mut near = r[..k].iter().fold([f32::INFINITY; MAX_CLASSES], low);
                 for (f, e) in pieces.iter().enumerate() {
                     if e.collides || !e.cost.is_finite() {
                         break;
                     }
                     before += e.cost;
+                    near = low(near, e);
                     let t = fr[f] * prim.length;
                     if !all_free && shared.walk(world, &Arc { length: t, ..prim }) != Some(None) {
                         break;
@@ -227,12 +233,7 @@ pub fn refine(
                                 prim: Arc { length: t, ..prim },
                                 goal: a,
                                 before,
-                                min_dist: (0..k)
-                                    .map(|j| &r[j])
-                                    .chain(&pieces[..=f])
-                                    .fold([f32::INFINITY; crate::cost::MAX_CLASSES], |m, e| {
-                                        std::array::from_fn(|o| m[o].min(e.min_dist[o]))
-                                    }),
+                                min_dist: near,
                             });
                         }
                     }

@@ -76,8 +76,7 @@ pub struct ExchangeSummary {
     /// Paths the exchange, the second look or the refinement took whose exact recount
     /// was not below the entry's reported cost: the entry kept its path.
     pub reverted: usize,
-    /// Entries whose own path the junction refinement made cheaper
-    /// ([`planner::refine`]), and kept so to the end.
+    /// Entries whose path the turn refinement made cheaper ([`planner::refine`]).
     pub refined: usize,
     pub seconds: f64,
 }
@@ -320,7 +319,7 @@ fn apply_with(
     let prm = ExchangeParams::for_world(world);
     let original = paths.clone();
     let mut rep = exchange(world, eval, &poses, &mut paths, &blocked, &prm)?;
-    // The exchange, the refinement and the second look compare the evaluator's costs,
+    // The exchange, the second look and the refinement compare the evaluator's costs,
     // which may be below the exact ones (`planner::recount`): a path they took is kept
     // only when its exact recount is below the cost the entry had before (itself
     // recounted).
@@ -335,25 +334,16 @@ fn apply_with(
         ended(SearchEnd::Settled) || ended(SearchEnd::NoGain { edges: 0 })
     };
     let eligible: Vec<bool> = lines.iter().map(found).collect();
-    let mut look = second_look(world, eval, &poses, &mut paths, &eligible, &prm, &mut rep)?;
+    let mut look = second_look(
+        world, eval, &poses, &mut paths, &blocked, &eligible, &prm, &mut rep,
+    )?;
     for (i, &c) in look.changed.iter().enumerate() {
         if c {
             joined[i] = false;
         }
     }
-    // The exchange again, from the entries the second look changed, so that their
-    // neighbours may join the new corridors.
     let mut later = look.changed.clone();
-    if later.iter().any(|&c| c) {
-        let again = planner::exchange::exchange_from(
-            world,
-            eval,
-            &poses,
-            &mut paths,
-            &blocked,
-            &prm,
-            look.changed.clone(),
-        )?;
+    if let Some(again) = &look.exchange {
         rep.rounds += again.rounds;
         rep.gained += again.gained;
         for i in 0..rep.edges.len() {
@@ -450,6 +440,8 @@ struct Look {
     edges: u64,
     /// Per entry: the second look gave it a cheaper path.
     changed: Vec<bool>,
+    /// The exchange run again from the entries it changed.
+    exchange: Option<ExchangeReport>,
 }
 
 /// Under the exact model, for each entry marked `changed`: recounts its path's cost
@@ -536,6 +528,7 @@ fn second_look(
     eval: &(dyn EdgeEvaluator + Sync),
     poses: &[(DVec3, DVec3)],
     paths: &mut [Option<PathResult>],
+    blocked: &[bool],
     eligible: &[bool],
     prm: &ExchangeParams,
     rep: &mut ExchangeReport,
@@ -545,6 +538,7 @@ fn second_look(
         entries: 0,
         edges: 0,
         changed: vec![false; n],
+        exchange: None,
     };
     let ratio = world.planner.map_second_look;
     if ratio <= 0.0 {
@@ -602,6 +596,17 @@ fn second_look(
             paths[i] = Some(p);
             look.changed[i] = true;
         }
+    }
+    if look.changed.iter().any(|&c| c) {
+        look.exchange = Some(planner::exchange::exchange_from(
+            world,
+            eval,
+            poses,
+            paths,
+            blocked,
+            prm,
+            look.changed.clone(),
+        )?);
     }
     Ok(look)
 }
