@@ -336,6 +336,21 @@ impl MapShared {
 }
 
 impl MapShared {
+    /// The goal points ahead of the pose (`p`, unit `head`) that one arc of curvature at
+    /// most `kmax` reaches (eq. 4, κ = 2‖c × h‖/‖c‖², tested before any arc is built),
+    /// into `out` as (squared chord, index), nearest first (ties by index).
+    pub fn goal_points_ahead(&self, p: DVec3, head: DVec3, kmax: f64, out: &mut Vec<(f64, usize)>) {
+        out.clear();
+        for (i, &t) in self.goal_points.iter().enumerate() {
+            let c = t - p;
+            let c2 = c.length_squared();
+            if c.dot(head) > 0.0 && 2.0 * c.cross(head).length() <= kmax * c2 {
+                out.push((c2, i));
+            }
+        }
+        out.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    }
+
     /// The search's walk of an arc ([`walk_arc_split`]): at the voxel spacing over the
     /// part that cannot be in the goal (farther from the goal's box than its start's
     /// distance), at the element spacing after.
@@ -786,18 +801,8 @@ impl MapPlanner {
             };
             self.push_child(world, shared, id, arc);
         }
-        // Goal connections: single arcs to the nearest goal points (by chord) ahead and
-        // within κ_max (eq. 4, κ = 2‖c × h‖/‖c‖², tested before any arc is built).
-        self.conn.clear();
-        for (i, &t) in shared.goal_points.iter().enumerate() {
-            let c = t - q.pos;
-            let c2 = c.length_squared();
-            if c.dot(q.head) > 0.0 && 2.0 * c.cross(q.head).length() <= kmax * c2 {
-                self.conn.push((c2, i));
-            }
-        }
-        self.conn
-            .sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        // Goal connections: single arcs to the nearest goal points ahead within κ_max.
+        shared.goal_points_ahead(q.pos, q.head, kmax, &mut self.conn);
         let take = self.conn.len().min(shared.params.goal_connections);
         for c in 0..take {
             let t = shared.goal_points[self.conn[c].1];

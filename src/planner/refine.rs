@@ -56,8 +56,7 @@ pub struct RefineReport {
 
 /// One candidate of an entry.
 struct Cand {
-    /// Index of the base arc in the path, and the base arc at its new length.
-    k: usize,
+    /// The last primitive at its new length, and the arc from its end to the goal.
     prim: Arc,
     goal: Arc,
     /// Cost of the path up to the goal arc, and its clearance per class there.
@@ -96,21 +95,20 @@ pub fn refine(
     fn own<'a>(paths: &'a [Option<PathResult>], sel: &[bool], i: usize) -> Option<&'a PathResult> {
         paths[i].as_ref().filter(|_| sel[i])
     }
-    // The last primitive of a path (the arc before the final one) with its bending
-    // plane turned by `deg` about its start heading (`None` for a turn of a straight
-    // arc).
-    let base = |p: &PathResult, deg: f64| -> Option<(usize, Arc)> {
-        let k = p.arcs.len() - 2;
-        let a = p.arcs[k];
+    // The last primitive of a path, arc k = len − 2 (the one before the final arc), with
+    // its bending plane turned by `deg` about its start heading (`None` for a turn of a
+    // straight arc).
+    let base = |p: &PathResult, deg: f64| -> Option<Arc> {
+        let a = p.arcs[p.arcs.len() - 2];
         if deg == 0.0 {
-            return Some((k, a));
+            return Some(a);
         }
         if a.kappa == 0.0 {
             return None;
         }
         let (sin, cos) = deg.to_radians().sin_cos();
         let normal = a.normal * cos + a.head.cross(a.normal) * sin;
-        Some((k, Arc { normal, ..a }))
+        Some(Arc { normal, ..a })
     };
     // 1. Every arc of the path but the last, and each variant's extension in pieces.
     let mut queries = Vec::new();
@@ -120,11 +118,9 @@ pub fn refine(
             continue;
         };
         first[i] = queries.len();
-        let m = p.arcs.len() - 1;
+        let k = p.arcs.len() - 2;
         let mut s = 0.0;
-        let mut s_at = Vec::with_capacity(m);
-        for a in &p.arcs[..m] {
-            s_at.push(s);
+        for a in &p.arcs[..=k] {
             queries.push(EdgeQuery {
                 arc: *a,
                 s0: s,
@@ -132,8 +128,9 @@ pub fn refine(
             });
             s += a.length;
         }
+        let s_k = s - p.arcs[k].length;
         for &(v, nf) in &PLANES {
-            let Some((k, prim)) = base(p, v) else {
+            let Some(prim) = base(p, v) else {
                 continue;
             };
             let mut lo = 0.0;
@@ -145,7 +142,7 @@ pub fn refine(
                         length: hi - lo,
                         ..whole.split_at(lo).1
                     },
-                    s0: s_at[k] + lo,
+                    s0: s_k + lo,
                     l_min: l_min[i],
                 });
                 lo = hi;
@@ -168,33 +165,35 @@ pub fn refine(
             let Some(p) = own(paths, &sel, i) else {
                 return Vec::new();
             };
-            let m = p.arcs.len() - 1;
+            let k = p.arcs.len() - 2;
             let r = &evals[first[i]..];
             let bound = p.cost * (1.0 - tolerance);
-            let end = p.arcs[m].end();
+            let end = p.arcs[k + 1].end();
             let mut v = Vec::new();
-            let mut at = m;
+            if r[..k].iter().any(|e| e.collides || !e.cost.is_finite()) {
+                return v;
+            }
+            // The cost and the clearance per class of the path before its last primitive.
+            let low = |m: [f32; MAX_CLASSES], e: &EdgeEval| -> [f32; MAX_CLASSES] {
+                std::array::from_fn(|o| m[o].min(e.min_dist[o]))
+            };
+            let prefix: f64 = r[..k].iter().map(|e| e.cost).sum();
+            let prefix_near = r[..k].iter().fold([f32::INFINITY; MAX_CLASSES], low);
+            let mut aims = Vec::new();
+            let mut at = k + 1;
             for &(var, nf) in &PLANES {
-                let Some((k, prim)) = base(p, var) else {
+                let Some(prim) = base(p, var) else {
                     continue;
                 };
                 let pieces = &r[at..at + nf];
                 at += nf;
-                if r[..k].iter().any(|e| e.collides || !e.cost.is_finite()) {
-                    continue;
-                }
                 let ext = Arc {
                     length: fr[nf - 1] * prim.length,
                     ..prim
                 };
                 // The extension's free walk once; per fraction only where it fails.
                 let all_free = shared.walk(world, &ext) == Some(None);
-                // The cost and the clearance per class of the path so far.
-                let low = |m: [f32; MAX_CLASSES], e: &EdgeEval| -> [f32; MAX_CLASSES] {
-                    std::array::from_fn(|o| m[o].min(e.min_dist[o]))
-                };
-                let mut before: f64 = r[..k].iter().map(|e| e.cost).sum();
-                let mut near = r[..k].iter().fold([f32::INFINITY; MAX_CLASSES], low);
+                let (mut before, mut near) = (prefix, prefix_near);
                 for (f, e) in pieces.iter().enumerate() {
                     if e.collides || !e.cost.is_finite() {
                         break;
@@ -206,19 +205,9 @@ pub fn refine(
                         break;
                     }
                     let (q, h) = (ext.point_at(t), ext.tangent_at(t).normalize());
-                    let mut aims: Vec<(f64, DVec3)> = shared
-                        .goal_points
-                        .iter()
-                        .filter_map(|&g| {
-                            let c = g - q;
-                            let c2 = c.length_squared();
-                            (c.dot(h) > 0.0 && 2.0 * c.cross(h).length() <= kmax * c2)
-                                .then_some((c2, g))
-                        })
-                        .collect();
-                    aims.sort_by(|a, b| a.0.total_cmp(&b.0));
-                    aims.truncate(TARGETS);
-                    for g in std::iter::once(end).chain(aims.into_iter().map(|a| a.1)) {
+                    shared.goal_points_ahead(q, h, kmax, &mut aims);
+                    let near_goals = aims.iter().take(TARGETS).map(|a| shared.goal_points[a.1]);
+                    for g in std::iter::once(end).chain(near_goals) {
                         let Some(a) = Arc::curve(q, h, g).filter(|a| a.kappa <= kmax) else {
                             continue;
                         };
@@ -229,7 +218,6 @@ pub fn refine(
                         let a = a.split_at(s).0;
                         if before + dens_min * a.length / l_min[i] < bound {
                             v.push(Cand {
-                                k,
                                 prim: Arc { length: t, ..prim },
                                 goal: a,
                                 before,
@@ -250,11 +238,11 @@ pub fn refine(
             continue;
         };
         let bound = p.cost * (1.0 - tolerance);
+        let s_k: f64 = p.arcs[..p.arcs.len() - 2].iter().map(|a| a.length).sum();
         for c in cs {
-            let s: f64 = p.arcs[..c.k].iter().map(|a| a.length).sum();
             queries.push(EdgeQuery {
                 arc: c.goal,
-                s0: s + c.prim.length,
+                s0: s_k + c.prim.length,
                 l_min: l_min[i],
             });
             caps.push(bound - c.before + 1e-9 * bound);
@@ -286,7 +274,7 @@ pub fn refine(
             continue;
         };
         let c = &cs[ci];
-        let mut arcs = p.arcs[..c.k].to_vec();
+        let mut arcs = p.arcs[..p.arcs.len() - 2].to_vec();
         arcs.push(c.prim);
         arcs.push(c.goal);
         let min_dist = (0..classes)
