@@ -369,7 +369,7 @@ fn a_written_field_reads_back_equal_and_a_foreign_or_truncated_one_is_refused() 
     std::fs::write(&cut, b"hello").unwrap();
     let e = CostToGo::read(&cut, fp).unwrap_err().to_string();
     assert!(e.contains("not a needleplan cost-to-go field"), "{e}");
-    // A field of the format before stop 8 (every voxel stored) is refused by name.
+    // A field of the older format 1 (every voxel stored) is refused by name.
     let mut old = bytes.clone();
     old[..8].copy_from_slice(b"NPCTG001");
     std::fs::write(&cut, &old).unwrap();

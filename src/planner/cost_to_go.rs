@@ -315,7 +315,7 @@ impl RadixHeap {
 /// The first bytes of a written field ([`CostToGo::write`]); the digits are the format.
 const MAGIC: &[u8; 8] = b"NPCTG002";
 
-/// The magic of format 1 (every voxel stored), written before stop 8.
+/// The magic of format 1 (every voxel stored), an older format that is refused.
 const MAGIC_1: &[u8; 8] = b"NPCTG001";
 
 /// The name of the written field in a sweep folder.

@@ -30,7 +30,7 @@
 //!    reads only the previous round's paths (Jacobi), so the result does not depend on
 //!    threads or entry order. It stops when no entry changed, or after `rounds` rounds
 //!    (a cap on the time; the shipped scenarios stop on their own: 5–7 rounds on the real
-//!    anatomy, 12 on the phantom; see `docs/map-search.md`).
+//!    anatomy, 12 on the phantom; see `docs/method.md`).
 //!
 //! A path taken over is reported as the map search's (`map`); its cost, length and
 //! clearance come from its own forward evaluation, like every other path.

@@ -13,7 +13,7 @@
 //!    scaled-down admissible version (26-neighbour metric ratio, densities at d + r_cell)
 //!    needed 2.7× the time for the same settling window, and in about the same time left
 //!    185 entries more than 5 % above a long search's cost against 57. So the rules below
-//!    make no optimality claim; how good the answers are is measured (README, D17).
+//!    make no optimality claim; how good the answers are is measured (`docs/method.md`).
 //!    With the field comes a *direction* per voxel: toward the voxel 6 mm further along
 //!    its cheapest chain. A needle pointing θ away from it must first turn; a needle of
 //!    radius R = 1/κ_max bound for a far point at angle θ needs R·(θ − sin θ) more length
@@ -42,7 +42,7 @@
 //! 3. **Ending.** The search of an entry stops when its best path costs at most (1 + δ)
 //!    × the smallest floor still queued (*settled*; on the real 2 mm case, half the
 //!    turning term in the floor took 12 % off the planning for a mean cost 0.07 %
-//!    higher, the whole term 25 % for 0.2 %: `docs/map-search.md`); when, with a path,
+//!    higher, the whole term 25 % for 0.2 %: `docs/method.md`); when, with a path,
 //!    the last W edges brought no fall of the best cost by more than δ (*no gain*; W = the window
 //!    × (best cost / root estimate)², at most `settle_growth` times the window: an entry
 //!    whose path costs far more than the estimate promised searches longer); when the
@@ -493,7 +493,7 @@ pub struct MapPlanner {
 /// *Orders.* Both are greedier than the first pass's (weight 1). The greedier an
 /// order, the sooner it follows the field's direction, and the sooner it leaves a
 /// corridor that needs a wider turn first; no one weight served both entries of the
-/// real 2 mm STN case that needed a second look (`docs/map-search.md`, stops 12 and 13):
+/// real 2 mm STN case that needed a second look (`docs/method.md`):
 /// entry 21 found its corridor from scratch after 14 617 edges at weight 1, 7 721 at 2,
 /// 4 089 at 4, 2 361 at 8 and 1 289 at 16, and with its cost as the incumbent and 2000
 /// edges at 8 and 16 only; entry 1286 found a path 2.61 (against 2.82) at weight 3
@@ -502,8 +502,8 @@ pub struct MapPlanner {
 /// *Lattices.* The greedy search runs on a lattice of 3/4 ℓ, whose turns end where the
 /// first pass's cannot (at ℓ = 8 mm a needle turns for 8, 16 or 24 mm; at 6 mm for 6,
 /// 12, 18 or 24), the milder one on the first pass's. Measured against both on the
-/// first pass's lattice (stop 13), on the real 2 mm STN and 1 mm STN cases and the two
-/// phantom cases (`docs/map-search.md`, stop 14): no entry's cost rose and 4, 9, 12 and
+/// first pass's lattice, on the real 2 mm STN and 1 mm STN cases and the two
+/// phantom cases (`docs/method.md`): no entry's cost rose and 4, 9, 12 and
 /// 5 fell (2 mm: entry 21 from 3.067 to 2.917, 1286 from 2.616 to 2.518), with about
 /// as many edges. Both on 3/4 ℓ found as much at 2 mm but raised 6 phantom-fornix
 /// entries and one 1 mm entry (a neighbour's second look that fed its exchange found

@@ -10,7 +10,7 @@
 //!   path (or with one from the fallback pass alone) and neither LinearPath nor
 //!   CurvePath found one. Where the line was feasible, RRT* at the D14 budget never beat
 //!   it (0 of 53 such entries of the phantom, which took 30 % of its RRT* iterations).
-//!   Measured on the shipped scenarios (`docs/map-search.md`): where the lattice
+//!   Measured on the shipped scenarios (`docs/method.md`): where the lattice
 //!   was exhausted at the finest resolution, RRT* at fixed N = 10000 found no path
 //!   either; where the map search found a path, RRT* at N = 10000 was more than 5 %
 //!   cheaper on 1 of 849 entries (real 2 mm STN), 19 of 881 (fornix) and 3 of 1344

@@ -6,9 +6,9 @@
 //! an edge's cost is at most eq. 3 with exact distances; the searches rank and prune
 //! with it (it is fast, and it is a lower bound). Near obstacles the bound can be loose
 //! by up to a cell diagonal, and a search that minimises the cost finds such places: on
-//! the real 2 mm STN case, before this recount, 426 of the default's 883 reported costs
-//! were below the exact eq. 3 by more than 1e-9 relative, and one by 17.8 %
-//! (`docs/map-search.md`, stop 13).
+//! the real 2 mm STN case, without this recount, 426 of the default's 883 reported costs
+//! would be below the exact eq. 3 by more than 1e-9 relative, and one by 17.8 %
+//! (`docs/method.md`).
 //!
 //! So every path that is reported gets its cost recounted here, with the exact distance
 //! to the nearest obstacle voxel centre of each class at every element point, on each

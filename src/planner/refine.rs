@@ -39,7 +39,7 @@ pub const FRACTIONS: [f64; 4] = [1.25, 1.5, 1.75, 2.0];
 /// 2 mm STN case ±22.5° left an entry above 1.05× the best known path; ±15° and ±30°,
 /// or ±10° and ±20°, cost 58 % more edges for 5 to 7 fewer entries above 1.02×; the
 /// turned planes at all four lengths, 15 % more edges for 2 more entries cheaper
-/// (`docs/map-search.md`).
+/// (`docs/method.md`).
 pub const PLANES: [(f64, usize); 3] = [(0.0, 4), (15.0, 2), (-15.0, 2)];
 
 /// Goal points tried from each end pose besides the path's own end.

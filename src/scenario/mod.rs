@@ -466,7 +466,7 @@ pub struct PlannerParams {
     /// Map search: largest growth factor of the settling window.
     pub map_settle_growth: f64,
     /// Map search: the share (0 to 1) of the pose estimate's turning term in the floor
-    /// that *settled* compares the best cost with (0: the field alone, as at stop 7).
+    /// that *settled* compares the best cost with (0: the field alone).
     pub map_floor_turning: f64,
     /// Map search: most edges evaluated for one entry (its time cap).
     pub map_max_edges: u64,
