@@ -91,10 +91,13 @@ impl CostToGo {
         // bits, and ties go to the lower voxel index.
         let pack = |v: f32, i: u32| (u64::from(v.to_bits()) << 32) | u64::from(i);
         let mut heap = RadixHeap::default();
-        for &gv in &world.goal_voxels {
-            if vd[gv as usize][1].is_finite() {
-                vd[gv as usize][0] = 0.0;
-                heap.push(pack(0.0, gv));
+        // Goal voxels start at their seed (the final straight's cost with a target
+        // point; zero for a region).
+        for (k, &gv) in world.goal_voxels.iter().enumerate() {
+            let seed = world.goal_seed.get(k).copied().unwrap_or(0.0);
+            if vd[gv as usize][1].is_finite() && seed.is_finite() {
+                vd[gv as usize][0] = seed;
+                heap.push(pack(seed, gv));
             }
         }
         while let Some(item) = heap.pop() {
@@ -364,6 +367,9 @@ impl CostToGo {
         let free: Vec<u8> = world.free.iter().map(|&b| b as u8).collect();
         h.bytes(&free);
         h.bytes(bytemuck::cast_slice(&world.goal_voxels));
+        if !world.goal_seed.is_empty() {
+            h.bytes(bytemuck::cast_slice(&world.goal_seed));
+        }
         for f in &world.fields.fields {
             h.bytes(bytemuck::cast_slice(f));
         }

@@ -294,7 +294,12 @@ pub fn exchange_from(
             let Some(p) = paths[i].as_ref().filter(|_| fresh[i]) else {
                 continue;
             };
-            let js = joints_of(&p.arcs, prm.spacing_mm);
+            let mut js = joints_of(&p.arcs, prm.spacing_mm);
+            if world.finish.straight > 0.0 {
+                // A joint inside the final straight would leave less than L of it.
+                let last = p.arcs.len() - 1;
+                js.retain(|&(ai, local, _)| ai < last || local == 0.0);
+            }
             let first = queries.len();
             for (k, &(ai, local, sigma)) in js.iter().enumerate() {
                 let hi = match js.get(k + 1) {

@@ -228,6 +228,10 @@ struct Node {
     /// In the queue (pushed and not popped since).
     queued: bool,
     min_dist: [f32; MAX_CLASSES],
+    /// A link of a finishing connection ([`crate::planner::finish`]): its chain in
+    /// `MapPlanner::chains` and the arc's place in it (`u32::MAX`: a primitive).
+    chain: u32,
+    link: u8,
 }
 
 /// A queue item: smaller `f` first, then the earlier node. The order compares `f`
@@ -315,11 +319,15 @@ impl MapShared {
             boundary
         };
         let stride = pool.len().div_ceil(params.goal_points.max(1)).max(1);
-        let goal_points = pool
-            .iter()
-            .step_by(stride)
-            .map(|&i| g.world(g.ijk(i as usize)))
-            .collect();
+        let goal_points = match world.finish.point {
+            // A target point is the one point every finishing connection aims at.
+            Some(t) => vec![t],
+            None => pool
+                .iter()
+                .step_by(stride)
+                .map(|&i| g.world(g.ijk(i as usize)))
+                .collect(),
+        };
         MapShared {
             params,
             ctg,
@@ -356,10 +364,14 @@ impl MapShared {
     /// distance), at the element spacing after.
     pub fn walk(&self, world: &World, arc: &Arc) -> Option<Option<f64>> {
         let (lo, hi) = self.ctg.goal_box;
-        let gap = (lo - arc.start)
-            .max(arc.start - hi)
-            .max(DVec3::ZERO)
-            .length();
+        let gap = if world.terminal_goal() {
+            (lo - arc.start)
+                .max(arc.start - hi)
+                .max(DVec3::ZERO)
+                .length()
+        } else {
+            f64::INFINITY
+        };
         walk_arc_split(world, arc, gap, self.coarse_walk, self.walk)
     }
 }
@@ -384,6 +396,8 @@ pub fn walk_arc_split(
     fine: f64,
 ) -> Option<Option<f64>> {
     let l = arc.length;
+    // Entering the goal ends a path only without a finish to reach (`World::finish`).
+    let terminal = world.terminal_goal();
     let n = (l / fine).ceil().max(1.0) as usize;
     let at = |k: usize| l * k as f64 / n as f64;
     let mut last = 0.0;
@@ -399,7 +413,7 @@ pub fn walk_arc_split(
         }
         last = s;
         let i = world.voxel_index(p)?;
-        if world.goal[i] && world.free[i] {
+        if terminal && world.goal[i] && world.free[i] {
             return Some(Some(s));
         }
         if !world.free[i] {
@@ -465,6 +479,8 @@ pub struct MapPlanner {
     settled_from: u64,
     /// Scratch: goal connection candidates (length, point index).
     conn: Vec<(f64, usize)>,
+    /// The finishing connections queued so far (their links are nodes).
+    chains: Vec<Vec<Arc>>,
     /// The fallback pass: ordered by the position-only field (no turning term).
     plain: bool,
     /// The edge budget and the finest level of this search (the fallback pass: a
@@ -568,6 +584,7 @@ impl MapPlanner {
             level_start: 0,
             settled_from: 0,
             conn: Vec::new(),
+            chains: Vec::new(),
             plain,
             step_scale,
             max_edges: if short {
@@ -624,6 +641,7 @@ impl MapPlanner {
     fn restart(&mut self, world: &World, shared: &MapShared) {
         self.level_start = self.edges;
         self.nodes.clear();
+        self.chains.clear();
         self.heap.clear();
         self.floor.clear();
         self.best_key.clear();
@@ -640,10 +658,12 @@ impl MapPlanner {
             gen: 0,
             queued: false,
             min_dist: [FAR; MAX_CLASSES],
+            chain: u32::MAX,
+            link: 0,
         };
         self.nodes.push(root);
         let (h0, h) = self.estimates(world, shared, self.entry, self.heading);
-        if h0.is_finite() || world.in_goal(self.entry) {
+        if h0.is_finite() || (world.terminal_goal() && world.in_goal(self.entry)) {
             self.enqueue(0, h, h0);
         }
     }
@@ -672,7 +692,10 @@ impl MapPlanner {
 
     /// The distance (mm) from the start of `arc` to the goal cells' box: no point of the
     /// arc within that arc length of its start can lie in a goal voxel's cell.
-    fn goal_gap(shared: &MapShared, arc: &Arc) -> f64 {
+    fn goal_gap(world: &World, shared: &MapShared, arc: &Arc) -> f64 {
+        if !world.terminal_goal() {
+            return f64::INFINITY;
+        }
         let (lo, hi) = shared.ctg.goal_box;
         (lo - arc.start)
             .max(arc.start - hi)
@@ -689,7 +712,7 @@ impl MapPlanner {
     /// come first and only a child that passes them is walked: the same children are
     /// queued either way.
     fn push_child(&mut self, world: &World, shared: &MapShared, parent: u32, arc: Arc) {
-        let gap = Self::goal_gap(shared, &arc);
+        let gap = Self::goal_gap(world, shared, &arc);
         let far = gap > arc.length;
         let entered = if far {
             None
@@ -747,8 +770,53 @@ impl MapPlanner {
             gen: 0,
             queued: false,
             min_dist: [FAR; MAX_CLASSES],
+            chain: u32::MAX,
+            link: 0,
         });
         self.enqueue(id, lb + h, lb + h0);
+    }
+
+    /// Queues link `link` of finishing connection `chain` as a lazy child of `parent`
+    /// (the first link at expansion, each next one once the one before is clear). It
+    /// is queued on its parent's cost plus the least cost of the chain's remaining
+    /// length; the last link is a solution. A chain whose arcs leave free space, or
+    /// whose bound is not below the best cost, is dropped.
+    fn push_link(&mut self, world: &World, shared: &MapShared, parent: u32, chain: u32, link: u8) {
+        let arcs = &self.chains[chain as usize];
+        let arc = arcs[link as usize];
+        let last = link as usize + 1 == arcs.len();
+        let rest: f64 = arcs[link as usize..].iter().map(|a| a.length).sum();
+        let pn = self.nodes[parent as usize];
+        let c = &world.cost;
+        let lb = pn.g + (c.a1 + c.a2) * rest / self.l_min;
+        if self.incumbent().is_some_and(|b| lb >= b) {
+            return;
+        }
+        if link == 0
+            && arcs
+                .iter()
+                .any(|a| walk_arc(world, a, shared.coarse_walk).is_none())
+        {
+            return;
+        }
+        let id = self.nodes.len() as u32;
+        self.nodes.push(Node {
+            parent,
+            arc,
+            pos: arc.end(),
+            head: arc.end_heading(),
+            s: pn.s + arc.length,
+            g: pn.g,
+            key: u128::MAX,
+            goal: last,
+            state: State::Lazy,
+            gen: 0,
+            queued: false,
+            min_dist: [FAR; MAX_CLASSES],
+            chain,
+            link,
+        });
+        self.enqueue(id, lb, lb);
     }
 
     /// Queues node `id` on `f` (order) and `f0` (floor).
@@ -801,6 +869,10 @@ impl MapPlanner {
             };
             self.push_child(world, shared, id, arc);
         }
+        if world.finish.active() {
+            self.expand_finishing(world, shared, id);
+            return;
+        }
         // Goal connections: single arcs to the nearest goal points ahead within κ_max.
         shared.goal_points_ahead(q.pos, q.head, kmax, &mut self.conn);
         let take = self.conn.len().min(shared.params.goal_connections);
@@ -808,6 +880,40 @@ impl MapPlanner {
             let t = shared.goal_points[self.conn[c].1];
             if let Some(a) = Arc::curve(q.pos, q.head, t).filter(|a| a.kappa <= kmax) {
                 self.push_child(world, shared, id, a);
+            }
+        }
+    }
+
+    /// The finishing connections of an expanded pose ([`crate::planner::finish`]): to
+    /// the target point, or to the nearest goal points that lie ahead.
+    fn expand_finishing(&mut self, world: &World, shared: &MapShared, id: u32) {
+        let q = self.nodes[id as usize];
+        let kmax = world.needle.kappa_max;
+        let mut aims: Vec<DVec3> = Vec::new();
+        if world.finish.point.is_some() {
+            aims.extend_from_slice(&shared.goal_points);
+        } else {
+            // Goal points ahead (any curvature: the straight changes what one arc
+            // reaches), nearest first.
+            self.conn.clear();
+            for (i, &t) in shared.goal_points.iter().enumerate() {
+                let c = t - q.pos;
+                if c.dot(q.head) > 0.0 {
+                    self.conn.push((c.length_squared(), i));
+                }
+            }
+            self.conn
+                .sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            let take = self.conn.len().min(shared.params.goal_connections);
+            aims.extend(self.conn[..take].iter().map(|c| shared.goal_points[c.1]));
+        }
+        let mut chains = Vec::new();
+        for t in aims {
+            world.finish.connections(q.pos, q.head, t, kmax, &mut chains);
+            for ch in chains.drain(..) {
+                let k = self.chains.len() as u32;
+                self.chains.push(ch);
+                self.push_link(world, shared, id, k, 0);
             }
         }
     }
@@ -970,6 +1076,13 @@ impl MapPlanner {
             }
             n.g = pg + r.cost;
             n.min_dist = r.min_dist;
+            if n.chain != u32::MAX && !n.goal {
+                // A clear link of a finishing connection: its next link follows.
+                n.state = State::Ready;
+                let (chain, link) = (n.chain, n.link + 1);
+                self.push_link(world, shared, id, chain, link);
+                continue;
+            }
             if n.goal {
                 n.state = State::Solution;
                 let g = n.g;

@@ -10,6 +10,7 @@ pub mod cost_to_go;
 pub mod curve;
 pub mod exchange;
 pub mod export;
+pub mod finish;
 pub mod index;
 pub mod linear;
 pub mod map;
@@ -190,8 +191,18 @@ pub struct World {
     pub fields: DistanceFields,
     /// Inside the brain and not an obstacle (the search space).
     pub free: Vec<bool>,
-    /// Goal voxels (Q_goal).
+    /// Goal voxels (Q_goal). With a target point ([`finish`]): the voxels from which
+    /// the final straight can start (or, for L = 0, around the point), which guide the
+    /// map search's field and RRT*'s goal bias; paths end only at the point then.
     pub goal: Vec<bool>,
+    /// How paths must end ([`finish::Finish`]: point, final straight, approach cone).
+    pub finish: finish::Finish,
+    /// The target label's voxels when a target point replaced them as the goal (for
+    /// `in_target_mm`); `None` when the goal is the region itself.
+    pub region: Option<Vec<bool>>,
+    /// Per goal voxel (in `goal_voxels` order), the estimated cost (mm) still to pay
+    /// from it (the final straight's): empty when every goal voxel is a zero seed.
+    pub goal_seed: Vec<f32>,
     /// Mean position of the goal voxels (world mm).
     pub goal_centroid: DVec3,
     /// The Q_goal point of LinearPath and CurvePath (see the module docs).
@@ -303,6 +314,7 @@ impl World {
         if n > u32::MAX as usize {
             return Err(Error::Input("volume too large for the planner".into()));
         }
+        let finish = finish::Finish::of(scn)?;
         let mut goal_voxels: Vec<u32> = (0..n).filter(|&i| goal[i]).map(|i| i as u32).collect();
         sort_by_world(&grid, &mut goal_voxels);
         if goal_voxels.is_empty() {
@@ -350,6 +362,9 @@ impl World {
             hi = hi.max(p);
         }
         let mut w = World {
+            finish,
+            region: None,
+            goal_seed: Vec::new(),
             map_shared: MapCache::default(),
             recount: RecountCache::default(),
             jitter_axes: jitter_axes(&grid.world_from_voxel),
@@ -371,7 +386,23 @@ impl World {
             free,
             goal,
         };
-        if !w.in_goal(goal_centroid) {
+        if let Some(t) = w.finish.point {
+            // The point is the goal: the label only measures `in_target_mm`.
+            w.finish.check_point(&w)?;
+            let seeds = finish::point_goal_seeds(&w, t, &w.finish)?;
+            let mut mask = vec![false; n];
+            for &(i, _) in &seeds {
+                mask[i as usize] = true;
+            }
+            let mut voxels: Vec<u32> = seeds.iter().map(|s| s.0).collect();
+            sort_by_world(&w.fields.grid, &mut voxels);
+            let value: std::collections::HashMap<u32, f32> = seeds.into_iter().collect();
+            w.goal_seed = voxels.iter().map(|i| value[i]).collect();
+            w.goal_voxels = voxels;
+            w.region = Some(std::mem::replace(&mut w.goal, mask));
+            w.goal_point = t;
+            w.goal_centroid = t;
+        } else if !w.in_goal(goal_centroid) {
             let mut best = (f64::INFINITY, goal_centroid);
             for &i in &w.goal_voxels {
                 let p = grid.world(grid.ijk(i as usize));
@@ -415,6 +446,18 @@ impl World {
     #[inline]
     pub fn in_goal(&self, p: DVec3) -> bool {
         self.voxel_index(p).is_some_and(|i| self.goal[i])
+    }
+
+    /// True when a path ends where it first enters the goal (no target point, final
+    /// straight or approach cone: [`finish::Finish::terminal`]).
+    #[inline]
+    pub fn terminal_goal(&self) -> bool {
+        self.finish.terminal()
+    }
+
+    /// The target label's voxels (the goal itself without a target point).
+    pub fn target_region(&self) -> &[bool] {
+        self.region.as_deref().unwrap_or(&self.goal)
     }
 
     /// True when the nearest voxel is free (inside the brain, not an obstacle).
@@ -626,6 +669,9 @@ pub(crate) fn single_path(
     arc: Arc,
     r: &EdgeEval,
 ) -> Option<PathResult> {
+    if world.finish.active() && world.finish.violation(&[arc]).is_some() {
+        return None;
+    }
     (!r.collides).then(|| PathResult {
         method,
         arcs: vec![arc],
@@ -635,6 +681,65 @@ pub(crate) fn single_path(
             .iter()
             .map(|&d| d as f64)
             .collect(),
+    })
+}
+
+/// Finishing connections evaluated per RRT* tree ([`EntryPlanner::finishing_candidates`]).
+const RRT_FINISHING: usize = 32;
+
+/// With a finish to reach: the finishing connections of every planner's tree, in one
+/// batch, each planner taking its cheapest clear one.
+fn finish_rrt(world: &World, eval: &dyn EdgeEvaluator, planners: &mut [EntryPlanner]) -> Result<()> {
+    let cands: Vec<Vec<(tree::VertexId, Vec<Arc>)>> = planners
+        .iter()
+        .map(|p| p.finishing_candidates(world, RRT_FINISHING))
+        .collect();
+    let mut queries = Vec::new();
+    for (p, cs) in planners.iter().zip(&cands) {
+        for (v, ch) in cs {
+            queries.extend(p.finishing_queries(*v, ch));
+        }
+    }
+    let mut evals = Vec::new();
+    eval.evaluate(&queries, &mut evals)?;
+    let mut k = 0;
+    for (p, cs) in planners.iter_mut().zip(&cands) {
+        let n: usize = cs.iter().map(|c| c.1.len()).sum();
+        p.take_finishing(world, cs, &evals[k..k + n]);
+        k += n;
+    }
+    Ok(())
+}
+
+/// A feasible path of several edges (CurvePath with a final straight, a finishing
+/// connection) from the evaluations of its arcs, each evaluated at its own arc length
+/// from the entry: the costs add, the clearances take the least; `None` when an edge
+/// collides or the path misses the world's finish ([`finish::Finish::violation`]).
+pub(crate) fn chain_path(
+    world: &World,
+    method: Method,
+    arcs: Vec<Arc>,
+    evals: &[EdgeEval],
+) -> Option<PathResult> {
+    if arcs.is_empty() || evals.len() != arcs.len() || evals.iter().any(|r| r.collides) {
+        return None;
+    }
+    if world.finish.violation(&arcs).is_some() {
+        return None;
+    }
+    let n_o = world.fields.classes();
+    let mut min_dist = vec![f64::INFINITY; n_o];
+    for r in evals {
+        for (m, &d) in min_dist.iter_mut().zip(&r.min_dist[..n_o]) {
+            *m = m.min(d as f64);
+        }
+    }
+    Some(PathResult {
+        method,
+        length: arcs.iter().map(|a| a.length).sum(),
+        arcs,
+        cost: evals.iter().map(|r| r.cost).sum(),
+        min_dist,
     })
 }
 
@@ -675,6 +780,9 @@ pub fn plan_lockstep_with(
             |p, q| p.propose(world, q),
             |p, r| p.accept(world, r),
         )?;
+        if world.finish.active() {
+            finish_rrt(world, eval, &mut planners)?;
+        }
         for p in planners {
             let mut o = p.finish(world);
             recount::measure(world, exact.as_deref(), &mut o, which, true)?;

@@ -43,27 +43,35 @@ pub fn plan_default_lockstep(
         .map(|&(e, _, _)| world.obstacle_within(e, world.cost.r_c).is_some())
         .collect();
     let mut queries: Vec<EdgeQuery> = Vec::new();
-    let mut slots: Vec<(usize, Method)> = Vec::new();
+    // (entry, method, first query, queries): CurvePath has two edges with a final
+    // straight.
+    let mut slots: Vec<(usize, Method, usize, usize)> = Vec::new();
     for (i, &(e, h, _)) in entries.iter().enumerate() {
         if blocked[i] {
             continue;
         }
+        slots.push((i, Method::Line, queries.len(), 1));
         queries.push(linear::query(world, e));
-        slots.push((i, Method::Line));
-        if let Some(q) = curve::query(world, e, h) {
-            queries.push(q);
-            slots.push((i, Method::Curve));
+        let cq = curve::queries(world, e, h);
+        if !cq.is_empty() {
+            slots.push((i, Method::Curve, queries.len(), cq.len()));
+            queries.extend(cq);
         }
     }
     let mut evals = Vec::new();
     eval.evaluate(&queries, &mut evals)?;
     let mut singles: Vec<(Option<PathResult>, Option<PathResult>)> =
         vec![(None, None); entries.len()];
-    for ((i, method), (q, r)) in slots.iter().zip(queries.iter().zip(&evals)) {
-        let p = super::single_path(world, *method, q.arc, r);
+    for &(i, method, k, n) in &slots {
+        let p = if n == 1 {
+            super::single_path(world, method, queries[k].arc, &evals[k])
+        } else {
+            let arcs = queries[k..k + n].iter().map(|q| q.arc).collect();
+            super::chain_path(world, method, arcs, &evals[k..k + n])
+        };
         match method {
-            Method::Line => singles[*i].0 = p,
-            _ => singles[*i].1 = p,
+            Method::Line => singles[i].0 = p,
+            _ => singles[i].1 = p,
         }
     }
     // The map search; its fallback pass only where neither single edge has a path (on
@@ -91,8 +99,8 @@ pub fn plan_default_lockstep(
             failure: m.failure,
         })
         .collect();
-    for (i, _) in &slots {
-        outs[*i].edges_evaluated += 1;
+    for &(i, _, _, n) in &slots {
+        outs[i].edges_evaluated += n as u64;
     }
     // RRT* where the map search ran out of budget without a path, and neither the line
     // nor the arc has one.

@@ -61,8 +61,12 @@ pub struct EntryPlanner {
     iteration: usize,
     pending: Vec<EdgeQuery>,
     line: Option<(Arc, EdgeEval)>,
-    curve: Option<(Arc, EdgeEval)>,
-    has_curve_query: bool,
+    curve: Option<PathResult>,
+    /// Edges of CurvePath in the first round (two with a final straight).
+    curve_queries: usize,
+    /// With a finish to reach: the tree's best path with its finishing connection
+    /// ([`EntryPlanner::finishing_candidates`]).
+    finished: Option<PathResult>,
     first_iteration: Option<usize>,
     best_cost_per_iteration: Vec<f64>,
     edges_evaluated: u64,
@@ -121,7 +125,8 @@ impl EntryPlanner {
             pending: Vec::new(),
             line: None,
             curve: None,
-            has_curve_query: false,
+            curve_queries: 0,
+            finished: None,
             first_iteration: None,
             best_cost_per_iteration: Vec::with_capacity(world.planner.iterations),
             edges_evaluated: 0,
@@ -152,10 +157,9 @@ impl EntryPlanner {
         p.goal_rank.push(u32::MAX);
         p.ancestor.push(0);
         p.pending.push(linear::query(world, entry));
-        if let Some(q) = curve::query(world, entry, heading) {
-            p.pending.push(q);
-            p.has_curve_query = true;
-        }
+        let cq = curve::queries(world, entry, heading);
+        p.curve_queries = cq.len();
+        p.pending.extend(cq);
         p
     }
 
@@ -196,12 +200,16 @@ impl EntryPlanner {
                 if let Some(r) = results.first().filter(|r| !r.collides) {
                     self.line = Some((line.arc, *r));
                 }
-                if self.has_curve_query {
-                    if let Some(r) = results.get(1).filter(|r| !r.collides) {
-                        let q = curve::query(world, self.entry, self.tree.head[0])
-                            .expect("curve query");
-                        self.curve = Some((q.arc, *r));
-                    }
+                let n = self.curve_queries;
+                if n > 0 && results.len() > n {
+                    let qs = curve::queries(world, self.entry, self.tree.head[0]);
+                    debug_assert_eq!(qs.len(), n);
+                    let arcs: Vec<Arc> = qs.iter().map(|q| q.arc).collect();
+                    self.curve = if n == 1 {
+                        super::single_path(world, Method::Curve, arcs[0], &results[1])
+                    } else {
+                        super::chain_path(world, Method::Curve, arcs, &results[1..=n])
+                    };
                 }
                 self.phase = Phase::Idle;
                 self.check_done(world);
@@ -221,8 +229,14 @@ impl EntryPlanner {
                 .and_then(|(a, r)| super::single_path(world, m, *a, r))
         };
         let line = single(Method::Line, &self.line);
-        let curve = single(Method::Curve, &self.curve);
-        let rrt = self.best_goal_vertex().map(|v| {
+        let curve = self.curve.clone();
+        let finishing = world.finish.active();
+        let rrt = if finishing {
+            self.finished.clone()
+        } else {
+            None
+        };
+        let rrt = rrt.or_else(|| self.best_goal_vertex().filter(|_| !finishing).map(|v| {
             let mut md = vec![f64::INFINITY; n_o];
             let mut u = v;
             while u != 0 {
@@ -238,7 +252,7 @@ impl EntryPlanner {
                 length: self.tree.s[v as usize],
                 min_dist: md,
             }
-        });
+        }));
         let mut best: Option<(Method, f64)> = None;
         for p in [&line, &curve, &rrt].into_iter().flatten() {
             if best.is_none_or(|(_, c)| p.cost < c) {
@@ -302,6 +316,99 @@ impl EntryPlanner {
     /// True in the refinement phase: a solution exists and N iterations have run.
     fn refining(&self, world: &World) -> bool {
         self.first_iteration.is_some() && self.iteration >= world.planner.iterations
+    }
+
+    /// With a finish to reach ([`super::finish`]): the finishing connections from the
+    /// tree's vertices to the goal point, the `k` with the least bound (the vertex's
+    /// cost plus the connection's length at the least density, over L_min; ties by
+    /// vertex), each walked free at the voxel spacing; with each, its vertex.
+    pub fn finishing_candidates(&self, world: &World, k: usize) -> Vec<(VertexId, Vec<Arc>)> {
+        let kmax = world.needle.kappa_max;
+        let c = &world.cost;
+        let spacing = world.fields.grid.spacing().min_element();
+        let mut all: Vec<(f64, VertexId, Vec<Arc>)> = Vec::new();
+        let mut chains = Vec::new();
+        for v in 0..self.tree.pos.len() {
+            let (p, h) = (self.tree.pos[v], self.tree.head[v]);
+            world
+                .finish
+                .connections(p, h, world.goal_point, kmax, &mut chains);
+            for ch in chains.drain(..) {
+                let len: f64 = ch.iter().map(|a| a.length).sum();
+                let lb = self.tree.cost[v] + (c.a1 + c.a2) * len / self.l_min;
+                all.push((lb, v as VertexId, ch));
+            }
+        }
+        all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        all.into_iter()
+            .filter(|(_, _, ch)| ch.iter().all(|a| super::map::walk_arc(world, a, spacing).is_some()))
+            .take(k)
+            .map(|(_, v, ch)| (v, ch))
+            .collect()
+    }
+
+    /// The queries of a finishing connection from vertex `v`: each arc at its own arc
+    /// length from the entry.
+    pub fn finishing_queries(&self, v: VertexId, arcs: &[Arc]) -> Vec<EdgeQuery> {
+        let mut s0 = self.tree.s[v as usize];
+        arcs.iter()
+            .map(|&arc| {
+                let q = EdgeQuery {
+                    arc,
+                    s0,
+                    l_min: self.l_min,
+                };
+                s0 += arc.length;
+                q
+            })
+            .collect()
+    }
+
+    /// Takes the evaluated finishing connections (`evals` in the order of
+    /// [`EntryPlanner::finishing_queries`] of each candidate): the cheapest clear one,
+    /// joined to the tree's path to its vertex, becomes the RRT* path.
+    pub fn take_finishing(&mut self, world: &World, cands: &[(VertexId, Vec<Arc>)], evals: &[EdgeEval]) {
+        let n_o = world.fields.classes();
+        self.edges_evaluated += evals.len() as u64;
+        let mut k = 0;
+        let mut best: Option<PathResult> = None;
+        for (v, ch) in cands {
+            let rs = &evals[k..k + ch.len()];
+            k += ch.len();
+            if rs.iter().any(|r| r.collides || !r.cost.is_finite()) {
+                continue;
+            }
+            let cost = self.tree.cost[*v as usize] + rs.iter().map(|r| r.cost).sum::<f64>();
+            if best.as_ref().is_some_and(|b| b.cost <= cost) {
+                continue;
+            }
+            let mut md = vec![f64::INFINITY; n_o];
+            for r in rs {
+                for (m, &d) in md.iter_mut().zip(&r.min_dist[..n_o]) {
+                    *m = m.min(d as f64);
+                }
+            }
+            let mut u = *v;
+            while u != 0 {
+                for (c, m) in md.iter_mut().enumerate() {
+                    *m = m.min(self.tree.edge_min_dist[u as usize][c] as f64);
+                }
+                u = self.tree.parent[u as usize];
+            }
+            let mut arcs = self.tree.path_to(*v);
+            arcs.extend_from_slice(ch);
+            if world.finish.violation(&arcs).is_some() {
+                continue;
+            }
+            best = Some(PathResult {
+                method: Method::RrtStar,
+                length: arcs.iter().map(|a| a.length).sum(),
+                arcs,
+                cost,
+                min_dist: md,
+            });
+        }
+        self.finished = best;
     }
 
     fn check_done(&mut self, world: &World) {
@@ -500,7 +607,9 @@ impl EntryPlanner {
     }
 
     fn insert_new(&mut self, world: &World) {
-        let in_goal = world.in_goal(self.new_arc.end());
+        // With a finish to reach, no vertex ends a path: the finishing connections do,
+        // after the run ([`EntryPlanner::finishing_candidates`]).
+        let in_goal = world.terminal_goal() && world.in_goal(self.new_arc.end());
         let id = self
             .tree
             .push(self.q_min, self.new_arc, self.c_min, self.min_dist, in_goal);

@@ -99,6 +99,14 @@ impl Default for TargetSpec {
             side: Side::Left,
             shell: None,
             mask: None,
+            point: None,
+            point_acpc: None,
+            tolerance_mm: None,
+            acpc: None,
+            acpc_markups: None,
+            acpc_origin: None,
+            final_straight_mm: 0.0,
+            approach: None,
         }
     }
 }

@@ -12,6 +12,7 @@
 //! ([`Scenario::load_model`], [`Scenario::load_volume`]) lives in
 //! [`crate::volume::compose`], one floor up.
 
+pub mod clinical;
 pub mod defaults;
 pub mod keys;
 pub mod validate;
@@ -225,6 +226,32 @@ pub struct TargetSpec {
     /// used instead of `label`; read onto the working grid by nearest neighbour.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mask: Option<MaskSpec>,
+    /// A target point (world mm, RAS): the goal instead of the label, which then only
+    /// measures `in_target_mm` ([`clinical`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub point: Option<[f64; 3]>,
+    /// A target point in AC-PC coordinates (mm), from `acpc` or `acpc_markups`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub point_acpc: Option<[f64; 3]>,
+    /// How far (mm) the tip may end from the target point (default 1.0).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tolerance_mm: Option<f64>,
+    /// The AC-PC fiducials (world mm, RAS).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub acpc: Option<clinical::AcpcFiducials>,
+    /// A 3D Slicer markups file with control points labelled AC, PC and MS (or IH).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub acpc_markups: Option<String>,
+    /// The origin of the AC-PC frame (default the mid-commissural point).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub acpc_origin: Option<clinical::AcpcOrigin>,
+    /// The last `final_straight_mm` of every path are one straight segment ending at
+    /// the tip (0: no such constraint).
+    #[serde(skip_serializing_if = "clinical::is_zero")]
+    pub final_straight_mm: f64,
+    /// The cone the final heading must lie in.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub approach: Option<clinical::Approach>,
 }
 
 /// One of several targets (`[[targets]]`): a name (its output folder) and the goal.
@@ -246,7 +273,7 @@ impl NamedTarget {
             label: self.label,
             side: self.side,
             shell: self.shell,
-            mask: None,
+            ..TargetSpec::default()
         }
     }
 }

@@ -112,6 +112,7 @@ impl Scenario {
             }
         }
         self.validate_targets()?;
+        self.validate_clinical()?;
         if !self.targets.is_empty() {
             // `[target]` is not used; each of `[[targets]]` was checked as one.
         } else if let Some(sh) = self.target.shell {

@@ -365,7 +365,8 @@ fn apply_with(
     // Last, every path's last turn off the lattice ([`planner::refine`]): it only
     // replaces a path by a cheaper one, so it changes nothing that came before.
     let mut turned = vec![false; paths.len()];
-    if world.planner.map_refine {
+    // (Not with a finish to reach: it re-aims the last turn at the goal region.)
+    if world.planner.map_refine && !world.finish.active() {
         let before = paths.clone();
         let refined = planner::refine::refine(
             world,
