@@ -72,6 +72,10 @@ impl Cone {
     }
 }
 
+/// A free approach also tries the biarc along the chord when the direct connection's
+/// final heading is more than this cosine (≈ 2°) off the chord.
+const CHORD_COS: f64 = 0.999_390_827;
+
 /// How a world's paths must end (module docs).
 #[derive(Clone, Debug, PartialEq, Default)]
 pub struct Finish {
@@ -118,15 +122,28 @@ impl Finish {
         let l = self.straight;
         let direct = arc_then_straight(p, h, t, l, kmax);
         let mut heading = None;
+        let chord = (t - p).try_normalize();
         if let Some(chain) = direct {
             let u = chain.last().expect("a chain has an arc").end_heading();
             if self.cone.is_none_or(|c| c.contains(u)) {
+                // With a free approach, also the biarc that arrives along the chord
+                // (a gentler final heading), unless the direct one nearly does.
+                let along = chord.filter(|c| self.cone.is_none() && c.dot(u) < CHORD_COS);
                 out.push(chain);
+                if let Some(c) = along {
+                    self.push_biarc(p, h, t, c, kmax, out);
+                }
                 return;
             }
             heading = Some(u);
         }
-        let Some(cone) = self.cone else { return };
+        let Some(cone) = self.cone else {
+            // Too tight for one arc: the biarc that arrives along the chord.
+            if let Some(c) = chord {
+                self.push_biarc(p, h, t, c, kmax, out);
+            }
+            return;
+        };
         // Biarcs to the cone's poses: the rim nearest the direct heading (or the chord's
         // direction when there is no direct connection), then the axis.
         let u0 = heading.or_else(|| (t - p).try_normalize()).unwrap_or(cone.axis);
@@ -135,24 +152,31 @@ impl Finish {
             targets.push(cone.axis);
         }
         for u in targets {
-            let q = t - l * u;
-            let chord = q - p;
-            if chord.length() < 1e-6 {
-                // Already at the pose: the straight alone, if the heading fits.
-                if l > 0.0 && h.dot(u) > 1.0 - 1e-12 {
-                    out.push(vec![Arc::line(p, t)]);
-                }
-                continue;
-            }
-            let Some((a1, a2)) = biarc(p, h, q, u, kmax) else {
-                continue;
-            };
-            let mut chain: Vec<Arc> = [a1, a2].into_iter().filter(|a| a.length > 0.0).collect();
-            if l > 0.0 {
-                chain.push(Arc::line(a2.end(), t));
-            }
-            out.push(chain);
+            self.push_biarc(p, h, t, u, kmax, out);
         }
+    }
+
+    /// The biarc from (`p`, `h`) to the pose (t − L·u, u), then the final straight,
+    /// into `out` when it exists within `kmax`.
+    fn push_biarc(&self, p: DVec3, h: DVec3, t: DVec3, u: DVec3, kmax: f64, out: &mut Vec<Vec<Arc>>) {
+        out.extend(self.biarc_to(p, h, t, u, kmax));
+    }
+
+    /// The biarc from (`p`, `h`) to the pose (t − L·u, u), then the final straight
+    /// (with L = 0, the biarc to (t, u)); `None` when no biarc within `kmax` exists.
+    pub fn biarc_to(&self, p: DVec3, h: DVec3, t: DVec3, u: DVec3, kmax: f64) -> Option<Vec<Arc>> {
+        let l = self.straight;
+        let q = t - l * u;
+        if (q - p).length() < 1e-6 {
+            // Already at the pose: the straight alone, if the heading fits.
+            return (l > 0.0 && h.dot(u) > 1.0 - 1e-12).then(|| vec![Arc::line(p, t)]);
+        }
+        let (a1, a2) = biarc(p, h, q, u, kmax)?;
+        let mut chain: Vec<Arc> = [a1, a2].into_iter().filter(|a| a.length > 0.0).collect();
+        if l > 0.0 {
+            chain.push(Arc::line(a2.end(), t));
+        }
+        Some(chain)
     }
 
     /// Checks a path's end against the finish: the tip within the tolerance of the

@@ -279,6 +279,10 @@ pub struct MapShared {
     pub ctg: CostToGo,
     /// The points goal connections aim at (world mm).
     pub goal_points: Vec<DVec3>,
+    /// With a target point and a final straight: the poses (t − L·u, u) where the
+    /// final straight can start (from the goal voxels, thinned like the goal points,
+    /// inside the cone), which finishing biarcs aim at.
+    pub goal_poses: Vec<(DVec3, DVec3)>,
     /// Spacing (mm) of the free/goal walk along arcs near the goal.
     walk: f64,
     /// Spacing (mm) of the free walk far from the goal.
@@ -328,10 +332,24 @@ impl MapShared {
                 .map(|&i| g.world(g.ijk(i as usize)))
                 .collect(),
         };
+        let mut goal_poses = Vec::new();
+        if let (Some(t), true) = (world.finish.point, world.finish.straight > 0.0) {
+            let l = world.finish.straight;
+            let all: Vec<(DVec3, DVec3)> = world
+                .goal_voxels
+                .iter()
+                .filter_map(|&i| (t - g.world(g.ijk(i as usize))).try_normalize())
+                .filter(|u| world.finish.cone.is_none_or(|c| c.contains(*u)))
+                .map(|u| (t - l * u, u))
+                .collect();
+            let stride = all.len().div_ceil(params.goal_points.max(1)).max(1);
+            goal_poses = all.into_iter().step_by(stride).collect();
+        }
         MapShared {
             params,
             ctg,
             goal_points,
+            goal_poses,
             walk: world.element_spacing,
             coarse_walk: world
                 .fields
@@ -908,6 +926,34 @@ impl MapPlanner {
             aims.extend(self.conn[..take].iter().map(|c| shared.goal_points[c.1]));
         }
         let mut chains = Vec::new();
+        // Biarcs to the nearest goal poses ahead (a pose of the map as the goal).
+        if let Some(t) = world.finish.point {
+            self.conn.clear();
+            for (i, &(g, _)) in shared.goal_poses.iter().enumerate() {
+                let c = g - q.pos;
+                if c.dot(q.head) > 0.0 {
+                    self.conn.push((c.length_squared(), i));
+                }
+            }
+            self.conn
+                .sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            let mut built = 0;
+            for c in 0..self.conn.len() {
+                if built == shared.params.goal_connections {
+                    break;
+                }
+                let u = shared.goal_poses[self.conn[c].1].1;
+                if let Some(ch) = world.finish.biarc_to(q.pos, q.head, t, u, kmax) {
+                    chains.push(ch);
+                    built += 1;
+                }
+            }
+            for ch in chains.drain(..) {
+                let k = self.chains.len() as u32;
+                self.chains.push(ch);
+                self.push_link(world, shared, id, k, 0);
+            }
+        }
         for t in aims {
             world.finish.connections(q.pos, q.head, t, kmax, &mut chains);
             for ch in chains.drain(..) {

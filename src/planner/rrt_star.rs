@@ -307,6 +307,12 @@ impl EntryPlanner {
         if done < n {
             return false;
         }
+        if world.finish.active() {
+            // No vertex is a solution until the finishing connections after the run
+            // (`finishing_candidates`), so the extension past N that waits for a first
+            // solution (D14) does not apply: N iterations.
+            return true;
+        }
         match self.first_iteration {
             Some(f) => done >= f.max(n) + refine_len(world),
             None => self.tree.len() == 1,
