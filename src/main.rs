@@ -43,5 +43,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Study(a) => cli::study::run(a),
         Command::Report(a) => cli::report::run(a),
         Command::Score(a) => cli::score::run(a),
+        Command::Acpc(a) => cli::acpc::run(a),
     }
 }

@@ -2,6 +2,7 @@
 //! thin layer from its arguments to library calls (`run(args)`), with the steps they
 //! share in [`common`]. The library knows nothing of this module.
 
+pub mod acpc;
 pub mod bench;
 pub mod common;
 pub mod fields;
@@ -56,6 +57,22 @@ pub enum Command {
     Report(ReportArgs),
     /// Score trajectories planned elsewhere (3D Slicer markups or CSV) beside ours.
     Score(ScoreArgs),
+    /// Convert between AC-PC and world coordinates with the scenario's fiducials, and
+    /// print the scenario's target point in both.
+    Acpc(AcpcArgs),
+}
+
+/// `needleplan acpc`.
+#[derive(Debug, Args)]
+pub struct AcpcArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioOpt,
+    /// A point in AC-PC mm to print in world mm (RAS).
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub point: Option<[f64; 3]>,
+    /// A point in world mm (RAS) to print in AC-PC mm.
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub world: Option<[f64; 3]>,
 }
 
 /// `needleplan score`.
@@ -234,6 +251,13 @@ pub struct PlanArgs {
     /// Initial heading (any length); default: toward the target.
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true)]
     pub heading: Option<[f64; 3]>,
+    /// Target point in world mm (RAS) for this plan (overrides the scenario's
+    /// `target.point` / `target.point_acpc`).
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true, conflicts_with = "target_acpc")]
+    pub target: Option<[f64; 3]>,
+    /// Target point in AC-PC mm for this plan, through the scenario's fiducials.
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub target_acpc: Option<[f64; 3]>,
     /// Clearance model (overrides the scenario's `cost.clearance`): `exact` (D2) or
     /// `bound` (the trilinear bound alone, the fast approximate baseline).
     #[arg(long, value_name = "exact|bound", value_parser = parse_clearance)]

@@ -13,10 +13,15 @@ pub fn run(a: PlanArgs) -> Result<()> {
     use needleplan::planner::{self, export};
     use std::time::Instant;
 
-    let scn = scenario_with(
+    let mut scn = scenario_with(
         &a.scenario,
         Overrides::new(a.clearance, a.iterations, a.max_iterations, a.seed).method(a.method),
     )?;
+    if a.target.is_some() || a.target_acpc.is_some() {
+        scn.target.point = a.target;
+        scn.target.point_acpc = a.target_acpc;
+        scn.validate()?;
+    }
     let out_dir = out_or_default(a.out.clone(), &scn, "plan")?;
     one_target(&scn, "plan")?;
     // A sweep to take the entry's pose, field and path from: of this scenario only (its
@@ -68,7 +73,7 @@ pub fn run(a: PlanArgs) -> Result<()> {
     // Line + curve alone, for their timing.
     let t = Instant::now();
     let mut qs = vec![planner::linear::query(&world, entry)];
-    qs.extend(planner::curve::query(&world, entry, heading));
+    qs.extend(planner::curve::queries(&world, entry, heading));
     let mut tmp = Vec::new();
     eval.evaluate(&qs, &mut tmp)?;
     let t_lc = t.elapsed().as_secs_f64();
@@ -93,9 +98,12 @@ pub fn run(a: PlanArgs) -> Result<()> {
         );
     }
 
+    let mm = |v: glam::DVec3| format!("({:.2}, {:.2}, {:.2})", v.x, v.y, v.z);
     println!(
-        "entry {entry:?} heading {heading:?} target point {:?}",
-        world.goal_point
+        "entry {} mm  heading {}  target point {} mm",
+        mm(entry),
+        mm(heading),
+        mm(world.goal_point)
     );
     for (name, p, secs) in [
         ("line", &out.line, t_lc),
@@ -160,6 +168,29 @@ pub fn run(a: PlanArgs) -> Result<()> {
     match out.best {
         Some(m) => println!("best: {}", m.name()),
         None => println!("best: none (no feasible path)"),
+    }
+    if let Some(m) = out
+        .best_path()
+        .filter(|_| world.finish.active())
+        .and_then(|p| world.finish.measure(&world, entry, &p.arcs))
+    {
+        let tip = m
+            .tip_error_mm
+            .map_or(String::new(), |e| format!("tip {e:.2e} mm from the target point, "));
+        let inside = m
+            .in_target_mm
+            .map_or(String::new(), |l| format!(", {l:.1} mm of it in the target label"));
+        println!(
+            "end: {tip}final heading {}, {:.2}° to the {}, final straight {:.1} mm{inside}",
+            mm(m.final_heading),
+            m.approach_angle_deg,
+            if world.finish.cone.is_some() {
+                "approach direction"
+            } else {
+                "entry-to-target line"
+            },
+            m.final_straight_mm
+        );
     }
     // The clearance profile of every feasible path (issue 23), one table with a
     // `method` column.

@@ -234,6 +234,69 @@ impl Finish {
     }
 }
 
+/// How a path ends, measured for the results table (`planner::finish` module docs).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EndMeasure {
+    /// Distance (mm) from the tip to the target point (`None` for a region goal).
+    pub tip_error_mm: Option<f64>,
+    /// The final heading (unit).
+    pub final_heading: DVec3,
+    /// Angle (degrees) of the final heading to the approach direction, or without a cone
+    /// to the straight line from the entry to the goal point.
+    pub approach_angle_deg: f64,
+    /// Length (mm) of the path's trailing straight run (collinear straight arcs).
+    pub final_straight_mm: f64,
+    /// Length (mm) of the final L mm that lies in the target label (nearest voxel,
+    /// every 0.05 mm); `None` without a final straight.
+    pub in_target_mm: Option<f64>,
+}
+
+/// Spacing (mm) of the `in_target_mm` samples.
+const IN_TARGET_STEP_MM: f64 = 0.05;
+
+impl Finish {
+    /// The end of the path `arcs` from `entry` in `world` ([`EndMeasure`]).
+    pub fn measure(&self, world: &super::World, entry: DVec3, arcs: &[Arc]) -> Option<EndMeasure> {
+        let last = arcs.last()?;
+        let tip = last.end();
+        let u = last.end_heading();
+        let approach_angle_deg = match self.cone {
+            Some(c) => c.angle_deg(u),
+            None => {
+                let d = (world.goal_point - entry).try_normalize().unwrap_or(u);
+                u.dot(d).clamp(-1.0, 1.0).acos().to_degrees()
+            }
+        };
+        let mut run = 0.0;
+        for a in arcs.iter().rev() {
+            if !a.is_straight() || a.head.dot(u) < 1.0 - 1e-12 {
+                break;
+            }
+            run += a.length;
+        }
+        let in_target_mm = (self.straight > 0.0).then(|| {
+            let region = world.target_region();
+            let l = self.straight.min(run);
+            let n = (l / IN_TARGET_STEP_MM).ceil().max(1.0) as usize;
+            let ds = l / n as f64;
+            (0..n)
+                .filter(|&k| {
+                    let p = tip - u * ((k as f64 + 0.5) * ds);
+                    world.voxel_index(p).is_some_and(|i| region[i])
+                })
+                .count() as f64
+                * ds
+        });
+        Some(EndMeasure {
+            tip_error_mm: self.point.map(|t| (tip - t).length()),
+            final_heading: u,
+            approach_angle_deg,
+            final_straight_mm: run,
+            in_target_mm,
+        })
+    }
+}
+
 /// The goal voxels of a point target, for the cost-to-go field and RRT*'s goal bias:
 /// the free voxel centres c from which a straight segment to the target point could be
 /// the final straight (‖t − c‖ within half a voxel diagonal of L, the direction within

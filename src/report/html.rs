@@ -567,6 +567,7 @@ mod tests {
             rrt_first_iteration: None,
             iterations_used: 0,
             failure: None,
+            end: None,
             edges_evaluated: 5,
         };
         let res = ResultsFile {

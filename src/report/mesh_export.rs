@@ -257,6 +257,7 @@ mod tests {
             rrt_first_iteration: Some(3),
             iterations_used: 0,
             failure: None,
+            end: None,
             edges_evaluated: 10,
         }
     }

@@ -426,6 +426,7 @@ fn apply_with(
                 .map(|c| p.min_dist.get(c).copied())
                 .collect();
             r.failure = None;
+            r.end = super::results::EndColumns::of(world, r.position, Some(&p.arcs));
             // The profile of the new path comes with the others (`fill_profiles`).
             l.profile = None;
             l.path = Some(path_record(&p));

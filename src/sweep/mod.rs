@@ -396,6 +396,7 @@ fn entry_line(
         } else {
             failure_of(outs)
         },
+        end: results::EndColumns::of(world, e.pos.to_array(), best.map(|p| p.arcs.as_slice())),
     };
     let profile = match (best, profiles) {
         (Some(p), Some(ix)) => Some(ProfileRecord::of(

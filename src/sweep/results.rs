@@ -90,6 +90,41 @@ pub struct EntryRow {
     /// Why no path was found; present only for entries without any feasible path.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub failure: Option<Failure>,
+    /// How the chosen path ends, with a clinical target (a target point, a final
+    /// straight or an approach cone); absent without one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub end: Option<EndColumns>,
+}
+
+/// The columns of a clinical target ([`crate::planner::finish::EndMeasure`]), each
+/// empty for an entry without a path.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+pub struct EndColumns {
+    pub tip_error_mm: Option<f64>,
+    pub final_heading: Option<[f64; 3]>,
+    pub approach_angle_deg: Option<f64>,
+    pub final_straight_mm: Option<f64>,
+    pub in_target_mm: Option<f64>,
+}
+
+impl EndColumns {
+    /// The columns of the path `arcs` from `entry` (`None` without a clinical target).
+    pub fn of(world: &crate::planner::World, entry: [f64; 3], arcs: Option<&[crate::geometry::Arc]>) -> Option<EndColumns> {
+        if !world.finish.active() {
+            return None;
+        }
+        let m = arcs.and_then(|a| world.finish.measure(world, glam::DVec3::from_array(entry), a));
+        Some(match m {
+            None => EndColumns::default(),
+            Some(m) => EndColumns {
+                tip_error_mm: m.tip_error_mm,
+                final_heading: Some(m.final_heading.to_array()),
+                approach_angle_deg: Some(m.approach_angle_deg),
+                final_straight_mm: Some(m.final_straight_mm),
+                in_target_mm: m.in_target_mm,
+            },
+        })
+    }
 }
 
 /// The evidence of an infeasible entry (D14), from its RRT* tree (the heading whose
@@ -147,6 +182,7 @@ pub(crate) fn test_line_row(id: usize, position: [f64; 3], cost: Option<f64>) ->
         rrt_first_iteration: None,
         iterations_used: 0,
         failure: None,
+        end: None,
         edges_evaluated: 1,
     }
 }
@@ -250,7 +286,13 @@ pub fn to_csv(rows: &[EntryRow], classes: &[String]) -> String {
     for c in classes {
         s.push_str(&format!(",min_dist_{c}_mm"));
     }
-    s.push_str(",placement_tolerance_mm,rrt_first_iteration,iterations_used,edges_evaluated,closest_goal_mm,tree_extent_mm,start_blocked,heading_blocked,search_end,map_exchange,map_second_look,map_refined\n");
+    s.push_str(",placement_tolerance_mm,rrt_first_iteration,iterations_used,edges_evaluated,closest_goal_mm,tree_extent_mm,start_blocked,heading_blocked,search_end,map_exchange,map_second_look,map_refined");
+    // The clinical target's columns, only with one.
+    let clinical = rows.iter().any(|r| r.end.is_some());
+    if clinical {
+        s.push_str(",tip_error_mm,final_heading_x,final_heading_y,final_heading_z,approach_angle_deg,final_straight_mm,in_target_mm");
+    }
+    s.push('\n');
     for r in rows {
         s.push_str(&format!(
             "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
@@ -294,12 +336,27 @@ pub fn to_csv(rows: &[EntryRow], classes: &[String]) -> String {
             None => s.push_str(",,,,"),
         }
         s.push_str(&format!(
-            ",{},{},{},{}\n",
+            ",{},{},{},{}",
             r.search_end.as_deref().unwrap_or(""),
             r.map_exchange,
             r.map_second_look,
             r.map_refined
         ));
+        if clinical {
+            let e = r.end.clone().unwrap_or_default();
+            let h = e.final_heading.map(|h| h.map(Some)).unwrap_or([None; 3]);
+            s.push_str(&format!(
+                ",{},{},{},{},{},{},{}",
+                opt(e.tip_error_mm),
+                opt(h[0]),
+                opt(h[1]),
+                opt(h[2]),
+                opt(e.approach_angle_deg),
+                opt(e.final_straight_mm),
+                opt(e.in_target_mm)
+            ));
+        }
+        s.push('\n');
     }
     s
 }
