@@ -779,6 +779,7 @@ fn ten_thousand_entries_in_headless_chromium() {
             rrt_first_iteration: feasible.then_some(id % 300),
             iterations_used: 0,
             failure: None,
+            end: None,
             edges_evaluated: 1000,
         });
         if let Some(c) = cost {
