@@ -56,10 +56,22 @@ impl CostToGo {
         // Density a1 + a2·ḡ at each free voxel centre. A centre within r_c − r_cell of an
         // obstacle has no clear point in its cell: closed. Centres nearer than r_c but
         // open take g at r_c + 0.1 mm (finite, large).
+        // With a target point and a final straight, no path's curved part enters the
+        // ball of radius L − r_cell around the point (its straight starts on the sphere
+        // of radius L): closed, so the field goes around it to the far side's seeds.
+        let ball = match world.finish.point {
+            Some(t) if world.finish.straight > r_cell => Some((t, world.finish.straight - r_cell)),
+            _ => None,
+        };
         let density: Vec<f32> = (0..n)
             .map(|i| {
                 if !world.free[i] {
                     return f32::INFINITY;
+                }
+                if let Some((t, r)) = ball {
+                    if (g.world(g.ijk(i)) - t).length() < r {
+                        return f32::INFINITY;
+                    }
                 }
                 let mut sum = 0.0;
                 for f in &world.fields.fields {

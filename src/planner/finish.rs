@@ -301,7 +301,7 @@ impl Finish {
 /// the free voxel centres c from which a straight segment to the target point could be
 /// the final straight (‖t − c‖ within half a voxel diagonal of L, the direction within
 /// the cone plus the angle half a voxel subtends, every element point of the segment
-/// open by the nearest voxel's distances), each with that segment's estimated cost
+/// farther than r_c from every obstacle voxel centre), each with that segment's estimated cost
 /// (mm, the cost-to-go's units). With L = 0: the free centres within the tolerance (or
 /// half a voxel diagonal) of the point, at their distance's cost. Sorted by voxel index.
 pub(crate) fn point_goal_seeds(world: &super::World, t: DVec3, f: &Finish) -> Result<Vec<(u32, f32)>> {
@@ -334,7 +334,13 @@ pub(crate) fn point_goal_seeds(world: &super::World, t: DVec3, f: &Finish) -> Re
         let mut sum = 0.0;
         for k in 0..=n {
             let w = if k == 0 || k == n { 0.5 } else { 1.0 };
-            sum += w * density(from + (t - from) * (k as f64 / n as f64))? * ds;
+            let p = from + (t - from) * (k as f64 / n as f64);
+            // The straight must clear every obstacle voxel centre by r_c (exactly, at
+            // its element points): a seed whose straight cannot would lure the search.
+            if world.obstacle_within(p, c.r_c).is_some() {
+                return None;
+            }
+            sum += w * density(p)? * ds;
         }
         Some(sum)
     };
@@ -500,7 +506,7 @@ mod tests {
             }
             assert!(ch.iter().all(|a| a.kappa <= kmax));
         }
-        assert!(found > 500, "{found}");
+        assert!(found > 200, "{found}");
     }
 
     #[test]
