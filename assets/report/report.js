@@ -26,6 +26,9 @@
     curve_cost: 'single arc cost', rrt_feasible: 'RRT* feasible', rrt_cost: 'RRT* cost',
     map_feasible: 'map search feasible', map_cost: 'map search cost',
     search_end: 'how the map search ended',
+    end: 'how the path ends (clinical target)', tip_error_mm: 'tip to the target point (mm)',
+    final_heading: 'final heading (unit)', approach_angle_deg: 'approach angle (degrees)',
+    final_straight_mm: 'final straight (mm)', in_target_mm: 'final straight in the target label (mm)',
     method: 'chosen method', cost: 'cost of the best path',
     length_mm: 'length of the best path (mm)', min_dist_mm: 'minimum distance (mm)',
     placement_tolerance_mm: 'placement tolerance (mm along the cortex to the nearest entry without a path)',
@@ -281,7 +284,7 @@
         '<span id="np-depth-val"></span>' +
         (p.profile ? '<div>' + p.profile.closest.map(function (cl, c) {
           return cl ? '<button type="button" data-depth="' + cl[0] + '">closest to ' + esc(S.classes[c]) + ' (' + fmt(cl[0], 1) + ' mm)</button> ' : '';
-        }).join('') + '</div>' : '') +
+        }).join('') + (p.finalFrom != null ? '<button type="button" data-depth="' + p.finalFrom + '">final straight starts (' + fmt(p.finalFrom, 1) + ' mm)</button>' : '') + '</div>' : '') +
         '<p class="hint">' + legend + '</p>';
     }
     function render(depth) {
@@ -393,6 +396,11 @@
     ctx.fillText('distance (mm)', 4, 10);
     ctx.fillText('depth from the entry (mm)', (x0 + x1) / 2 - 60, y1 + 26);
     if (rc !== null) { ctx.setLineDash([4, 3]); ctx.strokeStyle = '#000'; ctx.beginPath(); ctx.moveTo(x0, Y(rc)); ctx.lineTo(x1, Y(rc)); ctx.stroke(); ctx.setLineDash([]); }
+    if (p.finalFrom != null) {
+      // The final straight (a clinical target's lead segment), from its start to the tip.
+      ctx.setLineDash([2, 2]); ctx.strokeStyle = '#2a7'; ctx.beginPath(); ctx.moveTo(X(p.finalFrom), y0); ctx.lineTo(X(p.finalFrom), y1); ctx.stroke(); ctx.setLineDash([]);
+      ctx.fillStyle = '#2a7'; ctx.fillText('final straight', Math.min(X(p.finalFrom) + 3, x1 - 60), y0 + 10);
+    }
     var mins = [];
     prof.forEach(function (pts, c) {
       ctx.strokeStyle = classColour(c); ctx.lineWidth = 1.5; ctx.beginPath();
@@ -451,6 +459,14 @@
           (a[0] > 0 ? fmt(1 / a[0], 1) : '∞') + '</td><td class="num">' + fmt(a[1], 2) + '</td></tr>';
       });
       s += '</table>';
+      // With a clinical target: where the final straight (the lead's contacts) starts.
+      p.finalFrom = r.end && r.end.final_straight_mm != null ? Math.max(0, p.length_mm - r.end.final_straight_mm) : null;
+      if (r.end && r.end.final_straight_mm != null) {
+        s += '<p>Final straight: ' + fmt(r.end.final_straight_mm, 1) + ' mm, from depth ' + fmt(p.finalFrom, 1) + ' mm' +
+          (r.end.tip_error_mm != null ? '; tip ' + fmt(r.end.tip_error_mm, 3) + ' mm from the target point' : '') +
+          '; approach angle ' + fmt(r.end.approach_angle_deg, 1) + '°' +
+          (r.end.in_target_mm != null ? '; ' + fmt(r.end.in_target_mm, 1) + ' mm of the lead\'s segment in the target label' : '') + '.</p>';
+      }
       if (p.profile) s += chartHtml();
       if (needle) s += needle.html(p);
     }

@@ -22,6 +22,15 @@ pub fn run(a: PlanArgs) -> Result<()> {
         scn.target.point_acpc = a.target_acpc;
         scn.validate()?;
     }
+    if let Some(t) = scn.target_point()? {
+        let d = (glam::DVec3::from_array(a.entry) - t).length();
+        let l = scn.target.final_straight_mm;
+        if l > 0.0 && l >= d {
+            anyhow::bail!(
+                "target.final_straight_mm = {l} mm is not shorter than the entry's distance to the target point ({d:.2} mm)"
+            );
+        }
+    }
     let out_dir = out_or_default(a.out.clone(), &scn, "plan")?;
     one_target(&scn, "plan")?;
     // A sweep to take the entry's pose, field and path from: of this scenario only (its

@@ -32,14 +32,30 @@ pub fn description(row: &EntryRow, path: &PathRecord, classes: &[String]) -> Str
             None => format!("{c} -"),
         })
         .collect();
-    format!(
+    let mut d = format!(
         "needleplan best path of entry {}: {}, cost {:.6}, length {:.3} mm; clearance {}",
         row.id,
         path.method,
         path.cost,
         path.length_mm,
         clear.join(", ")
-    )
+    );
+    // With a clinical target: where the final straight starts, and how the tip ends.
+    if let Some(e) = &row.end {
+        if let Some(l) = e.final_straight_mm {
+            d.push_str(&format!(
+                "; final straight {l:.3} mm from depth {:.3} mm",
+                (path.length_mm - l).max(0.0)
+            ));
+        }
+        if let Some(t) = e.tip_error_mm {
+            d.push_str(&format!("; tip {t:.4} mm from the target point"));
+        }
+        if let Some(a) = e.approach_angle_deg {
+            d.push_str(&format!("; approach angle {a:.2}°"));
+        }
+    }
+    d
 }
 
 /// The markups document as JSON text: `rows` and `paths` by entry (entries without a

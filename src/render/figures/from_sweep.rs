@@ -142,6 +142,18 @@ pub fn sweep_figures(
             .map(|r| r.placement_tolerance_mm)
             .collect(),
     ));
+    // With a clinical target and a free approach: the angle at which each entry's lead
+    // arrives, against the straight line from the entry to the target.
+    if scn.target.approach.is_none() && res.entries.iter().any(|r| r.end.is_some()) {
+        values.push((
+            "Approach angle of the final straight".into(),
+            "degrees to the entry-to-target line".into(),
+            res.entries
+                .iter()
+                .map(|r| r.end.as_ref().and_then(|e| e.approach_angle_deg))
+                .collect(),
+        ));
+    }
     // Rendered in turn (one device), encoded and written in parallel at the end: PNG
     // encoding took about half of each figure's time.
     let mut done: Vec<(String, image::RgbaImage, f64)> = Vec::new();
