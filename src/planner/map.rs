@@ -394,6 +394,59 @@ impl MapShared {
     }
 }
 
+/// The map search's field of a world: read from or written to a file, taken over.
+impl World {
+    /// Takes the map search's field from `path` when that file exists (refusing one
+    /// built for another world, [`CostToGo::read`]); else builds it and writes it
+    /// there. Returns true when it was read. Call before the first
+    /// [`World::map_shared`]; after it, the field already built stays (and is written).
+    /// A world planned by the paper's method (no map search) leaves the file alone.
+    pub fn cost_to_go_file(&self, path: &std::path::Path) -> crate::error::Result<bool> {
+        if self.planner.method != crate::scenario::PlanMethod::Map {
+            return Ok(false);
+        }
+        let fp = CostToGo::fingerprint(self);
+        if path.exists() && self.map_shared.0.get().is_none() {
+            let t = std::time::Instant::now();
+            let ctg = CostToGo::read(path, fp)?;
+            self.install_cost_to_go(ctg);
+            log::info!(
+                "map search: cost-to-go field read from {} in {:.3} s",
+                path.display(),
+                t.elapsed().as_secs_f64()
+            );
+            return Ok(true);
+        }
+        if path.exists() {
+            // Built already: the file must still be this world's.
+            CostToGo::read(path, fp)?;
+            return Ok(false);
+        }
+        let shared = self.map_shared();
+        let t = std::time::Instant::now();
+        shared.ctg.write(path, fp)?;
+        log::info!(
+            "map search: cost-to-go field written to {} in {:.3} s",
+            path.display(),
+            t.elapsed().as_secs_f64()
+        );
+        Ok(false)
+    }
+
+    /// The map search's field, if built (or installed) already.
+    pub fn built_cost_to_go(&self) -> Option<&CostToGo> {
+        self.map_shared.0.get().map(|m| &m.ctg)
+    }
+
+    /// Installs `ctg` as this world's map-search field, unless one is built already.
+    /// The caller vouches that it was built for this world: read back after its
+    /// [`CostToGo::fingerprint`] matched, or taken from a world of that fingerprint.
+    pub fn install_cost_to_go(&self, ctg: CostToGo) {
+        let shared = MapShared::with_field(self, MapParams::for_world(self), ctg);
+        let _ = self.map_shared.0.set(std::sync::Arc::new(shared));
+    }
+}
+
 /// Walks `arc` at (at most) `spacing` mm, from its first step to its end: `None` when a
 /// point is not free before the goal is reached; else the arc length at which it first
 /// enters the goal (if it does). Points outside the grid are not free.

@@ -37,6 +37,17 @@ pub use merge::merge;
 pub use results::{EntryRow, JournalLine, PathRecord, Summary};
 pub use run::{run_sweep, run_sweep_prepared};
 
+/// A row's place on the cortex for the placement tolerance ([`tolerance`], which reads
+/// no results type).
+impl tolerance::Placed for EntryRow {
+    fn placed_at(&self) -> [f64; 3] {
+        self.position
+    }
+    fn has_path(&self) -> bool {
+        self.feasible()
+    }
+}
+
 /// Everything a sweep needs before planning: volume, fields, world and entries.
 pub struct Prepared {
     /// The scenario the pipeline runs with ([`Scenario::load_model`]: the given one, or

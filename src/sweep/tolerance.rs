@@ -26,7 +26,6 @@ use std::collections::{BinaryHeap, HashMap};
 use glam::DVec3;
 
 use super::entries::{brain_mask, surface_voxels};
-use super::results::EntryRow;
 use crate::scenario::Scenario;
 use crate::volume::{Grid, LabelVolume};
 
@@ -45,6 +44,25 @@ impl Ord for Item {
 impl PartialOrd for Item {
     fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
         Some(self.cmp(o))
+    }
+}
+
+/// What the placement tolerance reads of an entry: where it lies and whether it has a
+/// path. The sweep's rows implement it (`sweep/mod.rs`), as does plain data: a
+/// position (world mm) and a flag.
+pub trait Placed {
+    /// The entry's position (world mm).
+    fn placed_at(&self) -> [f64; 3];
+    /// True when the entry has a path.
+    fn has_path(&self) -> bool;
+}
+
+impl Placed for ([f64; 3], bool) {
+    fn placed_at(&self) -> [f64; 3] {
+        self.0
+    }
+    fn has_path(&self) -> bool {
+        self.1
     }
 }
 
@@ -72,7 +90,7 @@ impl SurfaceGraph {
     /// feasible entry whose piece of surface holds a candidate without a path, `None`
     /// otherwise. A row off the grid is left out; one off the surface joins the graph
     /// as a node of its own voxel.
-    pub fn placement_tolerance(&self, rows: &[EntryRow]) -> Vec<Option<f64>> {
+    pub fn placement_tolerance<R: Placed>(&self, rows: &[R]) -> Vec<Option<f64>> {
         let grid = &self.grid;
         let mut voxels = self.voxels.clone();
         let mut node: HashMap<[usize; 3], usize> =
@@ -80,7 +98,7 @@ impl SurfaceGraph {
         let row_node: Vec<Option<usize>> = rows
             .iter()
             .map(|r| {
-                let v = grid.nearest_voxel(DVec3::from_array(r.position))?;
+                let v = grid.nearest_voxel(DVec3::from_array(r.placed_at()))?;
                 Some(*node.entry(v).or_insert_with(|| {
                     voxels.push(v);
                     voxels.len() - 1
@@ -91,7 +109,7 @@ impl SurfaceGraph {
         let mut dist = vec![f64::INFINITY; voxels.len()];
         let mut heap = BinaryHeap::new();
         for (r, n) in rows.iter().zip(&row_node) {
-            if let (false, Some(n)) = (r.feasible(), *n) {
+            if let (false, Some(n)) = (r.has_path(), *n) {
                 dist[n] = 0.0;
                 heap.push(Item(0.0, n));
             }
@@ -126,7 +144,7 @@ impl SurfaceGraph {
             .zip(&row_node)
             .map(|(r, n)| {
                 let d = dist[(*n)?];
-                (r.feasible() && d.is_finite()).then_some(d)
+                (r.has_path() && d.is_finite()).then_some(d)
             })
             .collect()
     }
@@ -136,8 +154,8 @@ impl SurfaceGraph {
 mod tests {
     use super::*;
 
-    fn row(id: usize, pos: [f64; 3], feasible: bool) -> EntryRow {
-        crate::sweep::results::test_line_row(id, pos, feasible.then_some(1.0))
+    fn row(_id: usize, pos: [f64; 3], feasible: bool) -> ([f64; 3], bool) {
+        (pos, feasible)
     }
 
     #[test]
@@ -145,7 +163,7 @@ mod tests {
         // 2 mm voxels along x: infeasible at i = 0 and i = 9, feasible between; a
         // disconnected feasible voxel at i = 20 has no tolerance.
         let grid = Grid::axis_aligned([30, 3, 3], DVec3::splat(2.0), DVec3::ZERO);
-        let mut rows: Vec<EntryRow> = (0..10)
+        let mut rows: Vec<([f64; 3], bool)> = (0..10)
             .map(|i| row(i, [2.0 * i as f64, 2.0, 2.0], i != 0 && i != 9))
             .collect();
         rows.push(row(10, [40.0, 2.0, 2.0], true));

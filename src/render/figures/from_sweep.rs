@@ -4,7 +4,7 @@
 //! seeded trials); the painters beside it take plain data only.
 //! (Formerly `needleplan::render::figures::from_sweep`, still re-exported under that name.)
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 use glam::DVec3;
@@ -24,15 +24,7 @@ use crate::sweep::results::{EntryRow, ResultsFile};
 use crate::sweep::{self, Prepared};
 use crate::volume::{nifti_io, LabelVolume};
 
-/// A written figure: its name, file and the seconds it took.
-#[derive(Clone, Debug)]
-pub struct Written {
-    pub name: String,
-    pub path: PathBuf,
-    pub seconds: f64,
-    /// What the figure found, in one line (e.g. Fig. 6's success rate).
-    pub note: Option<String>,
-}
+pub use super::Written;
 
 /// The renderer and its device, built once for all figures.
 pub struct Painter {

@@ -40,6 +40,16 @@ pub use fig6::{fig6, Band, ConvergenceSeries};
 pub use fig7::{entry_map_panel, entry_map_panel_views, fig7, EntryMap};
 pub use fig8::{fig8, fig8_views, FeasibilityComparison, FEASIBLE_COLOR};
 
+/// A written figure: its name, file and the seconds it took.
+#[derive(Clone, Debug)]
+pub struct Written {
+    pub name: String,
+    pub path: std::path::PathBuf,
+    pub seconds: f64,
+    /// What the figure found, in one line (e.g. Fig. 6's success rate).
+    pub note: Option<String>,
+}
+
 /// Writes `img` as PNG to `path` atomically (a temporary file beside it, then rename),
 /// creating the parent folder if needed.
 pub fn save_png(path: &Path, img: &RgbaImage) -> Result<()> {

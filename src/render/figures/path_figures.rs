@@ -7,11 +7,10 @@ use std::path::Path;
 use std::time::Instant;
 
 use super::curved_planar::{curved_planar, CurvedPlanarData};
-use super::from_sweep::Written;
 use super::needle_view::{needle_view, NeedleView, NeedleViewData, SectionAt};
 use super::profile_chart::{profile_chart, ProfileChart, ProfileSeries};
-use super::save_png;
 use super::sections::{FramedPath, Sampler, SectionClass, SectionVolume};
+use super::{save_png, Written};
 use crate::error::Result;
 use crate::planner::profile::Profile;
 use crate::planner::{PathResult, World};
