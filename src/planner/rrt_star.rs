@@ -35,6 +35,9 @@ enum Phase {
     AwaitExtend,
     AwaitParent,
     AwaitRewire,
+    /// With a finish to reach: the finishing connections of the tree's best vertices
+    /// are being evaluated, to learn whether a solution exists (D14's first solution).
+    AwaitFinish,
     Done,
 }
 
@@ -67,6 +70,8 @@ pub struct EntryPlanner {
     /// With a finish to reach: the tree's best path with its finishing connection
     /// ([`EntryPlanner::finishing_candidates`]).
     finished: Option<PathResult>,
+    /// The finishing connections of the check in flight (`Phase::AwaitFinish`).
+    checking: Vec<(VertexId, Vec<Arc>)>,
     first_iteration: Option<usize>,
     best_cost_per_iteration: Vec<f64>,
     edges_evaluated: u64,
@@ -127,6 +132,7 @@ impl EntryPlanner {
             curve: None,
             curve_queries: 0,
             finished: None,
+            checking: Vec::new(),
             first_iteration: None,
             best_cost_per_iteration: Vec::with_capacity(world.planner.iterations),
             edges_evaluated: 0,
@@ -217,6 +223,7 @@ impl EntryPlanner {
             Phase::AwaitExtend => self.after_extend(world, results),
             Phase::AwaitParent => self.after_parent(world, results),
             Phase::AwaitRewire => self.after_rewire(world, results),
+            Phase::AwaitFinish => self.after_finish_check(world, results),
             Phase::Idle | Phase::Done => {}
         }
     }
@@ -306,12 +313,6 @@ impl EntryPlanner {
         }
         if done < n {
             return false;
-        }
-        if world.finish.active() {
-            // No vertex is a solution until the finishing connections after the run
-            // (`finishing_candidates`), so the extension past N that waits for a first
-            // solution (D14) does not apply: N iterations.
-            return true;
         }
         match self.first_iteration {
             Some(f) => done >= f.max(n) + refine_len(world),
@@ -465,6 +466,47 @@ impl EntryPlanner {
             self.first_iteration = Some(self.iteration);
         }
         self.best_cost_per_iteration.push(best);
+        self.phase = Phase::Idle;
+        // With a finish to reach, no vertex ends a path by itself: from N on (and every
+        // FINISH_CHECK iterations after), until a first solution, the best finishing
+        // connections are evaluated; a clear one makes its vertex a goal vertex (D14).
+        let n = world.planner.iterations;
+        if world.finish.active()
+            && self.first_iteration.is_none()
+            && self.iteration >= n
+            && (self.iteration - n) % FINISH_CHECK == 0
+            && self.tree.len() > 1
+        {
+            let cands = self.finishing_candidates(world, FINISH_CHECK_CANDIDATES);
+            if !cands.is_empty() {
+                for (v, ch) in &cands {
+                    let qs = self.finishing_queries(*v, ch);
+                    self.pending.extend(qs);
+                }
+                self.checking = cands;
+                self.phase = Phase::AwaitFinish;
+                return;
+            }
+        }
+        self.check_done(world);
+    }
+
+    /// Takes the evaluations of the finishing check of [`EntryPlanner::end_iteration`].
+    fn after_finish_check(&mut self, world: &World, results: &[EdgeEval]) {
+        let cands = std::mem::take(&mut self.checking);
+        let mut k = 0;
+        for (v, ch) in &cands {
+            let rs = &results[k..k + ch.len()];
+            k += ch.len();
+            if rs.iter().all(|r| !r.collides && r.cost.is_finite()) && self.goal_rank[*v as usize] == u32::MAX {
+                self.goal_rank[*v as usize] = self.goal_vertices.len() as u32;
+                self.goal_vertices.push(*v);
+                offer_goal(&mut self.best_goal, &self.tree.cost, &self.goal_rank, *v);
+            }
+        }
+        if self.best_goal.is_some() && self.first_iteration.is_none() {
+            self.first_iteration = Some(self.iteration);
+        }
         self.phase = Phase::Idle;
         self.check_done(world);
     }
@@ -801,6 +843,12 @@ fn offer_goal(best: &mut Option<VertexId>, cost: &[f64], rank: &[u32], v: Vertex
         *best = Some(v);
     }
 }
+
+/// With a finish to reach: iterations between two checks for a first solution after N.
+const FINISH_CHECK: usize = 250;
+
+/// Finishing connections evaluated per check.
+const FINISH_CHECK_CANDIDATES: usize = 8;
 
 /// Iterations of the refinement phase (D14): `refine_fraction · N`, rounded.
 fn refine_len(world: &World) -> usize {
