@@ -327,3 +327,46 @@ fn bad_clinical_keys_get_one_error_naming_them() {
     let e = sweep::prepare(&o, None).err().expect("refused").to_string();
     assert!(e.contains("target point") && e.contains("outside"), "{e}");
 }
+
+#[test]
+fn acpc_command_prints_the_world_point_and_refuses_collinear_fiducials() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let scn = dir.path().join("acpc.toml");
+    let write = |midline: &str| {
+        std::fs::write(
+            &scn,
+            format!(
+                "name = \"acpc\"\n[target]\npoint_acpc = [-12.0, -2.0, -4.0]\nacpc = {{ ac = [0.5, 1.5, -4.0], pc = [0.5, -24.5, -2.0], midline = {midline} }}\n"
+            ),
+        )
+        .expect("write");
+    };
+    write("[0.5, -10.0, 40.0]");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_needleplan"))
+        .args(["acpc", "-s"])
+        .arg(&scn)
+        .output()
+        .expect("run");
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    // The hand-computed point of `scenario::clinical`'s test: MCP (0.5, −11.5, −3) −12 x
+    // − 2 y − 4 z with y = (0, 13, −1)/√170, z = (0, 1, 13)/√170.
+    let s = 170f64.sqrt();
+    let want = format!(
+        "target point: world ({:.3}, {:.3}, {:.3}) mm",
+        -11.5,
+        -11.5 - 30.0 / s,
+        -3.0 - 50.0 / s
+    );
+    assert!(text.contains(&want), "{text} lacks {want}");
+    write("[0.5, -50.5, 0.0]");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_needleplan"))
+        .args(["acpc", "-s"])
+        .arg(&scn)
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("collinear"), "{err}");
+}
