@@ -255,6 +255,9 @@ fn the_file_graph_sees_every_kind_of_path() {
 /// files" with its reason.
 const MAX_LINES: usize = 700;
 
+/// Lines no file under `src/` may have, listed or not.
+const HARD_MAX_LINES: usize = 900;
+
 #[test]
 fn long_files_are_listed_in_architecture_md() {
     let text = architecture();
@@ -273,6 +276,10 @@ fn long_files_are_listed_in_architecture_md() {
             .unwrap()
             .to_string_lossy()
             .replace('\\', "/");
+        assert!(
+            n <= HARD_MAX_LINES,
+            "{rel} has {n} lines (more than {HARD_MAX_LINES}, listed or not): split it"
+        );
         assert!(
             n <= MAX_LINES || listed.contains(&rel),
             "{rel} has {n} lines (more than {MAX_LINES}): split it, or list it under \"Long files\" in ARCHITECTURE.md with the reason"
