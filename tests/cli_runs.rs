@@ -190,15 +190,35 @@ fn stopped_and_resumed_sweep_matches_an_uninterrupted_one() {
         args.extend_from_slice(extra);
         let o = run_in(fx.path(), &args, &[]);
         assert!(o.status.success(), "{}", stderr(&o));
-        stderr(&o)
+        (String::from_utf8_lossy(&o.stdout).into_owned(), stderr(&o))
     };
-    sweep(&full, &[]);
-    let err = sweep(&part, &["--stop-after", "100", "--threads", "1"]);
+    // The summary lines count each method's feasible entries, the map search's too.
+    let (out, _) = sweep(&full, &[]);
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(Path::new(&full).join("summary.json")).unwrap())
+            .unwrap();
+    let map = summary["feasible_map"]
+        .as_u64()
+        .expect("summary.json has feasible_map");
+    let line = out
+        .lines()
+        .find(|l| l.starts_with("feasible, map search:"))
+        .unwrap_or_else(|| panic!("no \"feasible, map search\" line in:\n{out}"));
+    assert!(
+        line.contains(&format!(" {map} (")),
+        "{line} (feasible_map = {map})"
+    );
+    let rrt = out
+        .lines()
+        .position(|l| l.starts_with("feasible, RRT*"))
+        .unwrap();
+    assert_eq!(out.lines().nth(rrt + 1), Some(line), "beside the RRT* line");
+    let (_, err) = sweep(&part, &["--stop-after", "100", "--threads", "1"]);
     assert!(err.contains("continue with --resume"), "{err}");
     assert!(!Path::new(&part).join("results.csv").exists());
     let m = manifest(Path::new(&part));
     assert!(m["finished_utc"].is_null(), "a stopped run is not finished");
-    let err = sweep(&part, &["--resume"]);
+    let (_, err) = sweep(&part, &["--resume"]);
     assert!(err.contains("resumed: 100 entries"), "{err}");
     let a = std::fs::read(Path::new(&full).join("results.csv")).unwrap();
     let b = std::fs::read(Path::new(&part).join("results.csv")).unwrap();

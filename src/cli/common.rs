@@ -181,3 +181,26 @@ pub fn report_written(w: &[needleplan::render::figures::from_sweep::Written]) {
         }
     }
 }
+
+/// A sweep's summary as `sweep` and `merge` print it: the lines of
+/// [`needleplan::sweep::Summary`]'s `Display`, with the map search's count
+/// (`feasible_map` of `summary.json`) beside RRT*'s when those lines lack it.
+pub fn summary_text(s: &needleplan::sweep::Summary) -> String {
+    let text = s.to_string();
+    if text.contains("feasible, map search") {
+        return text;
+    }
+    let pct = if s.entries == 0 {
+        0.0
+    } else {
+        100.0 * s.feasible_map as f64 / s.entries as f64
+    };
+    let map = format!("feasible, map search:     {} ({pct:.1} %)", s.feasible_map);
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let at = lines
+        .iter()
+        .position(|l| l.starts_with("feasible, RRT*"))
+        .map_or(lines.len(), |i| i + 1);
+    lines.insert(at, map);
+    lines.join("\n")
+}

@@ -13,7 +13,7 @@ pub fn run(a: MergeArgs) -> Result<()> {
         None => default_output_dir(&scenario_of_run(&a.shards[0])?)?,
     };
     let s = needleplan::sweep::merge(&a.shards, &out)?;
-    println!("{s}");
+    println!("{}", super::common::summary_text(&s));
     let scn = scenario_of_run(&out)?;
     after_sweep(&scn, &out, !a.no_figures)?;
     eprintln!("merged {} shards into {}", a.shards.len(), out.display());

@@ -65,7 +65,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
     }
     match &rep.summary {
         Some(s) => {
-            println!("{s}");
+            println!("{}", super::common::summary_text(s));
             after_sweep_with(&scn, &out, !a.no_figures, model, rep.written)?;
             eprintln!("results in {}", out.display());
         }
