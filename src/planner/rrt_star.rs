@@ -467,14 +467,14 @@ impl EntryPlanner {
         }
         self.best_cost_per_iteration.push(best);
         self.phase = Phase::Idle;
-        // With a finish to reach, no vertex ends a path by itself: from N on (and every
-        // FINISH_CHECK iterations after), until a first solution, the best finishing
-        // connections are evaluated; a clear one makes its vertex a goal vertex (D14).
+        // With a finish to reach, no vertex ends a path by itself: every FINISH_CHECK
+        // iterations (and at N), until a first solution, the best finishing connections
+        // are evaluated; a clear one makes its vertex a goal vertex (D14's first
+        // solution, to within FINISH_CHECK iterations).
         let n = world.planner.iterations;
         if world.finish.active()
             && self.first_iteration.is_none()
-            && self.iteration >= n
-            && (self.iteration - n) % FINISH_CHECK == 0
+            && (self.iteration % FINISH_CHECK == 0 || self.iteration == n)
             && self.tree.len() > 1
         {
             let cands = self.finishing_candidates(world, FINISH_CHECK_CANDIDATES);
@@ -844,7 +844,7 @@ fn offer_goal(best: &mut Option<VertexId>, cost: &[f64], rank: &[u32], v: Vertex
     }
 }
 
-/// With a finish to reach: iterations between two checks for a first solution after N.
+/// With a finish to reach: iterations between two checks for a first solution.
 const FINISH_CHECK: usize = 250;
 
 /// Finishing connections evaluated per check.
