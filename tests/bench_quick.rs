@@ -36,6 +36,33 @@ fn bench_quick_runs_every_stage_and_passes_its_checks() {
         assert!(stdout.contains(stage), "table lacks {stage}");
     }
     assert_eq!(v["checks_passed"], true, "{}", v["failed_checks"]);
+    // Its labels say what it measured: the targets are the full run's (other subsets,
+    // budgets and sizes), so none is printed, and nothing speaks of an "issue".
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let json_text = std::fs::read_to_string(&json).unwrap();
+    for (what, text) in [
+        ("stdout", &*stdout),
+        ("stderr", &*stderr),
+        ("json", &*json_text),
+    ] {
+        let issue: Vec<&str> = text
+            .lines()
+            .filter(|l| l.to_lowercase().contains("issue"))
+            .collect();
+        assert!(issue.is_empty(), "{what} mentions an issue: {issue:?}");
+    }
+    let targets: Vec<&str> = stdout
+        .lines()
+        .filter(|l| l.to_lowercase().contains("target"))
+        .collect();
+    assert!(targets.is_empty(), "--quick prints targets: {targets:?}");
+    assert!(v["edges"]["target_speedup"].is_null());
+    assert!(v["sweep"]["clearance"]["target_ratio"].is_null());
+    // Under the map search, N is the RRT* fallback's budget, and the labels say so.
+    assert!(
+        stdout.contains("map search, RRT* fallback N = "),
+        "{stdout}"
+    );
     assert_eq!(v["edges"]["check_brute"]["passed"], true);
     assert!(v["edges"]["edges"].as_u64().unwrap_or(0) > 0);
     assert!(

@@ -10,7 +10,8 @@
 use super::*;
 use rayon::prelude::*;
 
-/// Every `STRIDE`-th entry of the real case (the issue's `entry.stride = 4` subset).
+/// Every `STRIDE`-th entry of the real case (the `entry.stride = 4` subset the targets
+/// are set on).
 const STRIDE: usize = 4;
 
 /// Runs of fixed N = 1000 and of the default policy, alternated; the fastest is kept.
@@ -199,34 +200,45 @@ pub(super) fn stage_completeness(
     let p90 = (!ratios.is_empty()).then(|| ratios[(ratios.len() * 9 / 10).min(ratios.len() - 1)]);
     let time_ratio = def.seconds / f1.seconds;
     let t10 = f10.seconds / f1.seconds;
+    // The targets are the full run's (every fourth entry, N up to 10000); `--quick`'s six
+    // entries at a tenth of the budgets are compared with none.
+    let q = opts.quick;
     rep.row(
         "completeness",
-        format!("default vs fixed N = {}: feasible set contained", f10.n),
         format!(
-            "{:.1} % ({kept} of {}; target ≥ 99.5 %)",
+            "default vs paper, fixed N = {}: feasible set contained",
+            f10.n
+        ),
+        format!(
+            "{:.1} % ({kept} of {}){}",
             100.0 * contained,
-            reach.len()
+            reach.len(),
+            target(q, "≥ 99.5 %")
         ),
     );
     rep.row(
         "completeness",
-        format!("default / fixed N = {}: best-cost ratio", f10.n),
+        format!("default / paper, fixed N = {}: best-cost ratio", f10.n),
         format!(
-            "median {}, p90 {} over {} entries feasible in both (target median ≤ 1.00, p90 ≤ 1.02)",
+            "median {}, p90 {} over {} entries feasible in both{}",
             med.map_or("-".into(), |x| format!("{x:.4}")),
             p90.map_or("-".into(), |x| format!("{x:.4}")),
-            ratios.len()
+            ratios.len(),
+            target(q, "median ≤ 1.00, p90 ≤ 1.02")
         ),
     );
     rep.row(
         "completeness",
-        format!("wall time, default / fixed N = {}", f1.n),
-        format!("{time_ratio:.2}× (target ≤ 0.5×)"),
+        format!("wall time, default / paper, fixed N = {}", f1.n),
+        format!("{time_ratio:.2}×{}", target(q, "≤ 0.5×")),
     );
     rep.row(
         "completeness",
-        format!("wall time per entry, fixed N = {} / N = {}", f10.n, f1.n),
-        format!("{t10:.1}× (target ≤ 12×)"),
+        format!(
+            "wall time per entry, paper, fixed N = {} / N = {}",
+            f10.n, f1.n
+        ),
+        format!("{t10:.1}×{}", target(q, "≤ 12×")),
     );
     Ok(
         json!({"scenario": real.name, "stride": if opts.quick { Value::Null } else { json!(STRIDE) },

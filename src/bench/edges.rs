@@ -110,7 +110,10 @@ pub(super) fn stage_edges(
     let cpu_same_eps = (reps * idx.len()) as f64 / t_same;
     rep.row(
         "edges",
-        format!("speed-up CPU / brute force, same {n_brute} edges, 1 thread each (target ≥ 100×)"),
+        format!(
+            "speed-up CPU / brute force, same {n_brute} edges, 1 thread each{}",
+            target(quick, "≥ 100×")
+        ),
         format!("{:.0}×", cpu_same_eps / brute_eps),
     );
     // Agreement with brute force.
@@ -149,7 +152,7 @@ pub(super) fn stage_edges(
     let frac = st.within(1e-3);
     rep.row(
         "edges",
-        "check f_D vs brute (issue: 1e-3 rel)",
+        "check f_D vs brute (tolerance 1e-3 rel)",
         format!(
             "{:.1} % within 1e-3, {:.1} % within 1e-2, median {:.1e}, p95 {:.1e}, max {:.2e}",
             frac * 100.0,
@@ -252,7 +255,7 @@ pub(super) fn stage_edges(
             "elements_per_s": b_el as f64 / t_brute},
         "speedup_cpu_over_brute": cpu_same_eps / brute_eps,
         "speedup_edges": n_brute,
-        "target_speedup": 100.0,
+        "target_speedup": (!quick).then_some(100.0),
         "check_brute": {"fd_fraction_within_1e-3": frac, "fd_max_rel": max_rel,
             "fd_fraction_within_1e-2": st.within(1e-2), "fd_median_rel": st.quantile(0.5),
             "fd_p95_rel": st.quantile(0.95),

@@ -41,9 +41,9 @@ pub const PAPER_RRT_S: f64 = 1.4;
 /// What to run.
 #[derive(Clone, Debug)]
 pub struct BenchOptions {
-    /// Small sizes: every stage runs and is checked, timings mean little.
+    /// Small sizes: every stage runs and is checked, timings mean little (no targets).
     pub quick: bool,
-    /// Threads of the CPU sweep (the machine has 2).
+    /// Threads of the CPU sweep (the project's machine has 2).
     pub sweep_threads: usize,
     /// Run only this stage (`completeness`); all stages when `None`.
     pub only: Option<String>,
@@ -102,6 +102,25 @@ impl BenchReport {
             ));
         }
         s
+    }
+}
+
+/// A target's note for a quantity, `" (target …)"`, or nothing where it does not apply:
+/// `--quick` measures small subsets at reduced budgets, against no target.
+fn target(quick: bool, what: &str) -> String {
+    if quick {
+        String::new()
+    } else {
+        format!(" (target {what})")
+    }
+}
+
+/// What a run's N is: the paper's RRT* budget, or under the map search (D17) the budget
+/// of its RRT* fallback only.
+fn budget(p: &crate::scenario::PlannerParams) -> String {
+    match p.method {
+        PlanMethod::Map => format!("map search, RRT* fallback N = {}", p.iterations),
+        PlanMethod::Paper => format!("paper, RRT* N = {}", p.iterations),
     }
 }
 
@@ -215,6 +234,13 @@ pub fn run(scn: &Scenario, gpu: Option<&GpuContext>, opts: &BenchOptions) -> Res
         "GPU adapter",
         gpu.map_or("none (GPU stages skipped)".into(), |c| c.describe()),
     );
+    if q {
+        rep.row(
+            "machine",
+            "--quick",
+            "small subsets at reduced budgets: every stage runs and is checked; the timings are a smoke test, compared with nothing",
+        );
+    }
     rep.json.insert(
         "machine".into(),
         json!({"cpu": cpu_model, "threads": threads, "adapter": adapter}),

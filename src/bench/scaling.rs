@@ -50,7 +50,8 @@ pub(super) fn stage_scaling(
         rep.row(
             "scaling",
             format!(
-                "N = {n}, {} entries (fixed subset), {} threads",
+                "{}, {} entries (fixed subset), {} threads",
+                budget(&w.planner),
                 sub.len(),
                 opts.sweep_threads
             ),
@@ -79,13 +80,13 @@ pub(super) fn stage_scaling(
         rep.row(
             "scaling",
             format!(
-                "{mm} mm grid ({}×{}×{}), {} of {} entries, N = {}",
+                "{mm} mm grid ({}×{}×{}), {} of {} entries, {}",
                 pr.vol.grid.dims[0],
                 pr.vol.grid.dims[1],
                 pr.vol.grid.dims[2],
                 sub.len(),
                 pr.entries.len(),
-                w.planner.iterations
+                budget(&w.planner)
             ),
             format!(
                 "prepare {t_prep:.2} s; sweep {t:.3} s ({} per entry)",

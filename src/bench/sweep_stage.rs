@@ -78,7 +78,10 @@ pub(super) fn stage_sweep(
     let ratio = t_exact / t_bound;
     rep.row(
         "sweep",
-        "exact / bound-only wall time per entry (target ≤ 1.5)",
+        format!(
+            "exact / bound-only wall time per entry{}",
+            target(opts.quick, "≤ 1.5")
+        ),
         format!("{ratio:.2}"),
     );
     // Reported clearances: every path of the exact sweep clears r_c, and on a subset
@@ -132,22 +135,28 @@ pub(super) fn stage_sweep(
             "straight": count(exact_lines, &|r| r.line_feasible), "any": count(exact_lines, &|r| r.feasible())},
         "bound": {"seconds": t_bound, "ms_per_entry": t_bound / n * 1e3,
             "straight": count(bound_lines, &|r| r.line_feasible), "any": count(bound_lines, &|r| r.feasible())},
-        "ratio_exact_over_bound": ratio, "target_ratio": 1.5,
+        "ratio_exact_over_bound": ratio, "target_ratio": (!opts.quick).then_some(1.5),
     });
     rep.row(
         "sweep",
         format!(
-            "CPU ({}), {} threads, {} entries, N = {}",
+            "CPU ({}), {} threads, {} entries, {}",
             world.cost.clearance.name(),
             opts.sweep_threads,
             entries.len(),
-            world.planner.iterations
+            budget(&world.planner)
         ),
         format!(
-            "{:.3} s: {:.1} entries/s, {} per entry (target < 10 ms on the real 2 mm STN); {feasible} feasible",
+            "{:.3} s: {:.1} entries/s, {} per entry{}; {feasible} feasible",
             t_cpu,
             1.0 / per,
-            ms(per)
+            ms(per),
+            // The target is the whole real 2 mm STN case's.
+            if scn.name == "mni-stn-left-2mm" {
+                target(opts.quick, "< 10 ms")
+            } else {
+                String::new()
+            }
         ),
     );
     let peak_cpu = peak_mib();
