@@ -14,6 +14,20 @@ import pytest
 import needleplan as npl
 
 
+@pytest.fixture
+def default_sigint():
+    """Python's default SIGINT handler (``signal.default_int_handler``, which raises
+    KeyboardInterrupt) for the test's duration, the previous one restored after: a
+    process started as a background job of a non-interactive shell inherits SIGINT
+    ignored, and then the SIGINT the test sends would do nothing."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        # None: the previous handler was not installed from Python; the default stands.
+        signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
+
+
 def interrupt_once_planning(out, sent):
     """Sends SIGINT to this process as soon as the sweep in `out` journaled an entry."""
     journal = out / "journal.jsonl"
@@ -26,7 +40,7 @@ def interrupt_once_planning(out, sent):
         time.sleep(0.005)
 
 
-def test_sigint_during_sweep(phantom, tmp_path):
+def test_sigint_during_sweep(phantom, tmp_path, default_sigint):
     out = tmp_path / "sweep"
     sent = []
     t = threading.Thread(target=interrupt_once_planning, args=(out, sent), daemon=True)
