@@ -343,6 +343,12 @@ fn a_sweep_writes_report_meshes_and_markups() {
         html.contains("entry candidates"),
         "filters missing from the summary"
     );
+    // A map-search run names the map search's budget, not RRT*'s N alone.
+    assert!(
+        html.contains("map search, at most 6000 edges per entry (RRT* fallback: N = 100"),
+        "the summary's search line"
+    );
+    assert!(!html.contains("seed, iterations"));
 }
 
 #[test]

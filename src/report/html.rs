@@ -345,11 +345,32 @@ fn summary_html(inp: &ReportInput, s: &Summary, o: &mut String) {
                 "version",
                 &esc(&format!("needleplan {}", m.needleplan_version)),
             );
-            row(
-                o,
-                "seed, iterations",
-                &esc(&format!("{}, N = {}", m.seed, m.iterations)),
-            );
+            // The search's own budget: the map search's edges (its RRT* fallback's N
+            // beside it), or the paper's RRT* N.
+            let scn = crate::Scenario::from_toml(&m.scenario, std::path::Path::new(&m.scenario_dir)).ok();
+            match scn.as_ref().map(|s| (s.planner.method, &s.planner)) {
+                Some((crate::scenario::PlanMethod::Map, p)) => row(
+                    o,
+                    "search, seed",
+                    &esc(&format!(
+                        "map search, at most {} edges per entry (RRT* fallback: N = {}, at most {}); seed {}",
+                        p.map_max_edges, m.iterations, p.max_iterations, m.seed
+                    )),
+                ),
+                Some((_, p)) => row(
+                    o,
+                    "search, seed",
+                    &esc(&format!(
+                        "RRT* per entry, N = {} (at most {} without a solution); seed {}",
+                        m.iterations, p.max_iterations, m.seed
+                    )),
+                ),
+                None => row(
+                    o,
+                    "seed, iterations",
+                    &esc(&format!("{}, N = {}", m.seed, m.iterations)),
+                ),
+            }
             row(
                 o,
                 "fingerprint",
