@@ -342,6 +342,31 @@ fn small_opts() -> CortexFigureOptions {
     }
 }
 
+/// Fig. 7's colour bar spans the 2nd–98th percentile of the plotted values (one far
+/// outlier does not wash the map out), with arrow caps where values lie beyond it.
+#[test]
+fn fig7_colour_bar_takes_a_robust_range_golden() {
+    let Some(ctx) = test_context() else { return };
+    let r = Renderer::new(&ctx).unwrap();
+    let (_, _, cortex, entries) = synthetic_brain();
+    let mut values: Vec<Option<f64>> = entries.iter().map(|p| Some(p.z)).collect();
+    values[0] = Some(1e4);
+    values[1] = Some(-1e4);
+    let data = EntryMap {
+        cortex: &cortex,
+        entries: &entries,
+        values: &values,
+        title: "Total cost".into(),
+        label: "cost (dimensionless)".into(),
+        range: None,
+    };
+    let map = needleplan::render::colormap::ScalarMap::robust(&values);
+    assert!(map.hi < 1e3 && map.lo > -1e3, "the outliers set the range: {} {}", map.lo, map.hi);
+    assert_eq!(map.beyond(&values), (true, true));
+    let img = figures::entry_map_panel(&ctx, &r, &data, &small_opts()).unwrap();
+    check_golden("fig7_panel", &img);
+}
+
 #[test]
 fn fig7_panel_size_content_and_grey_entries() {
     let Some(ctx) = test_context() else { return };

@@ -524,16 +524,25 @@
       legend = '<span style="color:#219e5c">●</span> straight path feasible <span style="color:#3973e6">●</span> only curved <span style="color:#999">●</span> no path';
     } else {
       var f = { cost: function (r) { return r.cost; }, clearance: minClear, tolerance: function (r) { return r.placement_tolerance_mm; }, depth: function (r) { return r.sulcal_depth_mm; } }[m];
-      var lo = Infinity, hi = -Infinity, v = new Array(n);
+      // The figures' rule: the 2nd–98th percentile (nearest rank) of the values, those
+      // beyond it in the end colours (▸ on the legend).
+      var v = new Array(n), fin = [];
       for (var j = 0; j < n; j++) {
         v[j] = f(rows[j]);
-        if (v[j] !== null && v[j] !== undefined && isFinite(v[j])) { lo = Math.min(lo, v[j]); hi = Math.max(hi, v[j]); }
+        if (v[j] !== null && v[j] !== undefined && isFinite(v[j])) fin.push(v[j]);
       }
+      fin.sort(function (a, b) { return a - b; });
+      var rank = function (q) { return fin[Math.min(fin.length, Math.max(1, Math.ceil(q * fin.length))) - 1]; };
+      var lo = fin.length ? fin[0] : Infinity, hi = fin.length ? fin[fin.length - 1] : -Infinity;
+      if (fin.length >= 2 && rank(0.98) > rank(0.02)) { lo = rank(0.02); hi = rank(0.98); }
+      var under = fin.length && fin[0] < lo, over = fin.length && fin[fin.length - 1] > hi;
       for (var k = 0; k < n; k++) {
         var ok = v[k] !== null && v[k] !== undefined && isFinite(v[k]);
-        col.set(ok ? ramp(hi > lo ? (v[k] - lo) / (hi - lo) : 0.5) : GREY, 3 * k);
+        var t = hi > lo ? Math.min(1, Math.max(0, (v[k] - lo) / (hi - lo))) : 0.5;
+        col.set(ok ? ramp(t) : GREY, 3 * k);
       }
-      legend = (isFinite(lo) ? fmt(lo, 3) + ' <span class="ramp"></span> ' + fmt(hi, 3) : 'no values') + ' (grey: none)';
+      legend = (isFinite(lo) ? (under ? '◂ ' : '') + fmt(lo, 3) + ' <span class="ramp"></span> ' + fmt(hi, 3) + (over ? ' ▸' : '') : 'no values') +
+        ' (grey: none' + (under || over ? '; ◂ ▸: values beyond the 2nd–98th percentile, in the end colours' : '') + ')';
     }
     return { col: col, legend: legend };
   }

@@ -129,7 +129,10 @@ pub fn format_tick(v: f64, step: f64) -> String {
 
 /// A horizontal colour bar at (x, y) of `w` × `h` pixels for `map`, with tick labels
 /// below it, `label` (quantity and unit) under the ticks, and a grey swatch labelled
-/// "no feasible path" to the right when `show_no_path`. Returns the total height used.
+/// "no feasible path" to the right when `show_no_path`. `beyond` (below, above): values
+/// lie outside the range; that end gets an arrow cap in its colour, and the label says
+/// so. Returns the total height used.
+#[allow(clippy::too_many_arguments)]
 pub fn colorbar(
     img: &mut RgbaImage,
     x: i64,
@@ -140,6 +143,7 @@ pub fn colorbar(
     label: &str,
     font_px: f32,
     show_no_path: bool,
+    beyond: (bool, bool),
 ) -> i64 {
     for dx in 0..w {
         let t = dx as f64 / (w - 1).max(1) as f64;
@@ -147,6 +151,21 @@ pub fn colorbar(
         fill_rect(img, x + dx, y, 1, h, c);
     }
     stroke_rect(img, x - 1, y - 1, w + 2, h + 2, INK);
+    // Arrow caps: a triangle h wide beyond each end whose values run past the range.
+    let cap = |img: &mut RgbaImage, tip: i64, dir: i64, c: [u8; 3]| {
+        for k in 0..h {
+            // Column k from the bar's edge: half-height shrinking to the tip.
+            let half = ((h - k) as f64 * 0.5).round() as i64;
+            let cx = tip - dir * (h - k);
+            fill_rect(img, cx, y + h / 2 - half, 1, (2 * half).max(1), c);
+        }
+    };
+    if beyond.0 {
+        cap(img, x - 2 - h, -1, super::colormap::viridis(0.0));
+    }
+    if beyond.1 {
+        cap(img, x + w + 1 + h, 1, super::colormap::viridis(1.0));
+    }
     let ticks = nice_ticks(map.lo, map.hi, 5);
     let step = if ticks.len() > 1 {
         ticks[1] - ticks[0]
@@ -174,9 +193,14 @@ pub fn colorbar(
         );
     }
     let label_y = (y + h) as f32 + font_px * 1.6;
+    let label = if beyond.0 || beyond.1 {
+        format!("{label}; arrows: values beyond the 2nd–98th percentile")
+    } else {
+        label.to_string()
+    };
     draw_text(
         img,
-        label,
+        &label,
         (x + w / 2) as f32,
         label_y,
         font_px,
@@ -184,7 +208,7 @@ pub fn colorbar(
         Align::Center,
     );
     if show_no_path {
-        let sx = x + w + (font_px * 1.5) as i64;
+        let sx = x + w + (font_px * 1.5) as i64 + if beyond.1 { h } else { 0 };
         fill_rect(img, sx, y, h, h, NO_PATH_GREY);
         stroke_rect(img, sx - 1, y - 1, h + 2, h + 2, INK);
         draw_text(

@@ -33,6 +33,10 @@ pub fn viridis(t: f64) -> [u8; 3] {
     std::array::from_fn(|c| (a[c] as f64 + (b[c] as f64 - a[c] as f64) * f).round() as u8)
 }
 
+/// The percentiles of [`ScalarMap::robust`].
+pub const ROBUST_LOW: f64 = 0.02;
+pub const ROBUST_HIGH: f64 = 0.98;
+
 /// Maps values to colours over a fixed range `[lo, hi]`; `None` is [`NO_PATH_GREY`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ScalarMap {
@@ -65,6 +69,31 @@ impl ScalarMap {
         } else {
             Self::new(0.0, 1.0)
         }
+    }
+
+    /// The robust range of the finite values among `values`: their 2nd to 98th
+    /// percentile (nearest rank), so a few extreme entries do not wash out the map;
+    /// [`ScalarMap::fit`] when that range is empty. Values outside it take the end
+    /// colours, and the colour bar marks that they exist ([`ScalarMap::beyond`]).
+    pub fn robust(values: &[Option<f64>]) -> Self {
+        let mut v: Vec<f64> = values.iter().flatten().copied().filter(|v| v.is_finite()).collect();
+        if v.len() < 2 {
+            return Self::fit(values);
+        }
+        v.sort_by(f64::total_cmp);
+        let rank = |q: f64| v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
+        let (lo, hi) = (rank(ROBUST_LOW), rank(ROBUST_HIGH));
+        if hi > lo {
+            Self::new(lo, hi)
+        } else {
+            Self::fit(values)
+        }
+    }
+
+    /// Whether some finite value lies below and above the range.
+    pub fn beyond(&self, values: &[Option<f64>]) -> (bool, bool) {
+        let f = || values.iter().flatten().filter(|v| v.is_finite());
+        (f().any(|&v| v < self.lo), f().any(|&v| v > self.hi))
     }
 
     /// Position of `v` in the range, in [0, 1].
@@ -130,5 +159,12 @@ mod tests {
         let d = ScalarMap::fit(&[Some(2.0)]);
         assert!(d.hi > d.lo);
         assert_eq!(ScalarMap::fit(&[None]).lo, 0.0);
+        // The robust range: 2nd and 98th percentile of 1..=100 are 2 and 98; the ends
+        // beyond it are reported.
+        let vals: Vec<Option<f64>> = (1..=100).map(|i| Some(i as f64)).chain([None]).collect();
+        let r = ScalarMap::robust(&vals);
+        assert_eq!((r.lo, r.hi), (2.0, 98.0));
+        assert_eq!(r.beyond(&vals), (true, true));
+        assert_eq!(ScalarMap::robust(&[Some(1.0), Some(1.0)]).lo, 0.5);
     }
 }

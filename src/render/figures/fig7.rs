@@ -17,7 +17,8 @@ pub struct EntryMap<'a> {
     pub title: String,
     /// Colour-bar label: quantity and unit, e.g. "distance (mm)".
     pub label: String,
-    /// Colour range; `None` fits the finite values.
+    /// Colour range; `None`: the 2nd–98th percentile of the finite values
+    /// ([`ScalarMap::robust`]), values beyond it marked on the colour bar.
     pub range: Option<(f64, f64)>,
 }
 
@@ -39,8 +40,9 @@ pub fn entry_map_panel_views(
     let (mut img, bounds, (w, h), (fpx, title_px)) = cortex_canvas(data.cortex, &data.title, opts)?;
     let map = match data.range {
         Some((lo, hi)) => ScalarMap::new(lo, hi),
-        None => ScalarMap::fit(data.values),
+        None => ScalarMap::robust(data.values),
     };
+    let beyond = map.beyond(data.values);
     let colors: Vec<[u8; 3]> = data.values.iter().map(|v| map.color(*v)).collect();
     let colored = color_cortex(data.cortex, data.entries, &colors, opts.patch_radius_mm)?;
     let mut scene = Scene::default();
@@ -90,6 +92,7 @@ pub fn entry_map_panel_views(
         &data.label,
         fpx,
         true,
+        beyond,
     );
     draw_text(
         &mut img,
