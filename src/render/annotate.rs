@@ -193,14 +193,20 @@ pub fn colorbar(
         );
     }
     let label_y = (y + h) as f32 + font_px * 1.6;
-    let label = if beyond.0 || beyond.1 {
-        format!("{label}; arrows: values beyond the 2nd–98th percentile")
-    } else {
-        label.to_string()
-    };
+    if beyond.0 || beyond.1 {
+        draw_text(
+            img,
+            "arrows: values beyond the 2nd–98th percentile, in the end colours",
+            (x + w / 2) as f32,
+            label_y + font_px * 1.2,
+            font_px * 0.8,
+            [70, 70, 70],
+            Align::Center,
+        );
+    }
     draw_text(
         img,
-        &label,
+        label,
         (x + w / 2) as f32,
         label_y,
         font_px,

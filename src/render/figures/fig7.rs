@@ -49,7 +49,7 @@ pub fn entry_map_panel_views(
     scene.add(colored, 1.0);
 
     let top = (title_px * 1.6 + fpx * 1.4) as u32;
-    let bottom = (fpx * 6.6) as u32;
+    let bottom = (fpx * 7.3) as u32;
     let view_h = h.saturating_sub(top + bottom).max(10);
     let view_w = w / 2;
     let views = [
