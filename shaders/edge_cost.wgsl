@@ -33,7 +33,7 @@ struct Params {
     exact: u32,     // 1: exact clearance (features), 0: bound only
     margin: f32,    // mm the bound must clear r_c by on the GPU in exact mode
     n_vox: u32,     // voxels per class in `features`
-    pad: u32,
+    flips: u32,     // bit a: voxel axis a runs against its world axis (TieOrder::flipped)
 }
 
 struct Eval {
@@ -56,8 +56,19 @@ struct Eval {
 
 const NO_FEATURE: u32 = 0xffffffffu;
 
+// The lower corner along axis a of the trilinear cell of voxel coordinate x (clamped,
+// n >= 2): min(floor(x), n - 2), or x - 1 on a voxel plane of a flipped axis (the cell
+// on the world's + side), as cell_index in src/field/exact.rs.
+fn cell_index(x: f32, n: u32, a: u32) -> u32 {
+    let i = u32(floor(x));
+    if ((P.flips >> a) & 1u) != 0u && i > 0u && f32(i) == x {
+        return i - 1u;
+    }
+    return min(i, n - 2u);
+}
+
 // Candidate distance (mm) of class c at voxel point v: the nearest of the features of
-// the 8 corners of the trilinear cell (per axis min(floor(vc), n - 2) and +1, vc = v
+// the 8 corners of the trilinear cell (per axis cell_index(vc) and +1, vc = v
 // clamped to the voxel-centre box), as ExactDistance::candidate.
 fn candidate(c: u32, v: vec3<f32>) -> f32 {
     var lo = vec3<u32>(0u);
@@ -66,7 +77,7 @@ fn candidate(c: u32, v: vec3<f32>) -> f32 {
         let na = P.dims[a];
         if (na > 1u) {
             let x = clamp(v[a], 0.0, f32(na - 1u));
-            let f = min(u32(floor(x)), na - 2u);
+            let f = cell_index(x, na, a);
             lo[a] = f;
             hi[a] = f + 1u;
         }
@@ -155,15 +166,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             let x = clamp(v[a], 0.0, f32(na - 1u));
             vc[a] = x;
             if (na > 1u) {
-                let f = floor(x);
-                var i = u32(f);
-                var fr = x - f;
-                if (i + 1u >= na) {
-                    i = na - 2u;
-                    fr = 1.0;
-                }
+                let i = cell_index(x, na, a);
                 i0[a] = i;
-                t[a] = fr;
+                t[a] = x - f32(i);
             }
         }
         let dv = v - vc;

@@ -2,7 +2,7 @@
 //! box of voxels: the Felzenszwalb–Huttenlocher lower envelope of parabolas, one
 //! invocation per line, in place on `data`. CPU twin: `envelope_1d` in src/field/cpu.rs.
 
-// Keep in sync with `EdtParams` in src/field/gpu.rs (32 bytes).
+// Keep in sync with `EdtParams` in src/field/gpu.rs (48 bytes).
 struct Params {
     nx: u32,
     ny: u32,
@@ -17,6 +17,13 @@ struct Params {
     row_width: u32,
     // 1: carry the features in `feat`; 0: distances only (`feat`, `sfe` unused)
     ft: u32,
+    // the whole grid's dimensions (features are its linear voxel indices)
+    gnx: u32,
+    gny: u32,
+    gnz: u32,
+    // the order among equidistant features (`TieOrder::packed` in src/field/ties.rs):
+    // bits 0-5 the voxel axis read for world x, y, z, bits 6-8 the flips of axes 0-2
+    order: u32,
 }
 
 // Keep in sync with `EMPTY` in src/field/cpu.rs: "no feature on this line".
@@ -38,6 +45,37 @@ fn intersect(w: f32, p: u32, fp: f32, r: u32, fr: f32) -> f32 {
     let pf = f32(p);
     let rf = f32(r);
     return ((fr + w * rf * rf) - (fp + w * pf * pf)) / (2.0 * w * (rf - pf));
+}
+
+// The sort key of feature `f` (`TieOrder::key_of_index` in src/field/ties.rs).
+fn key(f: u32) -> vec3<u32> {
+    var ijk = array<u32, 3>(f % P.gnx, (f / P.gnx) % P.gny, f / (P.gnx * P.gny));
+    let dims = array<u32, 3>(P.gnx, P.gny, P.gnz);
+    for (var a = 0u; a < 3u; a++) {
+        if ((P.order >> (6u + a)) & 1u) != 0u {
+            ijk[a] = dims[a] - 1u - ijk[a];
+        }
+    }
+    return vec3<u32>(ijk[P.order & 3u], ijk[(P.order >> 2u) & 3u], ijk[(P.order >> 4u) & 3u]);
+}
+
+// True when feature `a` comes before feature `b` (`TieOrder::before`).
+fn before(a: u32, b: u32) -> bool {
+    let ka = key(a);
+    let kb = key(b);
+    if ka.x != kb.x {
+        return ka.x < kb.x;
+    }
+    if ka.y != kb.y {
+        return ka.y < kb.y;
+    }
+    return ka.z < kb.z;
+}
+
+// The value at abscissa `qf` of the parabola at envelope slot `j` (as the distance is).
+fn value_at(j: u32, qf: f32, w: f32) -> f32 {
+    let d = qf - f32(sv[j]);
+    return w * d * d + sf[j];
 }
 
 @compute @workgroup_size(64)
@@ -87,8 +125,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             continue;
         }
         var s = intersect(w, sv[s0 + k], sf[s0 + k], q, fq);
-        // k > 0 whenever this holds: sz[s0] = -EMPTY is below every intersection.
-        while s <= sz[s0 + k] {
+        // k > 0 whenever this holds: sz[s0] = -EMPTY is below every intersection. With
+        // features, a parabola the new one meets where it starts stays (it ties there).
+        while s < sz[s0 + k] || (P.ft == 0u && s == sz[s0 + k]) {
             k -= 1u;
             s = intersect(w, sv[s0 + k], sf[s0 + k], q, fq);
         }
@@ -116,7 +155,25 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let d = qf - f32(sv[s0 + j]);
         data[base + q * stride] = w * d * d + sf[s0 + j];
         if P.ft != 0u {
-            feat[base + q * stride] = sfe[s0 + j];
+            // Of the parabolas tied at q (the neighbours of j with its value), the
+            // first feature in the order.
+            let here = w * d * d + sf[s0 + j];
+            var best = sfe[s0 + j];
+            var t = j;
+            while t < last && value_at(s0 + t + 1u, qf, w) == here {
+                t += 1u;
+                if before(sfe[s0 + t], best) {
+                    best = sfe[s0 + t];
+                }
+            }
+            t = j;
+            while t > 0u && value_at(s0 + t - 1u, qf, w) == here {
+                t -= 1u;
+                if before(sfe[s0 + t], best) {
+                    best = sfe[s0 + t];
+                }
+            }
+            feat[base + q * stride] = best;
         }
     }
 }

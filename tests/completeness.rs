@@ -27,6 +27,111 @@ fn key(p: [f64; 3]) -> [i64; 3] {
     p.map(|x| (x * 1000.0).round() as i64)
 }
 
+/// A journal line as storage-independent data: the row without its id (ids follow the
+/// voxel order), the path, and the profile with its nearest voxels as world points
+/// (not voxel indices) of `grid`.
+fn comparable(l: &sweep::JournalLine, grid: &Grid) -> serde_json::Value {
+    let mut row = serde_json::to_value(&l.row).unwrap();
+    row.as_object_mut().unwrap().remove("id");
+    let profile = l.profile.as_ref().map(|p| {
+        let mut v = serde_json::to_value(p).unwrap();
+        let world: Vec<Vec<[f64; 3]>> = p
+            .nearest_ijk
+            .iter()
+            .map(|c| {
+                c.chunks(3)
+                    .map(|v| {
+                        grid.world([v[0] as usize, v[1] as usize, v[2] as usize])
+                            .to_array()
+                    })
+                    .collect()
+            })
+            .collect();
+        v["nearest_ijk"] = serde_json::json!(world);
+        v
+    });
+    serde_json::json!({"row": row, "path": l.path, "profile": profile})
+}
+
+/// The largest difference between two values of the same shape, each number's relative
+/// to its magnitude (at least 1: mm, cost units), and where it is; `Err` where their
+/// shapes, strings, flags or presence differ.
+fn max_difference(
+    a: &serde_json::Value,
+    b: &serde_json::Value,
+    at: &str,
+) -> Result<(f64, String), String> {
+    use serde_json::Value as V;
+    match (a, b) {
+        (V::Number(x), V::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            Ok((
+                (x - y).abs() / x.abs().max(y.abs()).max(1.0),
+                at.to_string(),
+            ))
+        }
+        (V::Array(x), V::Array(y)) if x.len() == y.len() => {
+            let mut worst = (0.0, String::new());
+            for (i, (x, y)) in x.iter().zip(y).enumerate() {
+                let d = max_difference(x, y, &format!("{at}[{i}]"))?;
+                if d.0 > worst.0 {
+                    worst = d;
+                }
+            }
+            Ok(worst)
+        }
+        (V::Object(x), V::Object(y)) if x.len() == y.len() => {
+            let mut worst = (0.0, String::new());
+            for (k, x) in x {
+                let y = y.get(k).ok_or_else(|| format!("{at}.{k} missing"))?;
+                let d = max_difference(x, y, &format!("{at}.{k}"))?;
+                if d.0 > worst.0 {
+                    worst = d;
+                }
+            }
+            Ok(worst)
+        }
+        _ if a == b => Ok((0.0, String::new())),
+        _ => Err(format!("{at}: {a} vs {b}")),
+    }
+}
+
+/// Every entry of `a` and `b` (two storages of one anatomy) the same, paths, costs,
+/// clearances and profiles within 1e-9 (relative, [`max_difference`]); returns the
+/// largest difference.
+fn same_results(
+    a: &HashMap<[i64; 3], sweep::JournalLine>,
+    ga: &Grid,
+    b: &HashMap<[i64; 3], sweep::JournalLine>,
+    gb: &Grid,
+) -> f64 {
+    assert_eq!(a.len(), b.len(), "the same entries");
+    let mut worst: f64 = 0.0;
+    let mut differ = Vec::new();
+    for (k, la) in a {
+        let lb = b.get(k).expect("entry found in both storages");
+        let (va, vb) = (comparable(la, ga), comparable(lb, gb));
+        match max_difference(&va, &vb, "") {
+            Ok((d, at)) => {
+                if d > 1e-9 {
+                    differ.push(format!("{k:?}: {at} differs by {d:e} (relative)"));
+                }
+                worst = worst.max(d);
+            }
+            Err(e) => differ.push(format!("{k:?}: {e}")),
+        }
+    }
+    differ.sort();
+    assert!(
+        differ.is_empty(),
+        "{} of {} entries differ:\n{}",
+        differ.len(),
+        a.len(),
+        differ.join("\n")
+    );
+    worst
+}
+
 #[test]
 fn the_same_anatomy_stored_flipped_along_x_gives_identical_results() {
     let dir = tempfile::tempdir().unwrap();
@@ -83,46 +188,37 @@ fn the_same_anatomy_stored_flipped_along_x_gives_identical_results() {
         let entries = pick(&prep.entries, 6);
         let eval = CpuEvaluator::new(&prep.world.fields, &prep.world.cost).unwrap();
         let lines = sweep::plan_entries(&prep.world, &eval, &entries, 3, 8, true).unwrap();
-        lines
+        let lines = lines
             .into_iter()
             .map(|l| (key(l.row.position), l))
-            .collect::<HashMap<_, _>>()
+            .collect::<HashMap<_, _>>();
+        (lines, prep.vol.grid.clone())
     };
-    // The map search (D17) too: cells and heading bins live in world space, and points
-    // halfway between voxel centres go to the same one. Its decisions are the same;
-    // its costs agree to 1e-3, not 1e-9: f_D takes the nearest of the feature-transform
-    // features of the voxels around a point, and a voxel with two equidistant nearest
-    // obstacle voxels keeps the first in storage order, so a flipped volume can offer
-    // another candidate (found on a 75 mm arc: 3.43860 vs 3.43819), and the feasible set,
-    // the method and (to 1e-3) the cost must not change.
-    let a = run(&a_path, PlanMethod::Map);
-    let b = run(&b_path, PlanMethod::Map);
-    assert_eq!(a.len(), b.len(), "the same entries");
-    let (mut map, mut same_search) = (0, 0);
-    for (k, la) in &a {
-        let (ra, rb) = (
-            &la.row,
-            &b.get(k).expect("entry found in both storages").row,
-        );
-        assert_eq!(ra.method, rb.method, "method at {k:?}");
-        same_search += usize::from(ra.edges_evaluated == rb.edges_evaluated);
-        match (ra.map_cost, rb.map_cost) {
-            (Some(x), Some(y)) => assert!((x - y).abs() <= 1e-3 * x, "cost {x} vs {y} at {k:?}"),
-            (None, None) => {}
-            _ => panic!("map feasibility differs at {k:?}"),
-        }
-        map += usize::from(ra.map_feasible);
-    }
-    assert!(map >= 10, "only {map} map paths compared");
-    // Those candidates can move a search across one of its ending thresholds; most
-    // searches are the same edge for edge.
-    assert!(
-        same_search * 10 >= a.len() * 9,
-        "{same_search} of {} searches the same",
+    // The map search (D17) too: cells and heading bins live in world space, points
+    // halfway between voxel centres go to the same one, and of equidistant obstacle
+    // voxels the feature transform, the exact clearance and the profile take the first
+    // by world position (`field::TieOrder`), so every entry gets the same path, cost,
+    // clearances and profile (within 1e-9: the affines round differently), edge for edge.
+    let ((a, ga), (b, gb)) = (run(&a_path, PlanMethod::Map), run(&b_path, PlanMethod::Map));
+    let worst = same_results(&a, &ga, &b, &gb);
+    eprintln!(
+        "map search: {} entries, largest relative difference {worst:e}",
         a.len()
     );
-    let a = run(&a_path, PlanMethod::Paper);
-    let b = run(&b_path, PlanMethod::Paper);
+    let map = a.values().filter(|l| l.row.map_feasible).count();
+    assert!(map >= 10, "only {map} map paths compared");
+    for (k, la) in &a {
+        assert_eq!(la.row.edges_evaluated, b[k].row.edges_evaluated, "{k:?}");
+    }
+    let ((a, ga), (b, gb)) = (
+        run(&a_path, PlanMethod::Paper),
+        run(&b_path, PlanMethod::Paper),
+    );
+    let worst = same_results(&a, &ga, &b, &gb);
+    eprintln!(
+        "paper: {} entries, largest relative difference {worst:e}",
+        a.len()
+    );
     assert!(a.len() >= 20, "only {} entries compared", a.len());
     assert_eq!(a.len(), b.len(), "the same entries");
     let mut rrt = 0;

@@ -1,5 +1,7 @@
-//! GPU edge evaluator against its CPU twin (issue 5, D9): random batches on a
-//! phantom-like grid and real batches recorded from the planner on the phantom.
+//! GPU edge evaluator against its CPU twin (D9): random batches on a phantom-like grid,
+//! real batches recorded from the planner on the phantom, and edges in planes of voxel
+//! centres on the phantom stored in two voxel orders (the same costs in both, the GPU's
+//! as the CPU's).
 //!
 //! Tolerances: f_D and cost within 1e-5 relative (1e-6 absolute near 0), min_dist
 //! within 1e-4 mm, element counts equal. Exact clearance (the default): collision flags
@@ -302,4 +304,126 @@ fn gpu_matches_cpu_on_batches_recorded_from_the_phantom_planner() {
         tally.flag_flips_in_band * 1000 <= tally.edges,
         "flag flips not rare: {tally:?}"
     );
+}
+
+/// The synthetic fields stored with x reversed (and the affine to match): the same
+/// anatomy in another voxel order.
+fn flipped(fields: &DistanceFields) -> DistanceFields {
+    let g = &fields.grid;
+    let d = g.dims;
+    let flip = glam::DMat4::from_cols(
+        glam::DVec4::new(-1.0, 0.0, 0.0, 0.0),
+        glam::DVec4::Y,
+        glam::DVec4::Z,
+        glam::DVec4::new((d[0] - 1) as f64, 0.0, 0.0, 1.0),
+    );
+    let grid = needleplan::volume::Grid {
+        dims: d,
+        world_from_voxel: g.world_from_voxel * flip,
+    };
+    let masks: Vec<Vec<bool>> = fields
+        .fields
+        .iter()
+        .map(|f| {
+            let mut m = vec![false; g.len()];
+            for (i, &v) in f.iter().enumerate() {
+                let [x, y, z] = g.ijk(i);
+                m[grid.index(d[0] - 1 - x, y, z)] = v == 0.0;
+            }
+            m
+        })
+        .collect();
+    let names: Vec<&str> = fields.names.iter().map(String::as_str).collect();
+    DistanceFields::from_masks(&grid, &names, &masks).expect("fields")
+}
+
+/// Edges that lie in planes of voxel centres (x constant on a voxel centre), where an
+/// element point lies on the face of two trilinear cells: the evaluators take the cell
+/// on the world's + side, so the costs do not depend on the voxel order (CPU, within
+/// 1e-9), and the GPU takes the same cell as the CPU.
+#[test]
+fn edges_in_voxel_planes_cost_the_same_in_any_storage_and_on_the_gpu() {
+    // The phantom: thin vessels, where the candidates of the two cells differ.
+    let scn = Scenario::default();
+    let vol = needleplan::volume::phantom::generate(2.0);
+    let fields = needleplan::field::compute_fields(&scn, &vol, None).expect("fields");
+    let cost = scn.cost.clone();
+    let other = flipped(&fields);
+    let g = &fields.grid;
+    let mut rng = Pcg64Mcg::seed_from_u64(41);
+    let near: Vec<usize> = (0..g.len())
+        .filter(|&i| fields.fields.iter().any(|f| f[i] == 0.0))
+        .collect();
+    let batch: Vec<EdgeQuery> = (0..4000)
+        .filter_map(|_| {
+            // Near an obstacle voxel (where the candidate distance counts), on the
+            // plane of voxel centres of one a few voxels from it.
+            let o = near[(rng.random::<f64>() * near.len() as f64) as usize];
+            let [i, j, k] = g.ijk(o);
+            let i = (i as f64 + (rng.random::<f64>() * 9.0).floor() - 4.0)
+                .clamp(1.0, (g.dims[0] - 2) as f64);
+            let c = g.world([i as usize, j, k]);
+            let a = c + DVec3::new(
+                0.0,
+                rng.random::<f64>() * 24.0 - 12.0,
+                rng.random::<f64>() * 24.0 - 12.0,
+            );
+            let h =
+                DVec3::new(0.0, rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5).normalize();
+            let t =
+                a + 30.0 * DVec3::new(0.0, rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5);
+            let arc = if rng.random::<f64>() < 0.3 {
+                Arc::line(a, t)
+            } else {
+                Arc::curve(a, h, t)?
+            };
+            (arc.kappa <= 0.1 && arc.length > 1.0).then_some(EdgeQuery {
+                arc,
+                s0: rng.random::<f64>() * 50.0,
+                l_min: 60.0,
+            })
+        })
+        .take(400)
+        .collect();
+    assert_eq!(batch.len(), 400);
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    CpuEvaluator::new(&fields, &cost)
+        .unwrap()
+        .evaluate(&batch, &mut a)
+        .unwrap();
+    CpuEvaluator::new(&other, &cost)
+        .unwrap()
+        .evaluate(&batch, &mut b)
+        .unwrap();
+    let mut free = 0;
+    for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+        assert_eq!(x.collides, y.collides, "edge {i}");
+        if x.collides {
+            continue;
+        }
+        free += 1;
+        assert!(
+            (x.cost - y.cost).abs() <= 1e-9 * x.cost,
+            "edge {i}: cost {} vs {} stored flipped",
+            x.cost,
+            y.cost
+        );
+        for k in 0..fields.classes() {
+            assert!(
+                (x.min_dist[k] - y.min_dist[k]).abs() <= 1e-5 * x.min_dist[k],
+                "edge {i}"
+            );
+        }
+    }
+    assert!(free > 50, "only {free} clear edges");
+    eprintln!("{free} clear edges");
+    let Some(ctx) = needleplan::gpu::test_context() else {
+        return;
+    };
+    let mut tally = Tally::default();
+    for f in [&fields, &other] {
+        let gpu = GpuEvaluator::new(&ctx, f, &cost).expect("gpu evaluator");
+        compare(f, &cost, &gpu, &batch, &mut tally);
+    }
+    eprintln!("edges in voxel planes: {tally:?}");
 }

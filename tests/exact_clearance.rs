@@ -82,6 +82,93 @@ fn cpu_feature_transform_points_at_a_nearest_obstacle_voxel_centre() {
     }
 }
 
+/// The same voxels stored otherwise: new axis b holds old axis `perm[b]`, reversed
+/// where `flip[b]`, with the affine to match. Returns the grid, the mask and, per old
+/// voxel, its new linear index.
+fn restored(
+    grid: &Grid,
+    mask: &[bool],
+    perm: [usize; 3],
+    flip: [bool; 3],
+) -> (Grid, Vec<bool>, Vec<usize>) {
+    let d = grid.dims;
+    let nd: [usize; 3] = std::array::from_fn(|b| d[perm[b]]);
+    // Old voxel v = M·u + t for new voxel u.
+    let mut cols = [DVec4::ZERO; 4];
+    cols[3].w = 1.0;
+    for b in 0..3 {
+        let mut c = DVec4::ZERO;
+        c[perm[b]] = if flip[b] { -1.0 } else { 1.0 };
+        cols[b] = c;
+        if flip[b] {
+            cols[3][perm[b]] = (nd[b] - 1) as f64;
+        }
+    }
+    let m = DMat4::from_cols(cols[0], cols[1], cols[2], cols[3]);
+    let g = Grid {
+        dims: nd,
+        world_from_voxel: grid.world_from_voxel * m,
+    };
+    let mut to = vec![0; grid.len()];
+    let mut nm = vec![false; grid.len()];
+    for (i, slot) in to.iter_mut().enumerate() {
+        let v = grid.ijk(i);
+        let u: [usize; 3] = std::array::from_fn(|b| {
+            if flip[b] {
+                nd[b] - 1 - v[perm[b]]
+            } else {
+                v[perm[b]]
+            }
+        });
+        let j = g.index(u[0], u[1], u[2]);
+        *slot = j;
+        nm[j] = mask[i];
+    }
+    (g, nm, to)
+}
+
+/// Ties among equidistant obstacle voxels go by world position, so the features (as
+/// world points) do not depend on the storage order, and they are the first of all the
+/// nearest voxels in that order (brute force), on grids with exact arithmetic where
+/// ties are common.
+#[test]
+fn features_are_the_first_nearest_voxel_by_world_position_in_any_storage() {
+    let mut rng = Pcg64Mcg::seed_from_u64(3);
+    let grids = [
+        Grid::axis_aligned([11, 9, 8], DVec3::splat(2.0), DVec3::new(-7.0, 3.0, 1.0)),
+        Grid::axis_aligned([9, 7, 10], DVec3::new(1.0, 1.5, 0.75), DVec3::ZERO),
+    ];
+    let storages = [
+        ([0, 1, 2], [true, false, false]),
+        ([0, 2, 1], [false, true, false]),
+        ([2, 0, 1], [true, true, true]),
+    ];
+    for grid in grids {
+        for density in [0.01, 0.05, 0.3] {
+            let mask = random_mask(&mut rng, grid.len(), density);
+            let (d, f) = edt_ft(&mask, &grid).unwrap();
+            assert_eq!(
+                f,
+                common::brute_features(&mask, &grid),
+                "brute force, density {density}"
+            );
+            for (perm, flip) in storages {
+                let (g2, m2, to) = restored(&grid, &mask, perm, flip);
+                let (d2, f2) = edt_ft(&m2, &g2).unwrap();
+                for i in 0..grid.len() {
+                    let j = to[i];
+                    assert_eq!(d[i], d2[j], "distance at {i}, storage {perm:?} {flip:?}");
+                    assert_eq!(
+                        grid.world(grid.ijk(f[i] as usize)),
+                        g2.world(g2.ijk(f2[j] as usize)),
+                        "feature at {i}, storage {perm:?} {flip:?}, density {density}"
+                    );
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn gpu_feature_transform_equals_cpu_chunked_and_not() {
     let Some(ctx) = needleplan::gpu::test_context() else {
@@ -95,11 +182,15 @@ fn gpu_feature_transform_equals_cpu_chunked_and_not() {
         .with_chunk_limit(23 * 19 * 17);
     for density in [0.0, 0.001, 0.01, 0.1] {
         let mask = random_mask(&mut rng, grid.len(), density);
-        let want = edt_ft(&mask, &grid).unwrap();
-        for p in [&pipe, &small] {
-            let got = p.run_ft(&ctx, &mask, &grid).unwrap();
-            assert_eq!(got.0, want.0, "distances, density {density}");
-            assert_eq!(got.1, want.1, "features, density {density}");
+        // Also stored with axes permuted and flipped: the ties' order on the GPU.
+        let (g2, m2, _) = restored(&grid, &mask, [2, 0, 1], [true, false, true]);
+        for (grid, mask) in [(&grid, &mask), (&g2, &m2)] {
+            let want = edt_ft(mask, grid).unwrap();
+            for p in [&pipe, &small] {
+                let got = p.run_ft(&ctx, mask, grid).unwrap();
+                assert_eq!(got.0, want.0, "distances, density {density}");
+                assert_eq!(got.1, want.1, "features, density {density}");
+            }
         }
     }
 }

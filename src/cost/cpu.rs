@@ -47,8 +47,8 @@ use rayon::prelude::*;
 
 use super::{EdgeEval, EdgeEvaluator, EdgeQuery, MAX_CLASSES};
 use crate::error::{Error, Result};
-use crate::field::exact::ExactDistance;
-use crate::field::{DistanceFields, FAR};
+use crate::field::exact::{cell_index, ExactDistance};
+use crate::field::{DistanceFields, TieOrder, FAR};
 use crate::geometry::Arc;
 use crate::scenario::{Clearance, CostParams};
 use glam::{DMat3, DMat4, DVec3};
@@ -92,6 +92,9 @@ pub struct CpuEvaluator<'a> {
     exact: Option<ExactDistance<'a>>,
     /// [`CpuEvaluator::tightened`]: infinite (off) unless set.
     tight: f64,
+    /// Per axis: its index runs against its world axis ([`TieOrder::flipped`]): on a
+    /// voxel plane the element's cell is then the lower one (the world's + side).
+    flipped: [bool; 3],
 }
 
 impl<'a> CpuEvaluator<'a> {
@@ -134,6 +137,10 @@ impl<'a> CpuEvaluator<'a> {
             eps: cost.epsilon_d,
             r_c: cost.r_c,
             tight: f64::INFINITY,
+            flipped: {
+                let o = TieOrder::of(&fields.grid);
+                [o.flipped(0), o.flipped(1), o.flipped(2)]
+            },
         })
     }
 
@@ -199,9 +206,13 @@ impl<'a> CpuEvaluator<'a> {
         for a in 0..3 {
             let n = self.dims[a];
             let x = self.clamp_axis(va[a], a);
-            // The nearer of floor(x) and floor(x) + 1 (x ≥ 0: truncation is floor): a
-            // corner of the candidate's cell either way.
-            let i = ((x + 0.5) as usize).min(n - 1);
+            // The nearer of floor(x) and floor(x) + 1 (x ≥ 0: truncation is floor), on
+            // the world's + side halfway: a corner of the candidate's cell either way.
+            let r = x + 0.5;
+            let mut i = (r as usize).min(n - 1);
+            if self.flipped[a] && i > 0 && i as f64 == r {
+                i -= 1;
+            }
             ijk[a] = i;
             c[a] = i as f64;
         }
@@ -454,15 +465,11 @@ impl<'a> CpuEvaluator<'a> {
                 i0[a] = 0;
                 t[a] = 0.0;
             } else {
-                let mut i = x as usize; // x ≥ 0: truncation is floor
-                let f = i as f64;
-                let mut fr = x - f;
-                if i + 1 >= n {
-                    i = n - 2;
-                    fr = 1.0;
-                }
+                // The candidate's cell ([`cell_index`]: on a voxel plane, the world's +
+                // side), and the weight of its upper corner.
+                let i = cell_index(x, n, self.flipped[a]);
                 i0[a] = i;
-                t[a] = fr;
+                t[a] = x - i as f64;
             }
         }
         let dv = v - DVec3::from_array(vc);

@@ -65,7 +65,8 @@ struct GpuParams {
     exact: u32,
     margin: f32,
     n_vox: u32,
-    pad: u32,
+    /// Bit a: voxel axis a runs against its world axis (`TieOrder::flipped`).
+    flips: u32,
 }
 const _: () = assert!(std::mem::size_of::<GpuParams>() == 208);
 
@@ -251,7 +252,10 @@ impl<'a> GpuEvaluator<'a> {
             exact: u32::from(exact),
             margin: GPU_MARGIN_MM,
             n_vox: fields.grid.len() as u32,
-            pad: 0,
+            flips: {
+                let o = crate::field::TieOrder::of(&fields.grid);
+                (0..3).map(|a| u32::from(o.flipped(a)) << a).sum()
+            },
         };
         let uniform = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("edge_cost params"),

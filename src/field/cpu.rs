@@ -16,7 +16,7 @@ use rayon::prelude::*;
 use crate::error::{Error, Result};
 use crate::volume::Grid;
 
-use super::FAR;
+use super::{TieOrder, FAR};
 
 /// Internal "no feature on this line yet" value (keep in sync with `EMPTY` in
 /// `shaders/edt_axis.wgsl`). Sites at or above it are skipped by the envelope.
@@ -56,12 +56,14 @@ impl Scratch {
             &mut self.z,
             &mut self.fv,
             &mut [],
+            None,
         );
     }
 
-    /// Transforms `line` and carries its features `feat` along (see [`envelope_1d`]).
+    /// Transforms `line` and carries its features `feat` along, ties going to the first
+    /// feature in `order` (see [`envelope_1d`]).
     #[inline]
-    fn run_ft(&mut self, w: f32, line: &mut [f32], feat: &mut [u32]) {
+    fn run_ft(&mut self, w: f32, line: &mut [f32], feat: &mut [u32], order: &TieOrder) {
         envelope_1d::<true>(
             w,
             line,
@@ -70,6 +72,7 @@ impl Scratch {
             &mut self.z,
             &mut self.fv,
             &mut self.fe,
+            Some(order),
         );
     }
 }
@@ -90,9 +93,14 @@ fn intersect(w: f32, p: u32, fp: f32, r: u32, fr: f32) -> f32 {
 ///
 /// With `FT`, `feat[q]` holds the feature (nearest site's linear voxel index) of sample
 /// q and is carried along: the output feature of q is the input feature of the root of
-/// the parabola that wins at q (`fe` holds the roots' features). Ties go to the lower
-/// root, by the same comparisons as the distance, so the result is deterministic and
-/// the same on the GPU.
+/// the parabola that wins at q (`fe` holds the roots' features). Where several
+/// parabolas take the same value at q (equidistant features), the feature is the first
+/// of theirs in `order` ([`TieOrder`]: by world position, not by the storage order), so
+/// that, pass after pass, every voxel gets the first of all its nearest features. For
+/// that the envelope keeps a parabola that meets two others in one point (it wins only
+/// there; without features it is dropped), and the readout compares the values of the
+/// neighbouring parabolas at q with the same arithmetic as the distance. The distances
+/// are those without features. Mirrors `main` in `shaders/edt_axis.wgsl`.
 #[inline]
 #[allow(clippy::too_many_arguments)]
 fn envelope_1d<const FT: bool>(
@@ -103,6 +111,7 @@ fn envelope_1d<const FT: bool>(
     z: &mut [f32],
     fv: &mut [f32],
     fe: &mut [u32],
+    order: Option<&TieOrder>,
 ) {
     let n = f.len();
     let (v, z, fv) = (&mut v[..n], &mut z[..n], &mut fv[..n]);
@@ -125,7 +134,9 @@ fn envelope_1d<const FT: bool>(
             continue;
         }
         let mut s = intersect(w, v[k], fv[k], qq, fq);
-        while s <= z[k] {
+        // With features, a parabola that the new one meets where it starts (s = z[k])
+        // stays: it ties at that point.
+        while s < z[k] || (!FT && s == z[k]) {
             // k > 0 here: z[0] = -EMPTY is below every intersection of finite sites.
             k -= 1;
             s = intersect(w, v[k], fv[k], qq, fq);
@@ -152,7 +163,29 @@ fn envelope_1d<const FT: bool>(
         let d = qf - v[k] as f32;
         *o = w * d * d + fv[k];
         if FT {
-            feat[q] = fe[k];
+            let order = order.expect("an order for the features");
+            let at = |j: usize| {
+                let d = qf - v[j] as f32;
+                w * d * d + fv[j]
+            };
+            let here = *o;
+            let mut best = fe[k];
+            // The parabolas tied with k at q are its neighbours on the envelope.
+            let mut j = k;
+            while j < last && at(j + 1) == here {
+                j += 1;
+                if order.before(fe[j], best) {
+                    best = fe[j];
+                }
+            }
+            let mut j = k;
+            while j > 0 && at(j - 1) == here {
+                j -= 1;
+                if order.before(fe[j], best) {
+                    best = fe[j];
+                }
+            }
+            feat[q] = best;
         }
     }
 }
@@ -167,7 +200,7 @@ pub fn envelope_row(w: f32, f: &mut [f32], v: &mut Vec<u32>, z: &mut Vec<f32>, f
         z.resize(n, 0.0);
         fv.resize(n, 0.0);
     }
-    envelope_1d::<false>(w, f, &mut [], v, z, fv, &mut []);
+    envelope_1d::<false>(w, f, &mut [], v, z, fv, &mut [], None);
 }
 
 /// The first pass on a row of the binary mask: squared distance `w d²` to the nearest
@@ -380,9 +413,17 @@ fn z_pass(data: &mut [f32], dims: [usize; 3], w: f32, how: Finish) {
 pub const NO_FEATURE: u32 = u32::MAX;
 
 /// [`binary_row`] that also writes each sample's feature: `base + p` for the nearest
-/// site p of the row (the left one on ties, as the envelope), [`NO_FEATURE`] for none.
+/// site p of the row (of two equidistant ones the first in `order`, as the envelope),
+/// [`NO_FEATURE`] for none.
 #[inline]
-fn binary_row_ft(w: f32, mask: &[bool], out: &mut [f32], feat: &mut [u32], base: u32) {
+fn binary_row_ft(
+    w: f32,
+    mask: &[bool],
+    out: &mut [f32],
+    feat: &mut [u32],
+    base: u32,
+    order: &TieOrder,
+) {
     binary_row(w, mask, out);
     let n = mask.len();
     let mut last: Option<usize> = None;
@@ -398,28 +439,29 @@ fn binary_row_ft(w: f32, mask: &[bool], out: &mut [f32], feat: &mut [u32], base:
             next = Some(q);
         }
         if let Some(p) = next {
-            // The backward sweep wins only when strictly nearer (as in `binary_row`).
-            if last_is_farther(q, p, feat[q], base) {
-                feat[q] = base + p as u32;
+            // The backward sweep wins when strictly nearer (as in `binary_row`), or as
+            // near and first in the order.
+            let f = base + p as u32;
+            match forward_distance(q, feat[q], base) {
+                Some(back) if p - q > back => {}
+                Some(back) if p - q == back && !order.before(f, feat[q]) => {}
+                _ => feat[q] = f,
             }
         }
     }
 }
 
-/// True when the forward feature `f` of sample q is farther than the site p ≥ q (or none).
+/// The distance (voxels) from sample q back to its forward feature `f`, if it has one.
 #[inline(always)]
-fn last_is_farther(q: usize, p: usize, f: u32, base: u32) -> bool {
-    if f == NO_FEATURE {
-        return true;
-    }
-    let back = q - (f - base) as usize;
-    p - q < back
+fn forward_distance(q: usize, f: u32, base: u32) -> Option<usize> {
+    (f != NO_FEATURE).then(|| q - (f - base) as usize)
 }
 
 /// Exact EDT with feature transform (D2): per voxel the distance (mm) to the nearest
 /// voxel centre where `mask` is true ([`FAR`] where there is none) and that voxel
-/// centre's linear index ([`NO_FEATURE`] where there is none). The distances are those
-/// of [`edt`] bit for bit; the features are carried through the same three passes.
+/// centre's linear index ([`NO_FEATURE`] where there is none); of equidistant ones, the
+/// first in [`TieOrder`] (by world position). The distances are those of [`edt`]; the
+/// features are carried through the same three passes.
 pub fn edt_ft(mask: &[bool], grid: &Grid) -> Result<(Vec<f32>, Vec<u32>)> {
     let sp = grid.spacing();
     let dims = grid.dims;
@@ -432,6 +474,8 @@ pub fn edt_ft(mask: &[bool], grid: &Grid) -> Result<(Vec<f32>, Vec<u32>)> {
     }
     let [nx, ny, nz] = dims;
     let w = weights(spacing);
+    let order = TieOrder::of(grid);
+    let order = &order;
     let mut data = vec![0f32; mask.len()];
     let mut feat = vec![NO_FEATURE; mask.len()];
     let how = Finish::Sqrt;
@@ -456,25 +500,32 @@ pub fn edt_ft(mask: &[bool], grid: &Grid) -> Result<(Vec<f32>, Vec<u32>)> {
                     .zip(mslice.chunks(nx))
                     .enumerate()
                 {
-                    binary_row_ft(w[0], mrow, row, frow, (nx * (j + ny * k)) as u32);
+                    binary_row_ft(w[0], mrow, row, frow, (nx * (j + ny * k)) as u32, order);
                 }
                 if ny > 1 {
                     let mut rows: Vec<(&mut [f32], &mut [u32])> =
                         slice.chunks_mut(nx).zip(fslice.chunks_mut(nx)).collect();
-                    columns_ft(&mut rows, w[1], last_xy, s, block, fblock, live);
+                    columns_ft(&mut rows, w[1], last_xy, s, block, fblock, live, order);
                 } else if last_xy != Finish::SquaredRaw {
                     slice.iter_mut().for_each(|x| *x = finish(*x, last_xy));
                 }
             },
         );
     if nz > 1 {
-        z_pass_ft(&mut data, &mut feat, dims, w[2], how);
+        z_pass_ft(&mut data, &mut feat, dims, w[2], how, order);
     }
     Ok((data, feat))
 }
 
 /// [`z_pass`] carrying the features.
-fn z_pass_ft(data: &mut [f32], feat: &mut [u32], dims: [usize; 3], w: f32, how: Finish) {
+fn z_pass_ft(
+    data: &mut [f32],
+    feat: &mut [u32],
+    dims: [usize; 3],
+    w: f32,
+    how: Finish,
+    order: &TieOrder,
+) {
     let [nx, ny, nz] = dims;
     let mut groups: Vec<Vec<(&mut [f32], &mut [u32])>> =
         (0..ny).map(|_| Vec::with_capacity(nz)).collect();
@@ -491,15 +542,16 @@ fn z_pass_ft(data: &mut [f32], feat: &mut [u32], dims: [usize; 3], w: f32, how: 
             )
         },
         |(s, block, fblock, live), mut rows| {
-            columns_ft(&mut rows, w, how, s, block, fblock, live);
+            columns_ft(&mut rows, w, how, s, block, fblock, live, order);
         },
     );
 }
 
 /// One feature-carrying pass across `rows` (rows of equal length, the line direction
 /// running from row to row): the rows are transposed into `block` and `fblock`, each
-/// line that holds a site is transformed with weight `w`, and the results are written
-/// back with `how` applied.
+/// line that holds a site is transformed with weight `w` (ties by `order`), and the
+/// results are written back with `how` applied.
+#[allow(clippy::too_many_arguments)]
 fn columns_ft(
     rows: &mut [(&mut [f32], &mut [u32])],
     w: f32,
@@ -508,6 +560,7 @@ fn columns_ft(
     block: &mut Vec<f32>,
     fblock: &mut Vec<u32>,
     live: &mut Vec<bool>,
+    order: &TieOrder,
 ) {
     let n = rows.len();
     let Some(nx) = rows.first().map(|r| r.0.len()) else {
@@ -532,7 +585,7 @@ fn columns_ft(
         .zip(live.iter())
     {
         if l {
-            s.run_ft(w, &mut line[..n], &mut fline[..n]);
+            s.run_ft(w, &mut line[..n], &mut fline[..n], order);
         }
     }
     for (k, (row, frow)) in rows.iter_mut().enumerate() {

@@ -19,7 +19,7 @@ use glam::{DMat3, DMat4, DVec3};
 use crate::geometry::Arc;
 
 use super::cpu::NO_FEATURE;
-use super::{DistanceFields, FAR};
+use super::{DistanceFields, TieOrder, FAR};
 
 /// Exact point queries on one set of fields (cheap to build; borrows the fields).
 #[derive(Clone, Debug)]
@@ -37,6 +37,10 @@ pub struct ExactDistance<'a> {
     /// The affine's linear part when it is diagonal (axis-aligned or flipped grids):
     /// then ‖M Δ‖² = Σ (m_aa Δ_a)², a fast path giving the same distances.
     diag: Option<DVec3>,
+    /// The order among equidistant voxels and the axes' directions in the world
+    /// ([`TieOrder`]): which of two cells a point on a voxel plane takes, which of two
+    /// equidistant obstacle voxels is the nearest.
+    order: TieOrder,
 }
 
 impl<'a> ExactDistance<'a> {
@@ -74,6 +78,7 @@ impl<'a> ExactDistance<'a> {
                     .all(|&x| x == 0.0)
                     .then_some(DVec3::new(m.x_axis.x, m.y_axis.y, m.z_axis.z))
             },
+            order: TieOrder::of(g),
         })
     }
 
@@ -114,8 +119,9 @@ impl<'a> ExactDistance<'a> {
     /// Candidate distance (mm) of class `c` at voxel point `v` (an upper bound on the
     /// exact distance, see the module docs): the nearest of the features of the 8
     /// corners of the trilinear cell of `v` (per axis `i0 = min(floor(v_c), n − 2)` and
-    /// `i0 + 1`, v_c = v clamped to the voxel-centre box); [`FAR`] when the class has no
-    /// voxel.
+    /// `i0 + 1`, v_c = v clamped to the voxel-centre box; on a plane of voxel centres
+    /// the cell on the world's + side, [`TieOrder::flipped`], so that the candidate does
+    /// not depend on the storage order); [`FAR`] when the class has no voxel.
     #[inline]
     pub fn candidate(&self, c: usize, v: DVec3) -> f64 {
         let (base, st, _) = self.cell_of(v);
@@ -142,7 +148,7 @@ impl<'a> ExactDistance<'a> {
                 } else {
                     0.0
                 };
-                i0[a] = (x as usize).min(n as usize - 2); // x ≥ 0: truncation is floor
+                i0[a] = cell_index(x, n as usize, self.order.flipped(a));
                 st[a] = strides[a];
             }
         }
@@ -363,7 +369,10 @@ impl<'a> ExactDistance<'a> {
         self.scan(c, v, best + rho, |site, d2_mid| {
             if d2_mid.sqrt() - rho <= best {
                 let (s, d2) = site_piece_closest(arc, a, b, wfv.transform_point3(site));
-                if found.is_none_or(|(f2, _, _)| d2 < f2) {
+                // Of equidistant voxels the first by world position (the scan's order
+                // follows the storage).
+                let first = |s2: DVec3| self.order.key(ijk32(site)) < self.order.key(ijk32(s2));
+                if found.is_none_or(|(f2, _, s2)| d2 < f2 || (d2 == f2 && first(s2))) {
                     found = Some((d2, s, site));
                     best = best.min(d2.sqrt());
                 }
@@ -407,6 +416,27 @@ impl<'a> ExactDistance<'a> {
         let d = d2.sqrt();
         (d < cap).then_some((d, s, [site.x as u32, site.y as u32, site.z as u32]))
     }
+}
+
+/// The lower corner along one axis of the trilinear cell of voxel coordinate `x`
+/// (clamped to `[0, n − 1]`, n ≥ 2): `min(floor(x), n − 2)`, except that on a voxel
+/// plane (x integral, inside) of an axis that runs against its world axis (`flipped`)
+/// it is `x − 1`, the cell on the world's + side either way. Keep in sync with
+/// `cell_index` in `shaders/edge_cost.wgsl`.
+#[inline(always)]
+pub fn cell_index(x: f64, n: usize, flipped: bool) -> usize {
+    let i = x as usize; // x ≥ 0: truncation is floor
+    if flipped && i > 0 && i as f64 == x {
+        i - 1
+    } else {
+        i.min(n - 2)
+    }
+}
+
+/// Voxel coordinates (integral) as indices.
+#[inline]
+fn ijk32(v: DVec3) -> [u32; 3] {
+    [v.x as u32, v.y as u32, v.z as u32]
 }
 
 /// Squared distance (mm²) from `q` to the nearest point of `arc` on arc lengths

@@ -14,6 +14,7 @@ use crate::gpu::GpuContext;
 use crate::volume::Grid;
 
 use super::cpu::{self, EMPTY};
+use super::TieOrder;
 
 /// Uniform parameters of one axis pass. Keep in sync with `Params` in
 /// `shaders/edt_axis.wgsl`.
@@ -29,8 +30,14 @@ struct EdtParams {
     row_width: u32,
     /// 1: carry the feature transform.
     ft: u32,
+    /// The whole grid's dimensions (features are its linear voxel indices).
+    gnx: u32,
+    gny: u32,
+    gnz: u32,
+    /// The order among equidistant features ([`TieOrder::packed`]).
+    order: u32,
 }
-const _: () = assert!(std::mem::size_of::<EdtParams>() == 32);
+const _: () = assert!(std::mem::size_of::<EdtParams>() == 48);
 
 const WORKGROUP: u32 = 64; // keep in sync with @workgroup_size in edt_axis.wgsl
 
@@ -40,6 +47,14 @@ pub struct EdtPipeline {
     layout: wgpu::BindGroupLayout,
     pipeline: wgpu::ComputePipeline,
     chunk_limit: Option<u64>,
+}
+
+/// What a box's pass needs of the whole grid: its dimensions (features are its linear
+/// indices) and the packed order among equidistant features.
+#[derive(Clone, Copy)]
+struct Whole {
+    dims: [u32; 3],
+    order: u32,
 }
 
 /// Storage buffers for one box (chunk) of voxels.
@@ -166,7 +181,14 @@ impl EdtPipeline {
         let mut feat: Vec<u32> = (0..mask.len())
             .map(|i| if mask[i] { i as u32 } else { cpu::NO_FEATURE })
             .collect();
-        let mut d = self.run_inner(ctx, mask, grid.dims, [sp.x, sp.y, sp.z], Some(&mut feat))?;
+        let order = TieOrder::of(grid);
+        let mut d = self.run_inner(
+            ctx,
+            mask,
+            grid.dims,
+            [sp.x, sp.y, sp.z],
+            Some((&mut feat, order)),
+        )?;
         cpu::sqrt_in_place(&mut d);
         Ok((d, feat))
     }
@@ -182,15 +204,24 @@ impl EdtPipeline {
         self.run_inner(ctx, mask, dims, spacing, None)
     }
 
-    /// The passes; `feat` (initialised to each site's own index) is carried along when given.
+    /// The passes; `feat` (initialised to each site's own index) is carried along when
+    /// given, ties going to the first feature in its order.
     fn run_inner(
         &self,
         ctx: &GpuContext,
         mask: &[bool],
         dims: [usize; 3],
         spacing: [f64; 3],
-        mut feat: Option<&mut Vec<u32>>,
+        feat: Option<(&mut Vec<u32>, TieOrder)>,
     ) -> Result<Vec<f32>> {
+        let (mut feat, order) = match feat {
+            Some((f, o)) => (Some(f), o.packed()),
+            None => (None, 0),
+        };
+        let g = Whole {
+            dims: dims.map(|d| d as u32),
+            order,
+        };
         cpu::check(mask.len(), dims, spacing)?;
         let w = cpu::weights(spacing);
         let [nx, ny, nz] = dims;
@@ -217,7 +248,7 @@ impl EdtPipeline {
         if mask.len() <= voxels_fit {
             let bufs = self.buffers(ctx, mask.len(), ft);
             let f = feat.as_deref_mut().map(|f| &mut f[..]);
-            return self.run_box(ctx, &bufs, [nx, ny, nz], &[0, 1, 2], w, &data, f);
+            return self.run_box(ctx, &bufs, [nx, ny, nz], &[0, 1, 2], w, &data, f, g);
         }
         // x and y passes on slabs of whole z-slices.
         let kz = voxels_fit / (nx * ny);
@@ -234,6 +265,7 @@ impl EdtPipeline {
                 w,
                 &data[range.clone()],
                 f,
+                g,
             )?;
             data[range].copy_from_slice(&out);
         }
@@ -258,7 +290,7 @@ impl EdtPipeline {
                 }
             }
             let fb = ft.then_some(&mut fblock[..]);
-            let out = self.run_box(ctx, &bufs, [nx, j1 - j0, nz], &[2], w, &block, fb)?;
+            let out = self.run_box(ctx, &bufs, [nx, j1 - j0, nz], &[2], w, &block, fb, g)?;
             for k in 0..nz {
                 let start = nx * (j0 + ny * k);
                 let len = nx * (j1 - j0);
@@ -312,6 +344,7 @@ impl EdtPipeline {
         w: [f32; 3],
         host: &[f32],
         feat: Option<&mut [u32]>,
+        whole: Whole,
     ) -> Result<Vec<f32>> {
         ctx.queue
             .write_buffer(&bufs.data, 0, bytemuck::cast_slice(host));
@@ -337,6 +370,10 @@ impl EdtPipeline {
                 lines,
                 row_width: gx * WORKGROUP,
                 ft: u32::from(feat.is_some()),
+                gnx: whole.dims[0],
+                gny: whole.dims[1],
+                gnz: whole.dims[2],
+                order: whole.order,
             };
             let ubuf = ctx
                 .device

@@ -5,6 +5,7 @@ pub mod cpu;
 pub mod derived;
 pub mod exact;
 pub mod gpu;
+pub mod ties;
 
 use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
@@ -13,6 +14,7 @@ use crate::volume::{Grid, LabelVolume};
 
 pub use derived::{shell_mask, sulcal_depth};
 pub use gpu::EdtPipeline;
+pub use ties::TieOrder;
 pub mod naive;
 
 /// Distance value meaning "no obstacle of this class anywhere" (and "outside the grid").

@@ -6,7 +6,7 @@
 //! line). Assumes orthogonal voxel axes (true for axis-aligned and flipped grids).
 
 use crate::field::cpu::NO_FEATURE;
-use crate::field::{DistanceFields, FAR};
+use crate::field::{DistanceFields, TieOrder, FAR};
 use crate::scenario::Scenario;
 use crate::volume::{Grid, LabelVolume};
 
@@ -17,7 +17,8 @@ pub fn exact_edt_mm(mask: &[bool], grid: &Grid) -> Vec<f32> {
 }
 
 /// [`exact_edt_mm`] and a feature transform: the linear index of a nearest voxel centre
-/// with `mask == true` (ties: the first one each pass meets), [`NO_FEATURE`] when none.
+/// with `mask == true` (of equidistant ones the first in [`TieOrder`], as
+/// [`crate::field::cpu::edt_ft`]), [`NO_FEATURE`] when none.
 pub fn exact_edt_ft(mask: &[bool], grid: &Grid) -> (Vec<f32>, Vec<u32>) {
     assert_eq!(mask.len(), grid.len(), "mask does not match the grid");
     if !mask.iter().any(|&m| m) {
@@ -30,6 +31,7 @@ pub fn exact_edt_ft(mask: &[bool], grid: &Grid) -> (Vec<f32>, Vec<u32>) {
         .collect();
     let dims = grid.dims;
     let sp = grid.spacing();
+    let order = TieOrder::of(grid);
     let strides = [1, dims[0], dims[0] * dims[1]];
     let mut line = Vec::new();
     let mut outl = Vec::new();
@@ -55,7 +57,7 @@ pub fn exact_edt_ft(mask: &[bool], grid: &Grid) -> (Vec<f32>, Vec<u32>) {
                         if v < inf {
                             let dx = x as f64 - y as f64;
                             let c = v + s2 * dx * dx;
-                            if c < best.0 {
+                            if c < best.0 || (c == best.0 && order.before(f, best.1)) {
                                 best = (c, f);
                             }
                         }

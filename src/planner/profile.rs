@@ -202,8 +202,10 @@ impl<'a> ProfileIndex<'a> {
     /// the class's boundary tree at index `.1` (a hint for the next query). Where the
     /// feature transform certifies it ([`ExactDistance::certified_feature`]: the 8
     /// corners of `p`'s cell share one feature, a nearest centre of the whole cell) that
-    /// feature is the answer with no tree search; else [`Self::nearest`]. Of centres at
-    /// the same distance either may come back; the distance is the same.
+    /// feature is the answer with no tree search; else [`Self::nearest`] (of centres at
+    /// the same distance, the first by world position). Of centres at the same distance
+    /// either may come back, by rules that depend on world positions only (not on the
+    /// voxel order); the distance is the same.
     fn nearest_centre(
         &self,
         c: usize,

@@ -5,6 +5,7 @@
 
 use glam::DVec3;
 
+use crate::field::TieOrder;
 use crate::volume::Grid;
 
 /// The obstacle voxel centres of one class in a static k-d tree with buckets of at most
@@ -15,6 +16,9 @@ pub(crate) struct SiteTree {
     /// Sites in tree order: each leaf's sites are contiguous.
     pub(crate) pts: Vec<DVec3>,
     pub(crate) ijk: Vec<[u32; 3]>,
+    /// The sites' keys in the grid's [`TieOrder`]: of equidistant sites, the smallest
+    /// key is the nearest.
+    keys: Vec<[u32; 3]>,
     /// Nodes, the root first.
     nodes: Vec<SiteNode>,
 }
@@ -41,10 +45,12 @@ impl SiteTree {
     /// 0.22 s on one thread, against 0.25 s with 8 or 64 and 0.29 s with 4 or 128.
     const LEAF: usize = 32;
 
-    pub(crate) fn new(mut sites: Vec<(DVec3, [u32; 3])>) -> SiteTree {
-        // Splits on the axis of the widest extent at the median (ties broken by voxel
-        // index, so the tree depends only on the set of sites).
-        fn build(v: &mut [(DVec3, [u32; 3])], offset: usize, nodes: &mut Vec<SiteNode>) -> u32 {
+    /// The tree of `sites` (world point, voxel) of a grid whose voxel order is `order`.
+    pub(crate) fn new(sites: Vec<(DVec3, [u32; 3])>, order: &TieOrder) -> SiteTree {
+        // Splits on the axis of the widest extent at the median (ties broken by the
+        // voxels' keys, so the tree depends only on the sites' world positions).
+        type Site = (DVec3, [u32; 3], [u32; 3]);
+        fn build(v: &mut [Site], offset: usize, nodes: &mut Vec<SiteNode>) -> u32 {
             let id = nodes.len() as u32;
             if v.len() <= SiteTree::LEAF {
                 nodes.push(SiteNode::Leaf {
@@ -66,7 +72,7 @@ impl SiteTree {
                 2
             };
             let mid = v.len() / 2;
-            v.select_nth_unstable_by(mid, |p, q| p.0[a].total_cmp(&q.0[a]).then(p.1.cmp(&q.1)));
+            v.select_nth_unstable_by(mid, |p, q| p.0[a].total_cmp(&q.0[a]).then(p.2.cmp(&q.2)));
             let split = v[mid].0[a];
             nodes.push(SiteNode::Leaf { lo: 0, hi: 0 });
             let (l, r) = v.split_at_mut(mid);
@@ -80,6 +86,10 @@ impl SiteTree {
             };
             id
         }
+        let mut sites: Vec<Site> = sites
+            .into_iter()
+            .map(|(p, ijk)| (p, ijk, order.key(ijk)))
+            .collect();
         let mut nodes = Vec::new();
         if !sites.is_empty() {
             build(&mut sites, 0, &mut nodes);
@@ -87,12 +97,13 @@ impl SiteTree {
         SiteTree {
             pts: sites.iter().map(|s| s.0).collect(),
             ijk: sites.iter().map(|s| s.1).collect(),
+            keys: sites.iter().map(|s| s.2).collect(),
             nodes,
         }
     }
 
     /// The nearest site to `q`: (squared distance mm², its index); of equal ones, the
-    /// first met. `hint` (a site near `q`, e.g. the previous sample's nearest) only
+    /// first in the grid's [`TieOrder`] (by world position). `hint` (a site near `q`, e.g. the previous sample's nearest) only
     /// starts the search with a tight bound, just above the hint's distance, so every
     /// site at the nearest distance is still met.
     pub(crate) fn nearest(&self, q: DVec3, hint: Option<usize>) -> Option<(f64, usize)> {
@@ -111,7 +122,8 @@ impl SiteTree {
                 SiteNode::Leaf { lo, hi } => {
                     for i in lo as usize..hi as usize {
                         let d2 = t.pts[i].distance_squared(q);
-                        if d2 < best.0 {
+                        let first = || best.1 == usize::MAX || t.keys[i] < t.keys[best.1];
+                        if d2 < best.0 || (d2 == best.0 && first()) {
                             *best = (d2, i);
                         }
                     }
@@ -203,6 +215,7 @@ fn orthogonal_axes(g: &Grid) -> bool {
 #[derive(Clone, Debug)]
 pub(crate) struct ClassSites {
     tree: SiteTree,
+    order: TieOrder,
     /// `tree` holds only the boundary voxels.
     boundary: bool,
     full: std::sync::OnceLock<SiteTree>,
@@ -220,8 +233,10 @@ impl ClassSites {
     /// The sites of class field `f` (0 at its voxels) on `g`.
     pub(crate) fn new(f: &[f32], g: &Grid) -> ClassSites {
         let boundary = orthogonal_axes(g);
+        let order = TieOrder::of(g);
         ClassSites {
-            tree: SiteTree::new(class_sites(f, g, boundary)),
+            tree: SiteTree::new(class_sites(f, g, boundary), &order),
+            order,
             boundary,
             full: std::sync::OnceLock::new(),
             voxel_from_world: g.voxel_from_world(),
@@ -243,7 +258,7 @@ impl ClassSites {
         if self.boundary && self.in_class_cell(f, g, p) {
             let full = self
                 .full
-                .get_or_init(|| SiteTree::new(class_sites(f, g, false)));
+                .get_or_init(|| SiteTree::new(class_sites(f, g, false), &self.order));
             return full.nearest(p, None).map(|(d2, i)| (d2, full, i, false));
         }
         self.tree
@@ -321,18 +336,28 @@ mod tests {
                     )
                 })
                 .collect();
-            let tree = SiteTree::new(sites.clone());
+            let order = TieOrder::of(&Grid::axis_aligned([30; 3], DVec3::splat(2.0), DVec3::ZERO));
+            let tree = SiteTree::new(sites.clone(), &order);
             let mut hint = None;
-            for _ in 0..200 {
+            for t in 0..200 {
                 let q = DVec3::new(next(), next(), next()) * 80.0 - DVec3::splat(10.0);
+                // Every other query on the 1 mm lattice: equidistant sites are common.
+                let q = if t % 2 == 0 { q.round() } else { q };
                 let brute = sites
                     .iter()
                     .map(|s| s.0.distance_squared(q))
                     .fold(f64::INFINITY, f64::min);
+                // Of the nearest sites, the first in the order.
+                let first = sites
+                    .iter()
+                    .filter(|s| s.0.distance_squared(q) == brute)
+                    .map(|s| order.key(s.1))
+                    .min();
                 for h in [None, hint] {
                     let (d2, i) = tree.nearest(q, h).expect("sites");
                     assert_eq!(d2, brute, "seed {seed}");
                     assert_eq!(tree.pts[i].distance_squared(q), brute);
+                    assert_eq!(Some(order.key(tree.ijk[i])), first, "seed {seed}");
                     hint = Some(i);
                 }
             }

@@ -55,8 +55,10 @@ pub fn brute_edt(mask: &[bool], grid: &Grid) -> Vec<f32> {
 }
 
 /// Brute-force feature transform: at every voxel centre, the linear index of a nearest
-/// obstacle centre (the lowest index among equals), `u32::MAX` when there is none.
+/// obstacle centre (the first in `TieOrder` among equals, as the fast transform),
+/// `u32::MAX` when there is none.
 pub fn brute_features(mask: &[bool], grid: &Grid) -> Vec<u32> {
+    let order = needleplan::field::TieOrder::of(grid);
     let idx: Vec<usize> = (0..grid.len()).filter(|&i| mask[i]).collect();
     let pts: Vec<DVec3> = idx.iter().map(|&i| grid.world(grid.ijk(i))).collect();
     (0..grid.len())
@@ -65,7 +67,7 @@ pub fn brute_features(mask: &[bool], grid: &Grid) -> Vec<u32> {
             let mut best = (f64::INFINITY, u32::MAX);
             for (&j, q) in idx.iter().zip(&pts) {
                 let d = (*q - p).length_squared();
-                if d < best.0 {
+                if d < best.0 || (d == best.0 && order.before(j as u32, best.1)) {
                     best = (d, j as u32);
                 }
             }
