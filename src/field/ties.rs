@@ -99,34 +99,6 @@ impl TieOrder {
         self.key_of_index(a) < self.key_of_index(b)
     }
 
-    /// The voxel's place in the order as one number (ranks compare as the keys do; a
-    /// bijection onto `0..n`), for queues that break ties by a number.
-    #[inline]
-    pub fn rank(&self, ijk: [u32; 3]) -> u32 {
-        let k = self.key(ijk);
-        let d = self.key_dims();
-        (k[0] * d[1] + k[1]) * d[2] + k[2]
-    }
-
-    /// The voxel (i, j, k) of a [`TieOrder::rank`].
-    #[inline]
-    pub fn voxel_of_rank(&self, r: u32) -> [u32; 3] {
-        let d = self.key_dims();
-        let k = [r / (d[1] * d[2]), (r / d[2]) % d[1], r % d[2]];
-        let mut ijk = [0u32; 3];
-        for (rk, &kv) in k.iter().enumerate() {
-            let a = self.axis[rk] as usize;
-            ijk[a] = if self.flip[a] { self.dims[a] - 1 - kv } else { kv };
-        }
-        ijk
-    }
-
-    /// The extent of each key component (the dimension of the voxel axis read for it).
-    #[inline]
-    fn key_dims(&self) -> [u32; 3] {
-        std::array::from_fn(|r| self.dims[self.axis[r] as usize])
-    }
-
     /// The order for `shaders/edt_axis.wgsl`: bits 0–5 the voxel axis read for world x,
     /// y, z (two bits each), bits 6–8 the flips of voxel axes 0, 1, 2.
     pub fn packed(&self) -> u32 {
@@ -195,20 +167,6 @@ mod tests {
         }
         assert_eq!(seen, g.len());
         assert!(og.before(g.index(0, 2, 2) as u32, g.index(1, 0, 0) as u32));
-        // Ranks: a bijection in the order of the keys, inverted by voxel_of_rank.
-        for o in [og, oh] {
-            let h = if o == og { &g } else { &h };
-            let mut by_rank: Vec<(u32, [u32; 3])> = (0..h.len())
-                .map(|i| {
-                    let v = h.ijk(i).map(|x| x as u32);
-                    assert_eq!(o.voxel_of_rank(o.rank(v)), v);
-                    (o.rank(v), o.key(v))
-                })
-                .collect();
-            by_rank.sort();
-            assert!(by_rank.iter().enumerate().all(|(n, r)| r.0 == n as u32));
-            assert!(by_rank.windows(2).all(|w| w[0].1 < w[1].1));
-        }
         // World x from voxel axis 0 (flipped), y from axis 2, z from axis 1.
         assert_eq!(oh.packed(), 2 << 2 | 1 << 4 | 1 << 6);
     }

@@ -42,8 +42,7 @@ fn offsets() -> Vec<[i64; 3]> {
 
 impl CostToGo {
     /// Builds the estimate of `world`'s goal. Deterministic (Dijkstra with ties by
-    /// world position, [`crate::field::TieOrder`]: the chains, and so the directions, do
-    /// not depend on the voxel order). Serial on purpose: it runs inside the world's `OnceLock` on the
+    /// voxel index). Serial on purpose: it runs inside the world's `OnceLock` on the
     /// first call of `World::map_shared`, possibly from a rayon worker, and a parallel
     /// build there could steal a job that asks for the field again (re-entering it).
     pub fn build(world: &World) -> CostToGo {
@@ -100,12 +99,9 @@ impl CostToGo {
         let mut vd: Vec<[f32; 2]> = density.iter().map(|&d| [f32::INFINITY, d]).collect();
         drop(density);
         let mut parent = vec![u32::MAX; n];
-        // Queue items pack (value bits, voxel rank) into one u64: an f32 ≥ 0 orders as
-        // its bits, and ties go to the voxel first by world position (its rank), so that
-        // of equal chains the same one wins in any storage.
-        let order = crate::field::TieOrder::of(g);
-        let pack = |v: f32, r: u32| (u64::from(v.to_bits()) << 32) | u64::from(r);
-        let rank = |ijk: [usize; 3]| order.rank(ijk.map(|x| x as u32));
+        // Queue items pack (value bits, voxel) into one u64: an f32 ≥ 0 orders as its
+        // bits, and ties go to the lower voxel index.
+        let pack = |v: f32, i: u32| (u64::from(v.to_bits()) << 32) | u64::from(i);
         let mut heap = RadixHeap::default();
         // Goal voxels start at their seed (the final straight's cost with a target
         // point; zero for a region).
@@ -113,16 +109,16 @@ impl CostToGo {
             let seed = world.goal_seed.get(k).copied().unwrap_or(0.0);
             if vd[gv as usize][1].is_finite() && seed.is_finite() {
                 vd[gv as usize][0] = seed;
-                heap.push(pack(seed, rank(g.ijk(gv as usize))));
+                heap.push(pack(seed, gv));
             }
         }
         while let Some(item) = heap.pop() {
-            let vi = f32::from_bits((item >> 32) as u32);
-            let [x, y, z] = order.voxel_of_rank(item as u32).map(|v| v as usize);
-            let i = g.index(x, y, z);
+            let (vi, i) = (f32::from_bits((item >> 32) as u32), item as u32);
+            let i = i as usize;
             if vi > vd[i][0] {
                 continue;
             }
+            let [x, y, z] = g.ijk(i);
             let rho_i = vd[i][1];
             // Away from the grid's faces every neighbour exists: no per-step test.
             let interior =
@@ -144,8 +140,7 @@ impl CostToGo {
                 if nv < vj {
                     vd[j][0] = nv;
                     parent[j] = i as u32;
-                    let q = [x as i64 + o[0], y as i64 + o[1], z as i64 + o[2]];
-                    heap.push(pack(nv, rank(q.map(|v| v as usize))));
+                    heap.push(pack(nv, j as u32));
                 }
             }
         }
