@@ -163,18 +163,39 @@ fn sweep_and_check(scn: &Scenario) -> (usize, HashMap<String, usize>) {
         let arcs = arcs_of(&it.path);
         let entry = DVec3::from_array(row.position);
         let head = DVec3::from_array(row.heading).normalize();
-        assert!((arcs[0].start - entry).length() < 1e-9, "entry {}: start", it.id);
+        assert!(
+            (arcs[0].start - entry).length() < 1e-9,
+            "entry {}: start",
+            it.id
+        );
         if it.path.method != "line" {
-            assert!(arcs[0].head.dot(head) > 1.0 - 1e-9, "entry {}: start heading", it.id);
+            assert!(
+                arcs[0].head.dot(head) > 1.0 - 1e-9,
+                "entry {}: start heading",
+                it.id
+            );
         }
         let mut s0 = 0.0;
         let mut literal = 0.0;
         let l_min = (t - entry).length();
         for (i, a) in arcs.iter().enumerate() {
-            assert!(a.kappa <= scn.needle.kappa_max * (1.0 + 1e-9), "entry {}: κ {}", it.id, a.kappa);
+            assert!(
+                a.kappa <= scn.needle.kappa_max * (1.0 + 1e-9),
+                "entry {}: κ {}",
+                it.id,
+                a.kappa
+            );
             if let Some(b) = arcs.get(i + 1) {
-                assert!((a.end() - b.start).length() < 1e-6, "entry {} joint {i}: gap", it.id);
-                assert!(a.end_heading().angle_between(b.head) < 1e-6, "entry {} joint {i}: G1", it.id);
+                assert!(
+                    (a.end() - b.start).length() < 1e-6,
+                    "entry {} joint {i}: gap",
+                    it.id
+                );
+                assert!(
+                    a.end_heading().angle_between(b.head) < 1e-6,
+                    "entry {} joint {i}: G1",
+                    it.id
+                );
             }
             let n = (a.length / 0.1).ceil().max(1.0) as usize;
             for k in 0..=n {
@@ -191,11 +212,21 @@ fn sweep_and_check(scn: &Scenario) -> (usize, HashMap<String, usize>) {
             s0 += a.length;
         }
         let rel = (literal - it.path.cost).abs() / literal;
-        assert!(rel <= 1e-9, "entry {}: cost {} against {literal}", it.id, it.path.cost);
+        assert!(
+            rel <= 1e-9,
+            "entry {}: cost {} against {literal}",
+            it.id,
+            it.path.cost
+        );
         // The end: tip, final straight, cone.
         let last = arcs.last().expect("arcs");
         let tip = last.end();
-        assert!((tip - t).length() <= tol, "entry {}: tip {} mm off", it.id, (tip - t).length());
+        assert!(
+            (tip - t).length() <= tol,
+            "entry {}: tip {} mm off",
+            it.id,
+            (tip - t).length()
+        );
         let u = last.end_heading();
         if l > 0.0 {
             // The last L mm: every point on the line through the tip along u.
@@ -208,7 +239,12 @@ fn sweep_and_check(scn: &Scenario) -> (usize, HashMap<String, usize>) {
                     if at >= total - l {
                         let q = a.point_at(a.length * k as f64 / n as f64);
                         let off = (q - tip) - (q - tip).dot(u) * u;
-                        assert!(off.length() < 1e-6, "entry {}: {} mm off the final line", it.id, off.length());
+                        assert!(
+                            off.length() < 1e-6,
+                            "entry {}: {} mm off the final line",
+                            it.id,
+                            off.length()
+                        );
                     }
                 }
                 s += a.length;
@@ -217,7 +253,11 @@ fn sweep_and_check(scn: &Scenario) -> (usize, HashMap<String, usize>) {
             assert!(e.final_straight_mm.expect("a final straight") >= l - 1e-6);
         }
         if let Some((axis, cos)) = cone {
-            assert!(u.dot(axis) >= cos - 1e-9, "entry {}: heading out of the cone", it.id);
+            assert!(
+                u.dot(axis) >= cos - 1e-9,
+                "entry {}: heading out of the cone",
+                it.id
+            );
         }
         let e = row.end.as_ref().expect("the clinical columns");
         assert!(e.tip_error_mm.expect("a tip error") <= tol);

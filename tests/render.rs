@@ -361,7 +361,12 @@ fn fig7_colour_bar_takes_a_robust_range_golden() {
         range: None,
     };
     let map = needleplan::render::colormap::ScalarMap::robust(&values);
-    assert!(map.hi < 1e3 && map.lo > -1e3, "the outliers set the range: {} {}", map.lo, map.hi);
+    assert!(
+        map.hi < 1e3 && map.lo > -1e3,
+        "the outliers set the range: {} {}",
+        map.lo,
+        map.hi
+    );
     assert_eq!(map.beyond(&values), (true, true));
     let img = figures::entry_map_panel(&ctx, &r, &data, &small_opts()).unwrap();
     check_golden("fig7_panel", &img);

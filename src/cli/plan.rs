@@ -183,12 +183,12 @@ pub fn run(a: PlanArgs) -> Result<()> {
         .filter(|_| world.finish.active())
         .and_then(|p| world.finish.measure(&world, entry, &p.arcs))
     {
-        let tip = m
-            .tip_error_mm
-            .map_or(String::new(), |e| format!("tip {e:.2e} mm from the target point, "));
-        let inside = m
-            .in_target_mm
-            .map_or(String::new(), |l| format!(", {l:.1} mm of it in the target label"));
+        let tip = m.tip_error_mm.map_or(String::new(), |e| {
+            format!("tip {e:.2e} mm from the target point, ")
+        });
+        let inside = m.in_target_mm.map_or(String::new(), |l| {
+            format!(", {l:.1} mm of it in the target label")
+        });
         println!(
             "end: {tip}final heading {}, {:.2}° to the {}, final straight {:.1} mm{inside}",
             mm(m.final_heading),

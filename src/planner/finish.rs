@@ -146,7 +146,9 @@ impl Finish {
         };
         // Biarcs to the cone's poses: the rim nearest the direct heading (or the chord's
         // direction when there is no direct connection), then the axis.
-        let u0 = heading.or_else(|| (t - p).try_normalize()).unwrap_or(cone.axis);
+        let u0 = heading
+            .or_else(|| (t - p).try_normalize())
+            .unwrap_or(cone.axis);
         let mut targets = vec![cone.nearest(u0)];
         if (targets[0] - cone.axis).length() > 1e-9 {
             targets.push(cone.axis);
@@ -158,7 +160,15 @@ impl Finish {
 
     /// The biarc from (`p`, `h`) to the pose (t − L·u, u), then the final straight,
     /// into `out` when it exists within `kmax`.
-    fn push_biarc(&self, p: DVec3, h: DVec3, t: DVec3, u: DVec3, kmax: f64, out: &mut Vec<Vec<Arc>>) {
+    fn push_biarc(
+        &self,
+        p: DVec3,
+        h: DVec3,
+        t: DVec3,
+        u: DVec3,
+        kmax: f64,
+        out: &mut Vec<Vec<Arc>>,
+    ) {
         out.extend(self.biarc_to(p, h, t, u, kmax));
     }
 
@@ -191,9 +201,7 @@ impl Finish {
                 return Some(format!("the tip ends {e:.3} mm from the target point"));
             }
         }
-        if self.straight > 0.0
-            && !(last.is_straight() && last.length >= self.straight - 1e-6)
-        {
+        if self.straight > 0.0 && !(last.is_straight() && last.length >= self.straight - 1e-6) {
             return Some(format!(
                 "the last {} mm are not one straight segment",
                 self.straight
@@ -217,7 +225,9 @@ impl Finish {
         let Some(t) = self.point else { return Ok(()) };
         let at = format!("({:.2}, {:.2}, {:.2}) mm", t.x, t.y, t.z);
         if world.voxel_index(t).is_none() {
-            return Err(Error::Input(format!("the target point {at} lies outside the volume")));
+            return Err(Error::Input(format!(
+                "the target point {at} lies outside the volume"
+            )));
         }
         if !world.is_free(t) {
             return Err(Error::Input(format!(
@@ -304,7 +314,11 @@ impl Finish {
 /// farther than r_c from every obstacle voxel centre), each with that segment's estimated cost
 /// (mm, the cost-to-go's units). With L = 0: the free centres within the tolerance (or
 /// half a voxel diagonal) of the point, at their distance's cost. Sorted by voxel index.
-pub(crate) fn point_goal_seeds(world: &super::World, t: DVec3, f: &Finish) -> Result<Vec<(u32, f32)>> {
+pub(crate) fn point_goal_seeds(
+    world: &super::World,
+    t: DVec3,
+    f: &Finish,
+) -> Result<Vec<(u32, f32)>> {
     let g = &world.fields.grid;
     let sp = g.spacing();
     let half = 0.5 * sp.length();
@@ -345,7 +359,11 @@ pub(crate) fn point_goal_seeds(world: &super::World, t: DVec3, f: &Finish) -> Re
         Some(sum)
     };
     let l = f.straight;
-    let reach = if l > 0.0 { l + half } else { f.tolerance.max(half) };
+    let reach = if l > 0.0 {
+        l + half
+    } else {
+        f.tolerance.max(half)
+    };
     let v = g.voxel_from_world().transform_point3(t);
     let mut lo = [0usize; 3];
     let mut hi = [0usize; 3];
@@ -354,7 +372,11 @@ pub(crate) fn point_goal_seeds(world: &super::World, t: DVec3, f: &Finish) -> Re
         lo[a] = (v[a] - r).floor().max(0.0) as usize;
         hi[a] = ((v[a] + r).ceil().max(0.0) as usize).min(g.dims[a] - 1);
     }
-    let slack = if l > 0.0 { (half / l).min(1.0).asin().to_degrees() } else { 0.0 };
+    let slack = if l > 0.0 {
+        (half / l).min(1.0).asin().to_degrees()
+    } else {
+        0.0
+    };
     let mut out = Vec::new();
     for k in lo[2]..=hi[2] {
         for j in lo[1]..=hi[1] {
@@ -376,7 +398,11 @@ pub(crate) fn point_goal_seeds(world: &super::World, t: DVec3, f: &Finish) -> Re
                 if !ok {
                     continue;
                 }
-                let v = if l > 0.0 { segment(p) } else { density(p).map(|r| r * d) };
+                let v = if l > 0.0 {
+                    segment(p)
+                } else {
+                    density(p).map(|r| r * d)
+                };
                 if let Some(v) = v {
                     out.push((idx as u32, v as f32));
                 }
@@ -394,7 +420,11 @@ pub(crate) fn point_goal_seeds(world: &super::World, t: DVec3, f: &Finish) -> Re
         if let Some(idx) = world.voxel_index(a) {
             if world.free[idx] && !out.iter().any(|&(i, _)| i as usize == idx) {
                 let p = g.world(g.ijk(idx));
-                let v = if l > 0.0 { segment(p) } else { density(p).map(|r| r * (t - p).length()) };
+                let v = if l > 0.0 {
+                    segment(p)
+                } else {
+                    density(p).map(|r| r * (t - p).length())
+                };
                 if let Some(v) = v {
                     out.push((idx as u32, v as f32));
                 }
@@ -406,7 +436,11 @@ pub(crate) fn point_goal_seeds(world: &super::World, t: DVec3, f: &Finish) -> Re
         return Err(Error::Input(if l > 0.0 {
             format!(
                 "no clear straight segment of {l} mm ends at the target point{}",
-                if f.cone.is_some() { " within the approach cone" } else { "" }
+                if f.cone.is_some() {
+                    " within the approach cone"
+                } else {
+                    ""
+                }
             )
         } else {
             "the target point has no open voxel around it".into()
@@ -474,7 +508,9 @@ mod tests {
     use super::*;
 
     fn lcg(seed: &mut u64) -> f64 {
-        *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (*seed >> 11) as f64 / (1u64 << 53) as f64
     }
 
@@ -495,7 +531,11 @@ mod tests {
             assert!((ch[0].start - p).length() < 1e-12);
             assert!(ch[0].head.dot(h) > 1.0 - 1e-12);
             let last = ch.last().unwrap();
-            assert!((last.end() - t).length() < 1e-9, "{}", (last.end() - t).length());
+            assert!(
+                (last.end() - t).length() < 1e-9,
+                "{}",
+                (last.end() - t).length()
+            );
             if l > 0.0 {
                 assert!(last.is_straight());
                 assert!((last.length - l).abs() < 1e-9, "{} {l}", last.length);
@@ -522,8 +562,11 @@ mod tests {
         let mut out = Vec::new();
         let mut n = 0;
         for _ in 0..3000 {
-            let p = -cone.axis * 70.0 + DVec3::new(lcg(&mut s) - 0.5, lcg(&mut s) - 0.5, lcg(&mut s) - 0.5) * 60.0;
-            let h = (-p + DVec3::new(lcg(&mut s) - 0.5, lcg(&mut s) - 0.5, lcg(&mut s) - 0.5) * 40.0).normalize();
+            let p = -cone.axis * 70.0
+                + DVec3::new(lcg(&mut s) - 0.5, lcg(&mut s) - 0.5, lcg(&mut s) - 0.5) * 60.0;
+            let h = (-p
+                + DVec3::new(lcg(&mut s) - 0.5, lcg(&mut s) - 0.5, lcg(&mut s) - 0.5) * 40.0)
+                .normalize();
             f.connections(p, h, DVec3::ZERO, 0.016, &mut out);
             for ch in &out {
                 n += 1;

@@ -567,7 +567,11 @@ const RRT_FINISHING: usize = 32;
 
 /// With a finish to reach: the finishing connections of every planner's tree, in one
 /// batch, each planner taking its cheapest clear one.
-fn finish_rrt(world: &World, eval: &dyn EdgeEvaluator, planners: &mut [EntryPlanner]) -> Result<()> {
+fn finish_rrt(
+    world: &World,
+    eval: &dyn EdgeEvaluator,
+    planners: &mut [EntryPlanner],
+) -> Result<()> {
     let cands: Vec<Vec<(tree::VertexId, Vec<Arc>)>> = planners
         .iter()
         .map(|p| p.finishing_candidates(world, RRT_FINISHING))

@@ -243,23 +243,25 @@ impl EntryPlanner {
         } else {
             None
         };
-        let rrt = rrt.or_else(|| self.best_goal_vertex().filter(|_| !finishing).map(|v| {
-            let mut md = vec![f64::INFINITY; n_o];
-            let mut u = v;
-            while u != 0 {
-                for (c, m) in md.iter_mut().enumerate() {
-                    *m = m.min(self.tree.edge_min_dist[u as usize][c] as f64);
+        let rrt = rrt.or_else(|| {
+            self.best_goal_vertex().filter(|_| !finishing).map(|v| {
+                let mut md = vec![f64::INFINITY; n_o];
+                let mut u = v;
+                while u != 0 {
+                    for (c, m) in md.iter_mut().enumerate() {
+                        *m = m.min(self.tree.edge_min_dist[u as usize][c] as f64);
+                    }
+                    u = self.tree.parent[u as usize];
                 }
-                u = self.tree.parent[u as usize];
-            }
-            PathResult {
-                method: Method::RrtStar,
-                arcs: self.tree.path_to(v),
-                cost: self.tree.cost[v as usize],
-                length: self.tree.s[v as usize],
-                min_dist: md,
-            }
-        }));
+                PathResult {
+                    method: Method::RrtStar,
+                    arcs: self.tree.path_to(v),
+                    cost: self.tree.cost[v as usize],
+                    length: self.tree.s[v as usize],
+                    min_dist: md,
+                }
+            })
+        });
         let mut best: Option<(Method, f64)> = None;
         for p in [&line, &curve, &rrt].into_iter().flatten() {
             if best.is_none_or(|(_, c)| p.cost < c) {
@@ -348,7 +350,10 @@ impl EntryPlanner {
         }
         all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         all.into_iter()
-            .filter(|(_, _, ch)| ch.iter().all(|a| super::map::walk_arc(world, a, spacing).is_some()))
+            .filter(|(_, _, ch)| {
+                ch.iter()
+                    .all(|a| super::map::walk_arc(world, a, spacing).is_some())
+            })
             .take(k)
             .map(|(_, v, ch)| (v, ch))
             .collect()
@@ -374,7 +379,12 @@ impl EntryPlanner {
     /// Takes the evaluated finishing connections (`evals` in the order of
     /// [`EntryPlanner::finishing_queries`] of each candidate): the cheapest clear one,
     /// joined to the tree's path to its vertex, becomes the RRT* path.
-    pub fn take_finishing(&mut self, world: &World, cands: &[(VertexId, Vec<Arc>)], evals: &[EdgeEval]) {
+    pub fn take_finishing(
+        &mut self,
+        world: &World,
+        cands: &[(VertexId, Vec<Arc>)],
+        evals: &[EdgeEval],
+    ) {
         let n_o = world.fields.classes();
         self.edges_evaluated += evals.len() as u64;
         let mut k = 0;
@@ -498,7 +508,9 @@ impl EntryPlanner {
         for (v, ch) in &cands {
             let rs = &results[k..k + ch.len()];
             k += ch.len();
-            if rs.iter().all(|r| !r.collides && r.cost.is_finite()) && self.goal_rank[*v as usize] == u32::MAX {
+            if rs.iter().all(|r| !r.collides && r.cost.is_finite())
+                && self.goal_rank[*v as usize] == u32::MAX
+            {
                 self.goal_rank[*v as usize] = self.goal_vertices.len() as u32;
                 self.goal_vertices.push(*v);
                 offer_goal(&mut self.best_goal, &self.tree.cost, &self.goal_rank, *v);

@@ -76,7 +76,12 @@ impl ScalarMap {
     /// [`ScalarMap::fit`] when that range is empty. Values outside it take the end
     /// colours, and the colour bar marks that they exist ([`ScalarMap::beyond`]).
     pub fn robust(values: &[Option<f64>]) -> Self {
-        let mut v: Vec<f64> = values.iter().flatten().copied().filter(|v| v.is_finite()).collect();
+        let mut v: Vec<f64> = values
+            .iter()
+            .flatten()
+            .copied()
+            .filter(|v| v.is_finite())
+            .collect();
         if v.len() < 2 {
             return Self::fit(values);
         }

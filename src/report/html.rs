@@ -347,7 +347,8 @@ fn summary_html(inp: &ReportInput, s: &Summary, o: &mut String) {
             );
             // The search's own budget: the map search's edges (its RRT* fallback's N
             // beside it), or the paper's RRT* N.
-            let scn = crate::Scenario::from_toml(&m.scenario, std::path::Path::new(&m.scenario_dir)).ok();
+            let scn =
+                crate::Scenario::from_toml(&m.scenario, std::path::Path::new(&m.scenario_dir)).ok();
             match scn.as_ref().map(|s| (s.planner.method, &s.planner)) {
                 Some((crate::scenario::PlanMethod::Map, p)) => row(
                     o,

@@ -78,7 +78,9 @@ impl AcpcFrame {
         let pc = DVec3::from_array(f.pc);
         let m = DVec3::from_array(f.midline);
         if !(ac.is_finite() && pc.is_finite() && m.is_finite()) {
-            return Err(Error::Scenario("target.acpc: a fiducial is not finite".into()));
+            return Err(Error::Scenario(
+                "target.acpc: a fiducial is not finite".into(),
+            ));
         }
         let d = ac - pc;
         if d.length() < 1e-6 {
@@ -239,14 +241,20 @@ impl Scenario {
     /// straight segment or an approach cone.
     pub fn has_clinical_target(&self) -> bool {
         let t = &self.target;
-        t.point.is_some() || t.point_acpc.is_some() || t.final_straight_mm > 0.0 || t.approach.is_some()
+        t.point.is_some()
+            || t.point_acpc.is_some()
+            || t.final_straight_mm > 0.0
+            || t.approach.is_some()
     }
 
     /// The range checks of the clinical keys (one message naming the key).
     pub(crate) fn validate_clinical(&self) -> Result<()> {
         let t = &self.target;
         let param = |name: &'static str, msg: String| Error::Param { name, msg };
-        for (name, p) in [("target.point", t.point), ("target.point_acpc", t.point_acpc)] {
+        for (name, p) in [
+            ("target.point", t.point),
+            ("target.point_acpc", t.point_acpc),
+        ] {
             if let Some(p) = p {
                 if !p.iter().all(|v| v.is_finite() && v.abs() < 1e5) {
                     return Err(param(name, format!("{p:?} is not a finite point")));
@@ -255,7 +263,10 @@ impl Scenario {
         }
         if let Some(tol) = t.tolerance_mm {
             if !(tol.is_finite() && tol > 0.0 && tol <= 50.0) {
-                return Err(param("target.tolerance_mm", format!("{tol} is outside (0, 50]")));
+                return Err(param(
+                    "target.tolerance_mm",
+                    format!("{tol} is outside (0, 50]"),
+                ));
             }
             if t.point.is_none() && t.point_acpc.is_none() {
                 return Err(param(
@@ -266,7 +277,10 @@ impl Scenario {
         }
         let l = t.final_straight_mm;
         if !(l.is_finite() && (0.0..=200.0).contains(&l)) {
-            return Err(param("target.final_straight_mm", format!("{l} is outside [0, 200]")));
+            return Err(param(
+                "target.final_straight_mm",
+                format!("{l} is outside [0, 200]"),
+            ));
         }
         if let Some(a) = t.approach {
             let d = DVec3::from_array(a.direction);
@@ -278,7 +292,10 @@ impl Scenario {
             }
             let m = a.max_angle_deg;
             if !(m.is_finite() && m > 0.0 && m <= 90.0) {
-                return Err(param("target.approach.max_angle_deg", format!("{m} is outside (0, 90]")));
+                return Err(param(
+                    "target.approach.max_angle_deg",
+                    format!("{m} is outside (0, 90]"),
+                ));
             }
         }
         if (t.point.is_some() || t.point_acpc.is_some()) && t.shell.is_some() {
@@ -291,7 +308,10 @@ impl Scenario {
             self.acpc_frame()?;
         }
         if t.acpc_origin.is_some() && t.acpc.is_none() && t.acpc_markups.is_none() {
-            return Err(param("target.acpc_origin", "needs target.acpc or target.acpc_markups".into()));
+            return Err(param(
+                "target.acpc_origin",
+                "needs target.acpc or target.acpc_markups".into(),
+            ));
         }
         self.target_point()?;
         Ok(())
@@ -324,12 +344,19 @@ mod tests {
         assert!((f.origin - DVec3::new(0.5, -11.5, -3.0)).length() < 1e-12);
         // "12 mm lateral (left), 2 mm posterior, 4 mm inferior to the MCP".
         let w = f.to_world(DVec3::new(-12.0, -2.0, -4.0));
-        let want = DVec3::new(0.5 - 12.0, -11.5 + (-2.0 * 13.0 - 4.0) / s, -3.0 + (2.0 - 52.0) / s);
+        let want = DVec3::new(
+            0.5 - 12.0,
+            -11.5 + (-2.0 * 13.0 - 4.0) / s,
+            -3.0 + (2.0 - 52.0) / s,
+        );
         assert!((w - want).length() < 1e-12, "{w} {want}");
         let ac = AcpcFrame::new(&fid(), AcpcOrigin::Ac).unwrap();
         assert!((ac.to_world(DVec3::ZERO) - DVec3::new(0.5, 1.5, -4.0)).length() < 1e-12);
         let pc = AcpcFrame::new(&fid(), AcpcOrigin::Pc).unwrap();
-        assert!((pc.to_acpc(DVec3::new(0.5, 1.5, -4.0)) - DVec3::new(0.0, 2.0 * s, 0.0)).length() < 1e-12);
+        assert!(
+            (pc.to_acpc(DVec3::new(0.5, 1.5, -4.0)) - DVec3::new(0.0, 2.0 * s, 0.0)).length()
+                < 1e-12
+        );
     }
 
     #[test]

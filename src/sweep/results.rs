@@ -109,11 +109,19 @@ pub struct EndColumns {
 
 impl EndColumns {
     /// The columns of the path `arcs` from `entry` (`None` without a clinical target).
-    pub fn of(world: &crate::planner::World, entry: [f64; 3], arcs: Option<&[crate::geometry::Arc]>) -> Option<EndColumns> {
+    pub fn of(
+        world: &crate::planner::World,
+        entry: [f64; 3],
+        arcs: Option<&[crate::geometry::Arc]>,
+    ) -> Option<EndColumns> {
         if !world.finish.active() {
             return None;
         }
-        let m = arcs.and_then(|a| world.finish.measure(world, glam::DVec3::from_array(entry), a));
+        let m = arcs.and_then(|a| {
+            world
+                .finish
+                .measure(world, glam::DVec3::from_array(entry), a)
+        });
         Some(match m {
             None => EndColumns::default(),
             Some(m) => EndColumns {
